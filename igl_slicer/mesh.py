@@ -1,0 +1,237 @@
+"""The :class:`Mesh`: vertex and face arrays, declared units and lazily cached topology.
+
+A ``Mesh`` is immutable: its arrays are read-only, so every cached property stays valid for the
+object's lifetime. Build one with :func:`igl_slicer.intake.load_mesh` (files or arrays, with
+cleanup and validation) or directly from arrays that are known to be clean
+(``Mesh(V, F, units="mm")``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from functools import cached_property
+
+import igl
+import numpy as np
+import scipy.sparse as sp
+
+from .errors import ConfigError, MeshFormatError
+
+#: Millimetres per declared unit. The method's physical parameters (layer height, radii) are in mm.
+UNIT_MM: dict[str, float] = {"mm": 1.0, "cm": 10.0, "m": 1000.0, "um": 1e-3, "in": 25.4, "ft": 304.8}
+
+
+def mm_per_unit(units: str) -> float:
+    """Millimetres in one ``units`` (``"mm"``, ``"cm"``, ``"m"``, ``"um"``, ``"in"``, ``"ft"``)."""
+    try:
+        return UNIT_MM[units]
+    except KeyError:
+        raise ConfigError(
+            f"unknown units {units!r}; declare one of {', '.join(UNIT_MM)} (e.g. --units mm)"
+        ) from None
+
+
+def axis_vector(axis) -> np.ndarray:
+    """Unit build-axis vector from ``"x"|"y"|"z"`` (optionally signed, ``"-z"``) or a 3-vector."""
+    if isinstance(axis, str):
+        key = axis.strip().lower()
+        sign = -1.0 if key.startswith("-") else 1.0
+        key = key.lstrip("+-")
+        if key not in ("x", "y", "z"):
+            raise ConfigError(f"build axis {axis!r} is not x, y, z or a 3-vector such as 0,0,1")
+        a = np.zeros(3)
+        a["xyz".index(key)] = sign
+        return a
+    a = np.asarray(axis, dtype=np.float64).reshape(-1)
+    if a.shape != (3,) or not np.all(np.isfinite(a)) or np.linalg.norm(a) == 0:
+        raise ConfigError(f"build axis {axis!r} must be a non-zero finite 3-vector")
+    return a / np.linalg.norm(a)
+
+
+@dataclass(frozen=True, eq=False)
+class Mesh:
+    """A triangle surface with boundary, in declared units.
+
+    Parameters
+    ----------
+    V : (n, 3) float64
+        Vertex positions, C-contiguous, in ``units``.
+    F : (m, 3) int64
+        Triangles, consistently oriented.
+    units : str
+        Declared length unit of ``V`` (see :data:`UNIT_MM`).
+    report : dict
+        What intake repaired (counts) and found (e.g. self-intersections).
+    name : str
+        A label for messages (the file name when loaded from disk).
+    """
+
+    V: np.ndarray
+    F: np.ndarray
+    units: str = "mm"
+    report: dict = field(default_factory=dict)
+    name: str = "mesh"
+
+    def __post_init__(self):
+        V = np.ascontiguousarray(self.V, dtype=np.float64)
+        F = np.ascontiguousarray(self.F, dtype=np.int64)
+        if V.ndim != 2 or V.shape[1] != 3 or F.ndim != 2 or F.shape[1] != 3:
+            raise MeshFormatError(
+                f"expected V (n,3) and F (m,3), got V {V.shape} and F {F.shape}; "
+                "pass vertex positions and triangle indices"
+            )
+        mm_per_unit(self.units)  # validates the unit name
+        V.setflags(write=False)
+        F.setflags(write=False)
+        object.__setattr__(self, "V", V)
+        object.__setattr__(self, "F", F)
+
+    # ----------------------------------------------------------------- sizes and units
+    @property
+    def n_vertices(self) -> int:
+        return int(self.V.shape[0])
+
+    @property
+    def n_faces(self) -> int:
+        return int(self.F.shape[0])
+
+    @property
+    def mm_per_unit(self) -> float:
+        """Millimetres in one mesh unit."""
+        return mm_per_unit(self.units)
+
+    def to_units(self, length_mm: float) -> float:
+        """A length given in mm expressed in the mesh's units."""
+        return float(length_mm) / self.mm_per_unit
+
+    # ----------------------------------------------------------------- edges
+    @cached_property
+    def edges(self) -> np.ndarray:
+        """(e, 2) int64 unique undirected edges, each row sorted ascending, rows sorted."""
+        E = np.sort(self.F[:, [1, 2, 2, 0, 0, 1]].reshape(-1, 2), axis=1)
+        E = np.unique(E, axis=0)
+        E.setflags(write=False)
+        return E
+
+    @cached_property
+    def edge_lengths(self) -> np.ndarray:
+        """(e,) float64 length of each row of :attr:`edges`."""
+        L = np.linalg.norm(self.V[self.edges[:, 1]] - self.V[self.edges[:, 0]], axis=1)
+        L.setflags(write=False)
+        return L
+
+    @cached_property
+    def mean_edge_length(self) -> float:
+        return float(self.edge_lengths.mean())
+
+    @cached_property
+    def edge_graph(self) -> sp.csr_matrix:
+        """(n, n) symmetric CSR adjacency weighted by edge length (for graph Dijkstra)."""
+        n = self.n_vertices
+        E, L = self.edges, self.edge_lengths
+        G = sp.coo_matrix(
+            (np.concatenate([L, L]), (np.concatenate([E[:, 0], E[:, 1]]), np.concatenate([E[:, 1], E[:, 0]]))),
+            shape=(n, n),
+        ).tocsr()
+        return G
+
+    # ----------------------------------------------------------------- faces and normals
+    @cached_property
+    def face_normals(self) -> np.ndarray:
+        """(m, 3) unit face normals (zero-area faces get the zero vector)."""
+        N = np.cross(self.V[self.F[:, 1]] - self.V[self.F[:, 0]], self.V[self.F[:, 2]] - self.V[self.F[:, 0]])
+        norm = np.linalg.norm(N, axis=1, keepdims=True)
+        N = np.divide(N, norm, out=np.zeros_like(N), where=norm > 0)
+        N.setflags(write=False)
+        return N
+
+    @cached_property
+    def face_areas(self) -> np.ndarray:
+        """(m,) float64 triangle areas."""
+        A = 0.5 * igl.doublearea(self.V, self.F).reshape(-1)
+        A.setflags(write=False)
+        return A
+
+    @cached_property
+    def vertex_normals(self) -> np.ndarray:
+        """(n, 3) unit angle-weighted vertex normals."""
+        N = igl.per_vertex_normals(self.V, self.F, igl.PER_VERTEX_NORMALS_WEIGHTING_TYPE_ANGLE)
+        N = np.ascontiguousarray(N)
+        N.setflags(write=False)
+        return N
+
+    @cached_property
+    def vertex_faces(self) -> tuple[np.ndarray, np.ndarray]:
+        """CSR vertex-face adjacency ``(ptr, faces)``: faces of v are ``faces[ptr[v]:ptr[v+1]]``."""
+        n = self.n_vertices
+        corner_v = self.F.reshape(-1)
+        order = np.argsort(corner_v, kind="stable")
+        ptr = np.zeros(n + 1, dtype=np.int64)
+        np.cumsum(np.bincount(corner_v, minlength=n), out=ptr[1:])
+        faces = (order // 3).astype(np.int64)
+        return ptr, faces
+
+    @cached_property
+    def one_rings(self):
+        """Ordered one-rings (see :func:`igl_slicer.topology.ordered_one_rings`)."""
+        from .topology import ordered_one_rings
+
+        return ordered_one_rings(self.F, self.n_vertices)
+
+    # ----------------------------------------------------------------- global topology
+    @cached_property
+    def boundary_loops(self) -> list[np.ndarray]:
+        """Every boundary loop as an ordered int64 array of vertex indices (libigl)."""
+        loops = igl.boundary_loop_all(self.F)
+        out = [np.asarray(loop, dtype=np.int64) for loop in loops]
+        for loop in out:
+            loop.setflags(write=False)
+        return out
+
+    @cached_property
+    def boundary_vertices(self) -> np.ndarray:
+        """(n,) bool: vertex lies on a boundary loop."""
+        mask = np.zeros(self.n_vertices, dtype=bool)
+        for loop in self.boundary_loops:
+            mask[loop] = True
+        mask.setflags(write=False)
+        return mask
+
+    @cached_property
+    def component_labels(self) -> np.ndarray:
+        """(n,) int64 connected-component label of each vertex (by face connectivity)."""
+        _, labels = sp.csgraph.connected_components(self.edge_graph, directed=False)
+        return labels.astype(np.int64)
+
+    @property
+    def n_components(self) -> int:
+        return int(self.component_labels.max()) + 1 if self.n_vertices else 0
+
+    @property
+    def euler_characteristic(self) -> int:
+        """V - E + F."""
+        return self.n_vertices - len(self.edges) + self.n_faces
+
+    @property
+    def genus(self) -> int:
+        """Genus of a connected orientable surface with boundary: (2 - chi - #loops) / 2."""
+        return (2 * self.n_components - self.euler_characteristic - len(self.boundary_loops)) // 2
+
+    @cached_property
+    def bbox(self) -> tuple[np.ndarray, np.ndarray]:
+        return self.V.min(axis=0), self.V.max(axis=0)
+
+    @property
+    def bbox_diagonal(self) -> float:
+        lo, hi = self.bbox
+        return float(np.linalg.norm(hi - lo))
+
+    def heights(self, axis="z") -> np.ndarray:
+        """(n,) coordinate of each vertex along the build axis (eq. 2 without the shift)."""
+        return self.V @ axis_vector(axis)
+
+    def __repr__(self) -> str:
+        return (
+            f"Mesh({self.name!r}, V={self.n_vertices}, F={self.n_faces}, units={self.units!r}, "
+            f"loops={len(self.boundary_loops)}, genus={self.genus})"
+        )
