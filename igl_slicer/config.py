@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import dataclasses
 import tomllib
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from enum import Enum
 from pathlib import Path
 from typing import Any
@@ -119,11 +119,11 @@ class SliceConfig:
 
     axis: str | tuple[float, float, float] = "z"  #: build axis
     geodesic: GeodesicBackend = GeodesicBackend.HEAT
-    boundaries: BoundaryConfig = field(default_factory=BoundaryConfig)
-    critical: CriticalConfig = field(default_factory=CriticalConfig)
-    field: FieldConfig = field(default_factory=FieldConfig)
-    levels: LevelsConfig = field(default_factory=LevelsConfig)
-    curves: CurvesConfig = field(default_factory=CurvesConfig)
+    boundaries: BoundaryConfig = dataclasses.field(default_factory=BoundaryConfig)
+    critical: CriticalConfig = dataclasses.field(default_factory=CriticalConfig)
+    field: FieldConfig = dataclasses.field(default_factory=FieldConfig)
+    levels: LevelsConfig = dataclasses.field(default_factory=LevelsConfig)
+    curves: CurvesConfig = dataclasses.field(default_factory=CurvesConfig)
 
     def __post_init__(self):
         # accept plain strings for the enums (TOML, CLI)
