@@ -114,6 +114,35 @@ class Mesh:
         return E
 
     @cached_property
+    def face_edges(self) -> np.ndarray:
+        """(m, 3) int64 row of :attr:`edges` for face edge ``(F[f, k], F[f, (k+1) % 3])``."""
+        half = np.sort(self.F[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1)
+        n = np.int64(self.n_vertices)
+        keys = half[:, 0] * n + half[:, 1]
+        edge_keys = self.edges[:, 0] * n + self.edges[:, 1]
+        FE = np.searchsorted(edge_keys, keys).reshape(-1, 3).astype(np.int64)
+        FE.setflags(write=False)
+        return FE
+
+    @cached_property
+    def edge_faces(self) -> np.ndarray:
+        """(e, 2) int64 the faces on each side of an edge; ``-1`` where the edge is on the boundary.
+
+        On a non-manifold edge only two of its faces are recorded (intake rejects such meshes).
+        """
+        FE = self.face_edges.reshape(-1)
+        face_of = np.repeat(np.arange(self.n_faces, dtype=np.int64), 3)
+        order = np.argsort(FE, kind="stable")
+        FE_sorted, faces_sorted = FE[order], face_of[order]
+        first = np.ones(FE_sorted.size, dtype=bool)
+        first[1:] = FE_sorted[1:] != FE_sorted[:-1]
+        EF = np.full((len(self.edges), 2), -1, dtype=np.int64)
+        EF[FE_sorted[first], 0] = faces_sorted[first]
+        EF[FE_sorted[~first], 1] = faces_sorted[~first]
+        EF.setflags(write=False)
+        return EF
+
+    @cached_property
     def edge_lengths(self) -> np.ndarray:
         """(e,) float64 length of each row of :attr:`edges`."""
         L = np.linalg.norm(self.V[self.edges[:, 1]] - self.V[self.edges[:, 0]], axis=1)
