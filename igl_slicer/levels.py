@@ -1,0 +1,136 @@
+"""Iso-levels by the TAGAS controller (paper sec. 2.3.1-2.3.2, eq. 24-33, Appendix 2).
+
+The controller is pure logic: it asks a ``measure(tau) -> g_m`` callback (the pipeline extracts the
+level's curves and returns the length-weighted mean gradient of eq. 28) and decides the next level.
+
+The adaptive step is the dimensionally consistent ``h * g_m`` (eq. 25 applied locally; the printed
+eq. 30, ``h / g_m``, is inverted; see METHOD_NOTES): ``h`` is the layer height in mesh units and
+``g_m`` the field's gradient magnitude in 1/mesh units, so ``h * g_m`` is the field step that moves
+the level by about ``h`` on the surface.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from .config import LevelsConfig
+
+
+def face_gradient_norm(V: np.ndarray, F: np.ndarray, f: np.ndarray) -> np.ndarray:
+    """Per-face gradient magnitude of a piecewise-linear field (Appendix 2, eq. A4-A10).
+
+    Parameters
+    ----------
+    V : (n, 3) float64
+    F : (m, 3) int64
+    f : (n,) float64
+
+    Returns
+    -------
+    (m,) float64
+        ``|grad f|`` on each face, in field units per mesh unit; 0 on zero-area faces.
+    """
+    p0, p1, p2 = V[F[:, 0]], V[F[:, 1]], V[F[:, 2]]
+    e1, e2 = p1 - p0, p2 - p0
+    len1 = np.linalg.norm(e1, axis=1)
+    u = np.divide(e1, len1[:, None], out=np.zeros_like(e1), where=len1[:, None] > 0)  # eq. A5
+    xk = np.einsum("ij,ij->i", e2, u)
+    w = e2 - xk[:, None] * u  # eq. A6, unnormalised
+    yk = np.linalg.norm(w, axis=1)  # eq. A7: (x_k, y_k)
+    df1 = f[F[:, 1]] - f[F[:, 0]]
+    df2 = f[F[:, 2]] - f[F[:, 0]]
+    ok = (len1 > 0) & (yk > 0)
+    a = np.divide(df1, len1, out=np.zeros_like(df1), where=ok)  # eq. A9
+    b = np.divide(df2 - xk * a, yk, out=np.zeros_like(df2), where=ok)
+    return np.hypot(a, b)  # eq. A10
+
+
+def effective_gradient(grad_norm: np.ndarray) -> float:
+    """``g_eff``: the median face gradient magnitude (eq. 24)."""
+    return float(np.median(grad_norm))
+
+
+def initial_intervals(layer_height: float, g_eff: float) -> int:
+    """``N = floor(1 / (h * g_eff))``, at least 1 (eq. 26). ``h`` in mesh units."""
+    step = layer_height * g_eff
+    if not np.isfinite(step) or step <= 0:
+        return 1
+    return max(1, int(np.floor(1.0 / step)))
+
+
+@dataclass(frozen=True)
+class LevelPlan:
+    """The levels the controller chose and what it saw at each.
+
+    ``tau[m]`` is level m, ``g[m]`` the gradient measured on it (eq. 28), ``step[m]`` the increment
+    taken after it (0 for the last level), ``n_intervals`` the initial estimate N (eq. 26).
+    """
+
+    tau: np.ndarray
+    g: np.ndarray
+    step: np.ndarray
+    n_intervals: int
+    g_eff: float
+
+    def to_dict(self) -> dict:
+        return {
+            "n_intervals": int(self.n_intervals),
+            "g_eff": float(self.g_eff),
+            "tau": self.tau.tolist(),
+            "g": self.g.tolist(),
+            "step": self.step.tolist(),
+        }
+
+
+def tagas_levels(
+    measure: Callable[[float], float],
+    layer_height: float,
+    g_eff: float,
+    config: LevelsConfig = LevelsConfig(),
+    max_levels: int = 100_000,
+) -> LevelPlan:
+    """Run the hybrid controller of eq. 29-33 from tau = 0 to the terminal level tau = 1.
+
+    Parameters
+    ----------
+    measure : callable
+        ``measure(tau) -> g_m``: extracts level ``tau`` and returns its length-weighted gradient
+        (eq. 28, in 1/mesh units); it is called exactly once per level, in increasing order.
+    layer_height : float
+        Target layer height h in mesh units.
+    g_eff : float
+        Median face gradient (eq. 24).
+    config : LevelsConfig
+        ``alpha`` (0: uniform steps ``(1 - tau_m) / N_m``, 1: purely adaptive ``h * g_m``) and the
+        clamps of eq. 32.
+
+    Returns
+    -------
+    LevelPlan
+        ``tau[0] == 0`` and ``tau[-1] == 1`` exactly.
+    """
+    N = initial_intervals(layer_height, g_eff)
+    alpha, lo, hi = config.alpha, config.step_min, config.step_max
+    taus, gs, steps = [], [], []
+    tau, m = 0.0, 0
+    while True:
+        g_m = float(measure(tau))
+        taus.append(tau)
+        gs.append(g_m)
+        if tau >= 1.0 or len(taus) >= max_levels:
+            steps.append(0.0)
+            break
+        N_m = max(N - m, 1)
+        uniform = (1.0 - tau) / N_m  # eq. 29
+        adaptive = layer_height * g_m if np.isfinite(g_m) and g_m > 0 else uniform  # consistent eq. 30
+        step = (1.0 - alpha) * uniform + alpha * adaptive  # eq. 31
+        step = min(max(step, lo), min(hi, 1.0 - tau))  # eq. 32
+        nxt = tau + step  # eq. 33
+        if nxt >= 1.0 - lo:  # terminal condition: the last level is exactly 1
+            nxt = 1.0
+        steps.append(nxt - tau)
+        tau, m = nxt, m + 1
+    return LevelPlan(np.array(taus), np.array(gs), np.array(steps), N, float(g_eff))

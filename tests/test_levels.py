@@ -1,0 +1,88 @@
+"""TAGAS controller and per-face gradients (paper 2.3.1-2.3.2, Appendix 2)."""
+
+import igl
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from igl_slicer.config import LevelsConfig
+from igl_slicer.levels import effective_gradient, face_gradient_norm, initial_intervals, tagas_levels
+
+
+def test_face_gradient_matches_igl_grad():
+    rng = np.random.default_rng(3)
+    V, F = igl.cylinder(24, 10)
+    V = V + 0.01 * rng.standard_normal(V.shape)
+    f = rng.random(len(V))
+    G = igl.grad(V, F)
+    g = (G @ f).reshape(3, -1).T
+    np.testing.assert_allclose(face_gradient_norm(V, F, f), np.linalg.norm(g, axis=1), rtol=1e-10, atol=1e-12)
+
+
+def test_face_gradient_of_linear_field_is_exact():
+    V, F = igl.cylinder(32, 8)
+    a = np.array([0.3, -0.2, 0.7])
+    # on a vertical cylinder the tangential gradient of z is (0, 0, 1) on every face
+    g = face_gradient_norm(V, F, V[:, 2])
+    np.testing.assert_allclose(g, 1.0, rtol=1e-12)
+    V2 = np.c_[V[:, 0], V[:, 1], np.zeros(len(V))]  # flattened: planar faces in z=0 degenerate
+    assert np.all(np.isfinite(face_gradient_norm(V2, F, V2 @ a)))
+
+
+def test_initial_intervals():
+    assert initial_intervals(15.0, 1 / 300.0) == 20  # 300 mm of field, 15 mm layers
+    assert initial_intervals(1000.0, 1 / 300.0) == 1  # never below one interval
+    assert initial_intervals(15.0, 0.0) == 1
+
+
+def run(alpha, g_of_tau, h=15.0, g_eff=1 / 300.0, **kw):
+    seen = []
+
+    def measure(tau):
+        seen.append(tau)
+        return g_of_tau(tau)
+
+    plan = tagas_levels(measure, h, g_eff, LevelsConfig(alpha=alpha, **kw))
+    assert seen == plan.tau.tolist()  # measured once per level, in order
+    return plan
+
+
+def test_alpha_zero_is_uniform():
+    plan = run(0.0, lambda tau: 5.0 / 300.0)  # a gradient the uniform rule must ignore
+    np.testing.assert_allclose(plan.tau, np.linspace(0, 1, 21), atol=1e-12)
+    assert plan.tau[0] == 0.0 and plan.tau[-1] == 1.0
+
+
+def test_alpha_one_is_purely_adaptive():
+    g = lambda tau: (1.0 + tau) / 300.0  # noqa: E731  gradient grows along the part
+    plan = run(1.0, g)
+    steps = np.diff(plan.tau)
+    expected = 15.0 * (1.0 + plan.tau[:-1]) / 300.0
+    np.testing.assert_allclose(steps[:-1], expected[:-1], rtol=1e-12)
+    assert steps[-1] <= expected[-1] + 1e-12  # the last step is cut at tau = 1
+
+
+def test_hybrid_is_the_blend_and_clamped():
+    plan = run(0.5, lambda tau: 1e-9, step_min=1e-3)  # vanishing gradient: the clamp holds
+    steps = np.diff(plan.tau)
+    assert np.all(steps[:-1] >= 1e-3 - 1e-15)
+    assert np.all(steps <= 0.2 + 1e-15)
+    plan = run(0.5, lambda tau: 10.0)  # a steep field: the step h * g_m is capped at delta_max
+    assert np.all(np.diff(plan.tau)[:-1] == pytest.approx(0.2))
+    plan = run(1.0, lambda tau: 1e-12, step_max=0.5)  # a flat field, purely adaptive: delta_min
+    steps = np.diff(plan.tau)
+    assert np.all(steps[:-1] == pytest.approx(1e-4)) and abs(len(plan.tau) - 10_001) <= 1
+
+
+@settings(max_examples=40, deadline=None)
+@given(alpha=st.floats(0, 1), h=st.floats(0.5, 200), g=st.floats(1e-4, 1.0))
+def test_levels_increase_from_zero_to_one(alpha, h, g):
+    plan = tagas_levels(lambda tau: g, h, g, LevelsConfig(alpha=alpha))
+    assert plan.tau[0] == 0.0 and plan.tau[-1] == 1.0
+    assert np.all(np.diff(plan.tau) > 0)
+    assert len(plan.tau) == len(plan.g) == len(plan.step)
+
+
+def test_effective_gradient_is_the_median():
+    assert effective_gradient(np.array([1.0, 100.0, 2.0])) == 2.0
