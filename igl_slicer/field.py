@@ -1,0 +1,257 @@
+r"""The geometry-conforming scalar field and the comparison fields (paper sec. 2.2 and 3.2).
+
+Orientation: every field here is 0 on the lower interface loops and 1 on the upper ones (eq. 23 as
+printed is the other way round; see METHOD_NOTES), so layer 0 is printed first.
+
+Distances
+---------
+All geodesic queries go through one solver object (:mod:`igl_slicer.geodesics`):
+
+* ``d_lo``, ``d_up``: multi-source distances to the lower / upper loops (eq. 17-18 without bias:
+  the minimum over boundary vertices *is* the multi-source distance), 2 queries;
+* ``D_vs``: one query per saddle (eq. A2); ``D_sn`` (eq. A3) is read off ``D_vs`` at the boundary
+  vertices (distances are symmetric), so no distance is computed twice;
+* the per-boundary-vertex tensor ``D_vn`` (eq. A1) only for the literal ``paper`` variant with the
+  ``vertices`` reading, processed in chunks of sources under ``memory_budget_mb`` with a running
+  minimum, so the |V| x |N_b| x 2 tensor is never materialised.
+
+Variants
+--------
+``both``   F = d_lo / (d_lo + d_up)                        (paper 3.2 (5), eq. 15 with B = 0)
+``lower``  F = d_lo / max d_lo;   ``upper``  F = 1 - d_up / max d_up;   ``planar`` normalised height.
+
+``paper``  the literal eq. 20-23, evaluated stably: distances in millimetres (the paper's unit,
+whatever the mesh's declared units), ``W~ = csch(sqrt(max(D_vs + R^n - R, 0)))`` normalised over the
+saddles in log space (a softmax of ``log csch``; no ``+1e-12`` in a denominator, so the weights never
+vanish), ``B[i,j,b] = sum_k W_ik D_sn[k,j,b]``, ``T = D_vn + B`` reduced by the minimum over j per
+side. Because W is a partition of unity, B is non-zero everywhere, including on the loops: the loops
+leave their iso-levels (F != 0 on lower loops). Kept for comparison.
+
+``conformal`` (default) keeps the paper's idea (saddles bias the perceived distance to each side by
+their own distance to that side, with a csch profile) and fixes its three defects:
+
+1. *Unit-free*: a saddle's reach is its influence radius ``R_k = min_b D_sn[k, b]`` (eq. 20's
+   radius) and every distance enters the profile as ``rho = D_vs / R_k``; the profile is
+   ``w(rho) = csch(c + kappa * rho^(n/2)) / csch(c)`` (1 at the saddle, ~e^-kappa at one radius;
+   ``n`` plays the paper's role: larger n concentrates the influence near the saddle core).
+2. *Local*: weights are normalised only where saddles overlap, ``W_ik = w_ik / max(1, sum_k w_ik)``,
+   so the bias fades to 0 away from saddles instead of shifting the whole field.
+3. *Interface-exact*: each side's bias is switched off on that side's loops by a ramp
+   ``phi_b = smoothstep(d_b / R_b)``, ``R_b = min_k D_sn[k, b]``:
+
+   .. math:: T_b = d_b + \phi_b \sum_k W_{ik} D_{sn}[k, b], \qquad F = T_{lo} / (T_{lo} + T_{up})
+
+   On a lower loop ``d_lo = 0`` and ``phi_lo = 0``, so ``T_lo = 0`` and F = 0 exactly; likewise
+   F = 1 on upper loops, for any number of saddles and any (non-coplanar) loops.
+
+At a saddle both sides are raised by the saddle's own distance to them, so F(s) keeps its ``both``
+value ``d_lo(s) / (d_lo(s) + d_up(s))`` while F around it is drawn towards F(s): the field flattens
+near saddles (lower |grad F|), which widens the layer spacing there. The comparative study measures
+what this does to the layer-height gradient against ``both``.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .config import BoundaryReading, FieldConfig, FieldMethod
+from .errors import FieldError
+
+log = logging.getLogger(__name__)
+
+#: csch profile constants of the conformal weight (see module docstring)
+PROFILE_C = 0.5
+PROFILE_KAPPA = 3.0
+
+
+@dataclass(frozen=True)
+class ScalarField:
+    """A per-vertex field in [0, 1] and how it was made."""
+
+    values: np.ndarray  #: (n,) float64
+    method: str
+    n: float
+    reading: str
+    saddles: np.ndarray  #: vertex indices of the saddles used
+    radii: np.ndarray  #: (|S|,) R_k in mesh units
+    d_lower: np.ndarray | None = None
+    d_upper: np.ndarray | None = None
+    timings: dict = field(default_factory=dict)
+
+    def to_dict(self) -> dict:
+        return {
+            "method": self.method,
+            "n": float(self.n),
+            "reading": self.reading,
+            "saddles": self.saddles.tolist(),
+            "radii": self.radii.tolist(),
+        }
+
+
+def log_csch(y: np.ndarray) -> np.ndarray:
+    """``log(csch(y))`` for y >= 0, without overflow or underflow (``+inf`` at 0)."""
+    y = np.asarray(y, dtype=np.float64)
+    out = np.full(y.shape, np.inf)
+    pos = y > 0
+    yp = y[pos]
+    # csch(y) = 2 e^-y / (1 - e^-2y)
+    out[pos] = np.log(2.0) - yp - np.log(-np.expm1(-2.0 * yp))
+    return out
+
+
+def softmax_rows(logw: np.ndarray) -> np.ndarray:
+    """Row-normalise ``exp(logw)``; rows with ``+inf`` entries share the weight among those."""
+    logw = np.atleast_2d(logw)
+    inf = np.isposinf(logw)
+    m = np.where(inf.any(axis=1, keepdims=True), 0.0, np.max(logw, axis=1, keepdims=True))
+    w = np.exp(np.where(inf, 0.0, logw) - m)
+    w = np.where(inf.any(axis=1, keepdims=True), inf.astype(np.float64), w)
+    return w / w.sum(axis=1, keepdims=True)
+
+
+def paper_weights(D_vs_mm: np.ndarray, R_mm: np.ndarray, n: float) -> np.ndarray:
+    """Eq. 20-21 in millimetres: ``W~ = csch(sqrt(max(D_vs + R^n - R, 0)))``, normalised stably.
+
+    Parameters
+    ----------
+    D_vs_mm : (n_v, |S|) float64
+        Vertex-to-saddle distances in mm.
+    R_mm : (|S|,) float64
+        Influence radii in mm.
+    """
+    x = np.maximum(D_vs_mm + R_mm**n - R_mm, 0.0)
+    return softmax_rows(log_csch(np.sqrt(x)))
+
+
+def conformal_weights(D_vs: np.ndarray, R: np.ndarray, n: float) -> np.ndarray:
+    """Local, unit-free saddle weights of the conformal variant (see module docstring)."""
+    rho = D_vs / R
+    logw = log_csch(PROFILE_C + PROFILE_KAPPA * rho ** (n / 2.0)) - log_csch(np.array(PROFILE_C))
+    w = np.exp(logw)
+    return w / np.maximum(1.0, w.sum(axis=1, keepdims=True))
+
+
+def smoothstep(x: np.ndarray) -> np.ndarray:
+    """C1 ramp from 0 (x <= 0) to 1 (x >= 1)."""
+    t = np.clip(x, 0.0, 1.0)
+    return t * t * (3.0 - 2.0 * t)
+
+
+def normalise(T_lo: np.ndarray, T_up: np.ndarray) -> np.ndarray:
+    """``psi`` of eq. 19 in our orientation: ``T_lo / (T_lo + T_up)``; exactly 0 where T_lo = 0."""
+    den = T_lo + T_up
+    return np.divide(T_lo, den, out=np.zeros_like(T_lo), where=den > 0)
+
+
+def build_field(mesh, boundaries, saddles, solver, config: FieldConfig = FieldConfig(), axis=None) -> ScalarField:
+    """Compute the scalar field of ``config.method`` on ``mesh``.
+
+    Parameters
+    ----------
+    mesh : Mesh
+    boundaries : Boundaries
+        Classified loops (:func:`igl_slicer.boundaries.classify_boundaries`).
+    saddles : (k,) int64
+        Saddle vertices (the refined set of :mod:`igl_slicer.critical`).
+    solver : GeodesicSolver
+        One solver for the mesh; every distance comes from it.
+    config : FieldConfig
+    axis : build axis for the ``planar`` field (defaults to ``boundaries.axis``).
+
+    Returns
+    -------
+    ScalarField
+        ``values`` in [0, 1]: 0 on lower loops, 1 on upper loops (exactly, for every variant but
+        ``paper``, ``planar``, ``lower`` and ``upper``).
+    """
+    method = FieldMethod(config.method)
+    saddles = np.asarray(saddles, dtype=np.int64).reshape(-1)
+    lower, upper = boundaries.lower, boundaries.upper
+    timings: dict = {}
+    t0 = time.perf_counter()
+    empty = np.zeros(0)
+    if method is FieldMethod.PLANAR:
+        h = mesh.V @ (boundaries.axis if axis is None else np.asarray(axis, dtype=np.float64))
+        values = (h - h.min()) / (h.max() - h.min())
+        return ScalarField(values, method.value, config.n, "-", np.zeros(0, np.int64), empty, timings=timings)
+
+    d_lo = solver.distance(lower) if method is not FieldMethod.UPPER else None
+    d_up = solver.distance(upper) if method is not FieldMethod.LOWER else None
+    timings["boundary_distances"] = time.perf_counter() - t0
+    if method is FieldMethod.LOWER:
+        values = d_lo / d_lo.max()
+        return _result(values, method, config, saddles[:0], empty, d_lo, d_up, timings)
+    if method is FieldMethod.UPPER:
+        values = 1.0 - d_up / d_up.max()
+        return _result(values, method, config, saddles[:0], empty, d_lo, d_up, timings)
+    if method is FieldMethod.BOTH or saddles.size == 0:
+        values = normalise(d_lo, d_up)
+        return _result(values, method, config, saddles, empty, d_lo, d_up, timings)
+
+    t1 = time.perf_counter()
+    D_sv = solver.distances([np.array([s]) for s in saddles])  # (|S|, n): eq. A2 transposed
+    timings["saddle_distances"] = time.perf_counter() - t1
+    D_sn_lo = D_sv[:, lower]  # (|S|, |N_lo|): eq. A3 from symmetry
+    D_sn_up = D_sv[:, upper]
+    R = np.minimum(D_sn_lo.min(axis=1), D_sn_up.min(axis=1))  # eq. 20's radius, mesh units
+    if np.any(R <= 0):
+        bad = saddles[R <= 0]
+        raise FieldError(f"saddle vertices {bad[:5].tolist()} lie on a boundary loop; they cannot bias the field")
+
+    t2 = time.perf_counter()
+    if method is FieldMethod.CONFORMAL:
+        W = conformal_weights(D_sv.T, R, config.n)  # (n, |S|)
+        c_lo, c_up = D_sn_lo.min(axis=1), D_sn_up.min(axis=1)  # each saddle's distance to each side
+        phi_lo = smoothstep(d_lo / c_lo.min())
+        phi_up = smoothstep(d_up / c_up.min())
+        T_lo = d_lo + phi_lo * (W @ c_lo)
+        T_up = d_up + phi_up * (W @ c_up)
+        values = normalise(T_lo, T_up)
+    else:  # PAPER
+        values = _paper_field(mesh, boundaries, saddles, solver, config, d_lo, d_up, D_sv, R)
+    timings["bias"] = time.perf_counter() - t2
+    return _result(values, method, config, saddles, R, d_lo, d_up, timings)
+
+
+def _result(values, method, config, saddles, R, d_lo, d_up, timings):
+    values = np.clip(values, 0.0, 1.0)
+    if not np.all(np.isfinite(values)):
+        raise FieldError(
+            f"the {method.value} field has {int((~np.isfinite(values)).sum())} non-finite values; "
+            "is every vertex reachable from both interfaces (one connected component)?"
+        )
+    return ScalarField(values, method.value, float(config.n), BoundaryReading(config.reading).value,
+                       saddles, np.asarray(R, dtype=np.float64), d_lo, d_up, timings)
+
+
+def _paper_field(mesh, boundaries, saddles, solver, config, d_lo, d_up, D_sv, R):
+    """The literal eq. 20-23 (in mm, stable weights), in our orientation."""
+    mm = mesh.mm_per_unit
+    W = paper_weights(D_sv.T * mm, R * mm, config.n)  # (n, |S|)
+    sides = {}
+    for side in ("lower", "upper"):
+        if BoundaryReading(config.reading) is BoundaryReading.LOOPS:
+            groups = [loop.vertices for loop in boundaries.loops_on(side)]
+        else:
+            verts = boundaries.side_vertices(side)
+            groups = [verts[j : j + 1] for j in range(verts.size)]
+        sides[side] = _reduce_biased(mesh, solver, groups, W, D_sv, config.memory_budget_mb)
+    return normalise(sides["lower"], sides["upper"])
+
+
+def _reduce_biased(mesh, solver, groups, W, D_sv, budget_mb):
+    """``min_j (D_vn[:, j] + sum_k W[:, k] D_sn[k, j])`` over source groups j, in bounded chunks."""
+    n = mesh.n_vertices
+    chunk = max(1, int(budget_mb * 2**20 // (8 * n * 3)))
+    best = np.full(n, np.inf)
+    for start in range(0, len(groups), chunk):
+        block = groups[start : start + chunk]
+        D = solver.distances(block)  # (c, n)
+        D_sn = np.stack([D_sv[:, g].min(axis=1) for g in block], axis=1)  # (|S|, c)
+        T = D + (W @ D_sn).T  # (c, n)
+        np.minimum(best, T.min(axis=0), out=best)
+    return best
