@@ -1,0 +1,850 @@
+"""Mesh intake: read, clean and validate an open triangle surface (paper sec. 2, "method assumption").
+
+The method assumes "an input 2-manifold surface, possibly with boundary, free of self-intersections
+and non-manifold elements". :func:`load_mesh` turns a file or a ``(V, F)`` pair into a
+:class:`~igl_slicer.mesh.Mesh` that satisfies what the later stages rely on, in this order:
+
+1. **Read** (:func:`read_mesh_file`). The reader is chosen by the file extension and the content
+   must match it (a PNG renamed ``.obj`` is a :class:`MeshFileError`, not a parser traceback).
+   Faces are read by our own vectorised parsers so that polygons are *rejected*, with the index of
+   the first offending face, instead of being triangulated silently as the library readers do.
+   STL triangle soups are welded at read time (exact duplicate corners); that is not a repair.
+2. **Raw checks**: some vertices and faces, finite coordinates, face indices in range.
+3. **Cleanup** with pymeshlab, each repair counted in ``Mesh.report``: exact duplicate vertices,
+   optional welding within ``weld_tolerance``, duplicate faces, zero-area (null) faces,
+   unreferenced vertices. When nothing is repaired the input arrays are returned unchanged.
+4. **Topology checks**: edge-manifold, vertex-manifold, one connected component (or the largest
+   with ``keep_largest=True``), coherent orientation (repaired with MeshLab's coherent
+   re-orientation, keeping the majority orientation, then verified), at least one boundary and at
+   least two boundary loops (lower and upper interfaces; which is which is decided later by
+   :mod:`igl_slicer.boundaries`).
+5. **Self-intersections** (pymeshlab) are counted in the report and logged as a warning, not
+   raised: they do not break the field computation, but the printed part will collide.
+
+Every rejection is a named :class:`~igl_slicer.errors.SlicerInputError` whose message says what is
+wrong, where (counts, first indices) and how to fix it.
+
+Report keys (all JSON-ready):
+
+``format``, ``input_vertices``, ``input_faces``
+    What was read (for STL, after welding the soup; ``stl_welded_vertices`` says how many corners
+    were merged).
+:data:`REPAIR_KEYS`
+    Integer repair counts; all zero for a clean input.
+``dropped_component_faces``, ``dropped_faces``, ``dropped_vertices``
+    What ``keep_largest=True`` removed.
+``boundary_loops``
+    Number of boundary loops of the result.
+``self_intersecting_faces``, ``self_intersecting_face_indices``
+    Count and the first :data:`MAX_REPORTED_INDICES` face indices (of the result).
+``file_units``
+    Only for ``.npz`` files that store a ``units`` entry (the caller's ``units`` wins).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import os
+import re
+import zipfile
+from pathlib import Path
+
+import igl
+import numpy as np
+import pymeshlab as ml
+
+from .errors import (
+    BoundaryError,
+    ComponentsError,
+    ConfigError,
+    DegenerateMeshError,
+    FaceIndexError,
+    MeshFileError,
+    MeshFormatError,
+    NonFiniteVertexError,
+    NonManifoldError,
+    NonOrientableError,
+    NonTriangleFaceError,
+    SlicerInputError,
+    first_indices,
+    list_counts,
+)
+from .mesh import Mesh, mm_per_unit
+
+log = logging.getLogger(__name__)
+
+#: File extensions :func:`read_mesh_file` understands, with the format they must contain.
+SUPPORTED_EXTENSIONS: dict[str, str] = {".obj": "OBJ", ".stl": "STL", ".ply": "PLY", ".off": "OFF", ".npz": "npz"}
+
+#: Report entries that count repairs; all are 0 for a clean input.
+REPAIR_KEYS: tuple[str, ...] = (
+    "duplicate_vertices",
+    "merged_close_vertices",
+    "duplicate_faces",
+    "null_faces",
+    "unreferenced_vertices",
+    "reoriented_faces",
+    "dropped_components",
+)
+
+#: How many offending indices a report list keeps.
+MAX_REPORTED_INDICES = 10
+
+_TRIANGULATE_HINT = (
+    "the method needs a triangle mesh: triangulate it and export again "
+    "(MeshLab: Filters > Polygonal and Quad Mesh > Turn into a Pure-Triangular mesh; "
+    "Blender: Triangulate modifier)"
+)
+
+
+# ====================================================================== public API
+def load_mesh(source, units: str = "mm", *, keep_largest: bool = False, weld_tolerance=None, name=None) -> Mesh:
+    """Read, clean and validate an open triangle surface.
+
+    Parameters
+    ----------
+    source : str or os.PathLike or tuple of (V, F)
+        A mesh file (``.obj``, ``.stl`` binary or ASCII, ``.ply`` ASCII or binary, ``.off``, or a
+        ``.npz`` holding arrays ``V`` and ``F``), or a pair ``(V, F)`` with ``V : (n, 3)`` float
+        and ``F : (m, 3)`` integer (0-based) arrays.
+    units : str
+        Declared length unit of the coordinates (see :data:`igl_slicer.mesh.UNIT_MM`). It always
+        wins over a ``units`` entry stored in a ``.npz`` file (a differing entry is logged).
+    keep_largest : bool
+        If the mesh has several connected components, keep the one with the most faces (the
+        first such component on ties) and record the others in the report instead of raising
+        :class:`ComponentsError`.
+    weld_tolerance : float, optional
+        Also merge vertices closer than this distance (in ``units``), e.g. for a seam exported
+        with rounding noise. ``None`` or 0 merges exact duplicates only.
+    name : str, optional
+        Label for messages and ``Mesh.name``; defaults to the file name, or ``"mesh"``.
+
+    Returns
+    -------
+    Mesh
+        Clean, consistently oriented, edge- and vertex-manifold, connected, with at least two
+        boundary loops. ``mesh.report`` counts every repair (see the module docstring). A clean
+        input comes out with ``V`` and ``F`` identical to the input, byte for byte.
+
+    Raises
+    ------
+    MeshFileError
+        Missing, empty, truncated, unreadable or mistyped file.
+    MeshFormatError
+        Arrays of the wrong shape or type.
+    NonTriangleFaceError, NonFiniteVertexError, FaceIndexError, DegenerateMeshError
+        Polygons, NaN/inf coordinates, indices out of range, no faces left.
+    NonManifoldError, NonOrientableError, ComponentsError, BoundaryError
+        The surface violates the method's assumptions.
+    ConfigError
+        Unknown ``units`` or a bad ``weld_tolerance``.
+    """
+    mm_per_unit(units)  # validates the unit name
+    tol = _check_tolerance(weld_tolerance)
+    report: dict = {}
+    if isinstance(source, (str, os.PathLike)):
+        path = Path(source)
+        V, F, info = read_mesh_file(path)
+        label = name if name is not None else path.name
+        file_units = info.pop("units", None)
+        report.update(info)
+        if file_units is not None:
+            report["file_units"] = file_units
+            if file_units != units:
+                log.warning("%s stores units %r; using the caller's units %r", path, file_units, units)
+    elif isinstance(source, (tuple, list)) and len(source) == 2:
+        label = name if name is not None else "mesh"
+        V, F = _coerce_arrays(source[0], source[1], label)
+        report["format"] = "arrays"
+    else:
+        raise MeshFormatError(
+            f"load_mesh expects a file path or a (V, F) pair of arrays, got {type(source).__name__}"
+        )
+    _check_raw(V, F, label)
+    report["input_vertices"] = int(V.shape[0])
+    report["input_faces"] = int(F.shape[0])
+    for key in REPAIR_KEYS:
+        report[key] = 0
+
+    V, F = _clean(V, F, tol, report, label)
+    _check_manifold(F, V.shape[0], label)
+    V, F = _single_component(V, F, keep_largest, report, label)
+    F = _orient(V, F, report, label)
+    _check_orientable(F, V.shape[0], label)
+    report["boundary_loops"] = _check_boundary(F, label)
+    _report_self_intersections(V, F, report, label)
+
+    repairs = {k: report[k] for k in REPAIR_KEYS if report[k]}
+    log.info("%s: %d vertices, %d faces, repairs %s", label, V.shape[0], F.shape[0], repairs or "none")
+    return Mesh(V, F, units=units, report=report, name=label)
+
+
+def read_mesh_file(path) -> tuple[np.ndarray, np.ndarray, dict]:
+    """Read a mesh file without cleaning it.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        ``.obj``, ``.stl`` (binary or ASCII), ``.ply`` (ASCII, binary little or big endian),
+        ``.off`` or ``.npz`` (arrays ``V``, ``F``, optional scalar ``units``).
+
+    Returns
+    -------
+    V : (n, 3) float64
+        Vertex positions as stored (STL soups welded by exact position, first occurrence first).
+    F : (m, 3) int64
+        0-based triangle indices, not yet range-checked.
+    info : dict
+        ``format`` and, where applicable, ``stl_welded_vertices`` or ``units``.
+
+    Raises
+    ------
+    MeshFileError
+        The file is missing, empty, truncated, of an unsupported type, or its content does not
+        match its extension.
+    NonTriangleFaceError
+        A face has other than three corners (reported with the first offending face index).
+    """
+    path = Path(path)
+    ext = path.suffix.lower()
+    if ext not in SUPPORTED_EXTENSIONS:
+        raise MeshFileError(
+            f"{path}: unsupported file type {ext or '(no extension)'!r}; "
+            f"save the mesh as one of {', '.join(SUPPORTED_EXTENSIONS)}"
+        )
+    try:
+        data = path.read_bytes()
+    except FileNotFoundError:
+        raise MeshFileError(f"{path}: no such file; check the path") from None
+    except IsADirectoryError:
+        raise MeshFileError(f"{path}: is a directory, not a mesh file") from None
+    except OSError as err:
+        raise MeshFileError(f"{path}: cannot be read ({err.strerror or err}); check its permissions") from None
+    if data.startswith(b"\xef\xbb\xbf"):  # UTF-8 byte-order mark of some text exporters
+        data = data[3:]
+    if not data.strip():
+        raise MeshFileError(f"{path}: the file is empty ({len(data)} bytes); export the mesh again")
+    kind = _sniff(data)
+    expected = SUPPORTED_EXTENSIONS[ext]
+    # unrecognised content goes to the reader, which says what is wrong with it
+    lenient = {"OBJ": ("text",), "STL": ("text", "binary data")}.get(expected, ())
+    if not kind.startswith(expected) and kind not in lenient:
+        raise MeshFileError(
+            f"{path}: the extension says {expected} but the content looks like {_article(kind)}; "
+            "rename the file to match its content or export it again"
+        )
+    reader = {"OBJ": _read_obj, "STL": _read_stl, "PLY": _read_ply, "OFF": _read_off, "npz": _read_npz}[expected]
+    try:
+        V, F, info = reader(data, path)
+    except SlicerInputError:
+        raise
+    except (ValueError, TypeError, IndexError, OverflowError, KeyError, EOFError, OSError, zipfile.BadZipFile) as err:
+        raise MeshFileError(
+            f"{path}: could not read it as {expected} ({type(err).__name__}: {err}); "
+            "the file is probably truncated or corrupt: export it again"
+        ) from None
+    return V, F, info
+
+
+# ====================================================================== sniffing
+def _sniff(data: bytes) -> str:
+    """A short description of what ``data`` contains (``"OBJ"``, ``"STL (binary)"``, ``"a PNG image"``...)."""
+    head = data[:4096]
+    magic = {
+        b"\x89PNG": "a PNG image",
+        b"\xff\xd8\xff": "a JPEG image",
+        b"GIF8": "a GIF image",
+        b"%PDF": "a PDF document",
+        b"\x1f\x8b": "a gzip archive",
+        b"PK\x03\x04": "npz (zip archive)",
+        b"PK\x05\x06": "npz (zip archive)",
+        b"\x93NUMPY": "a raw .npy array",
+    }
+    for prefix, what in magic.items():
+        if head.startswith(prefix):
+            return what
+    if head.startswith(b"ply") and head[3:4] in (b"\n", b"\r"):
+        return "PLY"
+    if _binary_stl_count(data) is not None:
+        return "STL (binary)"
+    stripped = head.lstrip()
+    if b"\x00" in head:
+        return "binary data" if not stripped[:5].lower() == b"solid" else "STL (binary, wrong size)"
+    if re.match(rb"(ST)?C?N?4?n?OFF\b", stripped):
+        return "OFF"
+    if stripped[:5].lower() == b"solid":
+        return "STL (ASCII)"
+    if re.search(rb"(?m)^\s*[vf][ \t]", head):
+        return "OBJ"
+    return "text"
+
+
+def _article(kind: str) -> str:
+    if kind.startswith(("a ", "an ")):
+        return kind
+    return f"an {kind} file" if kind[0] in "AEIOU" else f"a {kind} file"
+
+
+# ====================================================================== readers
+def _lines(data: bytes) -> list[str]:
+    text = data.decode("latin-1")
+    if "\\\n" in text or "\\\r\n" in text:
+        text = text.replace("\\\r\n", " ").replace("\\\n", " ")
+    return text.splitlines()
+
+
+def _to_float(rows: list[list[str]], what: str, path: Path) -> np.ndarray:
+    try:
+        return np.array(rows, dtype=np.float64).reshape(len(rows), 3)
+    except ValueError:
+        bad = next(i for i, r in enumerate(rows) if len(r) != 3 or not _all_float(r))
+        raise MeshFileError(
+            f"{path}: {what} {bad} is not three numbers ({' '.join(rows[bad]) or 'empty'!r}); "
+            "the file is corrupt: export it again"
+        ) from None
+
+
+def _all_float(tokens) -> bool:
+    try:
+        [float(t) for t in tokens]
+    except ValueError:
+        return False
+    return True
+
+
+def _to_int(tokens: list[str], path: Path, what: str) -> np.ndarray:
+    try:
+        return np.array(tokens, dtype=np.int64)
+    except (ValueError, OverflowError):
+        raise MeshFileError(f"{path}: {what} contain non-integer indices; the file is corrupt: export it again") from None
+
+
+def _reject_polygons(arity: np.ndarray, path, fmt: str) -> None:
+    bad = arity != 3
+    if bad.any():
+        corners = ", ".join(str(int(k)) for k in arity[bad][:5])
+        raise NonTriangleFaceError(
+            f"{path}: {int(bad.sum())} of {arity.size} {fmt} faces are not triangles "
+            f"(first faces {first_indices(bad)} have {corners} corners); {_TRIANGULATE_HINT}"
+        )
+
+
+def _read_obj(data: bytes, path: Path):
+    lines = [ln.strip() for ln in _lines(data)]
+    kind = np.fromiter(
+        (1 if ln[:2] in ("v ", "v\t") else 2 if ln[:2] in ("f ", "f\t") else 0 for ln in lines),
+        dtype=np.int8,
+        count=len(lines),
+    )
+    v_at = np.flatnonzero(kind == 1)
+    f_at = np.flatnonzero(kind == 2)
+    if v_at.size == 0 and f_at.size == 0:
+        raise MeshFileError(f"{path}: no 'v' or 'f' records: this is not an OBJ mesh, or it is empty")
+    rows = [lines[i].split()[1:4] for i in v_at]
+    V = _to_float(rows, "vertex", path) if rows else np.zeros((0, 3))
+    faces = [lines[i].split()[1:] for i in f_at]
+    arity = np.fromiter(map(len, faces), dtype=np.int64, count=len(faces))
+    _reject_polygons(arity, path, "OBJ")
+    raw = _to_int([tok.split("/", 1)[0] for face in faces for tok in face], path, "faces").reshape(-1, 3)
+    if (raw == 0).any():
+        bad = (raw == 0).any(axis=1)
+        raise FaceIndexError(
+            f"{path}: {int(bad.sum())} faces use index 0 (first faces {first_indices(bad)}); "
+            "OBJ indices start at 1: the file is corrupt, export it again"
+        )
+    F = raw - 1
+    neg = raw < 0
+    if neg.any():  # relative indices count back from the vertices defined so far
+        defined = np.cumsum(kind == 1)[f_at]
+        F = np.where(neg, defined[:, None] + raw, F)
+    return V, F, {"format": "obj"}
+
+
+def _read_off(data: bytes, path: Path):
+    lines = [ln.split("#", 1)[0].split() for ln in _lines(data)]
+    lines = [t for t in lines if t]
+    header = lines[0]
+    tag = header[0]
+    if "4" in tag or "n" in tag:
+        raise MeshFileError(f"{path}: {tag} files (4-D or n-D vertices) are not supported; export a 3-D OFF")
+    counts = header[1:] if len(header) > 1 else (lines[1] if len(lines) > 1 else [])
+    body = lines[1:] if len(header) > 1 else lines[2:]
+    if len(counts) < 2:
+        raise MeshFileError(f"{path}: the OFF header has no 'vertices faces edges' counts; export it again")
+    nv, nf = int(counts[0]), int(counts[1])
+    if len(body) < nv + nf:
+        raise MeshFileError(
+            f"{path}: the header declares {nv} vertices and {nf} faces but the file holds only "
+            f"{len(body)} records: it is truncated, export it again"
+        )
+    V = _to_float([t[:3] for t in body[:nv]], "vertex", path) if nv else np.zeros((0, 3))
+    faces = body[nv : nv + nf]
+    arity = _to_int([t[0] for t in faces], path, "face corner counts")
+    _reject_polygons(arity, path, "OFF")
+    F = _to_int([tok for t in faces for tok in t[1:4]], path, "faces").reshape(-1, 3)
+    return V, F, {"format": "off"}
+
+
+def _binary_stl_count(data: bytes):
+    """The triangle count if ``data`` has exactly the size of a binary STL, else ``None``."""
+    if len(data) < 84:
+        return None
+    n = int(np.frombuffer(data, dtype="<u4", count=1, offset=80)[0])
+    return n if len(data) == 84 + 50 * n else None
+
+
+_STL_RECORD = np.dtype([("normal", "<f4", (3,)), ("v", "<f4", (3, 3)), ("attr", "<u2")])
+
+
+def _read_stl(data: bytes, path: Path):
+    n = _binary_stl_count(data)
+    head = data[:4096]
+    if n is not None:
+        corners = np.frombuffer(data, dtype=_STL_RECORD, count=n, offset=84)["v"].reshape(-1, 3)
+        fmt = "stl-binary"
+    elif b"\x00" in head or head.lstrip()[:5].lower() != b"solid":
+        declared = int(np.frombuffer(data, dtype="<u4", count=1, offset=80)[0]) if len(data) >= 84 else 0
+        raise MeshFileError(
+            f"{path}: not a valid STL: a binary STL declaring {declared} triangles should have "
+            f"{84 + 50 * declared} bytes but the file has {len(data)}; it is truncated or not an STL, "
+            "export it again"
+        )
+    else:
+        corners = _stl_ascii_corners(data, path)
+        fmt = "stl-ascii"
+    with np.errstate(invalid="ignore"):  # damaged files can hold signalling NaNs
+        corners = np.asarray(corners, dtype=np.float64)
+    if not np.isfinite(corners).all():  # welding NaNs is meaningless; validation reports them
+        return corners, np.arange(corners.shape[0], dtype=np.int64).reshape(-1, 3), {"format": fmt}
+    V, F = _weld_exact(corners)
+    return V, F, {"format": fmt, "stl_welded_vertices": int(corners.shape[0] - V.shape[0])}
+
+
+def _stl_ascii_corners(data: bytes, path: Path) -> np.ndarray:
+    tokens = np.array(data.decode("latin-1").lower().split())
+    at_vertex = np.flatnonzero(tokens == "vertex")
+    at_end = np.flatnonzero(tokens == "endloop")
+    if at_vertex.size == 0:
+        raise MeshFileError(f"{path}: an ASCII STL without any 'vertex' records; export the mesh again")
+    at_solid_end = np.flatnonzero(tokens == "endsolid")
+    closed = at_end.size and at_solid_end.size and at_vertex[-1] < at_end[-1] < at_solid_end[-1]
+    if not closed:
+        raise MeshFileError(f"{path}: the ASCII STL ends inside a facet: it is truncated, export it again")
+    loop_of = np.searchsorted(at_end, at_vertex)
+    _reject_polygons(np.bincount(loop_of, minlength=at_end.size), path, "STL")
+    coords = tokens[at_vertex[:, None] + np.arange(1, 4)]
+    try:
+        return coords.astype(np.float64)
+    except ValueError:
+        raise MeshFileError(f"{path}: an ASCII STL 'vertex' record is not three numbers; export it again") from None
+
+
+def _weld_exact(corners: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Merge bit-identical corner positions; vertices keep the order of their first appearance."""
+    corners = np.ascontiguousarray(corners + 0.0)  # -0.0 -> 0.0 so that signed zeros weld
+    rows = corners.view(np.dtype((np.void, corners.itemsize * 3))).reshape(-1)  # bytewise row keys
+    _, first, inverse = np.unique(rows, return_index=True, return_inverse=True)
+    order = np.argsort(first, kind="stable")
+    rank = np.empty_like(order)
+    rank[order] = np.arange(order.size)
+    return corners[first[order]], rank[inverse.reshape(-1)].reshape(-1, 3).astype(np.int64)
+
+
+_PLY_TYPES = {
+    "char": "i1", "int8": "i1", "uchar": "u1", "uint8": "u1",
+    "short": "i2", "int16": "i2", "ushort": "u2", "uint16": "u2",
+    "int": "i4", "int32": "i4", "uint": "u4", "uint32": "u4",
+    "float": "f4", "float32": "f4", "double": "f8", "float64": "f8",
+}  # fmt: skip
+
+
+def _ply_header(data: bytes, path: Path):
+    end = re.search(rb"end_header[ \t]*\r?\n", data)
+    if end is None:
+        raise MeshFileError(f"{path}: the PLY header has no end_header line: the file is truncated or corrupt")
+    fmt, elements = None, []
+    for line in data[: end.start()].decode("latin-1").splitlines():
+        t = line.split()
+        if not t or t[0] in ("comment", "obj_info", "ply"):
+            continue
+        if t[0] == "format":
+            fmt = t[1]
+        elif t[0] == "element":
+            elements.append({"name": t[1], "count": int(t[2]), "props": []})
+        elif t[0] == "property" and elements:
+            if t[1] == "list":
+                elements[-1]["props"].append((t[4], "list", _PLY_TYPES[t[2]], _PLY_TYPES[t[3]]))
+            else:
+                elements[-1]["props"].append((t[2], "scalar", _PLY_TYPES[t[1]], None))
+    if fmt not in ("ascii", "binary_little_endian", "binary_big_endian"):
+        raise MeshFileError(f"{path}: unknown PLY format {fmt!r}; export as ascii or binary PLY")
+    return fmt, elements, end.end()
+
+
+def _ply_face_layout(element, path):
+    """(number of scalars before the index list, index of the list property) of the face element."""
+    props = element["props"]
+    lists = [i for i, p in enumerate(props) if p[1] == "list"]
+    names = [props[i][0] for i in lists]
+    if len(lists) != 1 or names[0] not in ("vertex_indices", "vertex_index"):
+        raise MeshFileError(
+            f"{path}: unsupported PLY face layout (list properties {names}); "
+            "export faces with a single vertex_indices list, without per-face texture coordinates"
+        )
+    return lists[0]
+
+
+def _read_ply(data: bytes, path: Path):
+    fmt, elements, offset = _ply_header(data, path)
+    names = [e["name"] for e in elements]
+    if "vertex" not in names:
+        raise MeshFileError(f"{path}: the PLY file has no vertex element; export the mesh again")
+    reader = _read_ply_ascii if fmt == "ascii" else _read_ply_binary
+    V, F = reader(data, offset, elements, "<" if fmt == "binary_little_endian" else ">", path)
+    return V, F, {"format": "ply-ascii" if fmt == "ascii" else "ply-binary"}
+
+
+def _xyz_columns(element, path):
+    props = element["props"]
+    if any(p[1] == "list" for p in props):
+        raise MeshFileError(f"{path}: PLY vertices with list properties are not supported")
+    cols = {p[0]: i for i, p in enumerate(props)}
+    if not {"x", "y", "z"} <= cols.keys():
+        raise MeshFileError(f"{path}: the PLY vertex element lacks x, y or z")
+    return [cols["x"], cols["y"], cols["z"]]
+
+
+def _read_ply_ascii(data, offset, elements, _endian, path):
+    records = [ln.split() for ln in data[offset:].decode("latin-1").splitlines()]
+    records = [r for r in records if r]
+    V = np.zeros((0, 3))
+    F = np.zeros((0, 3), dtype=np.int64)
+    start = 0
+    for el in elements:
+        block = records[start : start + el["count"]]
+        if len(block) < el["count"]:
+            raise MeshFileError(
+                f"{path}: the header declares {el['count']} {el['name']} records but the file holds "
+                f"{len(block)}: it is truncated, export it again"
+            )
+        start += el["count"]
+        if el["name"] == "vertex":
+            cols = _xyz_columns(el, path)
+            V = _to_float([[r[c] for c in cols] if len(r) > max(cols) else r[:0] for r in block], "vertex", path)
+        elif el["name"] == "face":
+            at = _ply_face_layout(el, path)  # scalars before the list take one token each
+            arity = _to_int([r[at] for r in block], path, "face corner counts")
+            _reject_polygons(arity, path, "PLY")
+            F = _to_int([tok for r in block for tok in r[at + 1 : at + 4]], path, "faces").reshape(-1, 3)
+    return V, F
+
+
+def _read_ply_binary(data, offset, elements, endian, path):
+    V = np.zeros((0, 3))
+    F = np.zeros((0, 3), dtype=np.int64)
+    for el in elements:
+        props, count = el["props"], el["count"]
+        if el["name"] == "face":
+            at = _ply_face_layout(el, path)
+            fields = [(f"s{i}", endian + p[2]) for i, p in enumerate(props[:at])]
+            fields += [("n", endian + props[at][2]), ("idx", endian + props[at][3], (3,))]
+            fields += [(f"t{i}", endian + p[2]) for i, p in enumerate(props[at + 1 :])]
+            rec = np.dtype(fields)
+            fit = min(count, (len(data) - offset) // rec.itemsize)
+            faces = np.frombuffer(data, dtype=rec, count=fit, offset=offset)
+            bad = faces["n"] != 3
+            if bad.any():  # records up to the first non-triangle are aligned, so its index is exact
+                first = int(np.argmax(bad))
+                raise NonTriangleFaceError(
+                    f"{path}: PLY face {first} has {int(faces['n'][first])} corners, not 3 "
+                    f"(faces after it were not examined); {_TRIANGULATE_HINT}"
+                )
+            if fit < count:
+                raise MeshFileError(
+                    f"{path}: the header declares {count} faces but the file holds {fit}: "
+                    "it is truncated, export it again"
+                )
+            F = faces["idx"].astype(np.int64)
+            break  # elements after the faces are not needed
+        if any(p[1] == "list" for p in props):
+            raise MeshFileError(f"{path}: unsupported PLY element {el['name']!r} with list properties before the faces")
+        rec = np.dtype([(f"p{i}", endian + p[2]) for i, p in enumerate(props)])
+        if len(data) - offset < count * rec.itemsize:
+            raise MeshFileError(
+                f"{path}: the header declares {count} {el['name']} records ({count * rec.itemsize} bytes) "
+                f"but only {len(data) - offset} bytes follow: it is truncated, export it again"
+            )
+        block = np.frombuffer(data, dtype=rec, count=count, offset=offset)
+        offset += count * rec.itemsize
+        if el["name"] == "vertex":
+            V = np.stack([block[f"p{c}"].astype(np.float64) for c in _xyz_columns(el, path)], axis=1)
+    return V, F
+
+
+def _read_npz(data: bytes, path: Path):
+    import io
+
+    with np.load(io.BytesIO(data), allow_pickle=False) as z:
+        keys = set(z.files)
+        if not {"V", "F"} <= keys:
+            raise MeshFileError(
+                f"{path}: the .npz holds {sorted(keys)} but needs arrays 'V' (n,3) and 'F' (m,3); "
+                "save it with np.savez(path, V=V, F=F)"
+            )
+        V, F = z["V"], z["F"]
+        units = str(z["units"]) if "units" in keys and z["units"].ndim == 0 else None
+    V, F = _coerce_arrays(V, F, str(path))
+    info = {"format": "npz"}
+    if units is not None:
+        info["units"] = units
+    return V, F, info
+
+
+# ====================================================================== raw checks
+def _check_tolerance(tol):
+    if tol is None:
+        return 0.0
+    try:
+        tol = float(tol)
+    except (TypeError, ValueError):
+        raise ConfigError(f"weld_tolerance must be a number, got {tol!r}") from None
+    if not math.isfinite(tol) or tol < 0:
+        raise ConfigError(f"weld_tolerance must be a finite distance >= 0 in mesh units, got {tol}")
+    return tol
+
+
+def _coerce_arrays(V, F, label: str) -> tuple[np.ndarray, np.ndarray]:
+    """``V`` as (n, 3) float64 and ``F`` as (m, 3) int64, or a named error."""
+    try:
+        V = np.ascontiguousarray(V, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise MeshFormatError(f"{label}: V must be an (n, 3) array of numbers") from None
+    try:
+        Fa = np.asarray(F)
+    except ValueError:  # ragged rows: polygons of different sizes
+        arity = np.array([len(f) for f in F])
+        _reject_polygons(arity, label, "input")
+        raise MeshFormatError(f"{label}: F must be an (m, 3) integer array") from None
+    if V.ndim != 2 or V.shape[1] != 3:
+        raise MeshFormatError(f"{label}: V must have shape (n, 3), got {V.shape}; pass 3-D vertex positions")
+    if Fa.ndim != 2:
+        raise MeshFormatError(f"{label}: F must have shape (m, 3), got {Fa.shape}; pass triangle indices")
+    if Fa.shape[1] != 3 and Fa.shape[0] > 0:
+        raise NonTriangleFaceError(
+            f"{label}: F has {Fa.shape[1]} columns, so all {Fa.shape[0]} faces (first faces "
+            f"{first_indices(np.arange(Fa.shape[0]))}) have {Fa.shape[1]} corners; {_TRIANGULATE_HINT}"
+        )
+    if Fa.dtype.kind == "f":
+        if not (np.isfinite(Fa).all() and (Fa == np.round(Fa)).all()):
+            raise MeshFormatError(f"{label}: F holds non-integer values; pass integer vertex indices")
+    elif Fa.dtype.kind not in "iu":
+        raise MeshFormatError(f"{label}: F must hold integer indices, got dtype {Fa.dtype}")
+    return V, np.ascontiguousarray(Fa.reshape(-1, 3), dtype=np.int64)
+
+
+def _check_raw(V: np.ndarray, F: np.ndarray, label: str) -> None:
+    n, m = V.shape[0], F.shape[0]
+    if m == 0:
+        raise DegenerateMeshError(
+            f"{label}: the mesh has {n} vertices and no faces; export the surface, not a point cloud"
+        )
+    bad_v = ~np.isfinite(V).all(axis=1)
+    if bad_v.any():
+        raise NonFiniteVertexError(
+            f"{label}: {int(bad_v.sum())} vertices have NaN or infinite coordinates "
+            f"(first vertices {first_indices(bad_v)}); fix or delete them and export again"
+        )
+    bad_f = ((F < 0) | (F >= n)).any(axis=1)
+    if bad_f.any():
+        raise FaceIndexError(
+            f"{label}: {int(bad_f.sum())} faces index vertices outside 0..{n - 1} "
+            f"(first faces {first_indices(bad_f)}, e.g. {F[bad_f][0].tolist()}); "
+            "the file is corrupt or truncated: export it again"
+        )
+
+
+# ====================================================================== cleanup
+def _apply(ms: "ml.MeshSet", filt: str, label: str, **kwargs) -> None:
+    try:
+        getattr(ms, filt)(**kwargs)
+    except ml.PyMeshLabException as err:
+        detail = " ".join(str(err).split())
+        raise DegenerateMeshError(f"{label}: cleanup step {filt} failed ({detail}); repair the mesh in a modeller") from None
+
+
+def _clean(V, F, tol: float, report: dict, label: str):
+    """pymeshlab cleanup, counting what each filter removed."""
+    ms = ml.MeshSet()
+    ms.add_mesh(ml.Mesh(vertex_matrix=V, face_matrix=F))
+    steps = [("duplicate_vertices", "meshing_remove_duplicate_vertices", {})]
+    if tol > 0:
+        steps.append(("merged_close_vertices", "meshing_merge_close_vertices", {"threshold": ml.PureValue(tol)}))
+    steps += [
+        ("duplicate_faces", "meshing_remove_duplicate_faces", {}),
+        ("null_faces", "meshing_remove_null_faces", {}),
+        ("unreferenced_vertices", "meshing_remove_unreferenced_vertices", {}),
+    ]
+    changed = False
+    for key, filt, kwargs in steps:
+        cm = ms.current_mesh()
+        nv, nf = cm.vertex_number(), cm.face_number()
+        _apply(ms, filt, label, **kwargs)
+        cm = ms.current_mesh()
+        dv, df = nv - cm.vertex_number(), nf - cm.face_number()
+        if key.endswith("vertices"):
+            report[key] += dv
+            report["null_faces"] += df  # welding collapses faces whose corners merge
+        else:
+            report[key] += df
+            report["unreferenced_vertices"] += dv
+        changed |= bool(dv or df)
+    if not changed:
+        return V, F
+    cm = ms.current_mesh()
+    V = np.ascontiguousarray(cm.vertex_matrix(), dtype=np.float64)
+    F = np.ascontiguousarray(cm.face_matrix(), dtype=np.int64)
+    if F.shape[0] == 0:
+        raise DegenerateMeshError(
+            f"{label}: no faces are left after cleanup (all {report['input_faces']} faces were "
+            "duplicates or had zero area); export the surface again"
+        )
+    return V, F
+
+
+# ====================================================================== topology
+def _check_manifold(F: np.ndarray, n: int, label: str) -> None:
+    if not igl.is_edge_manifold(F)[0]:
+        half = np.sort(F[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1)
+        edges, inverse, counts = np.unique(half, axis=0, return_inverse=True, return_counts=True)
+        bad = np.flatnonzero(counts > 2)
+        faces = np.isin(inverse.reshape(-1, 3), bad).any(axis=1)
+        shown = ", ".join(f"({a}, {b})" for a, b in edges[bad[:5]].tolist())
+        raise NonManifoldError(
+            f"{label}: {bad.size} non-manifold edges are shared by more than two faces (first edges "
+            f"{shown}; faces {first_indices(faces)}); the method needs a 2-manifold surface: delete the "
+            "extra faces or split the edge (MeshLab: Filters > Cleaning and Repairing > Repair non "
+            "Manifold Edges)"
+        )
+    ok = np.asarray(igl.is_vertex_manifold(F), dtype=bool).reshape(-1)
+    if ok.size < n:  # vertices past the largest index are unreferenced; cleanup removed those
+        ok = np.concatenate([ok, np.ones(n - ok.size, dtype=bool)])
+    if not ok.all():
+        raise NonManifoldError(
+            f"{label}: {int((~ok).sum())} non-manifold vertices, where sheets touch at a single point "
+            f"(first vertices {first_indices(~ok)}); their faces do not form one disk or half-disk: split "
+            "the vertex or separate the sheets (MeshLab: Filters > Cleaning and Repairing > Repair non "
+            "Manifold Vertices)"
+        )
+
+
+def _single_component(V, F, keep_largest: bool, report: dict, label: str):
+    n_comp, labels = igl.facet_components(F)
+    labels = np.asarray(labels, dtype=np.int64).reshape(-1)
+    report["dropped_component_faces"] = []
+    report["dropped_faces"] = 0
+    report["dropped_vertices"] = 0
+    if int(n_comp) <= 1:
+        return V, F
+    sizes = np.bincount(labels)
+    order = np.argsort(-sizes, kind="stable")  # largest first; ties keep the lower label
+    if not keep_largest:
+        starts = [int(np.argmax(labels == c)) for c in order[1:6]]
+        raise ComponentsError(
+            f"{label}: the mesh has {list_counts('connected components', sizes[order].tolist())} by face "
+            f"count (the smaller ones start at faces {first_indices(np.array(starts, dtype=np.int64))}); the method "
+            "slices one connected part: keep the largest with keep_largest=True (CLI: --keep-largest) "
+            "or split the parts into separate files"
+        )
+    keep = labels == order[0]
+    used = np.zeros(V.shape[0], dtype=bool)
+    used[F[keep]] = True
+    remap = np.cumsum(used) - 1
+    report["dropped_components"] = int(n_comp) - 1
+    report["dropped_component_faces"] = [int(s) for s in sizes[order[1:]]]
+    report["dropped_faces"] = int((~keep).sum())
+    report["dropped_vertices"] = int((~used).sum())
+    log.warning(
+        "%s: kept the largest of %d components (%d faces), dropped %d faces",
+        label, n_comp, int(keep.sum()), report["dropped_faces"],
+    )  # fmt: skip
+    return np.ascontiguousarray(V[used]), np.ascontiguousarray(remap[F[keep]])
+
+
+def _same_orientation(F: np.ndarray, G: np.ndarray) -> np.ndarray:
+    """(m,) bool: row ``G[f]`` is a cyclic rotation of ``F[f]`` (not of its reverse)."""
+    rows = np.arange(F.shape[0])
+    at = np.argmax(G == F[:, :1], axis=1)
+    return G[rows, (at + 1) % 3] == F[:, 1]
+
+
+def _orient(V, F, report: dict, label: str) -> np.ndarray:
+    """MeshLab's coherent re-orientation, keeping the orientation most input faces already have."""
+    ms = ml.MeshSet()
+    ms.add_mesh(ml.Mesh(vertex_matrix=V, face_matrix=F))
+    _apply(ms, "meshing_re_orient_faces_coherently", label)
+    G = np.asarray(ms.current_mesh().face_matrix(), dtype=np.int64)
+    if G.shape != F.shape or not np.array_equal(np.sort(G, axis=1), np.sort(F, axis=1)):
+        raise DegenerateMeshError(f"{label}: coherent re-orientation changed the faces; repair the mesh in a modeller")
+    flipped = ~_same_orientation(F, G)
+    m = F.shape[0]
+    if 2 * flipped.sum() > m or (2 * flipped.sum() == m and flipped[0]):
+        flipped = ~flipped  # MeshLab seeds from one face; follow the majority instead
+    report["reoriented_faces"] = int(flipped.sum())
+    if not flipped.any():
+        return F
+    F = F.copy()
+    F[flipped] = F[flipped][:, [0, 2, 1]]
+    return F
+
+
+def _check_orientable(F: np.ndarray, n: int, label: str) -> None:
+    """Every edge must be traversed at most once per direction (twice in opposite directions inside)."""
+    half = F[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)
+    key = half[:, 0] * np.int64(n) + half[:, 1]
+    s = np.sort(key)
+    dup = np.unique(s[1:][s[1:] == s[:-1]])
+    if dup.size:
+        faces = np.isin(key, dup).reshape(-1, 3).any(axis=1)
+        shown = ", ".join(f"({k // n}, {k % n})" for k in dup[:5].tolist())
+        raise NonOrientableError(
+            f"{label}: the surface is not orientable (like a Moebius strip): after coherent "
+            f"re-orientation {dup.size} edges are still traversed twice in the same direction "
+            f"(first edges {shown}; faces {first_indices(faces)}); the method needs a two-sided "
+            "surface: remodel the part without the twist"
+        )
+
+
+def _check_boundary(F: np.ndarray, label: str) -> int:
+    loops = igl.boundary_loop_all(F)
+    if len(loops) == 0:
+        raise BoundaryError(
+            f"{label}: the mesh is closed (0 boundary edges, {F.shape[0]} faces); the method slices "
+            "open surfaces: cut the part's interfaces open (delete the faces of the bottom and top "
+            "caps where the part meets its neighbours or the print bed) and export again"
+        )
+    if len(loops) == 1:
+        loop = np.asarray(loops[0], dtype=np.int64)
+        raise BoundaryError(
+            f"{label}: the surface has only one boundary loop ({loop.size} vertices, first vertices "
+            f"{first_indices(loop)}); the method needs at least two, a lower and an upper interface: "
+            "cut the part open at both ends (a disk-like patch cannot be sliced this way)"
+        )
+    return len(loops)
+
+
+def _report_self_intersections(V, F, report: dict, label: str) -> None:
+    ms = ml.MeshSet()
+    ms.add_mesh(ml.Mesh(vertex_matrix=V, face_matrix=F))
+    _apply(ms, "compute_selection_by_self_intersections_per_face", label)
+    sel = np.asarray(ms.current_mesh().face_selection_array(), dtype=bool).reshape(-1)
+    idx = np.flatnonzero(sel)
+    report["self_intersecting_faces"] = int(idx.size)
+    report["self_intersecting_face_indices"] = [int(i) for i in idx[:MAX_REPORTED_INDICES]]
+    if idx.size:
+        log.warning(
+            "%s: %d faces intersect other faces (first faces %s); the printed layers will collide there: "
+            "fix the model (MeshLab: Filters > Selection > Select Self Intersecting Faces)",
+            label, idx.size, first_indices(idx),
+        )  # fmt: skip

@@ -1,0 +1,586 @@
+"""Tests of igl_slicer.intake: readers, repairs (counted), and one named error per broken assumption.
+
+Every input file is written here, into tmp_path. The base shape is igl.cylinder(8, 4): an open tube
+of 32 vertices, 48 triangles and two boundary loops, vertex ``8 * ring + column``.
+"""
+
+from __future__ import annotations
+
+import logging
+import struct
+from pathlib import Path
+
+import igl
+import numpy as np
+import pymeshlab as ml
+import pytest
+
+from igl_slicer.errors import (
+    BoundaryError,
+    ComponentsError,
+    ConfigError,
+    DegenerateMeshError,
+    FaceIndexError,
+    MeshFileError,
+    MeshFormatError,
+    NonFiniteVertexError,
+    NonManifoldError,
+    NonOrientableError,
+    NonTriangleFaceError,
+    SlicerInputError,
+)
+from igl_slicer.intake import REPAIR_KEYS, load_mesh, read_mesh_file
+
+DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
+
+
+# ---------------------------------------------------------------- shapes
+def cylinder():
+    """Open tube, coordinates exactly representable in float32 (so binary STL round-trips)."""
+    V, F = igl.cylinder(8, 4)
+    return V.astype(np.float32).astype(np.float64), F.astype(np.int64)
+
+
+def moebius(n=16, w=0.3):
+    t = np.linspace(0, 2 * np.pi, n, endpoint=False)
+
+    def ring(s):
+        r = 1 + s * np.cos(t / 2)
+        return np.c_[r * np.cos(t), r * np.sin(t), s * np.sin(t / 2)]
+
+    V = np.vstack([ring(-w), ring(w)])  # 0..n-1 one edge, n..2n-1 the other
+    F = []
+    for i in range(n):
+        # the last quad closes the strip with a half twist: column 0 comes back with its sides swapped
+        a, b, c, d = (i, i + 1, n + i + 1, n + i) if i < n - 1 else (i, n, 0, n + i)
+        F += [[a, b, c], [a, c, d]]
+    return V, np.array(F)
+
+
+def fan(k=8, z=0.0, apex=(0.0, 0.0, 0.0), rim_z=0.0):
+    """A disk: apex 0 and a rim of k vertices."""
+    t = np.linspace(0, 2 * np.pi, k, endpoint=False)
+    V = np.vstack([apex, np.c_[np.cos(t), np.sin(t), np.full(k, rim_z)]])
+    F = np.array([[0, 1 + i, 1 + (i + 1) % k] for i in range(k)])
+    return V, F
+
+
+def same_orientation(A, B):
+    """Row-wise: B[f] is a cyclic rotation of A[f]."""
+    return np.array([any(np.array_equal(np.roll(b, s), a) for s in range(3)) for a, b in zip(A, B)])
+
+
+def assert_clean(mesh):
+    assert {k: mesh.report[k] for k in REPAIR_KEYS} == dict.fromkeys(REPAIR_KEYS, 0)
+
+
+def assert_identical(mesh, V, F):
+    assert mesh.V.dtype == np.float64 and mesh.F.dtype == np.int64
+    assert mesh.V.tobytes() == np.ascontiguousarray(V, np.float64).tobytes()
+    assert mesh.F.tobytes() == np.ascontiguousarray(F, np.int64).tobytes()
+
+
+# ---------------------------------------------------------------- writers (exact text: %.17g)
+def write_obj(path, V, F, polys=None):
+    lines = [f"v {x!r} {y!r} {z!r}" for x, y, z in V.tolist()]
+    lines += ["f " + " ".join(f"{i + 1}/{i + 1}/{i + 1}" for i in f) for f in (polys or F.tolist())]
+    path.write_text("# test\n" + "\n".join(lines) + "\n")
+    return path
+
+
+def write_off(path, V, F, polys=None):
+    faces = polys or F.tolist()
+    lines = ["OFF", "# comment", f"{len(V)} {len(faces)} 0"]
+    lines += [f"{x!r} {y!r} {z!r}" for x, y, z in V.tolist()]
+    lines += [f"{len(f)} " + " ".join(map(str, f)) + " 255 0 0" for f in faces]  # colour tokens ignored
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def ply_header(fmt, nv, nf, extra_vertex=""):
+    return (
+        f"ply\nformat {fmt} 1.0\ncomment test\nelement vertex {nv}\nproperty double x\n"
+        f"property double y\nproperty double z\n{extra_vertex}element face {nf}\n"
+        "property list uchar int vertex_indices\nend_header\n"
+    ).encode()
+
+
+def write_ply_ascii(path, V, F, polys=None):
+    faces = polys or F.tolist()
+    body = [f"{x!r} {y!r} {z!r}" for x, y, z in V.tolist()]
+    body += [f"{len(f)} " + " ".join(map(str, f)) for f in faces]
+    path.write_bytes(ply_header("ascii", len(V), len(faces)) + ("\n".join(body) + "\n").encode())
+    return path
+
+
+def write_ply_binary(path, V, F, endian="<", arity=None):
+    arity = np.full(len(F), 3) if arity is None else arity
+    fmt = "binary_little_endian" if endian == "<" else "binary_big_endian"
+    vert = np.asarray(V, dtype=endian + "f8").tobytes()
+    rec = np.zeros(len(F), dtype=[("n", "u1"), ("i", endian + "i4", (3,))])
+    rec["n"], rec["i"] = arity, F
+    path.write_bytes(ply_header(fmt, len(V), len(F)) + vert + rec.tobytes())
+    return path
+
+
+def write_stl_binary(path, V, F):
+    rec = np.zeros(len(F), dtype=[("n", "<f4", (3,)), ("v", "<f4", (3, 3)), ("a", "<u2")])
+    rec["v"] = V[F]
+    path.write_bytes(b"binary stl written by the tests".ljust(80) + struct.pack("<I", len(F)) + rec.tobytes())
+    return path
+
+
+def write_stl_ascii(path, V, F, loops=None):
+    out = ["solid test"]
+    for corners in loops or [V[f].tolist() for f in F]:
+        out += ["  facet normal 0 0 0", "    outer loop"]
+        out += [f"      vertex {x!r} {y!r} {z!r}" for x, y, z in corners]
+        out += ["    endloop", "  endfacet"]
+    path.write_text("\n".join(out + ["endsolid test"]) + "\n")
+    return path
+
+
+# ================================================================= readers: round trips
+@pytest.mark.parametrize(
+    "writer, suffix",
+    [
+        (write_obj, ".obj"),
+        (write_off, ".off"),
+        (write_ply_ascii, ".ply"),
+        (write_ply_binary, ".ply"),
+        (lambda p, V, F: write_ply_binary(p, V, F, endian=">"), ".ply"),
+    ],
+    ids=["obj", "off", "ply-ascii", "ply-binary-le", "ply-binary-be"],
+)
+def test_indexed_formats_round_trip_byte_identical(tmp_path, writer, suffix):
+    V, F = cylinder()
+    mesh = load_mesh(writer(tmp_path / f"tube{suffix}", V, F))
+    assert_identical(mesh, V, F)
+    assert_clean(mesh)
+    assert mesh.report["boundary_loops"] == 2 and mesh.report["self_intersecting_faces"] == 0
+    assert mesh.name == f"tube{suffix}" and mesh.units == "mm"
+
+
+@pytest.mark.parametrize("writer, fmt", [(write_stl_binary, "stl-binary"), (write_stl_ascii, "stl-ascii")])
+def test_stl_soup_is_welded_to_the_same_surface(tmp_path, writer, fmt):
+    V, F = cylinder()
+    mesh = load_mesh(writer(tmp_path / "tube.stl", V, F))
+    assert mesh.report["format"] == fmt
+    assert mesh.report["stl_welded_vertices"] == 3 * 48 - 32  # welding the soup is not a repair
+    assert_clean(mesh)
+    assert mesh.V.shape == V.shape and mesh.F.shape == F.shape
+    np.testing.assert_array_equal(mesh.V[mesh.F], V[F])  # same triangles, same corner order
+    # vertices are numbered by first appearance in the soup
+    first_use = np.unique(F.reshape(-1), return_index=True)[1]
+    order = F.reshape(-1)[np.sort(first_use)]
+    np.testing.assert_array_equal(mesh.V, V[order])
+
+
+def test_npz_and_arrays_round_trip(tmp_path):
+    V, F = cylinder()
+    np.savez(tmp_path / "tube.npz", V=V, F=F.astype(np.int32), units="cm")
+    mesh = load_mesh(tmp_path / "tube.npz")
+    assert_identical(mesh, V, F)
+    assert mesh.units == "mm" and mesh.report["file_units"] == "cm"  # the caller's units win
+    assert load_mesh(tmp_path / "tube.npz", units="cm").units == "cm"
+    mesh = load_mesh((V, F), units="m", name="tube")
+    assert_identical(mesh, V, F)
+    assert_clean(mesh)
+    assert mesh.units == "m" and mesh.name == "tube" and mesh.report["format"] == "arrays"
+    # other dtypes and layouts are accepted and converted
+    mesh = load_mesh((np.asfortranarray(V.astype(np.float32)), F.astype(np.uint32)))
+    assert_identical(mesh, V, F)
+
+
+def test_library_writers_are_read_too(tmp_path):
+    """Files written by igl and MeshLab (binary PLY with colour and quality, 'f a//n' OBJ) are read.
+
+    libigl's own reader aborts the process (double free) on MeshLab's binary PLY with colour and
+    quality, so that file is compared with the arrays it was written from.
+    """
+    V, F = igl.cylinder(8, 4)
+    igl.write_triangle_mesh(str(tmp_path / "igl.off"), V, F)
+    igl.write_triangle_mesh(str(tmp_path / "igl.ply"), V, F, igl.Binary)
+    ms = ml.MeshSet()
+    ms.add_mesh(ml.Mesh(V, F))
+    ms.save_current_mesh(str(tmp_path / "ml.ply"), binary=True, save_vertex_color=True, save_vertex_quality=True)
+    ms.save_current_mesh(str(tmp_path / "ml.obj"), save_vertex_normal=True)
+    for name in ("igl.off", "igl.ply", "ml.ply", "ml.obj"):
+        mesh = load_mesh(tmp_path / name)
+        np.testing.assert_array_equal(mesh.F, F, err_msg=name)
+        np.testing.assert_allclose(mesh.V, V, rtol=0, atol=1e-6, err_msg=name)
+        assert_clean(mesh)
+        if name != "ml.ply":
+            V0, F0 = igl.read_triangle_mesh(str(tmp_path / name))
+            assert_identical(mesh, V0, F0)
+
+
+def test_obj_negative_indices_are_relative(tmp_path):
+    V, F = cylinder()
+    # the first 8 faces are written before the last ring of vertices exists: -k counts back from
+    # the vertices defined so far
+    early = F.max(axis=1) < 24
+    lines = [f"v {x!r} {y!r} {z!r}" for x, y, z in V[:24].tolist()]
+    lines += ["f " + " ".join(str(i - 24) for i in f) for f in F[early].tolist()]
+    lines += [f"v {x!r} {y!r} {z!r}" for x, y, z in V[24:].tolist()]
+    lines += ["f " + " ".join(str(i - 32) for i in f) for f in F[~early].tolist()]
+    path = tmp_path / "neg.obj"
+    path.write_text("\n".join(lines) + "\n")
+    assert 0 < early.sum() < len(F)
+    assert_identical(load_mesh(path), V, np.vstack([F[early], F[~early]]))
+
+
+# ================================================================= repairs, each counted
+def cut_seam(F):
+    """The tube cut open along column 0: faces between columns 7 and 0 use new vertices 32..35."""
+    F2 = F.copy()
+    left = (F % 8 == 7).any(axis=1)
+    sub = F2[left]
+    seam = np.arange(0, 32, 8)
+    for k, s in enumerate(seam):
+        sub[sub == s] = 32 + k
+    F2[left] = sub
+    return F2, seam
+
+
+def test_unwelded_seam_duplicates_are_merged():
+    V, F = cylinder()
+    F2, seam = cut_seam(F)
+    V2 = np.vstack([V, V[seam]])
+    assert len(igl.boundary_loop_all(F2)) == 1  # cut open along the seam before welding
+    mesh = load_mesh((V2, F2))
+    assert mesh.report["duplicate_vertices"] == 4
+    assert_identical(mesh, V, F)
+
+
+def test_near_duplicates_need_weld_tolerance():
+    V, F = cylinder()
+    F2, seam = cut_seam(F)
+    V2 = np.vstack([V, V[seam] + 1e-7])
+    with pytest.raises(BoundaryError, match="only one boundary loop"):
+        load_mesh((V2, F2))
+    mesh = load_mesh((V2, F2), weld_tolerance=1e-5)
+    assert mesh.report["merged_close_vertices"] == 4 and mesh.report["duplicate_vertices"] == 0
+    assert mesh.V.shape == V.shape and len(mesh.boundary_loops) == 2
+    np.testing.assert_allclose(mesh.V, V, atol=1e-6)
+    with pytest.raises(ConfigError, match="weld_tolerance"):
+        load_mesh((V, F), weld_tolerance=-1.0)
+
+
+def test_duplicate_faces_are_removed():
+    V, F = cylinder()
+    F2 = np.vstack([F, F[3][[1, 2, 0]], F[10][::-1]])  # a rotated copy and a reversed copy
+    mesh = load_mesh((V, F2))
+    assert mesh.report["duplicate_faces"] == 2
+    assert_identical(mesh, V, F)
+
+
+def test_unreferenced_vertex_is_removed():
+    V, F = cylinder()
+    V2 = np.insert(V, 5, [[7.0, 7.0, 7.0]], axis=0)
+    F2 = np.where(F >= 5, F + 1, F)
+    mesh = load_mesh((V2, F2))
+    assert mesh.report["unreferenced_vertices"] == 1
+    assert_identical(mesh, V, F)
+
+
+def test_null_faces_are_removed():
+    V, F = cylinder()
+    mid = 0.5 * (V[0] + V[1])  # on the boundary edge (0, 1): the sliver (1, 32, 0) has zero area
+    V2 = np.vstack([V, mid])
+    F2 = np.vstack([F, [[1, 32, 0], [0, 0, 1]]])  # plus a face with a repeated corner
+    mesh = load_mesh((V2, F2))
+    assert mesh.report["null_faces"] == 2
+    assert mesh.report["unreferenced_vertices"] == 1  # the sliver's apex is left over
+    assert_identical(mesh, V, F)
+    with pytest.raises(DegenerateMeshError, match="no faces are left"):
+        load_mesh((np.array([[0.0, 0, 0], [1, 0, 0], [2, 0, 0]]), np.array([[0, 1, 2]])))
+
+
+@pytest.mark.parametrize("flip", [[5], [0], [0, 17, 30]])
+def test_flipped_faces_are_reoriented_to_the_majority(flip):
+    V, F = cylinder()
+    F2 = F.copy()
+    F2[flip] = F2[flip][:, ::-1]
+    mesh = load_mesh((V, F2))
+    assert mesh.report["reoriented_faces"] == len(flip)
+    assert same_orientation(F, mesh.F).all()
+    others = np.setdiff1d(np.arange(len(F)), flip)
+    np.testing.assert_array_equal(mesh.F[others], F[others])
+    # a consistently reversed mesh is already coherent: nothing is repaired
+    mesh = load_mesh((V, F[:, ::-1]))
+    assert mesh.report["reoriented_faces"] == 0
+    np.testing.assert_array_equal(mesh.F, F[:, ::-1])
+
+
+def test_two_components_keep_largest():
+    V, F = cylinder()
+    V2, F2 = igl.cylinder(6, 3)
+    VV = np.vstack([V2 + [5.0, 0, 0], V])  # the small tube first, to check which one is kept
+    FF = np.vstack([F2, F + len(V2)])
+    with pytest.raises(ComponentsError, match=r"2 connected components \(48, 24\) by face count.*--keep-largest"):
+        load_mesh((VV, FF))
+    mesh = load_mesh((VV, FF), keep_largest=True)
+    assert_identical(mesh, V, F)
+    r = mesh.report
+    assert r["dropped_components"] == 1 and r["dropped_component_faces"] == [24]
+    assert r["dropped_faces"] == 24 and r["dropped_vertices"] == 18
+
+
+def test_self_intersections_are_reported_not_raised(caplog):
+    V, F = cylinder()
+    V2 = V.copy()
+    V2[9] = [-1.6, -0.3, 1 / 3]  # pull a ring vertex across the tube through the opposite wall
+    with caplog.at_level(logging.WARNING, logger="igl_slicer.intake"):
+        mesh = load_mesh((V2, F))
+    n = mesh.report["self_intersecting_faces"]
+    idx = mesh.report["self_intersecting_face_indices"]
+    assert n > 0 and len(idx) == min(n, 10)
+    assert set(np.flatnonzero((F == 9).any(axis=1))) & set(idx)  # a face of the moved vertex
+    assert "intersect" in caplog.text
+    assert_identical(mesh, V2, F)  # reported, not repaired
+    assert load_mesh((V, F)).report["self_intersecting_faces"] == 0
+
+
+# ================================================================= malformed inputs, each named
+def test_empty_and_faceless_files(tmp_path):
+    (tmp_path / "empty.obj").write_bytes(b"")
+    with pytest.raises(MeshFileError, match=r"empty.obj.*empty"):
+        load_mesh(tmp_path / "empty.obj")
+    (tmp_path / "blank.ply").write_text("\n  \n")
+    with pytest.raises(MeshFileError, match="empty"):
+        load_mesh(tmp_path / "blank.ply")
+    (tmp_path / "points.obj").write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\n")
+    with pytest.raises(DegenerateMeshError, match="3 vertices and no faces"):
+        load_mesh(tmp_path / "points.obj")
+    with pytest.raises(MeshFileError, match="no such file"):
+        load_mesh(tmp_path / "missing.obj")
+
+
+def test_nan_vertex(tmp_path):
+    V, F = cylinder()
+    V[3] = [np.nan, 0, 0]
+    V[20, 2] = np.inf
+    with pytest.raises(NonFiniteVertexError, match=r"2 vertices .*vertices \[3, 20\]"):
+        load_mesh(write_obj(tmp_path / "nan.obj", V, F))
+    with pytest.raises(NonFiniteVertexError, match=r"vertices \[3, 20\]"):
+        load_mesh((V, F))
+
+
+@pytest.mark.parametrize("writer, suffix", [(write_obj, ".obj"), (write_off, ".off"), (write_ply_ascii, ".ply")])
+def test_quads_are_rejected_before_triangulation(tmp_path, writer, suffix):
+    V, F = cylinder()
+    quads = [
+        [8 * i + j, 8 * i + (j + 1) % 8, 8 * (i + 1) + (j + 1) % 8, 8 * (i + 1) + j] for i in range(3) for j in range(8)
+    ]
+    with pytest.raises(NonTriangleFaceError, match=r"24 of 24 .*faces \[0, 1, 2, 3, 4, \.\.\.\] have 4, 4"):
+        load_mesh(writer(tmp_path / f"quads{suffix}", V, F, polys=quads))
+    mixed = F.tolist()[:7] + [quads[0]] + F.tolist()[7:]
+    with pytest.raises(NonTriangleFaceError, match=r"1 of 49 .*faces \[7\] have 4 corners"):
+        load_mesh(writer(tmp_path / f"mixed{suffix}", V, F, polys=mixed))
+
+
+def test_polygons_in_binary_ply_stl_and_arrays(tmp_path):
+    V, F = cylinder()
+    arity = np.full(len(F), 3)
+    arity[5] = 4
+    with pytest.raises(NonTriangleFaceError, match="face 5 has 4 corners"):
+        load_mesh(write_ply_binary(tmp_path / "quad.ply", V, F, arity=arity))
+    loops = [V[f].tolist() for f in F]
+    loops[2] = loops[2] + [V[30].tolist()]
+    with pytest.raises(NonTriangleFaceError, match=r"faces \[2\] have 4 corners"):
+        load_mesh(write_stl_ascii(tmp_path / "quad.stl", V, F, loops=loops))
+    with pytest.raises(NonTriangleFaceError, match="4 columns"):
+        load_mesh((V, np.zeros((3, 4), dtype=int)))
+    with pytest.raises(NonTriangleFaceError, match=r"faces \[1\] have 4 corners"):
+        load_mesh((V, [[0, 1, 8], [1, 2, 10, 9], [1, 9, 8]]))
+
+
+def test_non_manifold_edge():
+    V, F = cylinder()
+    V2 = np.vstack([V, [[2.0, 0.0, 1 / 6]]])
+    F2 = np.vstack([F, [[0, 8, 32]]])  # a fin on the seam edge (0, 8): three faces share it
+    with pytest.raises(NonManifoldError, match=r"1 non-manifold edges .*\(0, 8\).*faces \["):
+        load_mesh((V2, F2))
+
+
+def test_non_manifold_vertex():
+    Va, Fa = fan(8, rim_z=1.0)  # two cones, apex to apex: an hourglass pinched at vertex 0
+    Vb, Fb = fan(8, rim_z=-1.0)
+    V = np.vstack([Va, Vb[1:]])
+    Fb = np.where(Fb == 0, 0, Fb + 8)[:, ::-1]
+    F = np.vstack([Fa, Fb])
+    assert igl.is_edge_manifold(F)[0]
+    with pytest.raises(NonManifoldError, match=r"1 non-manifold vertices.*vertices \[0\]"):
+        load_mesh((V, F))
+
+
+def test_closed_mesh_and_single_loop():
+    V, F = igl.icosahedron()
+    with pytest.raises(BoundaryError, match="closed.*slices open surfaces: cut the part's interfaces open"):
+        load_mesh((V, F))
+    V, F = fan(8)
+    with pytest.raises(BoundaryError, match=r"only one boundary loop \(8 vertices, first vertices \[1, "):
+        load_mesh((V, F))
+
+
+def test_moebius_strip_is_not_orientable():
+    V, F = moebius()
+    assert igl.is_edge_manifold(F)[0] and igl.is_vertex_manifold(F).all()
+    with pytest.raises(NonOrientableError, match=r"not orientable .*edges \(\d+, \d+\).*faces \["):
+        load_mesh((V, F))
+
+
+def test_wrong_file_types(tmp_path):
+    (tmp_path / "mesh.txt").write_text("v 0 0 0\n")
+    with pytest.raises(MeshFileError, match=r"unsupported file type '\.txt'"):
+        load_mesh(tmp_path / "mesh.txt")
+    (tmp_path / "image.obj").write_bytes(b"\x89PNG\r\n\x1a\n" + bytes(range(256)) * 4)
+    with pytest.raises(MeshFileError, match="image.obj.*PNG image"):
+        load_mesh(tmp_path / "image.obj")
+    V, F = cylinder()
+    write_ply_ascii(tmp_path / "tube.ply", V, F).rename(tmp_path / "ply_inside.obj")
+    with pytest.raises(MeshFileError, match="extension says OBJ but the content looks like a PLY"):
+        load_mesh(tmp_path / "ply_inside.obj")
+    (tmp_path / "garbage.stl").write_bytes(np.random.default_rng(0).bytes(1000))
+    with pytest.raises(MeshFileError, match="garbage.stl.*not a valid STL"):
+        load_mesh(tmp_path / "garbage.stl")
+    (tmp_path / "notes.obj").write_text("hello world\n")
+    with pytest.raises(MeshFileError, match="not an OBJ"):
+        load_mesh(tmp_path / "notes.obj")
+    (tmp_path / "bad.npz").write_bytes(b"PK\x03\x04 truncated zip")
+    with pytest.raises(MeshFileError, match="bad.npz"):
+        load_mesh(tmp_path / "bad.npz")
+    np.savez(tmp_path / "keys.npz", vertices=V, faces=F)
+    with pytest.raises(MeshFileError, match="needs arrays 'V'"):
+        load_mesh(tmp_path / "keys.npz")
+    with pytest.raises(MeshFileError, match="is a directory"):
+        load_mesh(_mkdir(tmp_path / "dir.obj"))
+
+
+def _mkdir(path):
+    path.mkdir()
+    return path
+
+
+def test_truncated_files(tmp_path):
+    V, F = cylinder()
+    data = write_stl_binary(tmp_path / "tube.stl", V, F).read_bytes()
+    (tmp_path / "cut.stl").write_bytes(data[: 84 + 50 * 20 + 17])
+    with pytest.raises(MeshFileError, match=r"cut.stl.*declaring 48 triangles .*2484 bytes .*1101.*truncated"):
+        load_mesh(tmp_path / "cut.stl")
+    data = write_ply_binary(tmp_path / "tube.ply", V, F).read_bytes()
+    (tmp_path / "cut.ply").write_bytes(data[:-40])
+    with pytest.raises(MeshFileError, match="declares 48 faces but the file holds 44: it is truncated"):
+        load_mesh(tmp_path / "cut.ply")
+    (tmp_path / "cut2.ply").write_bytes(data[:300])
+    with pytest.raises(MeshFileError, match="32 vertex records .*truncated"):
+        load_mesh(tmp_path / "cut2.ply")
+    text = write_off(tmp_path / "tube.off", V, F).read_text()
+    (tmp_path / "cut.off").write_text(text[: len(text) // 2])
+    with pytest.raises(MeshFileError, match="declares 32 vertices and 48 faces .*truncated"):
+        load_mesh(tmp_path / "cut.off")
+    text = write_stl_ascii(tmp_path / "tube_a.stl", V, F).read_text()
+    (tmp_path / "cut_a.stl").write_text(text[: len(text) // 2])
+    with pytest.raises(MeshFileError, match="truncated"):
+        load_mesh(tmp_path / "cut_a.stl")
+
+
+def test_face_index_out_of_range(tmp_path):
+    V, F = cylinder()
+    F2 = F.copy()
+    F2[2, 1] = 99
+    with pytest.raises(FaceIndexError, match=r"1 faces index vertices outside 0\.\.31 \(first faces \[2\]"):
+        load_mesh(write_obj(tmp_path / "oob.obj", V, F2))
+    F2[2, 1] = -1
+    with pytest.raises(FaceIndexError, match=r"first faces \[2\]"):
+        load_mesh((V, F2))
+
+
+def test_bad_arrays_and_arguments():
+    V, F = cylinder()
+    with pytest.raises(MeshFormatError, match=r"shape \(n, 3\)"):
+        load_mesh((V[:, :2], F))
+    with pytest.raises(MeshFormatError, match="non-integer"):
+        load_mesh((V, F + 0.5))
+    with pytest.raises(MeshFormatError, match="path or a \\(V, F\\) pair"):
+        load_mesh(42)
+    with pytest.raises(ConfigError, match="unknown units"):
+        load_mesh((V, F), units="furlong")
+
+
+def test_crlf_and_byte_order_mark(tmp_path):
+    V, F = cylinder()
+    text = write_obj(tmp_path / "tube.obj", V, F).read_text().split("\n", 1)[1]  # starts with 'v '
+    (tmp_path / "dos.obj").write_bytes(b"\xef\xbb\xbf" + text.replace("\n", "\r\n").encode())
+    assert_identical(load_mesh(tmp_path / "dos.obj"), V, F)
+
+
+def test_read_mesh_file_does_not_clean(tmp_path):
+    V, F = cylinder()
+    V2 = np.vstack([V, [[9.0, 9.0, 9.0]]])
+    Vr, Fr, info = read_mesh_file(write_obj(tmp_path / "extra.obj", V2, F))
+    assert info == {"format": "obj"}
+    np.testing.assert_array_equal(Vr, V2)
+    np.testing.assert_array_equal(Fr, F)
+
+
+# ================================================================= shared example meshes
+needs_data = pytest.mark.skipif(not DATA.is_dir(), reason="../shared/data is not present")
+
+
+@needs_data
+def test_shared_meshes():
+    mesh = load_mesh(DATA / "y_shape.obj")
+    assert mesh.n_vertices == 2014 and mesh.n_faces == 3942 and len(mesh.boundary_loops) == 3
+    assert_clean(mesh)
+    V0, F0 = igl.read_triangle_mesh(str(DATA / "y_shape.obj"))
+    assert_identical(mesh, V0, F0)  # our OBJ parser reads exactly what libigl reads
+    mesh = load_mesh(DATA / "vase.obj")
+    assert mesh.n_vertices == 1750 and len(mesh.boundary_loops) == 2
+    assert_clean(mesh)
+
+
+@needs_data
+def test_shared_facade_infill_is_messy():
+    path = DATA / "facade_infill.obj"
+    V, F, _ = read_mesh_file(path)
+    assert V.shape == (6477, 3) and igl.facet_components(F)[0] == 7
+    # 7 components as stored; welding its 40 duplicates leaves the part and one closed 96-face piece
+    with pytest.raises(ComponentsError, match=r"2 connected components \(11641, 96\).*keep_largest=True"):
+        load_mesh(path)
+    mesh = load_mesh(path, keep_largest=True)
+    r = mesh.report
+    assert r["input_vertices"] == 6477 and r["duplicate_vertices"] == 40
+    assert r["dropped_component_faces"] == [96] and r["dropped_vertices"] == 50
+    assert mesh.n_vertices == 6387 and mesh.n_faces == 11641 and mesh.n_components == 1
+    assert len(mesh.boundary_loops) == r["boundary_loops"] == 24
+
+
+@pytest.mark.parametrize(
+    "writer, suffix",
+    [(write_obj, ".obj"), (write_off, ".off"), (write_ply_ascii, ".ply"), (write_ply_binary, ".ply"),
+     (write_stl_binary, ".stl"), (write_stl_ascii, ".stl")],
+    ids=["obj", "off", "ply-ascii", "ply-binary", "stl-binary", "stl-ascii"],
+)  # fmt: skip
+def test_damaged_files_raise_only_named_errors(tmp_path, writer, suffix):
+    """Truncated or byte-corrupted files give a SlicerInputError (or load), never a library exception."""
+    V, F = cylinder()
+    data = writer(tmp_path / f"tube{suffix}", V, F).read_bytes()
+    rng = np.random.default_rng(7)
+    variants = [data[:k] for k in np.linspace(1, len(data) - 1, 12).astype(int)]
+    for _ in range(12):
+        buf = np.frombuffer(data, dtype=np.uint8).copy()
+        buf[rng.integers(0, buf.size, size=8)] = rng.integers(0, 256, size=8)
+        variants.append(buf.tobytes())
+    outcomes = set()
+    for k, blob in enumerate(variants):
+        path = tmp_path / f"damaged{k}{suffix}"
+        path.write_bytes(blob)
+        try:
+            load_mesh(path)
+            outcomes.add("loaded")
+        except SlicerInputError as err:
+            assert str(path.name) in str(err) or "mesh" in str(err)
+            outcomes.add(type(err).__name__)
+    assert outcomes - {"loaded"}  # damage was detected at least once
