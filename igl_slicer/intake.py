@@ -112,9 +112,9 @@ def load_mesh(source, units: str = "mm", *, keep_largest: bool = False, weld_tol
         Declared length unit of the coordinates (see :data:`igl_slicer.mesh.UNIT_MM`). It always
         wins over a ``units`` entry stored in a ``.npz`` file (a differing entry is logged).
     keep_largest : bool
-        If the mesh has several connected components, keep the one with the most faces (the
-        first such component on ties) and record the others in the report instead of raising
-        :class:`ComponentsError`.
+        If the mesh has several connected components, keep the one with the most faces (on ties,
+        the one holding the lowest face index) and record the others in the report instead of
+        raising :class:`ComponentsError`.
     weld_tolerance : float, optional
         Also merge vertices closer than this distance (in ``units``), e.g. for a seam exported
         with rounding noise. ``None`` or 0 merges exact duplicates only.
@@ -748,12 +748,13 @@ def _single_component(V, F, keep_largest: bool, report: dict, label: str):
     if int(n_comp) <= 1:
         return V, F
     sizes = np.bincount(labels)
-    order = np.argsort(-sizes, kind="stable")  # largest first; ties keep the lower label
+    starts = np.full(sizes.size, labels.size, dtype=np.int64)
+    np.minimum.at(starts, labels, np.arange(labels.size, dtype=np.int64))
+    order = np.lexsort((starts, -sizes))  # largest first; on ties, the one with the lowest face index
     if not keep_largest:
-        starts = [int(np.argmax(labels == c)) for c in order[1:6]]
         raise ComponentsError(
             f"{label}: the mesh has {list_counts('connected components', sizes[order].tolist())} by face "
-            f"count (the smaller ones start at faces {first_indices(np.array(starts, dtype=np.int64))}); the method "
+            f"count (the smaller ones start at faces {first_indices(starts[order[1:]])}); the method "
             "slices one connected part: keep the largest with keep_largest=True (CLI: --keep-largest) "
             "or split the parts into separate files"
         )

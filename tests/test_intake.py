@@ -325,6 +325,13 @@ def test_two_components_keep_largest():
     r = mesh.report
     assert r["dropped_components"] == 1 and r["dropped_component_faces"] == [24]
     assert r["dropped_faces"] == 24 and r["dropped_vertices"] == 18
+    # equal sizes: the component holding face 0 (the unshifted tube, vertices 32..63) is kept
+    VV = np.vstack([V + [5.0, 0, 0], V])
+    FF = np.vstack([F[:30] + 32, F, F[30:] + 32])
+    with pytest.raises(ComponentsError, match=r"\(48, 48\) by face count \(the smaller ones start at faces \[30\]"):
+        load_mesh((VV, FF))
+    mesh = load_mesh((VV, FF), keep_largest=True)
+    assert_identical(mesh, V, F)
 
 
 def test_self_intersections_are_reported_not_raised(caplog):
