@@ -1,0 +1,939 @@
+"""Iso-curves of a per-vertex field: paper sec. 2.3.3 (phases 1-6) and appendices 3-4.
+
+Stages (paper phase -> function):
+
+====================  ===============================  ==========================================
+phase                 function                         output
+====================  ===============================  ==========================================
+1 segment extraction  :func:`extract_segments`         :class:`Segments` (one per crossed face)
+2-3 clustering/order  :func:`assemble`                 ordered :class:`Polyline` per component
+(fallback, eq. 36-38) :func:`assemble_soup`            the same from a bare segment soup
+4 quality filters     :func:`passes_filters`           eq. 41
+5 smoothing           :func:`smooth_polyline`          Savitzky-Golay (eq. 42), ends pinned
+6 resampling          :func:`resample_polyline`        eq. A14-A18
+all, one level        :func:`curves_at_level`          :class:`LevelCurves`
+TAGAS input (eq. 28)  :func:`length_weighted_gradient` g_m
+====================  ===============================  ==========================================
+
+Degenerate levels. A vertex whose value equals the level gets a strict side by symbolic
+perturbation: the level is read as ``tau - 0`` (``f_v >= tau`` counts as *above*), except at or
+below the field minimum, where it is read as ``tau + 0`` (``f_v > tau`` is above). Every
+triangle then has exactly 0 or 2 crossed edges, the crossed set is the level set of a generic
+field, so the curves are 1-manifolds: no segment is dropped or duplicated, and the terminal
+levels ``tau = min f`` and ``tau = max f`` return the boundary loops on which ``f`` is constant.
+A crossing point depends on its edge only (``t`` on the edge's canonical orientation
+``edges[e] = (a, b)``, ``a < b``), so the two faces of an edge share it bit for bit. A vertex on
+the level makes the crossings of several edges coincide (``t`` is exactly 0 or 1): the segments
+in the faces of its fan then have zero length. They are kept in :class:`Segments` (they carry
+the connectivity, and weigh nothing in eq. 28) and the repeated points are removed when the
+polylines are assembled.
+
+Orientation. A segment runs from its *tail* edge to its *head* edge in the direction
+``n x grad f`` (n the face normal from the face's corner order), i.e. the boundary orientation of
+the sub-level set ``{f < tau}``: walking along a curve on the side the normals point to, lower
+values lie on the left. On a consistently oriented mesh the head edge of one segment is the tail
+edge of the next one, so assembly is a successor map, no geometry involved.
+
+Order of phases 5-6 (a deliberate change from the paper, which smooths then resamples): the
+raw polyline is first resampled uniformly at its own density (as many points as it has), then
+smoothed, then resampled to ``samples`` points, then projected onto the surface. Savitzky-Golay
+assumes samples evenly spaced in the curve parameter; raw crossings cluster where the level
+passes near a vertex (several edges of a fan crossed at ``t`` close to 0 or 1), and a window of 7
+raw points there spans a fraction of an edge while elsewhere it spans several: the cluster is
+over-weighted and the filter pulls neighbouring points toward it. After the first resampling the
+window is a fixed arc length (7 mean spacings, i.e. a few edge lengths, the scale of the
+discretisation noise the filter is meant to remove).
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+
+import igl
+import numpy as np
+import scipy.sparse as sp
+from scipy.signal import savgol_filter
+from scipy.sparse.csgraph import connected_components
+from scipy.spatial import cKDTree
+
+from .config import CurvesConfig
+from .errors import FieldError, MeshFormatError, NonOrientableError, first_indices
+from .mesh import Mesh
+
+log = logging.getLogger(__name__)
+
+#: Rounding tolerance of eq. 36, relative to the bounding-box diagonal of the segment soup.
+EPS_ROUND = 1e-6
+#: Connectivity factor k_theta of eq. 38.
+K_THETA = 0.1
+#: Point-piece pairs per block in brute-force point-to-polyline queries (bounds the memory).
+_CHUNK = 1 << 18
+
+
+# ==================================================================================== data types
+@dataclass(frozen=True, eq=False)
+class Segments:
+    """The iso-segments of one level (phase 1, eq. 34-35, A11-A13).
+
+    Per crossed edge (sorted by edge id):
+
+    Attributes
+    ----------
+    tau : float
+        The level.
+    edge_ids : (c,) int64
+        Rows of ``mesh.edges`` crossed by the level, ascending.
+    edge_t : (c,) float64
+        Crossing parameter in [0, 1] on the edge ``edges[e] = (a, b)``: point = (1-t) p_a + t p_b.
+    edge_points : (c, 3) float64
+        The crossing points.
+
+    Per segment (one per crossed face, sorted by face index):
+
+    faces : (k,) int64
+        The crossed face.
+    ends : (k, 2) int64
+        Indices into the per-edge arrays of the tail and head crossing; the segment runs
+        tail -> head in the direction ``n x grad f``.
+    lengths : (k,) float64
+        Euclidean segment lengths (eq. 27); zero where the level passes through a vertex.
+    """
+
+    tau: float
+    edge_ids: np.ndarray
+    edge_t: np.ndarray
+    edge_points: np.ndarray
+    faces: np.ndarray
+    ends: np.ndarray
+    lengths: np.ndarray
+
+    @property
+    def n_segments(self) -> int:
+        return int(self.faces.shape[0])
+
+    @property
+    def edges(self) -> np.ndarray:
+        """(k, 2) int64 edge ids (rows of ``mesh.edges``) of each segment's tail and head."""
+        return self.edge_ids[self.ends]
+
+    @property
+    def points_a(self) -> np.ndarray:
+        """(k, 3) float64 tail points."""
+        return self.edge_points[self.ends[:, 0]]
+
+    @property
+    def points_b(self) -> np.ndarray:
+        """(k, 3) float64 head points."""
+        return self.edge_points[self.ends[:, 1]]
+
+    @property
+    def total_length(self) -> float:
+        return float(self.lengths.sum())
+
+
+@dataclass(frozen=True, eq=False)
+class Polyline:
+    """One assembled, ordered iso-curve component before smoothing (phases 2-3).
+
+    Attributes
+    ----------
+    points : (n, 3) float64
+        Ordered points; a closed polyline repeats its first point at the end (eq. 40).
+    closed : bool
+        True iff the component never reaches a boundary edge.
+    component : int
+        Rank of the component in the level's deterministic order.
+    edge_ids : (n,) int64 or None
+        Crossed edge (row of ``mesh.edges``) of each point; None for soups.
+    faces : (n - 1,) int64 or None
+        Face containing the piece from point i to point i + 1; None for soups.
+    """
+
+    points: np.ndarray
+    closed: bool
+    component: int
+    edge_ids: np.ndarray | None = None
+    faces: np.ndarray | None = None
+
+    @property
+    def n_distinct(self) -> int:
+        """Number of distinct points (the closing repeat not counted)."""
+        n = int(self.points.shape[0])
+        return n - 1 if self.closed and n > 1 else n
+
+    @property
+    def length(self) -> float:
+        return _polyline_length(self.points)
+
+
+@dataclass(frozen=True, eq=False)
+class Curve:
+    """A final iso-curve: smoothed, resampled, on the surface.
+
+    Attributes
+    ----------
+    points : (s, 3) float64
+        Samples uniform in arc length; closed curves have ``points[0] == points[-1]``.
+    normals : (s, 3) float64
+        Unit surface normals (vertex normals interpolated barycentrically).
+    faces : (s,) int64
+        Face each point lies on.
+    closed : bool
+    component : int
+        Rank of the source component among the level's raw components.
+    length : float
+        Length of the polyline through ``points``, in mesh units.
+    """
+
+    points: np.ndarray
+    normals: np.ndarray
+    faces: np.ndarray
+    closed: bool
+    component: int
+    length: float
+
+
+@dataclass(frozen=True, eq=False)
+class LevelCurves:
+    """Everything one level produced: the raw segments (for g_m) and the final curves."""
+
+    tau: float
+    segments: Segments
+    curves: tuple[Curve, ...]
+
+
+# ==================================================================================== phase 1
+class SegmentExtractor:
+    """Segment extraction for many levels of one field (phase 1, amortised).
+
+    Sorts the faces by their lowest field value once (O(m log m)); each level then visits only
+    the faces whose value range can contain it, instead of all m faces.
+
+    Parameters
+    ----------
+    mesh : Mesh
+    f : (n,) float64
+        Per-vertex field.
+    """
+
+    def __init__(self, mesh: Mesh, f):
+        self.mesh = mesh
+        self.f = _as_field(mesh, f)
+        fF = self.f[mesh.F]
+        lo = np.minimum(np.minimum(fF[:, 0], fF[:, 1]), fF[:, 2])
+        hi = np.maximum(np.maximum(fF[:, 0], fF[:, 1]), fF[:, 2])
+        span = hi - lo
+        # faces with an unusually wide range are checked on every level, the rest by window
+        cut = 4.0 * float(np.percentile(span, 99)) if span.size else 0.0
+        wide = span > cut
+        self._wide = np.flatnonzero(wide)
+        narrow = np.flatnonzero(~wide)
+        order = np.argsort(lo[narrow], kind="stable")
+        self._narrow = narrow[order]
+        self._lo_sorted = lo[self._narrow]
+        self._span = float(span[narrow].max()) if narrow.size else 0.0
+        self._lo, self._hi = lo, hi
+        self.fmin = float(self.f.min()) if self.f.size else 0.0
+        self.fmax = float(self.f.max()) if self.f.size else 0.0
+
+    def candidates(self, tau: float, strict: bool) -> np.ndarray:
+        """Sorted indices of the faces crossed by level ``tau`` under the given side rule."""
+        a = np.searchsorted(self._lo_sorted, tau - self._span, side="left")
+        b = np.searchsorted(self._lo_sorted, tau, side="right")
+        cand = np.concatenate([self._narrow[a:b], self._wide])
+        lo, hi = self._lo[cand], self._hi[cand]
+        hit = (lo <= tau) & (tau < hi) if strict else (lo < tau) & (tau <= hi)
+        return np.sort(cand[hit])
+
+    def extract(self, tau: float) -> Segments:
+        """The :class:`Segments` of level ``tau`` (see :func:`extract_segments`)."""
+        tau = _as_level(tau)
+        strict = tau <= self.fmin
+        return _segments_of_faces(self.mesh, self.f, tau, self.candidates(tau, strict), strict)
+
+
+def extract_segments(mesh: Mesh, f, tau: float) -> Segments:
+    """Iso-segments of the level ``tau`` in every face (phase 1, eq. 34-35, A11-A13).
+
+    Parameters
+    ----------
+    mesh : Mesh
+    f : (n,) float64
+        Per-vertex field, piecewise linear over the faces.
+    tau : float
+        The level.
+
+    Returns
+    -------
+    Segments
+        One segment per crossed face (see the module docstring for the side rule on vertices
+        lying exactly on the level). For many levels of one field, :class:`SegmentExtractor` is
+        faster.
+
+    Raises
+    ------
+    FieldError
+        ``f`` is not a finite (n,) array or ``tau`` is not finite.
+    NonOrientableError
+        The crossed faces are not consistently oriented.
+    """
+    f = _as_field(mesh, f)
+    tau = _as_level(tau)
+    strict = bool(f.size) and tau <= float(f.min())
+    fF = f[mesh.F]
+    lo = np.minimum(np.minimum(fF[:, 0], fF[:, 1]), fF[:, 2])
+    hi = np.maximum(np.maximum(fF[:, 0], fF[:, 1]), fF[:, 2])
+    hit = (lo <= tau) & (tau < hi) if strict else (lo < tau) & (tau <= hi)
+    return _segments_of_faces(mesh, f, tau, np.flatnonzero(hit), strict)
+
+
+def extract_segments_batch(mesh: Mesh, f, taus) -> list[Segments]:
+    """:func:`extract_segments` for several levels; one face sort shared by all of them."""
+    ex = SegmentExtractor(mesh, f)
+    return [ex.extract(t) for t in np.asarray(taus, dtype=np.float64).reshape(-1)]
+
+
+def _segments_of_faces(mesh: Mesh, f: np.ndarray, tau: float, faces: np.ndarray, strict: bool) -> Segments:
+    """Segments in ``faces`` (sorted, all crossed under the side rule)."""
+    k = faces.size
+    fv = f[mesh.F[faces]]
+    up = fv > tau if strict else fv >= tau
+    lone_up = up.sum(axis=1) == 1  # the lone vertex is above (else: it is the one below)
+    lone = np.where(lone_up, np.argmax(up, axis=1), np.argmin(up, axis=1))
+    FE = mesh.face_edges[faces]
+    rows = np.arange(k)
+    out_e = FE[rows, lone]  # edge (lone, next corner)
+    in_e = FE[rows, (lone + 2) % 3]  # edge (previous corner, lone)
+    # boundary orientation of {f < tau}: below-lone corner runs out -> in, above-lone in -> out
+    tail = np.where(lone_up, in_e, out_e)
+    head = np.where(lone_up, out_e, in_e)
+    edge_ids, inv = np.unique(np.concatenate([tail, head]), return_inverse=True)
+    ends = inv.reshape(2, k).T.astype(np.int64)
+    for col, what in ((0, "tail"), (1, "head")):
+        count = np.bincount(ends[:, col], minlength=edge_ids.size)
+        if k and count.max() > 1:
+            bad = edge_ids[count > 1]
+            raise NonOrientableError(
+                f"level {tau:g}: {bad.size} crossed edges are the {what} of two segments (edges "
+                f"{first_indices(bad)}): the faces around them are not consistently oriented or the edge "
+                "is non-manifold; load the mesh through igl_slicer.intake.load_mesh to repair it"
+            )
+    E = mesh.edges[edge_ids]
+    fa, fb = f[E[:, 0]], f[E[:, 1]]
+    t = np.clip((tau - fa) / (fb - fa), 0.0, 1.0)  # fa != fb: the two ends lie on opposite sides
+    P = (1.0 - t)[:, None] * mesh.V[E[:, 0]] + t[:, None] * mesh.V[E[:, 1]]
+    lengths = np.linalg.norm(P[ends[:, 1]] - P[ends[:, 0]], axis=1)
+    return Segments(
+        tau=tau,
+        edge_ids=edge_ids.astype(np.int64),
+        edge_t=t,
+        edge_points=P,
+        faces=faces.astype(np.int64),
+        ends=ends,
+        lengths=lengths,
+    )
+
+
+# ==================================================================================== phases 2-3
+def assemble(mesh: Mesh, segments: Segments, dedupe: bool = True) -> list[Polyline]:
+    """Components of a level and the order of their points, from edge identity (phases 2-3).
+
+    Each segment's head edge is the tail edge of the segment in the face across it, so the
+    successor of every segment is known without geometry; a chain that ends on a boundary edge
+    (``edge_faces == -1``) is an open curve, every other component is a cycle. Components come
+    from :func:`scipy.sparse.csgraph.connected_components` and the order within each from list
+    ranking (pointer jumping), both vectorised.
+
+    Deterministic order: components by segment count (descending), then lowest crossed edge id.
+    A closed curve starts at the crossing on its lowest-id edge; an open one at its tail end. The
+    direction is ``n x grad f`` (module docstring).
+
+    Parameters
+    ----------
+    mesh : Mesh
+        The mesh the segments were extracted from.
+    segments : Segments
+    dedupe : bool
+        Remove consecutive repeated points (a vertex on the level).
+
+    Returns
+    -------
+    list of Polyline
+        Closed polylines repeat their first point at the end.
+    """
+    k = segments.n_segments
+    if k == 0:
+        return []
+    c = segments.edge_ids.size
+    tails, heads = segments.ends[:, 0], segments.ends[:, 1]
+    tail_seg = np.full(c, -1, dtype=np.int64)
+    tail_seg[tails] = np.arange(k)
+    head_seg = np.full(c, -1, dtype=np.int64)
+    head_seg[heads] = np.arange(k)
+    succ = tail_seg[heads]
+    pred = head_seg[tails]
+    if segments.edge_ids[-1] >= len(mesh.edges) or segments.faces[-1] >= mesh.n_faces:
+        raise FieldError(
+            f"level {segments.tau:g}: the segments use edge {int(segments.edge_ids[-1])} and face "
+            f"{int(segments.faces[-1])} but the mesh has {len(mesh.edges)} edges and {mesh.n_faces} faces: "
+            "they were not extracted from this mesh; pass the Segments that extract_segments returned for it"
+        )
+    on_boundary = mesh.edge_faces[segments.edge_ids, 1] < 0
+    dangling = ((succ < 0) & ~on_boundary[heads]) | ((pred < 0) & ~on_boundary[tails])
+    if dangling.any():
+        raise FieldError(
+            f"level {segments.tau:g}: {int(dangling.sum())} segments end on interior edges (faces "
+            f"{first_indices(segments.faces[dangling])}): these segments were not extracted from this mesh; "
+            "pass the Segments that extract_segments returned for the same mesh"
+        )
+
+    has = np.flatnonzero(succ >= 0)
+    G = sp.csr_matrix((np.ones(has.size, dtype=np.int8), (has, succ[has])), shape=(k, k))
+    n_comp, label = connected_components(G, directed=True, connection="weak")
+    size = np.bincount(label, minlength=n_comp)
+    is_open = np.zeros(n_comp, dtype=bool)
+    is_open[label[succ < 0]] = True
+
+    # start: the chain head of an open component, the lowest tail edge of a closed one
+    key = np.where(pred < 0, -1, tails)
+    by = np.lexsort((key, label))
+    first = by[np.r_[0, np.flatnonzero(np.diff(label[by])) + 1]]
+    start = np.empty(n_comp, dtype=np.int64)
+    start[label[first]] = first
+    min_edge = np.full(n_comp, c, dtype=np.int64)
+    np.minimum.at(min_edge, label, np.minimum(tails, heads))
+
+    # cut every cycle before its start, then rank by pointer jumping (distance to chain end)
+    nxt = succ.copy()
+    closed_c = np.flatnonzero(~is_open)
+    nxt[pred[start[closed_c]]] = -1
+    dist = (nxt >= 0).astype(np.int64)
+    live = np.flatnonzero(nxt >= 0)
+    while live.size:
+        dist[live] += dist[nxt[live]]
+        nxt[live] = nxt[nxt[live]]
+        live = live[nxt[live] >= 0]
+    pos = size[label] - 1 - dist
+
+    rank = np.empty(n_comp, dtype=np.int64)
+    rank[np.lexsort((min_edge, -size))] = np.arange(n_comp)
+    seq = np.lexsort((pos, rank[label]))
+    bounds = np.r_[0, np.cumsum(size[np.argsort(rank)])]
+    comp_of_rank = np.argsort(rank)
+
+    out: list[Polyline] = []
+    for r in range(n_comp):
+        s = seq[bounds[r] : bounds[r + 1]]
+        idx = np.r_[tails[s[0]], heads[s]]
+        pts = segments.edge_points[idx]
+        eids = segments.edge_ids[idx]
+        fcs = segments.faces[s]
+        if dedupe:
+            pts, eids, fcs = _dedupe(pts, eids, fcs)
+        out.append(Polyline(pts, bool(not is_open[comp_of_rank[r]]), r, eids, fcs))
+    return out
+
+
+def _dedupe(pts: np.ndarray, eids: np.ndarray, faces: np.ndarray):
+    """Drop points equal to their predecessor; each kept piece keeps the face it lies in.
+
+    A run of equal points keeps its first edge id, except the last run, which keeps its last
+    one: an open polyline then still starts and ends on its boundary edges, and a closed one
+    ends on the edge it starts on.
+    """
+    keep = np.r_[True, np.any(pts[1:] != pts[:-1], axis=1)]
+    if keep.all():
+        return pts, eids, faces
+    K = np.flatnonzero(keep)
+    kept_eids = eids[K]
+    kept_eids[-1] = eids[-1]
+    return pts[K], kept_eids, faces[K[1:] - 1]
+
+
+def assemble_soup(points_a, points_b, eps_round: float = EPS_ROUND, k_theta: float = K_THETA) -> list[Polyline]:
+    """The paper's tolerance assembly of a bare segment soup (eq. 36-40), without mesh topology.
+
+    Endpoints closer than ``max(eps_round * diag, k_theta * median segment length)`` (eq. 36-38;
+    ``diag`` the soup's bounding-box diagonal) are merged into one node, each merged node taking
+    the coordinates of its lowest-index endpoint. Segments whose two ends merge are dropped.
+    Nodes of degree > 2 (eq. 40's "topological anomalies") end the chains that meet there.
+
+    Deterministic, independent of the input order: components by segment count (descending),
+    then lexicographically smallest point; a chain starts at its lexicographically smaller end, a
+    cycle at its lexicographically smallest point heading to the smaller of its two neighbours.
+
+    Parameters
+    ----------
+    points_a, points_b : (k, 3) float64
+        Segment endpoints.
+    eps_round : float
+        eq. 36 tolerance, relative to the bounding-box diagonal.
+    k_theta : float
+        eq. 38 factor.
+
+    Returns
+    -------
+    list of Polyline
+        ``edge_ids`` and ``faces`` are None.
+    """
+    A = np.asarray(points_a, dtype=np.float64)
+    B = np.asarray(points_b, dtype=np.float64)
+    if A.ndim != 2 or A.shape[1] != 3 or A.shape != B.shape or not (np.isfinite(A).all() and np.isfinite(B).all()):
+        raise MeshFormatError(
+            f"segment soup: expected two finite (k,3) endpoint arrays of equal shape, got {A.shape} and {B.shape}"
+        )
+    k = A.shape[0]
+    if k == 0:
+        return []
+    X = np.concatenate([A, B])
+    seg_len = np.linalg.norm(B - A, axis=1)
+    diag = float(np.linalg.norm(X.max(axis=0) - X.min(axis=0)))
+    radius = max(eps_round * diag, k_theta * float(np.median(seg_len)))
+    pairs = cKDTree(X).query_pairs(radius, output_type="ndarray") if radius > 0 else np.zeros((0, 2), np.int64)
+    n2 = 2 * k
+    G = sp.csr_matrix((np.ones(len(pairs), dtype=np.int8), (pairs[:, 0], pairs[:, 1])), shape=(n2, n2))
+    _, cluster = connected_components(G, directed=False)
+    # renumber nodes by their lowest endpoint index; the node sits at that endpoint
+    rep = np.full(cluster.max() + 1, n2, dtype=np.int64)
+    np.minimum.at(rep, cluster, np.arange(n2))
+    order = np.argsort(rep)
+    node_of_cluster = np.empty_like(order)
+    node_of_cluster[order] = np.arange(order.size)
+    node = node_of_cluster[cluster]
+    node_xyz = X[rep[order]]
+    na, nb = node[:k], node[k:]
+    ok = na != nb
+    na, nb = na[ok], nb[ok]
+    n_nodes = node_xyz.shape[0]
+    if na.size == 0:
+        return []
+    deg = np.bincount(np.r_[na, nb], minlength=n_nodes)
+    if (deg > 2).any():
+        log.warning("segment soup: %d nodes of degree > 2 split their chains", int((deg > 2).sum()))
+    # incidence lists node -> segments (CSR)
+    inc_node = np.r_[na, nb]
+    inc_seg = np.r_[np.arange(na.size), np.arange(na.size)]
+    o = np.lexsort((inc_seg, inc_node))
+    inc_seg = inc_seg[o]
+    ptr = np.r_[0, np.cumsum(np.bincount(inc_node, minlength=n_nodes))]
+    lex = np.lexsort(node_xyz.T[::-1])  # nodes in lexicographic order of (x, y, z)
+    lex_rank = np.empty(n_nodes, dtype=np.int64)
+    lex_rank[lex] = np.arange(n_nodes)
+    used = np.zeros(na.size, dtype=bool)
+    other = lambda s, v: nb[s] if na[s] == v else na[s]  # noqa: E731
+
+    chains: list[tuple[list[int], bool]] = []
+
+    def walk(v0: int, s0: int) -> list[int]:
+        path = [v0]
+        v, s = v0, s0
+        while True:
+            used[s] = True
+            v = int(other(s, v))
+            path.append(v)
+            if deg[v] != 2:
+                return path
+            a, b = inc_seg[ptr[v]], inc_seg[ptr[v] + 1]
+            s = int(b if a == s else a)
+            if used[s]:
+                return path
+
+    # chains: from terminals (degree 1 or > 2), lexicographically smaller terminal first
+    terminals = [int(v) for v in lex if deg[v] != 2 and deg[v] > 0]
+    for v in terminals:
+        for s in inc_seg[ptr[v] : ptr[v + 1]]:
+            if not used[s]:
+                path = walk(v, int(s))
+                if lex_rank[path[-1]] < lex_rank[path[0]] and deg[path[-1]] != 2:
+                    path = path[::-1]
+                chains.append((path, False))
+    # cycles: what is left, every node of degree 2
+    for v in lex:
+        v = int(v)
+        if deg[v] != 2:
+            continue
+        a, b = inc_seg[ptr[v]], inc_seg[ptr[v] + 1]
+        if used[a]:
+            continue
+        s = a if lex_rank[other(a, v)] <= lex_rank[other(b, v)] else b
+        chains.append((walk(v, int(s)), True))
+
+    def sort_key(item):
+        path, _ = item
+        return (-(len(path) - 1), int(min(lex_rank[p] for p in path)))
+
+    chains.sort(key=sort_key)
+    return [Polyline(node_xyz[np.asarray(p)], closed, r) for r, (p, closed) in enumerate(chains)]
+
+
+# ==================================================================================== phase 4
+def passes_filters(poly: Polyline, min_points: int, min_length: float) -> bool:
+    """eq. 41: at least ``min_points`` distinct points and length > ``min_length`` (mesh units)."""
+    return poly.n_distinct >= min_points and poly.length > min_length
+
+
+# ==================================================================================== phases 5-6
+def resample_polyline(points, s: int) -> np.ndarray:
+    """``s`` points uniform in arc length along a polyline, both ends kept (eq. A14-A18).
+
+    A closed polyline (first point repeated at the end) stays explicitly closed: ``s`` points,
+    ``s - 1`` distinct, the last one equal to the first.
+
+    Parameters
+    ----------
+    points : (n, 3) float64
+        n >= 2, no two consecutive points equal.
+    s : int
+        s >= 2.
+
+    Returns
+    -------
+    (s, 3) float64
+    """
+    P = np.asarray(points, dtype=np.float64)
+    lam, cum = _arclength_grid(P, s)
+    out = np.empty((s, P.shape[1]))
+    for j in range(P.shape[1]):
+        out[:, j] = np.interp(lam, cum, P[:, j])
+    out[0], out[-1] = P[0], P[-1]
+    return out
+
+
+def _arclength_grid(P: np.ndarray, s: int) -> tuple[np.ndarray, np.ndarray]:
+    cum = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(P, axis=0), axis=1))]
+    lam = np.linspace(0.0, cum[-1], s)
+    return lam, cum
+
+
+def smooth_polyline(points, closed: bool, window: int = 7, order: int = 2) -> np.ndarray:
+    """Savitzky-Golay smoothing of each coordinate (phase 5, eq. 42).
+
+    Closed polylines (first point repeated at the end) are filtered periodically
+    (``mode="wrap"`` on the distinct points). Open ones are extended past each end by point
+    reflection (``2 q_0 - q_k``), which makes the fitted value at the end the end itself and
+    keeps the end tangent; the ends are then pinned exactly, so an endpoint on a boundary edge
+    stays there. The window shrinks to the largest odd number <= the number of points; no
+    smoothing when that is <= ``order``.
+
+    Parameters
+    ----------
+    points : (n, 3) float64
+    closed : bool
+    window, order : int
+        w and p.
+
+    Returns
+    -------
+    (n, 3) float64
+    """
+    P = np.asarray(points, dtype=np.float64)
+    X = P[:-1] if closed else P
+    n = X.shape[0]
+    w = min(int(window), n if n % 2 else n - 1)
+    if w <= order or w < 3:
+        return P.copy()
+    if closed:
+        S = savgol_filter(X, w, order, axis=0, mode="wrap")
+        return np.vstack([S, S[:1]])
+    h = w // 2
+    pad = np.vstack([2.0 * X[0] - X[h:0:-1], X, 2.0 * X[-1] - X[-2 : -2 - h : -1]])
+    S = savgol_filter(pad, w, order, axis=0, mode="interp")[h : h + n]
+    S[0], S[-1] = X[0], X[-1]
+    return S
+
+
+# ==================================================================================== projection
+class SurfaceProjector:
+    """Closest points on a mesh (an ``igl.AABB`` built once) and interpolated normals.
+
+    Parameters
+    ----------
+    mesh : Mesh
+    """
+
+    def __init__(self, mesh: Mesh):
+        self.mesh = mesh
+        self._tree = igl.AABB()
+        self._tree.init(mesh.V, mesh.F)
+
+    def serves(self, mesh: Mesh) -> bool:
+        """True if this projector was built for ``mesh`` (same object or same arrays)."""
+        m = self.mesh
+        return m is mesh or (
+            m.V.shape == mesh.V.shape and m.F.shape == mesh.F.shape
+            and np.array_equal(m.F, mesh.F) and np.array_equal(m.V, mesh.V)
+        )
+
+    def project(self, P) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Closest surface points.
+
+        Parameters
+        ----------
+        P : (k, 3) float64
+
+        Returns
+        -------
+        Q : (k, 3) float64
+            Closest points.
+        faces : (k,) int64
+            Faces they lie on.
+        bary : (k, 3) float64
+            Their barycentric coordinates in those faces.
+        """
+        P = np.ascontiguousarray(P, dtype=np.float64).reshape(-1, 3)
+        if P.shape[0] == 0:
+            return P.copy(), np.zeros(0, np.int64), np.zeros((0, 3))
+        _, I, C = self._tree.squared_distance(self.mesh.V, self.mesh.F, P)
+        I = np.asarray(I, dtype=np.int64).reshape(-1)
+        C = np.asarray(C, dtype=np.float64).reshape(-1, 3)
+        return C, I, self.barycentric(C, I)
+
+    def barycentric(self, P, faces) -> np.ndarray:
+        """(k, 3) barycentric coordinates of points ``P`` (k, 3) in ``faces`` (k,), clipped to the face."""
+        V, F = self.mesh.V, self.mesh.F
+        a, b, c = V[F[faces, 0]], V[F[faces, 1]], V[F[faces, 2]]
+        v0, v1, v2 = b - a, c - a, np.asarray(P, dtype=np.float64) - a
+        d00 = np.einsum("ij,ij->i", v0, v0)
+        d01 = np.einsum("ij,ij->i", v0, v1)
+        d11 = np.einsum("ij,ij->i", v1, v1)
+        d20 = np.einsum("ij,ij->i", v2, v0)
+        d21 = np.einsum("ij,ij->i", v2, v1)
+        den = d00 * d11 - d01 * d01
+        safe = np.where(den > 0, den, 1.0)
+        v = np.where(den > 0, (d11 * d20 - d01 * d21) / safe, 1.0 / 3.0)
+        w = np.where(den > 0, (d00 * d21 - d01 * d20) / safe, 1.0 / 3.0)
+        B = np.clip(np.stack([1.0 - v - w, v, w], axis=1), 0.0, None)
+        return B / B.sum(axis=1, keepdims=True)
+
+    def normals(self, faces, bary) -> np.ndarray:
+        """(k, 3) unit normals: vertex normals interpolated with ``bary``, face normal if they cancel."""
+        faces = np.asarray(faces, dtype=np.int64)
+        Nv = self.mesh.vertex_normals[self.mesh.F[faces]]  # (k, 3, 3)
+        N = np.einsum("ij,ijk->ik", bary, Nv)
+        norm = np.linalg.norm(N, axis=1, keepdims=True)
+        bad = norm[:, 0] < 1e-12
+        N = np.divide(N, norm, out=np.zeros_like(N), where=norm > 0)
+        if bad.any():
+            N[bad] = self.mesh.face_normals[faces[bad]]
+        return N
+
+
+def _closest_on_polyline(X: np.ndarray, P: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Closest points of ``X`` (q, 3) on the polyline ``P`` (n, 3) and the piece index of each."""
+    A, D = P[:-1], np.diff(P, axis=0)
+    dd = np.einsum("ij,ij->i", D, D)
+    dd = np.where(dd > 0, dd, 1.0)
+    Q = np.zeros_like(X)
+    piece = np.zeros(X.shape[0], dtype=np.int64)
+    step = max(1, _CHUNK // max(1, A.shape[0]))
+    for i in range(0, X.shape[0], step):
+        x = X[i : i + step]
+        t = np.clip(np.einsum("qij,ij->qi", x[:, None, :] - A[None], D) / dd, 0.0, 1.0)
+        C = A[None] + t[..., None] * D[None]
+        d2 = np.einsum("qij,qij->qi", C - x[:, None, :], C - x[:, None, :])
+        j = np.argmin(d2, axis=1)
+        piece[i : i + step] = j
+        Q[i : i + step] = C[np.arange(x.shape[0]), j]
+    return Q, piece
+
+
+def _allowed_faces(mesh: Mesh, faces: np.ndarray) -> np.ndarray:
+    """(m,) bool: faces sharing a vertex with any of ``faces``."""
+    ptr, vf = mesh.vertex_faces
+    verts = np.unique(mesh.F[faces])
+    starts, counts = ptr[verts], ptr[verts + 1] - ptr[verts]
+    offs = np.repeat(starts - np.r_[0, np.cumsum(counts)[:-1]], counts) + np.arange(int(counts.sum()))
+    mask = np.zeros(mesh.n_faces, dtype=bool)
+    mask[vf[offs]] = True
+    return mask
+
+
+# ==================================================================================== one level
+def finish_polyline(mesh: Mesh, poly: Polyline, config: CurvesConfig, projector: SurfaceProjector) -> Curve:
+    """Phases 5-6 for one assembled polyline, ending on the surface (see the module docstring).
+
+    A polyline lying entirely on boundary vertices (a terminal level on its loop) is resampled
+    along itself, unsmoothed, so the first and last layers are the interfaces. Every other one is
+    resampled at its own density, smoothed, resampled to ``config.samples`` points and projected
+    to the closest surface point (open curves' ends stay pinned on their boundary edges); the
+    projected curve is resampled and projected once more, which evens out the spacing that the
+    first projection stretches where the curve crosses a crease between facets. A
+    projection is rejected, and the point replaced by the closest point of the raw polyline
+    (which lies on the surface by construction), when it lands on a face that does not share a
+    vertex with the faces the raw curve crosses (a jump to another sheet of a thin part), or when
+    it reverses the direction of travel (a fold, e.g. at a sharp turn near a saddle).
+    """
+    P, closed, s = poly.points, poly.closed, int(config.samples)
+    if poly.edge_ids is None or poly.faces is None:
+        raise FieldError("finish_polyline needs a polyline from assemble() (with edge ids and faces), not a soup")
+    if _on_boundary(mesh, poly):
+        lam, cum = _arclength_grid(P, s)
+        Q = resample_polyline(P, s)
+        piece = np.clip(np.searchsorted(cum, lam, side="right") - 1, 0, P.shape[0] - 2)
+        faces = poly.faces[piece]
+        bary = projector.barycentric(Q, faces)
+        if closed:
+            faces[-1] = faces[0]
+        return _make_curve(poly, Q, faces, projector.normals(faces, bary))
+
+    n = poly.n_distinct
+    R = resample_polyline(P, n + 1 if closed else n)
+    S = resample_polyline(smooth_polyline(R, closed, config.savgol_window, config.savgol_order), s)
+    allowed = _allowed_faces(mesh, poly.faces)
+    Q, faces = _project_guarded(S, poly, allowed, projector)
+    # a second pass evens out the spacing that projection stretched at the facets' creases
+    Q, faces = _project_guarded(resample_polyline(Q, s), poly, allowed, projector)
+    bary = projector.barycentric(Q, faces)
+    return _make_curve(poly, Q, faces, projector.normals(faces, bary))
+
+
+def _project_guarded(S: np.ndarray, poly: Polyline, allowed: np.ndarray, projector: SurfaceProjector):
+    """Closest surface points of ``S`` (s, 3), rejecting sheet jumps and folds (see finish_polyline).
+
+    Open curves keep their two ends (on boundary edges); closed ones stay explicitly closed.
+    """
+    s, closed, P = S.shape[0], poly.closed, poly.points
+    inner = np.arange(s - 1) if closed else np.arange(1, s - 1)
+    Qi, fi, _ = projector.project(S[inner])
+    ok = allowed[fi]
+    # fold test: each projected step must keep the direction of its unprojected step
+    Qn = np.vstack([Qi, Qi[:1]]) if closed else np.vstack([S[:1], Qi, S[-1:]])
+    back = np.einsum("ij,ij->i", np.diff(Qn, axis=0), np.diff(S, axis=0)) <= 0.0
+    flip = np.zeros(s, dtype=bool)
+    flip[:-1] |= back
+    flip[1:] |= back
+    if closed:
+        flip[0] |= flip[-1]
+        flip = flip[:-1]
+    else:
+        flip = flip[1:-1]
+    bad = ~ok | flip
+    if bad.any():
+        log.debug("curve %d: %d of %d projections replaced by raw-curve points", poly.component, int(bad.sum()), s)
+        Qr, piece = _closest_on_polyline(S[inner[bad]], P)
+        Qi[bad], fi[bad] = Qr, poly.faces[piece]
+    Q = S.copy()
+    faces = np.empty(s, dtype=np.int64)
+    Q[inner], faces[inner] = Qi, fi
+    if closed:
+        Q[-1], faces[-1] = Q[0], faces[0]
+    else:
+        faces[0], faces[-1] = poly.faces[0], poly.faces[-1]
+    return Q, faces
+
+
+def _make_curve(poly: Polyline, Q: np.ndarray, faces: np.ndarray, N: np.ndarray) -> Curve:
+    for a in (Q, faces, N):
+        a.setflags(write=False)
+    return Curve(Q, N, faces, bool(poly.closed), int(poly.component), _polyline_length(Q))
+
+
+def _on_boundary(mesh: Mesh, poly: Polyline) -> bool:
+    """True if every point of ``poly`` is a boundary vertex (crossing at t = 0 or 1)."""
+    E = mesh.edges[poly.edge_ids]
+    P = poly.points
+    at_a = np.all(P == mesh.V[E[:, 0]], axis=1)
+    at_b = np.all(P == mesh.V[E[:, 1]], axis=1)
+    v = np.where(at_a, E[:, 0], np.where(at_b, E[:, 1], -1))
+    return bool(np.all(v >= 0) and mesh.boundary_vertices[v].all())
+
+
+def curves_at_level(
+    mesh: Mesh,
+    f,
+    tau: float,
+    config: CurvesConfig | None = None,
+    projector: SurfaceProjector | None = None,
+    extractor: SegmentExtractor | None = None,
+) -> LevelCurves:
+    """All phases of sec. 2.3.3 for one level: the layer's curves, on the surface.
+
+    Parameters
+    ----------
+    mesh : Mesh
+    f : (n,) float64
+        Per-vertex field.
+    tau : float
+        The level; ``min(f)`` and ``max(f)`` give the loops on which ``f`` takes those values.
+    config : CurvesConfig
+        Samples, Savitzky-Golay window and order, eq. 41 thresholds (``min_length_mm`` in mm).
+    projector : SurfaceProjector, optional
+        Built once per mesh and reused over the levels (built here if None).
+    extractor : SegmentExtractor, optional
+        Built once per field to make phase 1 visit only the faces near each level.
+
+    Returns
+    -------
+    LevelCurves
+        ``curves`` in the order of :func:`assemble`, those failing eq. 41 removed.
+    """
+    config = config if config is not None else CurvesConfig()
+    if projector is None:
+        projector = SurfaceProjector(mesh)
+    elif not projector.serves(mesh):
+        raise MeshFormatError("the SurfaceProjector was built for another mesh; build one with SurfaceProjector(mesh)")
+    if extractor is not None:
+        if extractor.mesh is not mesh or not np.array_equal(extractor.f, np.asarray(f, dtype=np.float64)):
+            raise FieldError(
+                "the SegmentExtractor was built for another mesh or field; build one with SegmentExtractor(mesh, f)"
+            )
+        segments = extractor.extract(tau)
+    else:
+        segments = extract_segments(mesh, f, tau)
+    polys = assemble(mesh, segments)
+    eps = mesh.to_units(config.min_length_mm)
+    kept = [p for p in polys if passes_filters(p, config.min_points, eps)]
+    if len(kept) < len(polys):
+        dropped = len(polys) - len(kept)
+        log.debug("level %g: %d of %d components below eq. 41 thresholds", segments.tau, dropped, len(polys))
+    curves = tuple(finish_polyline(mesh, p, config, projector) for p in kept)
+    return LevelCurves(segments.tau, segments, curves)
+
+
+def length_weighted_gradient(segments: Segments, face_gradient_norm) -> float:
+    """g_m of eq. 28: the mean of |grad F| over the crossed faces, weighted by segment length.
+
+    Parameters
+    ----------
+    segments : Segments
+    face_gradient_norm : (m,) float64
+        |grad F| per face (appendix 2).
+
+    Returns
+    -------
+    float
+        NaN when the level has no segment of positive length.
+    """
+    g = np.asarray(face_gradient_norm, dtype=np.float64).reshape(-1)
+    if segments.n_segments and g.size <= int(segments.faces.max()):
+        raise FieldError(
+            f"face_gradient_norm has {g.size} entries but the segments use face {int(segments.faces.max())}; "
+            "pass one value per mesh face"
+        )
+    total = float(segments.lengths.sum())
+    if total <= 0.0:
+        return float("nan")
+    return float(np.dot(g[segments.faces], segments.lengths) / total)
+
+
+# ==================================================================================== helpers
+def _polyline_length(P: np.ndarray) -> float:
+    return float(np.linalg.norm(np.diff(P, axis=0), axis=1).sum()) if P.shape[0] > 1 else 0.0
+
+
+def _as_field(mesh: Mesh, f) -> np.ndarray:
+    f = np.ascontiguousarray(f, dtype=np.float64)
+    if f.shape != (mesh.n_vertices,):
+        raise FieldError(f"field has shape {f.shape}, expected ({mesh.n_vertices},): one value per vertex")
+    bad = ~np.isfinite(f)
+    if bad.any():
+        raise FieldError(f"field has {int(bad.sum())} non-finite values (vertices {first_indices(bad)}); fix the field")
+    return f
+
+
+def _as_level(tau) -> float:
+    tau = float(tau)
+    if not np.isfinite(tau):
+        raise FieldError(f"level tau = {tau} is not finite")
+    return tau
