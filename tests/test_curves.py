@@ -346,6 +346,41 @@ def test_two_bumps_split_into_two_components():
     assert len(low.curves) == 1 and low.curves[0].closed
 
 
+def crossings_2d(P, Q=None):
+    """Number of proper crossings between the pieces of polyline P (with itself, or with Q), in xy."""
+    A, B = P[:-1, :2], P[1:, :2]
+    C, D = (A, B) if Q is None else (Q[:-1, :2], Q[1:, :2])
+
+    def orient(p, q, r):
+        return np.sign((q[:, None, 0] - p[:, None, 0]) * (r[None, :, 1] - p[:, None, 1])
+                       - (q[:, None, 1] - p[:, None, 1]) * (r[None, :, 0] - p[:, None, 0]))
+
+    hit = (orient(A, B, C) * orient(A, B, D) < 0) & (orient(C, D, A).T * orient(C, D, B).T < 0)
+    return int(hit.sum())
+
+
+@pytest.mark.parametrize("offset", [0.0, 1e-9, -1e-4])
+def test_levels_at_a_saddle_stay_simple_after_smoothing(offset):
+    # at the saddle value the raw curve passes through the saddle vertex twice (a pinched loop);
+    # just above it, two loops meet there. Smoothing must not make the passes cross.
+    V, F = grid(41, 41, flip_seed=4)
+    mesh = Mesh(V, F)
+    x, y = V[:, 0], V[:, 1]
+    f = np.exp(-((x - 0.3) ** 2 + (y - 0.5) ** 2) / 0.02) + np.exp(-((x - 0.7) ** 2 + (y - 0.5) ** 2) / 0.02)
+    saddle = f[np.argmin((x - 0.5) ** 2 + (y - 0.5) ** 2)]
+    lc = curves_at_level(mesh, f, saddle + offset, CFG)
+    assert len(lc.curves) == (2 if offset > 0 else 1)
+    raw = assemble(mesh, lc.segments)
+    if offset == 0:
+        touching = np.all(raw[0].points[:-1] == V[np.argmin((x - 0.5) ** 2 + (y - 0.5) ** 2)], axis=1)
+        assert touching.sum() == 2  # the raw loop visits the saddle vertex twice
+    for c in lc.curves:
+        assert crossings_2d(c.points) == 0
+    if offset > 0:
+        assert crossings_2d(lc.curves[0].points, lc.curves[1].points) == 0
+        assert np.linalg.norm(lc.curves[0].points[:, None] - lc.curves[1].points[None], axis=2).min() > 0
+
+
 def test_u_tube_has_two_rings_in_the_legs_and_one_curve_at_the_bottom():
     V, F = u_tube()
     mesh = Mesh(V, F)
