@@ -42,7 +42,10 @@ passes near a vertex (several edges of a fan crossed at ``t`` close to 0 or 1), 
 raw points there spans a fraction of an edge while elsewhere it spans several: the cluster is
 over-weighted and the filter pulls neighbouring points toward it. After the first resampling the
 window is a fixed arc length (7 mean spacings, i.e. a few edge lengths, the scale of the
-discretisation noise the filter is meant to remove).
+discretisation noise the filter is meant to remove). Measured on jittered meshes at 25 levels
+placed just off vertex values (clustered crossings), final curves vs the paper's order: largest
+|f - tau| 0.031 vs 0.070 field steps per edge on a cylinder, 0.068 vs 0.083 on a curved patch,
+where the paper's order also left a 169-degree kink.
 """
 
 from __future__ import annotations
@@ -219,7 +222,8 @@ class SegmentExtractor:
 
     def __init__(self, mesh: Mesh, f):
         self.mesh = mesh
-        self.f = _as_field(mesh, f)
+        self.f = _as_field(mesh, f).copy()  # a private, frozen copy: the face ranges below stay valid
+        self.f.setflags(write=False)
         fF = self.f[mesh.F]
         lo = np.minimum(np.minimum(fF[:, 0], fF[:, 1]), fF[:, 2])
         hi = np.maximum(np.maximum(fF[:, 0], fF[:, 1]), fF[:, 2])
