@@ -81,3 +81,7 @@ def list_counts(label: str, counts: Sequence[int], k: int = 6) -> str:
     head = ", ".join(str(int(c)) for c in counts[:k])
     more = ", ..." if len(counts) > k else ""
     return f"{len(counts)} {label} ({head}{more})"
+
+
+class GeodesicSourceError(SlicerInputError):
+    """Geodesic source vertices are missing, out of range or not integer indices."""

@@ -1,0 +1,590 @@
+"""Geodesic distances on a mesh: one solver object per mesh, factored once (paper sec. 2.2 (1)).
+
+Every stage that needs distances (boundary classification, saddle clustering, the distance tensors
+D_vn, D_vs, D_sn of eq. A1-A3) receives the same :class:`GeodesicSolver`, built once by
+:func:`make_solver`. Distances are in **mesh units** (the units of ``mesh.V``); convert with
+:meth:`igl_slicer.mesh.Mesh.to_units` before comparing them with millimetre parameters.
+
+Contract (all backends)
+-----------------------
+``solver.distance(sources, max_distance=None)`` returns, for every vertex, the distance to the
+*nearest* source vertex: exactly 0 on the sources, ``inf`` on vertices that no path reaches (other
+connected components, unreferenced vertices). With ``max_distance = r`` every value ``<= r`` is the
+backend's distance and every value ``> r`` is ``inf``; backends that can stop early do so
+(Dijkstra, exact), the heat method computes in full and masks. ``solver.distances(source_sets)``
+is the batched form, ``(k, n)``, row ``i`` equal to ``solver.distance(source_sets[i])``.
+
+Backends
+--------
+``dijkstra``
+    :func:`scipy.sparse.csgraph.dijkstra` on :attr:`Mesh.edge_graph` (what the paper and the
+    authors' code use). Shortest *edge* paths over-estimate surface distances (zig-zag), by 4-5 %
+    on average on a Delaunay mesh, more on sliver-rich ones. ``min_only=True`` gives a multi-source
+    query in one sweep; a batch of singleton sets is one call with ``min_only=False``.
+``heat``
+    The heat method (Crane et al.) with the factorisation computed once and reused by every query:
+    libigl's ``heat_geodesics_precompute`` / ``heat_geodesics_solve`` on the intrinsic Delaunay
+    triangulation (``use_intrinsic_delaunay=True``) with time step ``t = t_coef * h^2``
+    (h = libigl's mean edge length). libigl shifts its output so that the *mean* over the sources
+    is 0; we then clamp negatives and set the sources to exactly 0. Option
+    ``library="potpourri3d"`` selects :class:`potpourri3d.MeshHeatMethodDistanceSolver`
+    (intrinsic Delaunay plus mollification) instead. Neither library solves several source sets
+    in one call and neither releases the GIL, so a batch is a loop of single queries.
+``exact``
+    Exact polyhedral (MMP, Kirsanov's implementation) distances from
+    :class:`pygeodesic.geodesic.PyGeodesicAlgorithmExact`, built once per connected component.
+    ``igl.exact_geodesic`` runs the same algorithm but traces a full path back to every target.
+    Truncation: any surface path of length <= r from a source stays inside the Euclidean ball of
+    radius r, so a query with ``max_distance = r`` runs on the sub-mesh of faces that have a vertex
+    within ``r + L_max`` (longest edge) of a source (non-manifold rim vertices split by
+    ``igl.split_nonmanifold``, components without a source dropped). Sub-mesh distances are never
+    shorter than the full mesh's, and every shortest path of length <= r survives in the sub-mesh,
+    so the values <= r are the full-mesh values. (pygeodesic's own ``max_distance`` cannot be used:
+    for vertices the propagation never reached its wrapper converts an uninitialised source index
+    and may raise ``OverflowError``; its stop points only stop propagation once ``max_distance``
+    is also reached.) Batches run in a pool of ``workers`` (default 2) forked processes that
+    inherit the built algorithm objects; small batches (fewer than 2 sets or fewer than
+    ``min_parallel_work`` vertex-queries) and platforms without ``fork`` run serially. Results
+    do not depend on the pool: ``imap`` keeps the order and every query is deterministic.
+
+Measurements (this 2-core machine, shared with other jobs; timings are the best of a few runs)
+---------------------------------------------------------------------------------------------
+Open cylinders, radius 1, rings spaced like the columns; "regular" = aligned rings, one diagonal per
+quad; "irregular" = vertices jittered along the surface by +-25 % of the spacing, diagonals flipped
+at random. Relative error against the smooth-surface truth (``z`` from the bottom ring,
+``sqrt((r dtheta)^2 + dz^2)`` from a mid-height vertex), sources excluded, mean / max.
+
+MEASUREMENTS_TABLE
+
+Choice of the heat default. libigl and potpourri3d take the same time per query; potpourri3d's
+setup is faster (0.3 s vs 0.5 s at 20k) but libigl is as accurate or more so everywhere we looked.
+Relative error against pygeodesic (exact) on the meshes in ``shared/data`` (mean over the lower
+loop as source / mean of four single sources), libigl vs potpourri3d:
+
+=============  ======  ===============================  ===============================
+mesh           t_coef  libigl                           potpourri3d
+=============  ======  ===============================  ===============================
+y_shape (2k)   1       0.49 % / 1.27 %                  0.89 % / 1.46 %
+y_shape        4       0.96 % / 2.66 %                  1.18 % / 3.61 %
+vase (1.8k)    1       0.69 % / 1.25 %                  2.81 % / 2.44 %
+vase           4       1.00 % / 1.88 %                  2.83 % / 4.19 %
+simple_vase    1       0.13 % / 1.16 %                  0.64 % / 1.27 %
+simple_vase    4       0.05 % / 0.93 %                  0.32 % / 2.49 %
+=============  ======  ===============================  ===============================
+
+A larger time step helps on finely tessellated smooth surfaces (irregular 20k cylinder, single
+source: 0.85 % at t = h^2, 0.41 % at 4 h^2; 40k icosphere: 0.49 % vs 0.29 %) but hurts on the
+real, coarser parts (y_shape single sources 1.27 % -> 2.66 %), so the default stays
+``t_coef = 1`` (t = h^2, the heat method's own recommendation). The intrinsic Delaunay flag costs
+nothing per query and halves the error on non-Delaunay meshes (irregular 20k cylinder, single
+source, t = h^2: 0.85 % vs 1.53 %). The largest heat errors lie a few edges from the sources.
+
+Choice of the exact library: pygeodesic, for one full single-source query on the irregular cylinder
+EXACT_LIBRARY_NUMBERS.
+"""
+
+from __future__ import annotations
+
+import logging
+import multiprocessing
+import time
+from typing import Any, Protocol, runtime_checkable
+
+import igl
+import numpy as np
+import scipy.sparse as sp
+from scipy.sparse import csgraph
+from scipy.spatial import cKDTree
+
+from .config import GeodesicBackend
+from .errors import ConfigError, DegenerateMeshError, GeodesicSourceError, MeshFormatError, first_indices
+from .mesh import Mesh
+
+log = logging.getLogger(__name__)
+
+__all__ = [
+    "GeodesicSolver",
+    "DijkstraSolver",
+    "HeatSolver",
+    "ExactSolver",
+    "make_solver",
+    "BACKENDS",
+]
+
+
+@runtime_checkable
+class GeodesicSolver(Protocol):
+    """What every stage needs from a geodesic backend.
+
+    Attributes
+    ----------
+    name : str
+        ``"dijkstra"``, ``"heat"`` or ``"exact"``.
+    mesh : Mesh
+        The mesh the solver was built for.
+    """
+
+    name: str
+    mesh: Mesh
+
+    def distance(self, sources, max_distance: float | None = None) -> np.ndarray:
+        """(n,) float64 distance of every vertex to the nearest source (mesh units)."""
+        ...
+
+    def distances(self, source_sets, max_distance: float | None = None) -> np.ndarray:
+        """(k, n) float64: row i is ``distance(source_sets[i], max_distance)``."""
+        ...
+
+
+# --------------------------------------------------------------------------- validation
+def _as_sources(sources, n: int, where: str = "sources") -> np.ndarray:
+    """Validated, sorted, unique (s,) int64 vertex indices; raises :class:`GeodesicSourceError`."""
+    arr = np.asarray(sources)
+    if arr.size == 0:
+        raise GeodesicSourceError(f"{where}: no source vertices given; pass at least one vertex index")
+    if arr.dtype == bool:
+        raise GeodesicSourceError(
+            f"{where}: got a boolean array of {arr.size} entries; pass vertex indices, "
+            "e.g. np.flatnonzero(mask)"
+        )
+    if arr.dtype.kind not in "iu":
+        raise GeodesicSourceError(
+            f"{where}: vertex indices must be integers, got dtype {arr.dtype} "
+            f"(first values {arr.ravel()[:5].tolist()}); pass an int array such as np.array([0, 5])"
+        )
+    if arr.ndim > 1:
+        raise GeodesicSourceError(
+            f"{where}: expected a 1-D array of vertex indices, got shape {arr.shape}; "
+            "use distances() for several source sets"
+        )
+    arr = arr.reshape(-1)
+    bad = (arr < 0) | (arr >= n)
+    if bad.any():
+        raise GeodesicSourceError(
+            f"{where}: {int(bad.sum())} of {arr.size} indices lie outside [0, {n}), "
+            f"e.g. {first_indices(arr[bad])}; the mesh has {n} vertices"
+        )
+    return np.unique(arr.astype(np.int64))
+
+
+def _as_limit(max_distance) -> float | None:
+    """``None`` for no truncation, else a finite float >= 0."""
+    if max_distance is None:
+        return None
+    try:
+        r = float(max_distance)
+    except (TypeError, ValueError):
+        raise ConfigError(f"max_distance must be a number or None, got {max_distance!r}") from None
+    if np.isnan(r) or r < 0:
+        raise ConfigError(f"max_distance must be >= 0 (mesh units) or None, got {max_distance!r}")
+    return None if np.isinf(r) else r
+
+
+# --------------------------------------------------------------------------- components
+class _Part:
+    """One connected component that has faces, in compact local indices."""
+
+    __slots__ = ("vertices", "V", "F", "max_edge", "solver")
+
+    def __init__(self, vertices: np.ndarray | None, V: np.ndarray, F: np.ndarray):
+        self.vertices = vertices  # (p,) global indices, or None when the part is the whole mesh
+        self.V = V
+        self.F = F
+        E = np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]])
+        self.max_edge = float(np.linalg.norm(V[E[:, 0]] - V[E[:, 1]], axis=1).max()) if len(F) else 0.0
+        self.solver: Any = None
+
+
+def _split_parts(mesh: Mesh) -> tuple[list[_Part], np.ndarray, np.ndarray]:
+    """Components with faces, the part of every vertex (-1: no face) and its local index."""
+    n = mesh.n_vertices
+    if mesh.n_faces == 0:
+        return [], np.full(n, -1, np.int64), np.full(n, -1, np.int64)
+    labels = mesh.component_labels
+    face_labels = labels[mesh.F[:, 0]]
+    used = np.unique(face_labels)
+    referenced = np.zeros(n, dtype=bool)
+    referenced[mesh.F.reshape(-1)] = True
+    if used.size == 1 and referenced.all():
+        return [_Part(None, mesh.V, mesh.F)], np.zeros(n, np.int64), np.arange(n, dtype=np.int64)
+    owner = np.full(n, -1, np.int64)
+    local = np.full(n, -1, np.int64)
+    parts = []
+    order = np.argsort(face_labels, kind="stable")
+    bounds = np.searchsorted(face_labels[order], used, side="left").tolist() + [len(order)]
+    for p, lab in enumerate(used):
+        verts = np.flatnonzero(labels == lab)
+        owner[verts] = p
+        local[verts] = np.arange(verts.size)
+        F = local[mesh.F[order[bounds[p] : bounds[p + 1]]]]
+        parts.append(_Part(verts, np.ascontiguousarray(mesh.V[verts]), np.ascontiguousarray(F)))
+    return parts, owner, local
+
+
+# --------------------------------------------------------------------------- base class
+class _SolverBase:
+    """Validation, truncation and the exact-zero guarantee shared by every backend."""
+
+    name = "base"
+
+    def __init__(self, mesh: Mesh):
+        if not isinstance(mesh, Mesh):
+            raise MeshFormatError(
+                f"a geodesic solver needs an igl_slicer.mesh.Mesh, got {type(mesh).__name__}; "
+                "wrap the arrays first: Mesh(V, F, units='mm')"
+            )
+        self.mesh = mesh
+        self.setup_seconds = 0.0
+
+    @property
+    def n_vertices(self) -> int:
+        return self.mesh.n_vertices
+
+    def distance(self, sources, max_distance: float | None = None) -> np.ndarray:
+        """Distance of every vertex to the nearest source vertex.
+
+        Parameters
+        ----------
+        sources : int or (s,) int array-like
+            Source vertex indices (duplicates allowed).
+        max_distance : float, optional
+            Truncation radius in mesh units: values above it are ``inf``.
+
+        Returns
+        -------
+        d : (n,) float64
+            Mesh units; exactly 0 on the sources, ``inf`` where unreachable or beyond
+            ``max_distance``.
+
+        Raises
+        ------
+        GeodesicSourceError
+            Sources empty, out of range, boolean or non-integer.
+        ConfigError
+            ``max_distance`` negative or NaN.
+        """
+        src = _as_sources(sources, self.n_vertices)
+        limit = _as_limit(max_distance)
+        return self._finish(self._query(src, limit), src, limit)
+
+    def distances(self, source_sets, max_distance: float | None = None) -> np.ndarray:
+        """Batched :meth:`distance`: one row per source set.
+
+        Parameters
+        ----------
+        source_sets : sequence of (s_i,) int array-like
+            Each entry is one source set (an int is a singleton set).
+        max_distance : float, optional
+            Truncation radius in mesh units, as in :meth:`distance`.
+
+        Returns
+        -------
+        D : (k, n) float64
+            ``D[i]`` equals ``distance(source_sets[i], max_distance)``.
+        """
+        sets = [_as_sources(s, self.n_vertices, where=f"source set {i}") for i, s in enumerate(source_sets)]
+        limit = _as_limit(max_distance)
+        if not sets:
+            return np.zeros((0, self.n_vertices))
+        D = self._query_many(sets, limit)
+        for i, src in enumerate(sets):
+            self._finish(D[i], src, limit)
+        return D
+
+    # subclasses implement _query (and may override _query_many)
+    def _query(self, src: np.ndarray, limit: float | None) -> np.ndarray:
+        raise NotImplementedError
+
+    def _query_many(self, sets: list[np.ndarray], limit: float | None) -> np.ndarray:
+        D = np.empty((len(sets), self.n_vertices))
+        for i, src in enumerate(sets):
+            D[i] = self._query(src, limit)
+        return D
+
+    @staticmethod
+    def _finish(d: np.ndarray, src: np.ndarray, limit: float | None) -> np.ndarray:
+        d[src] = 0.0
+        if limit is not None:
+            d[d > limit] = np.inf
+        return d
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}({self.mesh!r}, setup {self.setup_seconds:.3f} s)"
+
+
+class _PartwiseSolver(_SolverBase):
+    """A backend that runs per connected component (heat, exact)."""
+
+    def __init__(self, mesh: Mesh):
+        super().__init__(mesh)
+        self._parts, self._owner, self._local = _split_parts(mesh)
+
+    def _query(self, src: np.ndarray, limit: float | None) -> np.ndarray:
+        out = np.full(self.n_vertices, np.inf)
+        owner = self._owner[src]
+        for p in np.unique(owner[owner >= 0]):
+            part = self._parts[p]
+            d = self._part_query(part, self._local[src[owner == p]], limit)
+            if part.vertices is None:
+                out[:] = d
+            else:
+                out[part.vertices] = d
+        return out
+
+    def _part_query(self, part: _Part, src: np.ndarray, limit: float | None) -> np.ndarray:
+        raise NotImplementedError
+
+
+# --------------------------------------------------------------------------- dijkstra
+class DijkstraSolver(_SolverBase):
+    """Graph distances along mesh edges (``scipy.sparse.csgraph.dijkstra``).
+
+    Parameters
+    ----------
+    mesh : Mesh
+        The mesh; its cached :attr:`Mesh.edge_graph` (edge-length weights) is the graph.
+    """
+
+    name = "dijkstra"
+
+    def __init__(self, mesh: Mesh):
+        super().__init__(mesh)
+        t = time.perf_counter()
+        self._graph = sp.csr_matrix(mesh.edge_graph)
+        self.setup_seconds = time.perf_counter() - t
+
+    def _query(self, src, limit):
+        lim = np.inf if limit is None else limit
+        return np.asarray(csgraph.dijkstra(self._graph, directed=True, indices=src, min_only=True, limit=lim), dtype=np.float64)
+
+    def _query_many(self, sets, limit):
+        lim = np.inf if limit is None else limit
+        D = np.empty((len(sets), self.n_vertices))
+        single = np.array([s.size == 1 for s in sets])
+        if single.any():
+            rows = np.flatnonzero(single)
+            idx = np.array([sets[i][0] for i in rows], dtype=np.int64)
+            D[rows] = csgraph.dijkstra(self._graph, directed=True, indices=idx, min_only=False, limit=lim)
+        for i in np.flatnonzero(~single):
+            D[i] = self._query(sets[i], limit)
+        return D
+
+
+# --------------------------------------------------------------------------- heat
+class HeatSolver(_PartwiseSolver):
+    """Heat-method distances, factored once per connected component.
+
+    Parameters
+    ----------
+    mesh : Mesh
+        The mesh.
+    t_coef : float
+        Time step ``t = t_coef * h^2`` with h the mean edge length (default 1, see module notes).
+    library : {"igl", "potpourri3d"}
+        ``"igl"`` (default): libigl's heat geodesics; ``"potpourri3d"``: geometry-central's.
+    intrinsic_delaunay : bool
+        Work on the intrinsic Delaunay triangulation (libigl ``use_intrinsic_delaunay``;
+        potpourri3d ``use_robust``, which also mollifies). Default True.
+    """
+
+    name = "heat"
+
+    def __init__(self, mesh: Mesh, t_coef: float = 1.0, library: str = "igl", intrinsic_delaunay: bool = True):
+        super().__init__(mesh)
+        if not (isinstance(t_coef, (int, float)) and np.isfinite(t_coef) and t_coef > 0):
+            raise ConfigError(f"heat t_coef must be a finite number > 0, got {t_coef!r}")
+        if library not in ("igl", "potpourri3d"):
+            raise ConfigError(f"heat library must be 'igl' or 'potpourri3d', got {library!r}")
+        self.t_coef = float(t_coef)
+        self.library = library
+        self.intrinsic_delaunay = bool(intrinsic_delaunay)
+        t = time.perf_counter()
+        for part in self._parts:
+            part.solver = self._factor(part)
+        self.setup_seconds = time.perf_counter() - t
+        log.debug("heat (%s) factored %d part(s) in %.3f s", library, len(self._parts), self.setup_seconds)
+
+    def _factor(self, part: _Part):
+        if self.library == "potpourri3d":
+            import potpourri3d as pp3d
+
+            return pp3d.MeshHeatMethodDistanceSolver(part.V, part.F, t_coef=self.t_coef, use_robust=self.intrinsic_delaunay)
+        data = igl.HeatGeodesicsData()
+        data.use_intrinsic_delaunay = self.intrinsic_delaunay
+        h = igl.avg_edge_length(part.V, part.F)
+        igl.heat_geodesics_precompute(part.V, part.F, self.t_coef * h * h, data)
+        return data
+
+    def _part_query(self, part, src, limit):
+        if self.library == "potpourri3d":
+            s = part.solver
+            d = s.compute_distance(int(src[0])) if src.size == 1 else s.compute_distance_multisource(src)
+            d = np.array(d, dtype=np.float64)
+        else:
+            d = np.array(igl.heat_geodesics_solve(part.solver, src), dtype=np.float64)
+        if not np.all(np.isfinite(d)):
+            bad = ~np.isfinite(d)
+            raise DegenerateMeshError(
+                f"heat method returned {int(bad.sum())} non-finite distances (first local vertices "
+                f"{first_indices(bad)}); the mesh likely has zero-area or sliver faces: clean it with "
+                "igl_slicer.intake.load_mesh, or use the 'dijkstra' or 'exact' backend"
+            )
+        np.maximum(d, 0.0, out=d)
+        d[src] = 0.0
+        return d
+
+
+# --------------------------------------------------------------------------- exact
+_WORKER_SOLVER: ExactSolver | None = None
+
+
+def _worker_init(solver: ExactSolver) -> None:
+    global _WORKER_SOLVER
+    _WORKER_SOLVER = solver
+
+
+def _worker_query(task: tuple[np.ndarray, float | None]) -> np.ndarray:
+    src, limit = task
+    return _WORKER_SOLVER._query(src, limit)
+
+
+def _exact_algorithm(V: np.ndarray, F: np.ndarray):
+    import pygeodesic.geodesic as pygeodesic
+
+    return pygeodesic.PyGeodesicAlgorithmExact(V, F)
+
+
+def _exact_run(algorithm, src: np.ndarray) -> np.ndarray:
+    d, _ = algorithm.geodesicDistances(src.astype(np.int32), None)
+    if d is None:  # pygeodesic reports failures by printing and returning None
+        raise RuntimeError("pygeodesic failed on a validated mesh part; report this mesh")
+    return np.asarray(d, dtype=np.float64)
+
+
+class ExactSolver(_PartwiseSolver):
+    """Exact polyhedral geodesics (MMP) from pygeodesic, built once per connected component.
+
+    Parameters
+    ----------
+    mesh : Mesh
+        The mesh (manifold, as :func:`igl_slicer.intake.load_mesh` guarantees).
+    workers : int
+        Processes for batched queries (default 2: both cores of the target machine).
+    min_parallel_work : int
+        Batches with fewer ``k * n`` vertex-queries than this run serially (pool start-up is
+        about 0.1 s).
+    truncate_fraction : float
+        A truncated query uses the sub-mesh only if it keeps at most this fraction of the part's
+        faces (default 0.6); otherwise it runs on the whole part and masks.
+    """
+
+    name = "exact"
+
+    def __init__(self, mesh: Mesh, workers: int = 2, min_parallel_work: int = 20_000, truncate_fraction: float = 0.6):
+        super().__init__(mesh)
+        if not (isinstance(workers, (int, np.integer)) and workers >= 1):
+            raise ConfigError(f"exact workers must be an integer >= 1, got {workers!r}")
+        if not (0.0 <= truncate_fraction <= 1.0):
+            raise ConfigError(f"exact truncate_fraction must lie in [0, 1], got {truncate_fraction!r}")
+        self.workers = int(workers)
+        self.min_parallel_work = int(min_parallel_work)
+        self.truncate_fraction = float(truncate_fraction)
+        t = time.perf_counter()
+        for part in self._parts:
+            part.solver = _exact_algorithm(part.V, part.F)
+        self.setup_seconds = time.perf_counter() - t
+
+    def _part_query(self, part, src, limit):
+        if limit is not None:
+            d = self._truncated(part, src, limit)
+            if d is not None:
+                return d
+        return _exact_run(part.solver, src)
+
+    def _truncated(self, part: _Part, src: np.ndarray, limit: float) -> np.ndarray | None:
+        """Distances on the sub-mesh that can hold every path of length <= limit, or None."""
+        reach = limit + part.max_edge * (1.0 + 1e-9)
+        near, _ = cKDTree(part.V[src]).query(part.V, k=1, distance_upper_bound=reach)
+        keep = np.isfinite(near)[part.F].any(axis=1)
+        if keep.sum() > self.truncate_fraction * len(part.F):
+            return None
+        SF, SVI = igl.split_nonmanifold(np.ascontiguousarray(part.F[keep]))
+        # components of the sub-mesh that hold a source (the others lie beyond the limit)
+        m = SVI.size
+        E = np.concatenate([SF[:, [0, 1]], SF[:, [1, 2]], SF[:, [2, 0]]])
+        A = sp.coo_matrix((np.ones(len(E)), (E[:, 0], E[:, 1])), shape=(m, m)).tocsr()
+        _, lab = csgraph.connected_components(A, directed=False)
+        is_src = np.isin(SVI, src)
+        live = np.isin(lab, np.unique(lab[is_src]))
+        if not live.all():
+            new = np.full(m, -1, np.int64)
+            new[live] = np.arange(int(live.sum()))
+            SF = new[SF[live[SF[:, 0]]]]
+            SVI, is_src = SVI[live], is_src[live]
+        d_sub = _exact_run(_exact_algorithm(np.ascontiguousarray(part.V[SVI]), np.ascontiguousarray(SF)), np.flatnonzero(is_src))
+        d = np.full(len(part.V), np.inf)
+        np.minimum.at(d, SVI, d_sub)
+        return d
+
+    def _query_many(self, sets, limit):
+        parallel = (
+            self.workers > 1
+            and len(sets) >= 2
+            and len(sets) * self.n_vertices >= self.min_parallel_work
+            and "fork" in multiprocessing.get_all_start_methods()
+        )
+        if not parallel:
+            return super()._query_many(sets, limit)
+        D = np.empty((len(sets), self.n_vertices))
+        ctx = multiprocessing.get_context("fork")
+        with ctx.Pool(min(self.workers, len(sets)), initializer=_worker_init, initargs=(self,)) as pool:
+            for i, row in enumerate(pool.imap(_worker_query, [(s, limit) for s in sets], chunksize=1)):
+                D[i] = row
+        return D
+
+
+# --------------------------------------------------------------------------- factory
+BACKENDS: dict[str, type[_SolverBase]] = {
+    GeodesicBackend.DIJKSTRA.value: DijkstraSolver,
+    GeodesicBackend.HEAT.value: HeatSolver,
+    GeodesicBackend.EXACT.value: ExactSolver,
+}
+
+_OPTIONS = {
+    "dijkstra": (),
+    "heat": ("t_coef", "library", "intrinsic_delaunay"),
+    "exact": ("workers", "min_parallel_work", "truncate_fraction"),
+}
+
+
+def make_solver(mesh: Mesh, name: str | GeodesicBackend = "heat", **options) -> GeodesicSolver:
+    """Build the geodesic solver for ``mesh`` (factorisations happen here, once).
+
+    Parameters
+    ----------
+    mesh : Mesh
+        The mesh.
+    name : {"heat", "dijkstra", "exact"} or GeodesicBackend
+        The backend (see the module notes for accuracy and cost).
+    **options
+        Backend options: heat ``t_coef``, ``library``, ``intrinsic_delaunay``; exact ``workers``,
+        ``min_parallel_work``, ``truncate_fraction``; dijkstra none.
+
+    Returns
+    -------
+    GeodesicSolver
+        With ``distance`` / ``distances`` in mesh units and ``setup_seconds``.
+
+    Raises
+    ------
+    ConfigError
+        Unknown backend or option.
+    """
+    key = name.value if isinstance(name, GeodesicBackend) else name
+    if key not in BACKENDS:
+        raise ConfigError(f"geodesic backend {name!r} is not one of: {', '.join(BACKENDS)}")
+    unknown = sorted(set(options) - set(_OPTIONS[key]))
+    if unknown:
+        known = ", ".join(_OPTIONS[key]) or "none"
+        raise ConfigError(f"unknown option(s) for the {key} backend: {', '.join(unknown)}; known: {known}")
+    return BACKENDS[key](mesh, **options)

@@ -1,0 +1,303 @@
+"""Geodesic backends against analytic distances on cylinders and spheres, plus the solver contract."""
+
+import igl
+import numpy as np
+import pytest
+
+from igl_slicer.config import GeodesicBackend
+from igl_slicer.errors import ConfigError, GeodesicSourceError, MeshFormatError
+from igl_slicer.geodesics import GeodesicSolver, make_solver
+from igl_slicer.mesh import Mesh
+
+BACKENDS = ["dijkstra", "heat", "exact"]
+
+# Honest per-backend tolerances: mean relative error against the smooth-surface truth.
+MEAN_TOL = {"dijkstra": 0.08, "heat": 0.02, "exact": 0.002}
+# Symmetry |d(a,b) - d(b,a)| relative to d(a,b).
+SYM_TOL = {"dijkstra": 1e-12, "heat": 0.03, "exact": 1e-6}
+
+
+# --------------------------------------------------------------------------- analytic meshes
+def cylinder(n_theta=48, n_rings=25, r=1.0, irregular=False, seed=0):
+    """Open cylinder; ring j at height j * dz with dz = r * 2 pi / n_theta.
+
+    Returns V, F, z, theta. ``irregular`` jitters every vertex along the surface (theta and, off
+    the boundary rings, z) by up to 25 % of the spacing and flips each quad's diagonal at random.
+    """
+    rng = np.random.default_rng(seed)
+    dth = 2 * np.pi / n_theta
+    dz = r * dth
+    theta = np.tile(np.arange(n_theta) * dth, (n_rings, 1))
+    z = np.repeat(np.arange(n_rings) * dz, n_theta).reshape(n_rings, n_theta)
+    if irregular:
+        theta = theta + rng.uniform(-0.25, 0.25, theta.shape) * dth
+        jz = rng.uniform(-0.25, 0.25, z.shape) * dz
+        jz[[0, -1]] = 0.0
+        z = z + jz
+    theta, z = theta.ravel(), z.ravel()
+    V = np.column_stack([r * np.cos(theta), r * np.sin(theta), z])
+    i = np.arange(n_theta)
+    j = np.arange(n_rings - 1)[:, None]
+    a = (j * n_theta + i).ravel()
+    b = (j * n_theta + (i + 1) % n_theta).ravel()
+    c, d = a + n_theta, b + n_theta
+    flip = rng.random(a.size) < 0.5 if irregular else np.zeros(a.size, bool)
+    F1 = np.where(flip[:, None], np.column_stack([a, b, c]), np.column_stack([a, b, d]))
+    F2 = np.where(flip[:, None], np.column_stack([b, d, c]), np.column_stack([a, d, c]))
+    return V, np.vstack([F1, F2]).astype(np.int64), z, theta
+
+
+def icosphere(levels=3):
+    """Unit icosphere (2 + 10 * 4^levels vertices)."""
+    V, F = igl.icosahedron()
+    for _ in range(levels):
+        V, F = igl.upsample(V, F, 1)
+        V = V / np.linalg.norm(V, axis=1, keepdims=True)
+    return np.ascontiguousarray(V), np.ascontiguousarray(F, dtype=np.int64)
+
+
+def rel_err(d, ref, exclude):
+    mask = np.ones(d.size, bool)
+    mask[exclude] = False
+    return np.abs(d[mask] - ref[mask]) / ref[mask]
+
+
+@pytest.fixture(scope="module")
+def regular():
+    V, F, z, theta = cylinder(n_theta=64, n_rings=40, irregular=False)
+    return Mesh(V, F), z, theta
+
+
+@pytest.fixture(scope="module")
+def irregular():
+    V, F, z, theta = cylinder(n_theta=80, n_rings=41, irregular=True, seed=3)
+    return Mesh(V, F), z, theta
+
+
+@pytest.fixture(scope="module")
+def solvers(regular, irregular):
+    return {
+        (which, name): make_solver(mesh, name)
+        for which, (mesh, _, _) in (("regular", regular), ("irregular", irregular))
+        for name in BACKENDS
+    }
+
+
+# --------------------------------------------------------------------------- analytic accuracy
+@pytest.mark.parametrize("which", ["regular", "irregular"])
+@pytest.mark.parametrize("name", BACKENDS)
+def test_distance_from_bottom_ring_is_height(request, solvers, which, name):
+    mesh, z, _ = request.getfixturevalue(which)
+    ring = np.flatnonzero(z == 0)
+    d = solvers[which, name].distance(ring)
+    assert d.shape == (mesh.n_vertices,) and d.dtype == np.float64
+    err = rel_err(d, z, ring)
+    assert err.mean() < MEAN_TOL[name]
+    if which == "regular" and name != "dijkstra":
+        # the regular prism is developable and every vertex sits above a ring vertex: d = z exactly
+        assert err.max() < 1e-3
+    if which == "regular" and name == "dijkstra":
+        assert err.max() < 1e-12  # the shortest edge path is the vertical column
+
+
+@pytest.mark.parametrize("name", BACKENDS)
+def test_single_source_on_cylinder(solvers, regular, irregular, name):
+    for which, (mesh, z, theta) in (("regular", regular), ("irregular", irregular)):
+        src = int(np.argmin(np.abs(z - z.max() / 2) + np.abs(theta - 1.0)))
+        dtheta = np.angle(np.exp(1j * (theta - theta[src])))
+        ref = np.hypot(dtheta, z - z[src])  # r = 1: unrolled cylinder
+        err = rel_err(solvers[which, name].distance(src), ref, [src])
+        if which == "regular" and name == "dijkstra":
+            # one diagonal direction only: paths along the other diagonal are staircases, up to
+            # sqrt(2) = +41 % too long; graph distance is anisotropic on structured meshes
+            assert 0.08 < err.mean() < 0.25 and err.max() < np.sqrt(2) - 1 + 1e-3
+            continue
+        assert err.mean() < MEAN_TOL[name], (which, err.mean())
+        if which == "regular" and name == "exact":
+            # polyhedral truth on the prism uses the chord 2 sin(pi/n) instead of the arc: < 1e-3
+            assert err.max() < 1e-3
+
+
+@pytest.mark.parametrize("name", BACKENDS)
+def test_great_circle_distance_on_sphere(name):
+    V, F = icosphere(4)
+    mesh = Mesh(V, F)
+    src = 7
+    ref = np.arccos(np.clip(V @ V[src], -1.0, 1.0))
+    err = rel_err(make_solver(mesh, name).distance([src]), ref, [src])
+    # the subdivided icosahedron is a near-hexagonal lattice: edge paths are 8.5 % too long on average
+    tol = 0.10 if name == "dijkstra" else MEAN_TOL[name]
+    assert err.mean() < tol
+    if name == "exact":
+        assert err.max() < 2e-3  # the inscribed polyhedron is slightly shorter than the sphere
+
+
+def test_backends_rank_as_documented(solvers, irregular):
+    mesh, z, _ = irregular
+    ring = np.flatnonzero(z == 0)
+    mean = {name: rel_err(solvers["irregular", name].distance(ring), z, ring).mean() for name in BACKENDS}
+    assert mean["exact"] < mean["heat"] < mean["dijkstra"]
+
+
+# --------------------------------------------------------------------------- contract
+@pytest.mark.parametrize("name", BACKENDS)
+def test_zero_on_sources_and_positive_elsewhere(solvers, name):
+    s = solvers["irregular", name]
+    for src in ([0], [5, 400, 1000], np.arange(80)):
+        d = s.distance(src)
+        assert np.all(d[src] == 0.0)
+        others = np.setdiff1d(np.arange(s.mesh.n_vertices), src)
+        assert np.all(d[others] > 0) and np.all(np.isfinite(d))
+
+
+@pytest.mark.parametrize("name", BACKENDS)
+def test_multi_source_is_min_of_singles(solvers, name):
+    s = solvers["irregular", name]
+    src = [3, 777, 1500]
+    multi = s.distance(src)
+    singles = s.distances(src).min(axis=0)
+    if name == "heat":
+        # the heat method blends the fronts where they meet (smoothed minimum): close on average
+        assert np.abs(multi - singles).mean() < 0.03 * singles.mean()
+    else:
+        np.testing.assert_allclose(multi, singles, rtol=1e-12, atol=1e-12)
+
+
+@pytest.mark.parametrize("name", BACKENDS)
+def test_symmetry(solvers, name):
+    s = solvers["irregular", name]
+    pts = np.array([10, 600, 1234, 1600])
+    D = s.distances(pts)[:, pts]
+    off = ~np.eye(len(pts), dtype=bool)
+    asym = np.abs(D - D.T)[off] / D[off]
+    assert asym.max() < SYM_TOL[name]
+
+
+@pytest.mark.parametrize("name", BACKENDS)
+def test_batched_equals_looped(solvers, name):
+    s = solvers["regular", name]
+    sets = [[0], np.array([17]), [40, 900], 500, np.arange(48)]
+    D = s.distances(sets)
+    assert D.shape == (len(sets), s.mesh.n_vertices)
+    for row, src in zip(D, sets):
+        np.testing.assert_array_equal(row, s.distance(src))
+
+
+def test_exact_pool_equals_serial(regular):
+    mesh = regular[0]
+    pooled = make_solver(mesh, "exact", workers=2, min_parallel_work=0)
+    serial = make_solver(mesh, "exact", workers=1)
+    sets = [[0], [300], [600, 601], [1100]]
+    np.testing.assert_array_equal(pooled.distances(sets), serial.distances(sets))
+    np.testing.assert_array_equal(pooled.distances(sets, max_distance=0.7), serial.distances(sets, max_distance=0.7))
+
+
+@pytest.mark.parametrize("name", BACKENDS)
+def test_truncation_contract(solvers, name):
+    s = solvers["irregular", name]
+    r = 0.6
+    for src in ([700], [0, 30]):
+        full = s.distance(src)
+        cut = s.distance(src, max_distance=r)
+        inside = full <= r
+        assert 0 < inside.sum() < full.size  # the radius actually cuts the mesh
+        np.testing.assert_allclose(cut[inside], full[inside], rtol=1e-12, atol=1e-12)
+        assert np.all(np.isinf(cut[~inside]))
+    rows = s.distances([[700], [0, 30]], max_distance=r)
+    np.testing.assert_array_equal(rows[0], s.distance([700], max_distance=r))
+    only_src = s.distance([700], max_distance=0.0)
+    assert only_src[700] == 0 and np.isinf(np.delete(only_src, 700)).all()
+    np.testing.assert_array_equal(s.distance([700], max_distance=np.inf), s.distance([700]))
+
+
+def test_exact_truncation_uses_a_submesh_and_matches_full(irregular):
+    mesh, z, _ = irregular
+    s = make_solver(mesh, "exact")
+    part = s._parts[0]
+    src = np.array([800])
+    sub = s._truncated(part, src, 0.5)
+    assert sub is not None  # a small radius takes the sub-mesh path
+    full = s.distance(src)
+    inside = full <= 0.5
+    np.testing.assert_allclose(sub[inside], full[inside], rtol=1e-12)
+    assert np.all(sub[~inside] > 0.5)
+
+
+# --------------------------------------------------------------------------- components
+@pytest.mark.parametrize("name", BACKENDS)
+def test_other_components_and_unused_vertices_are_unreachable(name):
+    V1, F1, z1, _ = cylinder(16, 8)
+    V2, F2, _, _ = cylinder(16, 8)
+    V = np.vstack([V1, V2 + [5.0, 0, 0], [[9.0, 9.0, 9.0]]])  # last vertex in no face
+    F = np.vstack([F1, F2 + len(V1)])
+    s = make_solver(Mesh(V, F), name)
+    n1 = len(V1)
+    ring = np.flatnonzero(z1 == 0)
+    d = s.distance(ring)
+    assert np.all(np.isfinite(d[:n1])) and np.all(np.isinf(d[n1:]))
+    np.testing.assert_allclose(d[:n1], make_solver(Mesh(V1, F1), name).distance(ring), rtol=1e-9, atol=1e-12)
+    both = s.distance(np.concatenate([ring, ring + n1]))
+    np.testing.assert_allclose(both[n1:-1], d[:n1], rtol=1e-9, atol=1e-12)  # same shape, same field
+    lone = s.distance([len(V) - 1])
+    assert lone[-1] == 0 and np.isinf(lone[:-1]).all()
+
+
+# --------------------------------------------------------------------------- bad input
+@pytest.mark.parametrize("name", BACKENDS)
+@pytest.mark.parametrize(
+    "bad, match",
+    [
+        ([], "no source"),
+        ([0, 10**6], "outside"),
+        ([-1], "outside"),
+        ([0.5], "integers"),
+        (np.array([1.0, 2.0]), "integers"),
+        (np.array([True, False]), "boolean"),
+        (np.array([[0, 1]]), "1-D"),
+    ],
+)
+def test_bad_sources_raise_named_error(solvers, name, bad, match):
+    s = solvers["regular", name]
+    with pytest.raises(GeodesicSourceError, match=match):
+        s.distance(bad)
+    with pytest.raises(GeodesicSourceError, match="source set 1"):
+        s.distances([[0], bad])
+
+
+def test_bad_options_raise(regular):
+    mesh = regular[0]
+    with pytest.raises(ConfigError, match="not one of"):
+        make_solver(mesh, "fast-marching")
+    with pytest.raises(ConfigError, match="unknown option"):
+        make_solver(mesh, "dijkstra", t_coef=2.0)
+    with pytest.raises(ConfigError, match="t_coef"):
+        make_solver(mesh, "heat", t_coef=-1.0)
+    with pytest.raises(ConfigError, match="max_distance"):
+        make_solver(mesh, "dijkstra").distance([0], max_distance=-1.0)
+    with pytest.raises(MeshFormatError, match="Mesh"):
+        make_solver((mesh.V, mesh.F), "heat")
+
+
+def test_factory_accepts_enum_and_options(regular):
+    mesh, z, _ = regular
+    for backend in GeodesicBackend:
+        s = make_solver(mesh, backend)
+        assert isinstance(s, GeodesicSolver) and s.name == backend.value and s.mesh is mesh
+    ring = np.flatnonzero(z == 0)
+    pp = make_solver(mesh, "heat", library="potpourri3d")
+    err = rel_err(pp.distance(ring), z, ring)
+    assert err.mean() < MEAN_TOL["heat"]
+
+
+def test_distances_scale_with_the_mesh(irregular):
+    mesh = irregular[0]
+    scaled = Mesh(mesh.V * 10.0, mesh.F, units="cm")
+    for name in BACKENDS:
+        a = make_solver(mesh, name).distance([100])
+        b = make_solver(scaled, name).distance([100])
+        np.testing.assert_allclose(b, 10.0 * a, rtol=1e-6, atol=1e-9)
+
+
+def test_empty_batch(solvers):
+    out = solvers["regular", "heat"].distances([])
+    assert out.shape == (0, solvers["regular", "heat"].mesh.n_vertices)
