@@ -109,7 +109,9 @@ class Mesh:
     def edges(self) -> np.ndarray:
         """(e, 2) int64 unique undirected edges, each row sorted ascending, rows sorted."""
         E = np.sort(self.F[:, [1, 2, 2, 0, 0, 1]].reshape(-1, 2), axis=1)
-        E = np.unique(E, axis=0)
+        n = np.int64(max(self.n_vertices, 1))
+        keys = np.unique(E[:, 0] * n + E[:, 1])  # 1-D unique on int keys: far faster than axis=0
+        E = np.stack([keys // n, keys % n], axis=1)
         E.setflags(write=False)
         return E
 
