@@ -39,10 +39,11 @@ Interface boundary conformance (eq. 46, 47)
 Coverage, boundary adherence, on-surface error (not in the paper)
     Coverage: the distance from every mesh vertex to the nearest layer polyline. Boundary
     adherence: the distance from every lower-interface vertex to the first layer's polylines and
-    from every upper-interface vertex to the last layer's. Both use exact point-segment distances
-    to the segment of the nearest of the polyline samples spaced h/20 apart (error below
-    ``s^2 / (8 d)`` for spacing s at distance d, and never above s/2). On-surface error: the
-    distance of every layer point to the mesh (libigl AABB tree).
+    from every upper-interface vertex to the last layer's (the first and last layers that have
+    curves). Both use exact point-segment distances to the segment of the nearest of the polyline
+    samples spaced h/20 apart (error below ``s^2 / (8 d)`` for spacing s at distance d, and never
+    above s/2). On-surface error: the distance of every layer point to the mesh (libigl AABB
+    tree).
 
 Statistics are over points (the unique points of closed curves), unweighted: the pipeline's curves
 are resampled uniformly in arc length.
@@ -436,6 +437,8 @@ def boundary_distances(
 ) -> tuple[np.ndarray, np.ndarray]:
     """Distances of lower-interface vertices to the first layer and upper ones to the last (mesh units).
 
+    First and last mean the first and last layers that have curves.
+
     Parameters
     ----------
     mesh : Mesh
@@ -450,8 +453,9 @@ def boundary_distances(
     d_lower, d_upper : (k,) float64
     """
     lo, up = _indices(lower, mesh, "lower"), _indices(upper, mesh, "upper")
-    first = layers[0] if layers else []
-    last = layers[-1] if layers else []
+    filled = [curves for curves in layers if len(curves)]
+    first = filled[0] if filled else []
+    last = filled[-1] if filled else []
     return polyline_distance(mesh.V[lo], first, spacing), polyline_distance(mesh.V[up], last, spacing)
 
 
@@ -726,25 +730,6 @@ def evaluate(
 
 
 # ============================================================================ reporting
-_ROWS = (
-    ("layers / curves / open", None),
-    ("conformance (eq. 47)", "conformance"),
-    ("path length", "path_length"),
-    ("h_eff / h median", "h_eff_rel_median"),
-    ("h_eff / h IQR", "h_eff_rel_iqr"),
-    ("h_eff / h p5 .. p95", None),
-    ("h_eff in [0.5h, 1.5h]", "h_eff_rel_in_band"),
-    ("points without h_eff", None),
-    ("gradient eq. 44 median / IQR / p95 / mean", None),
-    ("normalised eq. 45 (1/mm) median / IQR / p95 / mean", None),
-    ("coverage max / p95", None),
-    ("vertices within h of a layer", "coverage_within_h"),
-    ("lower interface to first layer max / mean", None),
-    ("upper interface to last layer max / mean", None),
-    ("on-surface error max / mean", None),
-)
-
-
 def _f(v, fmt=".4g") -> str:
     return "-" if v is None else format(v, fmt)
 
@@ -754,31 +739,35 @@ def _mm(s, key) -> str:
     return "-" if v is None else f"{v:.4g} mm ({_f(r, '.3g')} h)"
 
 
+def _four(s, key, unit="") -> str:
+    return " / ".join(_f(s.get(f"{key}_{q}{unit}")) for q in ("median", "iqr", "p95", "mean"))
+
+
 def format_table(summary: dict) -> str:
     """A compact two-column text table of :meth:`Evaluation.summary`."""
     s = summary
-    g = [_f(s.get(f"gradient_{k}")) for k in ("median", "iqr", "p95", "mean")]
-    ng = [_f(s.get(f"normalised_gradient_{k}_per_mm")) for k in ("median", "iqr", "p95", "mean")]
-    values = {
-        "layers / curves / open": f"{s['layers']} / {s['curves']} / {s['open_curves']}",
-        "conformance (eq. 47)": _f(s["conformance"]),
-        "path length": f"{_f(s['path_length_mm'], '.6g')} mm",
-        "h_eff / h median": _f(s["h_eff_rel_median"]),
-        "h_eff / h IQR": _f(s["h_eff_rel_iqr"]),
-        "h_eff / h p5 .. p95": f"{_f(s['h_eff_rel_p5'])} .. {_f(s['h_eff_rel_p95'])}",
-        "h_eff in [0.5h, 1.5h]": _f(s["h_eff_rel_in_band"]),
-        "points without h_eff": f"{s['h_eff_missing']} of {s['h_eff_points']} (layers 1..)",
-        "gradient eq. 44 median / IQR / p95 / mean": " / ".join(g),
-        "normalised eq. 45 (1/mm) median / IQR / p95 / mean": " / ".join(ng),
-        "coverage max / p95": f"{_mm(s, 'coverage_max')} / {_mm(s, 'coverage_p95')}",
-        "vertices within h of a layer": _f(s["coverage_within_h"]),
-        "lower interface to first layer max / mean": f"{_mm(s, 'lower_adherence_max')} / {_mm(s, 'lower_adherence_mean')}",
-        "upper interface to last layer max / mean": f"{_mm(s, 'upper_adherence_max')} / {_mm(s, 'upper_adherence_mean')}",
-        "on-surface error max / mean": f"{_mm(s, 'surface_error_max')} / {_mm(s, 'surface_error_mean')}",
-    }
-    width = max(len(label) for label, _ in _ROWS)
+    rows = [
+        ("layers / curves / open", f"{s['layers']} / {s['curves']} / {s['open_curves']}"),
+        ("conformance (eq. 47)", _f(s["conformance"])),
+        ("path length", f"{_f(s['path_length_mm'], '.6g')} mm"),
+        ("h_eff / h median", _f(s["h_eff_rel_median"])),
+        ("h_eff / h IQR", _f(s["h_eff_rel_iqr"])),
+        ("h_eff / h p5 .. p95", f"{_f(s['h_eff_rel_p5'])} .. {_f(s['h_eff_rel_p95'])}"),
+        (f"h_eff in [{H_BAND[0]}h, {H_BAND[1]}h]", _f(s["h_eff_rel_in_band"])),
+        ("points without h_eff", f"{s['h_eff_missing']} of {s['h_eff_points']} (layers 1..)"),
+        ("gradient eq. 44 median / IQR / p95 / mean", _four(s, "gradient")),
+        ("normalised eq. 45 (1/mm) median / IQR / p95 / mean", _four(s, "normalised_gradient", "_per_mm")),
+        ("coverage max / p95", f"{_mm(s, 'coverage_max')} / {_mm(s, 'coverage_p95')}"),
+        ("vertices within h of a layer", _f(s["coverage_within_h"])),
+        ("lower interface to first layer max / mean",
+         f"{_mm(s, 'lower_adherence_max')} / {_mm(s, 'lower_adherence_mean')}"),
+        ("upper interface to last layer max / mean",
+         f"{_mm(s, 'upper_adherence_max')} / {_mm(s, 'upper_adherence_mean')}"),
+        ("on-surface error max / mean", f"{_mm(s, 'surface_error_max')} / {_mm(s, 'surface_error_mean')}"),
+    ]
+    width = max(len(label) for label, _ in rows)
     lines = [f"target layer height h = {_f(s['layer_height_mm'])} mm"]
-    lines += [f"  {label:<{width}}  {values[label]}" for label, _ in _ROWS]
+    lines += [f"  {label:<{width}}  {value}" for label, value in rows]
     return "\n".join(lines)
 
 

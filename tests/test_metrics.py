@@ -218,6 +218,9 @@ def test_adherence_and_surface_error_measure_offsets():
     assert s["lower_adherence_max_rel"] == pytest.approx(0.2, abs=1e-9)
     assert s["upper_adherence_max_mm"] == pytest.approx(1.0, abs=1e-9)  # last ring 1 mm above the top loop
     assert s["surface_error_max_mm"] == pytest.approx(1.0, abs=1e-9)
+    # an empty last level (a planar cut past the top) does not hide the last ring
+    s = evaluate(tube_layers() + [[]], mesh, H, lower=LOWER, upper=UPPER).summary()
+    assert s["layers"] == 14 and s["upper_adherence_max_mm"] == pytest.approx(0.0, abs=1e-9)
 
 
 def test_results_do_not_depend_on_mesh_units():
