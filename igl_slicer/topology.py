@@ -123,19 +123,25 @@ def ordered_one_rings(F: np.ndarray, n_vertices: int) -> OneRings:
     cc = F[:, [2, 0, 1]].reshape(-1)
     n_corners = cv.size
 
-    out_key = cv * n + cb  # directed edge v -> b, owned by corner k
-    key_order = np.argsort(out_key, kind="stable")
-    sorted_keys = out_key[key_order]
-    dup = sorted_keys[1:] == sorted_keys[:-1]
-    if dup.any():
-        _raise_edge_error(F, n, sorted_keys[1:][dup])
+    # half-edge k = corner k's outgoing edge v -> b; its twin b -> v is found by sorting the
+    # undirected keys (twins are adjacent in that order)
+    lo, hi = np.minimum(cv, cb), np.maximum(cv, cb)
+    ukey = lo * n + hi
+    key_order = np.argsort(ukey)
+    sorted_keys = ukey[key_order]
+    same = sorted_keys[1:] == sorted_keys[:-1]
+    if same.size and (same[1:] & same[:-1]).any():  # three half-edges on one edge
+        _raise_edge_error(F, n, cv * n + cb)
+    first, second = key_order[:-1][same], key_order[1:][same]
+    if (cv[first] == cv[second]).any():  # both faces use the edge in the same direction
+        _raise_edge_error(F, n, cv * n + cb)
+    twin = np.full(n_corners, -1, dtype=np.int64)
+    twin[first], twin[second] = second, first
 
-    # successor corner: the one owning directed edge v -> c
-    want = cv * n + cc
-    pos = np.searchsorted(sorted_keys, want)
-    pos_c = np.minimum(pos, max(n_corners - 1, 0))
-    found = (pos < n_corners) & (sorted_keys[pos_c] == want) if n_corners else np.zeros(0, dtype=bool)
-    succ = np.where(found, key_order[pos_c], -1)
+    # successor of corner (v, b, c): the corner owning v -> c, the twin of c -> v (owned by c's corner)
+    corner_of_c = (np.arange(n_corners, dtype=np.int64) // 3) * 3 + (np.arange(n_corners) % 3 + 2) % 3
+    succ = twin[corner_of_c]
+    found = succ != -1
     pred = np.full(n_corners, -1, dtype=np.int64)
     pred[succ[found]] = np.flatnonzero(found)
 
@@ -151,10 +157,9 @@ def ordered_one_rings(F: np.ndarray, n_vertices: int) -> OneRings:
     closed = (counts > 0) & (n_heads == 0)
 
     # break every closed cycle at its vertex's lowest corner index (deterministic start)
-    by_vertex = np.argsort(cv, kind="stable")
-    first_corner = np.zeros(n + 1, dtype=np.int64)
-    np.cumsum(counts, out=first_corner[1:])
-    roots = by_vertex[first_corner[:-1][closed]]
+    lowest_corner = np.full(n, n_corners, dtype=np.int64)
+    np.minimum.at(lowest_corner, cv, np.arange(n_corners, dtype=np.int64))
+    roots = lowest_corner[closed]
     tails_of_roots = pred[roots]
     pred[roots] = -1
     succ = succ.copy()
@@ -190,10 +195,12 @@ def ordered_one_rings(F: np.ndarray, n_vertices: int) -> OneRings:
     return OneRings(ptr, nbr, closed)
 
 
-def _raise_edge_error(F: np.ndarray, n: int, dup_keys: np.ndarray) -> None:
+def _raise_edge_error(F: np.ndarray, n: int, directed_keys: np.ndarray) -> None:
     """Explain a directed edge used twice: non-manifold edge or inconsistent orientation."""
     und = np.sort(F[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1)
     _, edge_count = np.unique(und[:, 0] * n + und[:, 1], return_counts=True)
+    keys, key_count = np.unique(directed_keys, return_counts=True)
+    dup_keys = keys[key_count > 1]
     a, b = dup_keys // n, dup_keys % n
     pairs = ", ".join(f"({int(x)}, {int(y)})" for x, y in zip(a[:5], b[:5]))
     if (edge_count > 2).any():
