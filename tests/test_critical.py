@@ -444,8 +444,6 @@ def test_monkey_split_into_two_saddles_is_clustered():
     m = Mesh(V, F)
     f = V[:, 0] ** 3 - 3 * V[:, 0] * V[:, 1] ** 2
     cp = find_critical_points(m, f)
-    if cp.candidates.vertex.size < 2:
-        pytest.skip("the monkey saddle did not split on this triangulation")
     assert cp.candidates.multiplicity.tolist() == [1, 1]
     assert cp.cluster_id.tolist() == [0, 0]
     # representative: the highest confidence
@@ -564,6 +562,24 @@ def test_clustering_with_a_solver_matches_dijkstra():
     for k, s in enumerate(a.saddles):
         assert a.confidence[k] == conf[ids == k].max()
         assert s in vert[ids == k]
+
+
+@pytest.mark.parametrize("backend", ["dijkstra", "heat"])
+def test_clustering_with_the_project_solvers(backend):
+    from igl_slicer.geodesics import make_solver
+
+    V, F, center = disk_with_center(0.0005)  # the monkey splits into two saddles here
+    m = Mesh(V, F)
+    f = V[:, 0] ** 3 - 3 * V[:, 0] * V[:, 1] ** 2
+    cp = find_critical_points(m, f, solver=make_solver(m, backend))
+    assert cp.candidates.vertex.size == 2 and cp.saddles.size == 1 and cp.multiplicity.tolist() == [2]
+    V, F, loop = pants(HOLES[2], 0.001)
+    V = noisy(V, F, 0.05, 0, keep=loop >= 0)
+    m = Mesh(V, F)
+    ref = find_critical_points(m)
+    cp = find_critical_points(m, solver=make_solver(m, backend))
+    np.testing.assert_array_equal(cp.saddles, ref.saddles)
+    assert cp.saddles.size == 3 and cp.euler_balance == -3
 
 
 def test_symbolic_rank_breaks_ties_by_index():
