@@ -62,7 +62,7 @@ class Boundaries:
         ]
 
 
-def classify_boundaries(mesh: Mesh, axis="z", delta: float = 0.05, solver=None) -> Boundaries:
+def classify_boundaries(mesh: Mesh, axis="z", delta: float = 0.05, solver=None, middle: str = "material") -> Boundaries:
     """Find and classify the boundary loops of ``mesh``.
 
     Parameters
@@ -73,7 +73,9 @@ def classify_boundaries(mesh: Mesh, axis="z", delta: float = 0.05, solver=None) 
     delta : float
         Tolerance of eq. 13-14, a fraction of the spread of loop means, in (0, 0.5).
     solver : GeodesicSolver, optional
-        Used only when a loop lies in the middle range; graph Dijkstra otherwise.
+        Used only by the ``"geodesic"`` rule for middle-range loops; graph Dijkstra otherwise.
+    middle : {"material", "geodesic"}
+        Rule for loops in the middle range (see the module docstring).
 
     Returns
     -------
@@ -104,12 +106,16 @@ def classify_boundaries(mesh: Mesh, axis="z", delta: float = 0.05, solver=None) 
     upper = mu > hi - delta * spread  # eq. 13
     lower = mu < lo + delta * spread  # eq. 14
     side = np.where(upper, UPPER, np.where(lower, LOWER, ""))
-    middle = np.flatnonzero(side == "")
+    rule = middle
+    middle_loops = np.flatnonzero(side == "")
     by_distance = np.zeros(len(loops), dtype=bool)
-    if middle.size:
-        side = _assign_middle(mesh, loops, side, middle, solver)
-        by_distance[middle] = True
-        log.info("%d middle-range loop(s) assigned by geodesic proximity", middle.size)
+    if middle_loops.size:
+        if rule == "geodesic":
+            side = _assign_by_distance(mesh, loops, side, middle_loops, solver)
+        else:
+            side = _assign_by_material(mesh, loops, side, middle_loops, heights)
+        by_distance[middle_loops] = True
+        log.info("%d middle-range loop(s) assigned by the %s rule", middle_loops.size, rule)
     out = tuple(
         BoundaryLoop(np.asarray(loop, dtype=np.int64), str(side[j]), float(mu[j]), bool(by_distance[j]))
         for j, loop in enumerate(loops)
@@ -117,7 +123,23 @@ def classify_boundaries(mesh: Mesh, axis="z", delta: float = 0.05, solver=None) 
     return Boundaries(out, a)
 
 
-def _assign_middle(mesh, loops, side, middle, solver):
+def _assign_by_material(mesh, loops, side, middle, heights):
+    """Upper where the surface leaves the loop downwards along the axis, lower otherwise."""
+    side = side.copy()
+    E = mesh.edges
+    on_boundary = mesh.boundary_vertices
+    for j in middle:
+        on_loop = np.zeros(mesh.n_vertices, dtype=bool)
+        on_loop[loops[j]] = True
+        a, b = E[:, 0], E[:, 1]
+        out = (on_loop[a] & ~on_boundary[b]) | (on_loop[b] & ~on_boundary[a])
+        inner = np.where(on_loop[E[out, 0]], E[out, 1], E[out, 0])
+        rim = np.where(on_loop[E[out, 0]], E[out, 0], E[out, 1])
+        side[j] = UPPER if np.mean(heights[inner] - heights[rim]) < 0 else LOWER
+    return side
+
+
+def _assign_by_distance(mesh, loops, side, middle, solver):
     """Give each middle loop the side of the geodesically nearest classified loop."""
     side = side.copy()
     dist = {}

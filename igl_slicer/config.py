@@ -56,9 +56,13 @@ class BoundaryReading(str, Enum):
 @dataclass(frozen=True)
 class BoundaryConfig:
     delta: float = 0.05  #: classification tolerance of eq. 13-14, in (0, 0.5)
+    #: rule for loops in the middle range: "material" (the side the surface leaves the loop towards)
+    #: or "geodesic" (the paper's: the side of the geodesically nearest classified loop)
+    middle: str = "material"
 
     def validate(self) -> None:
         _check(0.0 < self.delta < 0.5, f"boundaries.delta must lie in (0, 0.5), got {self.delta}")
+        _check(self.middle in ("material", "geodesic"), f"boundaries.middle must be material or geodesic, got {self.middle!r}")
 
 
 @dataclass(frozen=True)

@@ -110,7 +110,8 @@ def tagas_levels(
     Returns
     -------
     LevelPlan
-        ``tau[0] == 0`` and ``tau[-1] == 1`` exactly.
+        ``tau[0] == 0`` and ``tau[-1] == 1`` exactly; the last step is at least half of the step
+        rule's value (a remainder below half a step is merged into the last layer).
     """
     N = initial_intervals(layer_height, g_eff)
     alpha, lo, hi = config.alpha, config.step_min, config.step_max
@@ -129,7 +130,9 @@ def tagas_levels(
         step = (1.0 - alpha) * uniform + alpha * adaptive  # eq. 31
         step = min(max(step, lo), min(hi, 1.0 - tau))  # eq. 32
         nxt = tau + step  # eq. 33
-        if nxt >= 1.0 - lo:  # terminal condition: the last level is exactly 1
+        # terminal condition (paper: tau >= 1 - delta_min). We also end when less than half a
+        # step would remain: the paper's rule leaves a sliver layer there (steps of 5e-4 seen).
+        if nxt >= 1.0 - lo or 1.0 - nxt < 0.5 * step:
             nxt = 1.0
         steps.append(nxt - tau)
         tau, m = nxt, m + 1

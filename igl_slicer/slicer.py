@@ -135,7 +135,8 @@ def slice_mesh(
     timings["geodesic_setup"] = time.perf_counter() - t
 
     t = time.perf_counter()
-    boundaries = classify_boundaries(mesh, config.axis, config.boundaries.delta, solver=solver)
+    boundaries = classify_boundaries(mesh, config.axis, config.boundaries.delta, solver=solver,
+                                     middle=config.boundaries.middle)
     timings["boundaries"] = time.perf_counter() - t
 
     t = time.perf_counter()

@@ -60,7 +60,7 @@ def test_alpha_one_is_purely_adaptive():
     steps = np.diff(plan.tau)
     expected = 15.0 * (1.0 + plan.tau[:-1]) / 300.0
     np.testing.assert_allclose(steps[:-1], expected[:-1], rtol=1e-12)
-    assert steps[-1] <= expected[-1] + 1e-12  # the last step is cut at tau = 1
+    assert steps[-1] <= 1.5 * expected[-1]  # the last step ends at tau = 1 (a remainder < half a step merged)
 
 
 def test_hybrid_is_the_blend_and_clamped():
@@ -86,3 +86,11 @@ def test_levels_increase_from_zero_to_one(alpha, h, g):
 
 def test_effective_gradient_is_the_median():
     assert effective_gradient(np.array([1.0, 100.0, 2.0])) == 2.0
+
+
+def test_no_sliver_last_layer():
+    # steps of 0.0149 leave 0.0053 before tau = 1: merged into the last layer instead of a sliver
+    plan = run(1.0, lambda tau: 0.0149 / 15.0)
+    steps = np.diff(plan.tau)
+    assert plan.tau[-1] == 1.0 and steps[-1] >= 0.5 * 0.0149
+    assert np.all(steps[:-1] == pytest.approx(0.0149))
