@@ -58,7 +58,9 @@ def initial_intervals(layer_height: float, g_eff: float) -> int:
     step = layer_height * g_eff
     if not np.isfinite(step) or step <= 0:
         return 1
-    return max(1, int(np.floor(1.0 / step)))
+    # floor of a value that is an integer up to round-off (a part exactly 20 layers tall) must not
+    # lose a layer: a relative slack of 1e-9 absorbs the round-off of the gradient
+    return max(1, int(np.floor((1.0 / step) * (1.0 + 1e-9))))
 
 
 @dataclass(frozen=True)

@@ -34,6 +34,7 @@ def test_initial_intervals():
     assert initial_intervals(15.0, 1 / 300.0) == 20  # 300 mm of field, 15 mm layers
     assert initial_intervals(1000.0, 1 / 300.0) == 1  # never below one interval
     assert initial_intervals(15.0, 0.0) == 1
+    assert initial_intervals(15.0, (1.0 - 1e-13) / 300.0) == 20  # round-off does not cost a layer
 
 
 def run(alpha, g_of_tau, h=15.0, g_eff=1 / 300.0, **kw):
