@@ -1,5 +1,6 @@
 """Critical points (paper sec. 2.1.1): raw detector, Euler balance, refinements."""
 
+import functools
 import json
 
 import igl
@@ -645,3 +646,101 @@ def test_config_errors():
         find_critical_points(Mesh(V, F), config={"persistence": 0.1})
     with pytest.raises(ConfigError):
         find_critical_points(Mesh(V, F), config=CriticalConfig(persistence=1.5))
+
+
+# ------------------------------------------------------------------------------------ project shapes
+
+@functools.lru_cache(maxsize=None)
+def _shape(kind, items):
+    shapes = pytest.importorskip("igl_slicer.shapes")  # written by another helper
+    return getattr(shapes, kind)(**dict(items))
+
+
+def shape(kind, **kw):
+    """A cached :mod:`igl_slicer.shapes` surface (each is built once per test session)."""
+    return _shape(kind, tuple(sorted(kw.items())))
+
+
+def shape_noise(V, F, amount, seed, mode):
+    """Gaussian vertex noise of ``amount`` mean edge lengths, along the normals or in the tangent planes."""
+    m = Mesh(V, F)
+    rng = np.random.default_rng(seed)
+    N = m.vertex_normals
+    if mode == "normal":
+        step = rng.normal(0.0, amount * m.mean_edge_length, len(V))[:, None] * N
+    else:
+        step = rng.normal(0.0, amount * m.mean_edge_length, V.shape)
+        step -= np.sum(step * N, axis=1, keepdims=True) * N
+    return V + step
+
+
+#: (generator, arguments, expected saddles); no interior extrema are expected on any of them
+SHAPES = [
+    ("tube", {"irregular": True, "seed": 0}, 0),
+    ("tube", {"irregular": True, "seed": 1, "tilt_lower_deg": 20.0}, 0),
+    ("branch", {"target_vertices": 2500, "seed": 0}, 1),
+    ("branch", {"target_vertices": 2500, "seed": 1, "tilt_lower_deg": 15.0, "tilt_upper_deg": -10.0}, 1),
+    ("ladder", {"k_rungs": 1, "target_vertices": 2500}, 2),
+    ("ladder", {"k_rungs": 2, "target_vertices": 3500, "seed": 1}, 4),
+    ("ladder", {"k_rungs": 4, "height": 1000.0, "target_vertices": 6000, "seed": 2}, 8),
+    ("truss_segment", {"genus": 2, "target_vertices": 4000, "seed": 0}, 6),
+    ("truss_segment", {"genus": 3, "target_vertices": 4000, "seed": 1}, 8),
+    ("truss_segment", {"genus": 3, "target_vertices": 12000, "seed": 1}, 8),
+    ("truss_segment", {"genus": 6, "target_vertices": 8000, "seed": 3, "stagger": 40.0}, 14),
+    ("truss_segment", {"genus": 10, "target_vertices": 12000, "seed": 2, "tilt_upper_deg": 10.0}, 22),
+]
+
+
+def _id(case):
+    kind, kw, _ = case
+    return kind + "-" + "-".join(f"{k}={v}" for k, v in kw.items())
+
+
+@pytest.mark.parametrize("case", SHAPES, ids=[_id(c) for c in SHAPES])
+def test_shapes_balance_and_counts_with_noise(case):
+    """Raw and refined balance == chi on every shape, clean and with 1-5 % normal or tangential noise;
+    the refined saddle count is the noise-free one (-chi: no extrema, simple saddles)."""
+    kind, kw, expected = case
+    sh = shape(kind, **kw)
+    m0 = Mesh(sh.V, sh.F)
+    chi = 2 - 2 * sh.genus - sh.n_lower - sh.n_upper
+    assert m0.euler_characteristic == chi and expected == -chi
+    clean = find_critical_points(m0)
+    assert_balanced(clean, chi, m0, transversal=True)
+    assert clean.saddles.size == expected and set(clean.multiplicity.tolist()) <= {1}
+    assert clean.maxima.size == clean.minima.size == 0
+    for amount, mode, seed in [(0.01, "normal", 0), (0.03, "tangential", 1), (0.05, "normal", 2), (0.05, "tangential", 3)]:
+        m = Mesh(shape_noise(sh.V, sh.F, amount, seed, mode), sh.F)
+        cp = find_critical_points(m)
+        assert_balanced(cp, chi, m, transversal=True)
+        assert cp.saddles.size == expected, (amount, mode)
+        assert cp.maxima.size == cp.minima.size == 0
+
+
+def test_branch_saddle_is_at_the_crotch():
+    sh = shape("branch", target_vertices=2500, seed=0)
+    cp = find_critical_points(Mesh(sh.V, sh.F))
+    (s,) = cp.saddles
+    x, y, z = sh.V[s]
+    height, radius = 600.0, 40.0  # the generator's defaults
+    # between the arms, in their plane (x-z, up to the 4 deg jitter), above the trunk's junction
+    assert abs(x) < 0.5 * radius and abs(y) < 0.5 * radius
+    assert 0.35 * height < z < 0.65 * height
+    # the highest vertex of the lower part: the crotch is where the sublevel sets split
+    above = sh.V[:, 2] > z
+    _, labels = csgraph.connected_components(Mesh(sh.V, sh.F).edge_graph[above][:, above], directed=False)
+    assert labels.max() + 1 == 2
+
+
+def test_ladder_saddles_lie_on_the_rungs():
+    k = 3
+    sh = shape("ladder", k_rungs=k, target_vertices=4000, seed=0)
+    cp = find_critical_points(Mesh(sh.V, sh.F))
+    assert cp.saddles.size == 2 * k
+    P = sh.V[cp.saddles][np.argsort(sh.V[cp.saddles, 2])]
+    spacing, radius = 200.0, 30.0  # the generator's defaults
+    # in the ladder's plane, between the posts (on the rungs' junction fillets, not on the posts)
+    assert np.all(np.abs(P[:, 1]) < 0.5 * radius)
+    assert np.all(np.abs(P[:, 0]) < spacing / 2 - 0.5 * radius)
+    # one saddle at each end of every rung: consecutive pairs by height sit at opposite posts
+    assert np.all(np.sign(P[0::2, 0]) == -np.sign(P[1::2, 0]))
