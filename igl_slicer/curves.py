@@ -742,20 +742,14 @@ def _closest_on_polyline(X: np.ndarray, P: np.ndarray) -> tuple[np.ndarray, np.n
     return Q, piece
 
 
-def _allowed_faces(mesh: Mesh, faces: np.ndarray) -> np.ndarray:
-    """(m,) bool: faces sharing a vertex with any of ``faces``."""
-    ptr, vf = mesh.vertex_faces
-    verts = np.unique(mesh.F[faces])
-    starts, counts = ptr[verts], ptr[verts + 1] - ptr[verts]
-    offs = np.repeat(starts - np.r_[0, np.cumsum(counts)[:-1]], counts) + np.arange(int(counts.sum()))
-    mask = np.zeros(mesh.n_faces, dtype=bool)
-    mask[vf[offs]] = True
-    return mask
-
-
 # ==================================================================================== one level
 def finish_polyline(mesh: Mesh, poly: Polyline, config: CurvesConfig, projector: SurfaceProjector) -> Curve:
-    """Phases 5-6 for one assembled polyline, ending on the surface (see the module docstring).
+    """Phases 5-6 for one assembled polyline (see :func:`finish_polylines`)."""
+    return finish_polylines(mesh, [poly], config, projector)[0]
+
+
+def finish_polylines(mesh: Mesh, polys, config: CurvesConfig, projector: SurfaceProjector) -> list[Curve]:
+    """Phases 5-6 for assembled polylines, ending on the surface; surface queries are batched.
 
     A polyline lying entirely on boundary vertices (a terminal level on its loop) is resampled
     along itself, unsmoothed, so the first and last layers are the interfaces. Every other one is
@@ -766,64 +760,101 @@ def finish_polyline(mesh: Mesh, poly: Polyline, config: CurvesConfig, projector:
     projection is rejected, and the point replaced by the closest point of the raw polyline
     (which lies on the surface by construction), when it lands on a face that does not share a
     vertex with the faces the raw curve crosses (a jump to another sheet of a thin part), or when
-    it reverses the direction of travel (a fold, e.g. at a sharp turn near a saddle).
+    it reverses the direction of travel (a fold, e.g. at a sharp turn near a saddle). The closest-
+    point queries of all polylines go to the AABB tree in one call per pass.
     """
-    P, closed, s = poly.points, poly.closed, int(config.samples)
-    if poly.edge_ids is None or poly.faces is None:
-        raise FieldError("finish_polyline needs a polyline from assemble() (with edge ids and faces), not a soup")
-    if _on_boundary(mesh, poly):
-        lam, cum = _arclength_grid(P, s)
-        Q = resample_polyline(P, s)
-        piece = np.clip(np.searchsorted(cum, lam, side="right") - 1, 0, P.shape[0] - 2)
-        faces = poly.faces[piece]
-        bary = projector.barycentric(Q, faces)
-        if closed:
-            faces[-1] = faces[0]
-        return _make_curve(poly, Q, faces, projector.normals(faces, bary))
+    s = int(config.samples)
+    out: list[Curve | None] = [None] * len(polys)
+    todo, smoothed = [], []
+    for i, poly in enumerate(polys):
+        if poly.edge_ids is None or poly.faces is None:
+            raise FieldError("finish_polyline needs a polyline from assemble() (with edge ids and faces), not a soup")
+        if _on_boundary(mesh, poly):
+            out[i] = _loop_curve(poly, s, projector)
+            continue
+        n = poly.n_distinct
+        R = resample_polyline(poly.points, n + 1 if poly.closed else n)
+        todo.append(i)
+        smoothed.append(resample_polyline(smooth_polyline(R, poly.closed, config.savgol_window, config.savgol_order), s))
+    if todo:
+        batch = [polys[i] for i in todo]
+        allowed = _AllowedFaces(mesh, batch)
+        S = np.stack(smoothed)
+        Q, faces = _project_guarded(S, batch, allowed, projector)
+        # a second pass evens out the spacing that projection stretched at the facets' creases
+        Q = np.stack([resample_polyline(q, s) for q in Q])
+        Q, faces = _project_guarded(Q, batch, allowed, projector)
+        bary = projector.barycentric(Q.reshape(-1, 3), faces.reshape(-1))
+        N = projector.normals(faces.reshape(-1), bary).reshape(Q.shape)
+        for j, i in enumerate(todo):
+            out[i] = _make_curve(batch[j], Q[j], faces[j], N[j])
+    return out
 
-    n = poly.n_distinct
-    R = resample_polyline(P, n + 1 if closed else n)
-    S = resample_polyline(smooth_polyline(R, closed, config.savgol_window, config.savgol_order), s)
-    allowed = _allowed_faces(mesh, poly.faces)
-    Q, faces = _project_guarded(S, poly, allowed, projector)
-    # a second pass evens out the spacing that projection stretched at the facets' creases
-    Q, faces = _project_guarded(resample_polyline(Q, s), poly, allowed, projector)
+
+def _loop_curve(poly: Polyline, s: int, projector: SurfaceProjector) -> Curve:
+    """A polyline on boundary vertices, resampled along itself (a terminal level)."""
+    P, closed = poly.points, poly.closed
+    lam, cum = _arclength_grid(P, s)
+    Q = resample_polyline(P, s)
+    piece = np.clip(np.searchsorted(cum, lam, side="right") - 1, 0, P.shape[0] - 2)
+    faces = poly.faces[piece]
     bary = projector.barycentric(Q, faces)
+    if closed:
+        faces[-1] = faces[0]
     return _make_curve(poly, Q, faces, projector.normals(faces, bary))
 
 
-def _project_guarded(S: np.ndarray, poly: Polyline, allowed: np.ndarray, projector: SurfaceProjector):
-    """Closest surface points of ``S`` (s, 3), rejecting sheet jumps and folds (see finish_polyline).
+class _AllowedFaces:
+    """Per polyline, the faces that share a vertex with the faces its raw curve crosses."""
+
+    def __init__(self, mesh: Mesh, polys):
+        self._F = mesh.F
+        self._n = np.int64(mesh.n_vertices)
+        keys = [j * self._n + np.unique(mesh.F[p.faces]) for j, p in enumerate(polys)]
+        self._keys = np.concatenate(keys)  # sorted: j ascending, vertices ascending within j
+
+    def test(self, curve: np.ndarray, faces: np.ndarray) -> np.ndarray:
+        q = curve[:, None] * self._n + self._F[faces]  # (k, 3) keys of the faces' corners
+        pos = np.minimum(np.searchsorted(self._keys, q), self._keys.size - 1)
+        return (self._keys[pos] == q).any(axis=1)
+
+
+def _project_guarded(S: np.ndarray, polys, allowed: _AllowedFaces, projector: SurfaceProjector):
+    """Closest surface points of ``S`` (k, s, 3), rejecting sheet jumps and folds (see finish_polylines).
 
     Open curves keep their two ends (on boundary edges); closed ones stay explicitly closed.
     """
-    s, closed, P = S.shape[0], poly.closed, poly.points
-    inner = np.arange(s - 1) if closed else np.arange(1, s - 1)
+    k, s, _ = S.shape
+    closed = np.array([p.closed for p in polys])
+    inner = np.ones((k, s), dtype=bool)
+    inner[:, -1] = False
+    inner[~closed, 0] = False
     Qi, fi, _ = projector.project(S[inner])
-    ok = allowed[fi]
-    # fold test: each projected step must keep the direction of its unprojected step
-    Qn = np.vstack([Qi, Qi[:1]]) if closed else np.vstack([S[:1], Qi, S[-1:]])
-    back = np.einsum("ij,ij->i", np.diff(Qn, axis=0), np.diff(S, axis=0)) <= 0.0
-    flip = np.zeros(s, dtype=bool)
-    flip[:-1] |= back
-    flip[1:] |= back
-    if closed:
-        flip[0] |= flip[-1]
-        flip = flip[:-1]
-    else:
-        flip = flip[1:-1]
-    bad = ~ok | flip
-    if bad.any():
-        log.debug("curve %d: %d of %d projections replaced by raw-curve points", poly.component, int(bad.sum()), s)
-        Qr, piece = _closest_on_polyline(S[inner[bad]], P)
-        Qi[bad], fi[bad] = Qr, poly.faces[piece]
+    curve = np.nonzero(inner)[0]
+    ok = allowed.test(curve, fi)
     Q = S.copy()
-    faces = np.empty(s, dtype=np.int64)
+    Q[inner] = Qi
+    Q[closed, -1] = Q[closed, 0]
+    # fold test: each projected step must keep the direction of its unprojected step
+    back = np.einsum("kij,kij->ki", np.diff(Q, axis=1), np.diff(S, axis=1)) <= 0.0
+    flip = np.zeros((k, s), dtype=bool)
+    flip[:, :-1] |= back
+    flip[:, 1:] |= back
+    flip[closed, 0] |= flip[closed, -1]
+    bad = (~ok) | flip[inner]
+    faces = np.zeros((k, s), dtype=np.int64)
+    if bad.any():
+        log.debug("%d of %d projections replaced by raw-curve points", int(bad.sum()), bad.size)
+        rows = np.nonzero(inner)
+        for j in np.unique(curve[bad]):
+            sel = bad & (curve == j)
+            Qr, piece = _closest_on_polyline(S[j, rows[1][sel]], polys[j].points)
+            Qi[sel], fi[sel] = Qr, polys[j].faces[piece]
+    Q = S.copy()
     Q[inner], faces[inner] = Qi, fi
-    if closed:
-        Q[-1], faces[-1] = Q[0], faces[0]
-    else:
-        faces[0], faces[-1] = poly.faces[0], poly.faces[-1]
+    Q[closed, -1], faces[closed, -1] = Q[closed, 0], faces[closed, 0]
+    for j in np.flatnonzero(~closed):
+        faces[j, 0], faces[j, -1] = polys[j].faces[0], polys[j].faces[-1]
     return Q, faces
 
 
@@ -891,7 +922,7 @@ def curves_at_level(
     if len(kept) < len(polys):
         dropped = len(polys) - len(kept)
         log.debug("level %g: %d of %d components below eq. 41 thresholds", segments.tau, dropped, len(polys))
-    curves = tuple(finish_polyline(mesh, p, config, projector) for p in kept)
+    curves = tuple(finish_polylines(mesh, kept, config, projector))
     return LevelCurves(segments.tau, segments, curves)
 
 
