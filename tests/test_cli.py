@@ -1,0 +1,81 @@
+"""The igl-slicer command line: info, slice, errors."""
+
+import json
+import subprocess
+import sys
+
+import jsonschema
+import numpy as np
+import pytest
+
+from igl_slicer.cli import example_path, main
+from igl_slicer.io import schema
+from igl_slicer.shapes import branch
+
+
+@pytest.fixture
+def branch_file(tmp_path):
+    s = branch(target_vertices=2500)
+    path = tmp_path / "branch.npz"
+    np.savez(path, V=s.V, F=s.F)
+    return path
+
+
+def test_info_json(branch_file, capsys):
+    assert main(["info", str(branch_file), "--json"]) == 0
+    info = json.loads(capsys.readouterr().out)
+    for key in ("vertices", "faces", "components", "genus", "euler_characteristic", "loops", "repairs", "critical_points"):
+        assert key in info
+    assert info["genus"] == 0 and info["components"] == 1 and info["euler_characteristic"] == -1
+    assert sorted(loop["side"] for loop in info["loops"]) == ["lower", "upper", "upper"]
+    cp = info["critical_points"]
+    assert len(cp["saddles"]) == 1 and cp["euler_balance"] == info["euler_characteristic"]
+    assert set(cp["saddles"][0]) >= {"vertex", "position", "multiplicity", "confidence"}
+
+
+def test_info_text(branch_file, capsys):
+    assert main(["info", str(branch_file)]) == 0
+    out = capsys.readouterr().out
+    assert "boundary loops" in out and "saddles" in out
+
+
+def test_slice_writes_a_valid_file(branch_file, tmp_path, capsys):
+    out = tmp_path / "s.json"
+    assert main(["slice", str(branch_file), "--layer-height", "25", "--samples", "40", "-q", "--out", str(out)]) == 0
+    data = json.loads(out.read_text())
+    jsonschema.validate(data, schema())
+    assert data["layer_height"] == 25.0 and all(c["closed"] for layer in data["layers"] for c in layer["curves"])
+    assert "wrote" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize(
+    "argv, match",
+    [
+        (["info", "{missing}"], "no such file"),
+        (["slice", "{mesh}", "--alpha", "3", "-q"], "alpha"),
+        (["slice", "{mesh}", "--units", "furlong", "-q"], "units"),
+        (["info", "{mesh}", "--axis", "w"], "axis"),
+    ],
+)
+def test_bad_input_is_one_line_and_exit_2(branch_file, tmp_path, capsys, argv, match):
+    argv = [a.format(missing=tmp_path / "nope.obj", mesh=branch_file) for a in argv]
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and err.startswith("igl-slicer: error:") and match in err
+
+
+def test_failed_slice_leaves_the_old_output(tmp_path):
+    out = tmp_path / "s.json"
+    out.write_text("previous")
+    bad = tmp_path / "bad.obj"
+    bad.write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3 4\n")
+    assert main(["slice", str(bad), "-q", "--out", str(out)]) == 2
+    assert out.read_text() == "previous"
+
+
+@pytest.mark.skipif(not example_path().exists(), reason="the shipped example is not built")
+def test_console_script_on_the_shipped_example():
+    proc = subprocess.run([sys.executable, "-m", "igl_slicer.cli", "info", "--json"], capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    info = json.loads(proc.stdout)
+    assert info["genus"] >= 5 and len(info["loops"]) >= 4

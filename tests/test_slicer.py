@@ -1,0 +1,120 @@
+"""End-to-end slicing (paper sec. 2): layers on analytic and topological test shapes."""
+
+import numpy as np
+import pytest
+
+from igl_slicer.config import SliceConfig
+from igl_slicer.curves import SurfaceProjector
+from igl_slicer.mesh import Mesh
+from igl_slicer.shapes import branch, ladder, truss_segment, tube
+from igl_slicer.slicer import slice_mesh
+
+
+def run(shape, **changes):
+    mesh = Mesh(shape.V, shape.F)
+    cfg = SliceConfig().replace(**changes) if changes else SliceConfig()
+    return mesh, slice_mesh(mesh, cfg)
+
+
+def loop_distance_to_layer(mesh, loop_vertices, layer):
+    P = np.vstack([c.points for c in layer.curves])
+    d = np.linalg.norm(mesh.V[loop_vertices][:, None, :] - P[None], axis=2)
+    return d.min(axis=1).max()
+
+
+def test_tube_gives_flat_rings_at_the_layer_height():
+    mesh, r = run(tube(radius=40.0, height=300.0, n_around=48), geodesic="exact")
+    assert len(r.layers) == 21  # 300 mm / 15 mm
+    for layer in r.layers:
+        assert len(layer.curves) == 1 and layer.curves[0].closed
+        z = layer.curves[0].points[:, 2]
+        assert np.ptp(z) < 0.3  # flat to 2% of a layer
+    z_mean = np.array([layer.curves[0].points[:, 2].mean() for layer in r.layers])
+    np.testing.assert_allclose(np.diff(z_mean), 15.0, rtol=0.03)
+    assert z_mean[0] == pytest.approx(0.0, abs=1e-9) and z_mean[-1] == pytest.approx(300.0, abs=1e-9)
+
+
+def test_tilted_tube_every_layer_closed_and_on_the_interfaces():
+    mesh, r = run(tube(radius=40.0, height=300.0, n_around=48, tilt_lower_deg=20.0, tilt_upper_deg=-15.0))
+    assert all(layer.closed for layer in r.layers)
+    h = 15.0
+    assert loop_distance_to_layer(mesh, r.boundaries.lower, r.layers[0]) < 0.05 * h
+    assert loop_distance_to_layer(mesh, r.boundaries.upper, r.layers[-1]) < 0.05 * h
+
+
+def test_branch_one_curve_below_the_saddle_two_above():
+    mesh, r = run(branch(target_vertices=4000), **{"levels.layer_height_mm": 20.0})
+    saddle = r.critical.saddles
+    assert saddle.size == 1
+    f_s = r.field.values[saddle[0]]
+    for layer in r.layers:
+        expected = 1 if layer.level < f_s else 2
+        assert len(layer.curves) == expected, (layer.index, layer.level, f_s)
+        assert layer.closed
+
+
+@pytest.mark.parametrize("method", ["conformal", "both"])
+@pytest.mark.parametrize(
+    "shape",
+    [
+        lambda: ladder(k_rungs=3, target_vertices=5000, tilt_lower_deg=10.0),
+        lambda: truss_segment(genus=5, target_vertices=9000, tilt_lower_deg=10.0, tilt_upper_deg=-8.0, stagger=70.0, seed=4),
+    ],
+    ids=["ladder", "truss"],
+)
+def test_every_curve_closed_on_tilted_staggered_parts(shape, method):
+    s = shape()
+    mesh, r = run(s, **{"field.method": method})
+    curves = r.curves
+    assert curves and all(c.closed for c in curves)
+    # points stay on the surface after smoothing
+    P = np.vstack([c.points for c in curves])
+    Q, _, _ = SurfaceProjector(mesh).project(P)
+    assert np.linalg.norm(P - Q, axis=1).max() < 1e-6 * mesh.bbox_diagonal
+    # first and last layers on the interface loops
+    assert loop_distance_to_layer(mesh, r.boundaries.lower, r.layers[0]) < 0.05 * 15.0
+    assert loop_distance_to_layer(mesh, r.boundaries.upper, r.layers[-1]) < 0.05 * 15.0
+
+
+def test_planar_on_a_tilted_truss_reports_open_curves():
+    s = truss_segment(genus=3, target_vertices=6000, tilt_lower_deg=15.0, tilt_upper_deg=15.0)
+    mesh, r = run(s, **{"field.method": "planar"})
+    open_curves = [c for c in r.curves if not c.closed]
+    assert open_curves  # planes cut the tilted interfaces: the curves end on the boundary
+    boundary = mesh.boundary_vertices
+    for c in open_curves:  # and they really end there, on boundary edges
+        for end in (c.points[0], c.points[-1]):
+            d = np.linalg.norm(mesh.V[boundary] - end, axis=1).min()
+            assert d < 2.0 * mesh.mean_edge_length
+    assert r.summary()["open_curves"] == len(open_curves)
+
+
+def test_alpha_zero_uniform_and_alpha_one_adaptive():
+    s = tube(radius=40.0, height=200.0, n_around=32, tilt_upper_deg=25.0)
+    _, r0 = run(s, **{"levels.alpha": 0.0})
+    N = r0.plan.n_intervals
+    np.testing.assert_allclose(r0.plan.tau, np.linspace(0.0, 1.0, N + 1), atol=1e-12)
+    _, r1 = run(s, **{"levels.alpha": 1.0})
+    h = 15.0
+    steps = np.diff(r1.plan.tau)
+    np.testing.assert_allclose(steps[:-1], np.clip(h * r1.plan.g[:-2], 1e-4, 0.2), rtol=1e-12)
+
+
+def test_deterministic_bytes(tmp_path):
+    from igl_slicer.io import write_slices_json
+
+    s = ladder(k_rungs=2, target_vertices=3000)
+    paths = []
+    for k in range(2):
+        mesh = Mesh(s.V, s.F)
+        paths.append(write_slices_json(slice_mesh(mesh, SliceConfig()), tmp_path / f"{k}.json"))
+    assert paths[0].read_bytes() == paths[1].read_bytes()
+
+
+def test_units_give_the_same_layers_scaled():
+    s = branch(target_vertices=3000)
+    r_mm = slice_mesh(Mesh(s.V, s.F, units="mm"), SliceConfig())
+    r_m = slice_mesh(Mesh(s.V * 1e-3, s.F, units="m"), SliceConfig())
+    assert len(r_mm.layers) == len(r_m.layers)
+    for a, b in zip(r_mm.curves, r_m.curves):
+        np.testing.assert_allclose(b.points * 1e3, a.points, atol=1e-6)
