@@ -45,6 +45,7 @@ def mesh_info(mesh, axis="z", delta: float = 0.05) -> dict:
     import igl
 
     from .boundaries import classify_boundaries
+    from .intake import REPAIR_KEYS
     from .critical import find_critical_points
 
     boundaries = classify_boundaries(mesh, axis, delta)
@@ -66,7 +67,9 @@ def mesh_info(mesh, axis="z", delta: float = 0.05) -> dict:
         "mean_edge_length": mesh.mean_edge_length,
         "loops": boundaries.to_dict(),
         "critical_points": critical.to_dict(mesh),
-        "repairs": mesh.report,
+        "repairs": {k: int(mesh.report.get(k, 0)) for k in REPAIR_KEYS},
+        "self_intersecting_faces": int(mesh.report.get("self_intersecting_faces", 0)),
+        "intake": mesh.report,
     }
 
 
@@ -84,7 +87,7 @@ def _print_info(info: dict) -> None:
     print(f"  critical points: {len(cp['saddles'])} saddles (multiplicity {sum(s['multiplicity'] for s in cp['saddles'])}), "
           f"{len(cp['maxima'])} maxima, {len(cp['minima'])} minima; Euler balance {cp['euler_balance']}")
     repairs = {k: v for k, v in info["repairs"].items() if v}
-    print(f"  repairs: {repairs if repairs else 'none'}")
+    print(f"  repairs: {repairs if repairs else 'none'}; self-intersecting faces: {info['self_intersecting_faces']}")
 
 
 def cmd_info(args) -> int:
