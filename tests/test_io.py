@@ -50,6 +50,15 @@ def test_schema_rejects_a_broken_file(result, tmp_path):
         jsonschema.validate(data, schema())
 
 
+def test_atomic_write_gives_the_usual_file_mode(tmp_path):
+    umask = os.umask(0o022)
+    try:
+        path = atomic_write_text(tmp_path / "m.json", "{}")
+    finally:
+        os.umask(umask)
+    assert path.stat().st_mode & 0o777 == 0o644
+
+
 def test_atomic_write_keeps_the_old_file_on_failure(tmp_path, monkeypatch):
     target = tmp_path / "out.json"
     atomic_write_text(target, "good")
