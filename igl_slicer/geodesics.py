@@ -47,30 +47,69 @@ Backends
     ``min_parallel_work`` vertex-queries) and platforms without ``fork`` run serially. Results
     do not depend on the pool: ``imap`` keeps the order and every query is deterministic.
 
-Measurements (this 2-core machine, shared with other jobs; timings are the best of a few runs)
----------------------------------------------------------------------------------------------
-Open cylinders, radius 1, rings spaced like the columns; "regular" = aligned rings, one diagonal per
-quad; "irregular" = vertices jittered along the surface by +-25 % of the spacing, diagonals flipped
-at random. Relative error against the smooth-surface truth (``z`` from the bottom ring,
-``sqrt((r dtheta)^2 + dz^2)`` from a mid-height vertex), sources excluded, mean / max.
+Measurements (this 2-core machine)
+----------------------------------
+Open cylinders of radius 1 (mesh units), rings spaced like the columns (h = 0.045 at 20k,
+0.023 at 80k). "regular": aligned rings, one diagonal per quad (every quad a planar rectangle, so
+the polyhedral truth is known exactly). "irregular": every vertex jittered along the surface by up
+to 25 % of the spacing (boundary rings stay at z = 0 and z = H), diagonals flipped at random.
+Queries: "ring" = all bottom-ring vertices (truth: z); "single" = one vertex at mid-height (truth:
+the unrolled distance sqrt((r dtheta)^2 + dz^2)). Relative error, sources excluded, mean / max.
+Times are CPU seconds per query (best of 5; exact: one run); the machine was shared (load
+average 3.2-3.7 on 2 cores), so wall times ran up to 2x longer. "r = 0.1 H" is a single query with
+``max_distance = 0.1 H`` (2.5 % of the vertices within reach).
 
-MEASUREMENTS_TABLE
+======================  =======  ==========================  ==========================  =========
+mesh / backend          setup    ring: time, mean / max       single: time, mean / max     r = 0.1 H
+======================  =======  ==========================  ==========================  =========
+20k regular  dijkstra   0.003 s  1.6 ms    0 / 0              2.6 ms  16.5 % / 41.4 %      0.2 ms
+20k regular  heat igl   0.59 s   8.8 ms    0 / 0              8.4 ms  1.36 % / 15.8 %      9.3 ms
+20k regular  heat pp3d  0.34 s   10.2 ms   0.055 % / 0.07 %   9.5 ms  1.29 % / 15.6 %      9.6 ms
+20k regular  exact      0.045 s  0.080 s   0 / 0              0.89 s  0.004 % / 0.01 %     13 ms
+20k irreg.   dijkstra   0.003 s  3.6 ms    1.98 % / 14.1 %    3.4 ms  5.97 % / 47.2 %      0.2 ms
+20k irreg.   heat igl   0.42 s   7.2 ms    0.32 % / 10.8 %    7.1 ms  0.85 % / 11.9 %      7.2 ms
+20k irreg.   heat pp3d  0.26 s   9.7 ms    0.43 % / 11.2 %    9.6 ms  0.77 % / 11.8 %      9.7 ms
+20k irreg.   exact      0.045 s  4.9 s     0.029 % / 14.1 %   3.1 s   0.004 % / 0.01 %     20 ms
+80k regular  dijkstra   0.013 s  7.2 ms    0 / 0              15 ms   16.5 % / 41.4 %      0.8 ms
+80k regular  heat igl   5.8 s    51 ms     0 / 0              53 ms   1.23 % / 12.2 %      53 ms
+80k regular  heat pp3d  2.7 s    46 ms     0.22 % / 0.29 %    47 ms   1.30 % / 15.6 %      47 ms
+80k regular  exact      0.19 s   0.39 s    0 / 0              10.9 s  0.001 % / <0.005 %   52 ms
+80k irreg.   dijkstra   0.029 s  15 ms     1.92 % / 17.6 %    16 ms   5.49 % / 32.7 %      0.7 ms
+80k irreg.   heat igl   3.7 s    45 ms     0.31 % / 14.5 %    44 ms   0.82 % / 13.3 %      43 ms
+80k irreg.   heat pp3d  2.6 s    45 ms     0.58 % / 17.0 %    47 ms   0.82 % / 13.8 %      46 ms
+80k irreg.   exact      0.19 s   80-106 s  0.015 % / 17.6 %   48-72 s 0.001 % / 0.26 %     0.10 s
+======================  =======  ==========================  ==========================  =========
 
-Choice of the heat default. libigl and potpourri3d take the same time per query; potpourri3d's
-setup is faster (0.3 s vs 0.5 s at 20k) but libigl is as accurate or more so everywhere we looked.
-Relative error against pygeodesic (exact) on the meshes in ``shared/data`` (mean over the lower
-loop as source / mean of four single sources), libigl vs potpourri3d:
+The irregular ring maxima (14-18 %, exact included) are the reference's, not the solvers': next
+to the jittered bottom ring a vertex's distance to the nearest ring *vertex* exceeds its height z.
+Dijkstra's 16.5 % / 41 % on the regular mesh is lattice anisotropy (one diagonal direction: paths
+along the other diagonal are staircases, up to sqrt(2) too long). The heat maxima sit a few edges
+from the source. Truncated values agreed with the full query to 2e-16. Under heavier load CPU
+times grow too (shared caches): the two ranges for exact at 80k are runs at load 3.5 and 5.3.
 
-=============  ======  ===============================  ===============================
-mesh           t_coef  libigl                           potpourri3d
-=============  ======  ===============================  ===============================
-y_shape (2k)   1       0.49 % / 1.27 %                  0.89 % / 1.46 %
-y_shape        4       0.96 % / 2.66 %                  1.18 % / 3.61 %
-vase (1.8k)    1       0.69 % / 1.25 %                  2.81 % / 2.44 %
-vase           4       1.00 % / 1.88 %                  2.83 % / 4.19 %
-simple_vase    1       0.13 % / 1.16 %                  0.64 % / 1.27 %
-simple_vase    4       0.05 % / 0.93 %                  0.32 % / 2.49 %
-=============  ======  ===============================  ===============================
+Batches (20k, same load): one Dijkstra call for 64 singleton sets on the irregular cylinder took
+0.35-0.40 s against 0.43-0.46 s for the loop (the per-call overhead is small next to the sweep). The exact pool
+needs idle cores: 4 single-source queries on the regular 20k cylinder took 6.4 s against 10.8 s
+serially at load 2.0 (1.7x), and no gain at load 3.5 (the workers' CPU time per query equals the
+parent's, the cores were taken).
+
+Choice of the heat default: libigl. Both take the same time per query; potpourri3d's setup is
+faster (0.26-0.34 s vs 0.42-0.59 s CPU at 20k, 2.6-2.7 s vs 3.7-5.8 s at 80k). On single sources
+on the cylinders they are within 0.1 percentage point of each other (either way round); libigl
+is better on the multi-source ring of the irregular cylinders (0.31 % vs 0.43-0.58 %) and on
+every real part below, most clearly for single sources, which decides it. Relative error against pygeodesic (exact) on the
+meshes in ``shared/data`` (mean over the lower loop as source / mean of four single sources):
+
+=============  ======  ===================  ===================  ===================
+mesh           t_coef  heat libigl          heat potpourri3d     dijkstra
+=============  ======  ===================  ===================  ===================
+y_shape (2k)   1       0.49 % / 1.27 %      0.55 % / 1.46 %      1.88 % / 8.92 %
+y_shape        4       0.96 % / 2.66 %      0.98 % / 3.61 %
+vase (1.8k)    1       0.69 % / 1.25 %      0.76 % / 2.44 %      0.07 % / 12.7 %
+vase           4       1.00 % / 1.88 %      1.00 % / 4.19 %
+simple_vase    1       0.13 % / 1.16 %      0.19 % / 1.27 %      0.46 % / 7.37 %
+simple_vase    4       0.05 % / 0.93 %      0.08 % / 2.49 %
+=============  ======  ===================  ===================  ===================
 
 A larger time step helps on finely tessellated smooth surfaces (irregular 20k cylinder, single
 source: 0.85 % at t = h^2, 0.41 % at 4 h^2; 40k icosphere: 0.49 % vs 0.29 %) but hurts on the
@@ -79,8 +118,10 @@ real, coarser parts (y_shape single sources 1.27 % -> 2.66 %), so the default st
 nothing per query and halves the error on non-Delaunay meshes (irregular 20k cylinder, single
 source, t = h^2: 0.85 % vs 1.53 %). The largest heat errors lie a few edges from the sources.
 
-Choice of the exact library: pygeodesic, for one full single-source query on the irregular cylinder
-EXACT_LIBRARY_NUMBERS.
+Choice of the exact library: pygeodesic. One full single-source query on the irregular cylinder
+took 10.9 s CPU with ``igl.exact_geodesic`` (all vertices as targets) against 3.1 s with pygeodesic
+at 20k vertices (3.5x), and 0.61 s against 0.23 s at 5k; the distances agreed to 6e-9. Building
+pygeodesic's mesh costs 0.05 s at 20k and 0.2 s at 80k.
 """
 
 from __future__ import annotations
@@ -212,8 +253,11 @@ def _split_parts(mesh: Mesh) -> tuple[list[_Part], np.ndarray, np.ndarray]:
     parts = []
     order = np.argsort(face_labels, kind="stable")
     bounds = np.searchsorted(face_labels[order], used, side="left").tolist() + [len(order)]
-    for p, lab in enumerate(used):
-        verts = np.flatnonzero(labels == lab)
+    vorder = np.argsort(labels, kind="stable")  # vertices grouped by component, ascending inside
+    vlo = np.searchsorted(labels[vorder], used, side="left")
+    vhi = np.searchsorted(labels[vorder], used, side="right")
+    for p in range(used.size):
+        verts = vorder[vlo[p] : vhi[p]]
         owner[verts] = p
         local[verts] = np.arange(verts.size)
         F = local[mesh.F[order[bounds[p] : bounds[p + 1]]]]
@@ -355,7 +399,8 @@ class DijkstraSolver(_SolverBase):
 
     def _query(self, src, limit):
         lim = np.inf if limit is None else limit
-        return np.asarray(csgraph.dijkstra(self._graph, directed=True, indices=src, min_only=True, limit=lim), dtype=np.float64)
+        d = csgraph.dijkstra(self._graph, directed=True, indices=src, min_only=True, limit=lim)
+        return np.asarray(d, dtype=np.float64)
 
     def _query_many(self, sets, limit):
         lim = np.inf if limit is None else limit
@@ -408,7 +453,9 @@ class HeatSolver(_PartwiseSolver):
         if self.library == "potpourri3d":
             import potpourri3d as pp3d
 
-            return pp3d.MeshHeatMethodDistanceSolver(part.V, part.F, t_coef=self.t_coef, use_robust=self.intrinsic_delaunay)
+            return pp3d.MeshHeatMethodDistanceSolver(
+                part.V, part.F, t_coef=self.t_coef, use_robust=self.intrinsic_delaunay
+            )
         data = igl.HeatGeodesicsData()
         data.use_intrinsic_delaunay = self.intrinsic_delaunay
         h = igl.avg_edge_length(part.V, part.F)
@@ -521,7 +568,8 @@ class ExactSolver(_PartwiseSolver):
             new[live] = np.arange(int(live.sum()))
             SF = new[SF[live[SF[:, 0]]]]
             SVI, is_src = SVI[live], is_src[live]
-        d_sub = _exact_run(_exact_algorithm(np.ascontiguousarray(part.V[SVI]), np.ascontiguousarray(SF)), np.flatnonzero(is_src))
+        algorithm = _exact_algorithm(np.ascontiguousarray(part.V[SVI]), np.ascontiguousarray(SF))
+        d_sub = _exact_run(algorithm, np.flatnonzero(is_src))
         d = np.full(len(part.V), np.inf)
         np.minimum.at(d, SVI, d_sub)
         return d
