@@ -15,32 +15,42 @@ along the surface and random diagonal flips (an irregular, non-Delaunay triangul
 
 :func:`branch`, :func:`ladder` and :func:`truss_segment` are built from an implicit function:
 
-1. *Members* are capsules (segment + radius). Their signed distances are combined with a
-   quadratic smooth minimum, which adds a fillet of size ``k`` at every junction so the surface,
-   and the height function on it, are smooth (one saddle per junction crotch, no creases). The
-   combined function is 1-Lipschitz, which lets the grid be evaluated only in a narrow band.
-   Members that reach an interface are straight and vertical there and run past the cut, so the
-   surface near every cut is an exact cylinder.
+1. *Members* are capsules (segment + radius); a bent member (a branch arm) is a chain of
+   capsules joined by a hard minimum, so it stays a tube of constant radius. Members are combined
+   with a quadratic smooth minimum of size ``k`` (0.5-1 member radius), which fillets every
+   junction so the surface, and the height function on it, are smooth (one saddle per crotch, no
+   creases). Smaller fillets leave the acute corners of truss cells so sharp that the remeshed
+   surface folds there. Web members end a little inside the chord axis so the fillet does not
+   bulge out of a chord's far side. The combined function is 1-Lipschitz, which lets the grid be
+   evaluated only in a narrow band. Members that reach an interface are straight and vertical
+   there and run past the cut, so the surface near every cut is an exact cylinder.
 2. *Iso-surface*: marching tetrahedra on the Freudenthal (6 tetrahedra per cube) subdivision of a
    regular grid, written here in vectorised numpy (scikit-image is not a dependency and pymeshlab's
    implicit-surface filter takes only a muParser string). The case table is derived, not typed in:
    triangles are oriented against a reference tetrahedron of each of the 6 kinds, so every output
    face points from inside to outside. One vertex per crossed grid edge keeps the surface welded;
    the surface separating two vertex classes of a simplicial grid is always a closed 2-manifold.
+   Grid values are kept at least 0.1 step away from zero, so no triangle is near-degenerate.
 3. *Exact cuts*: each interface cut is a plane with a region of influence (the end of one chord
    or tube). Vertices closer to a plane than a third of the grid step are first moved onto it (no
    slivers), then triangles are clipped against the half-space with one shared vertex per crossed
    edge, so the mesh stays welded and every boundary vertex lies on its plane.
-4. *Quality*: pymeshlab's isotropic explicit remeshing at the target edge length. It keeps the
-   boundary (border edges are only split, collapsed and slid along the border) but its reprojection
-   moves border vertices up to ~0.1 mm off a tilted plane, so afterwards every vertex is pulled back
-   onto the implicit surface (a few Newton steps along the gradient) and every boundary vertex
-   projected exactly onto its cut plane.
-5. *Resolution*: remeshing cost grows quickly, so for large targets the mesh is remeshed at a
-   quarter (or sixteenth) of the target and refined by midpoint subdivision (``igl.upsample``, whose
-   new boundary vertices are midpoints of boundary edges and so stay on their planes), followed by
-   the same projection onto the implicit surface. Each level multiplies the count by about four and
-   keeps the isotropic triangles isotropic.
+4. *Quality*: pymeshlab's isotropic explicit remeshing at the target edge length, with its
+   surface-distance check off (it made the filter 4-10x slower; accuracy comes from step 5). The
+   filter keeps the border a border, but it leaves short border edges alone and moves border
+   vertices up to ~0.1 mm off a tilted plane. So border edges shorter than about half the target
+   are collapsed to their midpoints before and after it (link condition checked, midpoints stay on
+   the plane).
+5. *Projection*: every interior vertex is relaxed tangentially (towards the area-weighted mean of
+   its faces' centroids) and pulled back onto the implicit surface by Newton steps along the
+   gradient; boundary vertices move only within their plane and are finally projected onto it.
+6. *Resolution*: remeshing cost grows quickly, so targets above 30k vertices are remeshed at a
+   quarter (or sixteenth) of the target and refined by midpoint subdivision (``igl.upsample``,
+   whose new boundary vertices are midpoints of boundary edges and so stay on their planes),
+   each level followed by step 5. Each level multiplies the count by about four.
+7. *Checks*: the result is verified (:func:`check_shape`: manifold, one component, Euler
+   characteristic, loop count, outward orientation, loops on their planes) and no face normal may
+   point against the implicit gradient (no folds); a failure raises ``RuntimeError``.
 
 Notes
 -----
@@ -226,7 +236,9 @@ def tube(
     T1 = np.where(flip[..., None], np.stack([a, b, c], -1), np.stack([a, b, d], -1))
     T2 = np.where(flip[..., None], np.stack([b, d, c], -1), np.stack([a, d, c], -1))
     F = np.concatenate([T1.reshape(-1, 3), T2.reshape(-1, 3)]).astype(np.int64)
-    return Shape(np.ascontiguousarray(V, np.float64), F, 0, 1, 1)
+    shape = Shape(np.ascontiguousarray(V, np.float64), F, 0, 1, 1)
+    check_shape(shape, [((0.0, 0.0, 0.0), _tilt_normal(tl)), ((0.0, 0.0, height), _tilt_normal(tu))])
+    return shape
 
 
 # ----------------------------------------------------------------------------------------------
@@ -682,6 +694,8 @@ def _implicit_shape(
     log.debug("marching tetrahedra: grid %s, h=%.3g, %d vertices", shape, h, len(V))
 
     s, which = _port_values(V, ports, guard=2.0 * h)
+    if np.any((s[F] > 0).any(1) & np.isinf(s[F]).any(1)):
+        raise RuntimeError("a cut plane reaches beyond its member's end region; this is a bug in the layout")
     near = np.abs(s) < h / 3.0
     V = _snap_to_ports(V, ports, np.where(near, which, -1))
     s[near] = 0.0

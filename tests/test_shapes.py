@@ -123,6 +123,20 @@ def test_tube_analytic_facts():
     assert outward_near(s.V, s.F, lambda c: np.ones(len(c), bool), lambda c: c * [0, 0, 1]) == 1.0
 
 
+def test_enclosed_volume_and_check_shape_detect_flips():
+    s = tube(radius=30.0, height=100.0, n_around=20, n_along=5)
+    prism = 0.5 * 20 * 30.0**2 * math.sin(2 * math.pi / 20) * 100.0  # capped 20-gon prism
+    assert shapes.enclosed_volume(s.V, s.F) == pytest.approx(prism, rel=1e-12)
+    flipped = s._replace(F=s.F[:, ::-1].copy())
+    assert shapes.enclosed_volume(flipped.V, flipped.F) == pytest.approx(-prism, rel=1e-12)
+    with pytest.raises(RuntimeError, match="inward"):
+        shapes.check_shape(flipped)
+    with pytest.raises(RuntimeError, match="chi"):
+        shapes.check_shape(s._replace(genus=1))
+    with pytest.raises(RuntimeError, match="off every cut plane"):
+        shapes.check_shape(s, [((0.0, 0.0, 1.0), (0.0, 0.0, 1.0))])
+
+
 def test_tube_default_rows_are_square():
     s = tube(radius=50.0, height=300.0, n_around=48)
     n_along = len(s.V) // 48 - 1
