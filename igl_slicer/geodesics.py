@@ -89,9 +89,10 @@ times grow too (shared caches): the two ranges for exact at 80k are runs at load
 
 Batches (20k, same load): one Dijkstra call for 64 singleton sets on the irregular cylinder took
 0.35-0.40 s against 0.43-0.46 s for the loop (the per-call overhead is small next to the sweep). The exact pool
-needs idle cores: 4 single-source queries on the regular 20k cylinder took 6.4 s against 10.8 s
-serially at load 2.0 (1.7x), and no gain at load 3.5 (the workers' CPU time per query equals the
-parent's, the cores were taken).
+needs free cores: 4 single-source queries on the regular 20k cylinder took 6.4 s pooled against
+10.8 s serially at load 2.0, 2.5 s against 4.3 s and 5.1 s against 6.4 s in two runs at load 3.5
+(1.25-1.7x), and in one run at load 3.5 the pool was slower (7.0 s against 5.3 s); the workers' CPU
+time per query equals the parent's, so the spread is the other jobs on the machine.
 
 Choice of the heat default: libigl. Both take the same time per query; potpourri3d's setup is
 faster (0.26-0.34 s vs 0.42-0.59 s CPU at 20k, 2.6-2.7 s vs 3.7-5.8 s at 80k). On single sources
