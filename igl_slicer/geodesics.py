@@ -519,8 +519,8 @@ class ExactSolver(_PartwiseSolver):
     workers : int
         Processes for batched queries (default 2: both cores of the target machine).
     min_parallel_work : int
-        Batches with fewer ``k * n`` vertex-queries than this run serially (pool start-up is
-        about 0.1 s).
+        Batches with fewer ``k * n`` vertex-queries than this run serially (starting the pool
+        took 20-45 ms; a full exact query takes 0.9-3 s at 20k vertices).
     truncate_fraction : float
         A truncated query uses the sub-mesh only if it keeps at most this fraction of the part's
         faces (default 0.6); otherwise it runs on the whole part and masks.
