@@ -9,8 +9,10 @@ All geodesic queries go through one solver object (:mod:`igl_slicer.geodesics`):
 
 * ``d_lo``, ``d_up``: multi-source distances to the lower / upper loops (eq. 17-18 without bias:
   the minimum over boundary vertices *is* the multi-source distance), 2 queries;
-* ``D_vs``: one query per saddle (eq. A2); ``D_sn`` (eq. A3) is read off ``D_vs`` at the boundary
-  vertices (distances are symmetric), so no distance is computed twice;
+* ``D_vs``: one query per saddle (eq. A2), truncated at twice the saddle's radius for the conformal
+  variant (its weights have compact support); ``D_sn`` (eq. A3) is read off ``D_vs`` at the
+  boundary vertices, and its minimum per side off ``d_lo`` / ``d_up`` at the saddle (distances are
+  symmetric), so no distance is computed twice;
 * the per-boundary-vertex tensor ``D_vn`` (eq. A1) only for the literal ``paper`` variant with the
   ``vertices`` reading, processed in chunks of sources under ``memory_budget_mb`` with a running
   minimum, so the |V| x |N_b| x 2 tensor is never materialised.
@@ -33,7 +35,8 @@ their own distance to that side, with a csch profile) and fixes its three defect
 1. *Unit-free*: a saddle's reach is its influence radius ``R_k = min_b D_sn[k, b]`` (eq. 20's
    radius) and every distance enters the profile as ``rho = D_vs / R_k``; the profile is
    ``w(rho) = csch(c + kappa * rho^(n/2)) / csch(c)`` (1 at the saddle, ~e^-kappa at one radius;
-   ``n`` plays the paper's role: larger n concentrates the influence near the saddle core).
+   ``n`` plays the paper's role: larger n concentrates the influence near the saddle core), shifted
+   to reach 0 exactly at ``rho = 2`` (compact support: each saddle's query stops at ``2 R_k``).
 2. *Local*: weights are normalised only where saddles overlap, ``W_ik = w_ik / max(1, sum_k w_ik)``,
    so the bias fades to 0 away from saddles instead of shifting the whole field.
 3. *Interface-exact*: each side's bias is switched off on that side's loops by a ramp
@@ -66,6 +69,7 @@ log = logging.getLogger(__name__)
 #: csch profile constants of the conformal weight (see module docstring)
 PROFILE_C = 0.5
 PROFILE_KAPPA = 3.0
+PROFILE_RHO_MAX = 2.0  #: support of the profile, in saddle radii
 
 
 @dataclass(frozen=True)
@@ -127,11 +131,25 @@ def paper_weights(D_vs_mm: np.ndarray, R_mm: np.ndarray, n: float) -> np.ndarray
     return softmax_rows(log_csch(np.sqrt(x)))
 
 
+def conformal_profile(rho: np.ndarray, n: float) -> np.ndarray:
+    """The conformal variant's saddle profile ``w(rho)``: 1 at rho = 0, 0 for rho >= PROFILE_RHO_MAX.
+
+    ``csch(c + kappa rho^(n/2)) / csch(c)``, shifted and rescaled so it reaches 0 exactly at
+    ``PROFILE_RHO_MAX`` (where the unshifted profile is already ~1e-3): compact support lets the
+    saddle queries stop at ``PROFILE_RHO_MAX * R_k``. ``rho = inf`` (beyond a truncated query) gives 0.
+    """
+    rho = np.asarray(rho, dtype=np.float64)
+    with np.errstate(invalid="ignore"):
+        y = PROFILE_C + PROFILE_KAPPA * np.where(np.isfinite(rho), rho, PROFILE_RHO_MAX) ** (n / 2.0)
+    tail = np.exp(log_csch(np.array(PROFILE_C + PROFILE_KAPPA * PROFILE_RHO_MAX ** (n / 2.0))))
+    head = np.exp(log_csch(np.array(PROFILE_C)))
+    w = (np.exp(log_csch(y)) - tail) / (head - tail)
+    return np.clip(np.where(rho < PROFILE_RHO_MAX, w, 0.0), 0.0, 1.0)
+
+
 def conformal_weights(D_vs: np.ndarray, R: np.ndarray, n: float) -> np.ndarray:
     """Local, unit-free saddle weights of the conformal variant (see module docstring)."""
-    rho = D_vs / R
-    logw = log_csch(PROFILE_C + PROFILE_KAPPA * rho ** (n / 2.0)) - log_csch(np.array(PROFILE_C))
-    w = np.exp(logw)
+    w = conformal_profile(D_vs / R, n)
     return w / np.maximum(1.0, w.sum(axis=1, keepdims=True))
 
 
@@ -192,27 +210,30 @@ def build_field(mesh, boundaries, saddles, solver, config: FieldConfig = FieldCo
         values = normalise(d_lo, d_up)
         return _result(values, method, config, saddles, empty, d_lo, d_up, timings)
 
-    t1 = time.perf_counter()
-    D_sv = solver.distances([np.array([s]) for s in saddles])  # (|S|, n): eq. A2 transposed
-    timings["saddle_distances"] = time.perf_counter() - t1
-    D_sn_lo = D_sv[:, lower]  # (|S|, |N_lo|): eq. A3 from symmetry
-    D_sn_up = D_sv[:, upper]
-    R = np.minimum(D_sn_lo.min(axis=1), D_sn_up.min(axis=1))  # eq. 20's radius, mesh units
+    # each saddle's distance to each side: min_j D_sn[k, j, b] is the side's multi-source distance
+    # read at the saddle (symmetry), so it costs no query
+    c_lo, c_up = d_lo[saddles], d_up[saddles]
+    R = np.minimum(c_lo, c_up)  # eq. 20's radius, mesh units
     if np.any(R <= 0):
         bad = saddles[R <= 0]
         raise FieldError(f"saddle vertices {bad[:5].tolist()} lie on a boundary loop; they cannot bias the field")
 
-    t2 = time.perf_counter()
+    t1 = time.perf_counter()
     if method is FieldMethod.CONFORMAL:
+        # the profile has compact support (rho <= PROFILE_RHO_MAX): truncated queries suffice
+        D_sv = np.stack([solver.distance([s], max_distance=PROFILE_RHO_MAX * r) for s, r in zip(saddles, R)])
+        timings["saddle_distances"] = time.perf_counter() - t1
         W = conformal_weights(D_sv.T, R, config.n)  # (n, |S|)
-        c_lo, c_up = D_sn_lo.min(axis=1), D_sn_up.min(axis=1)  # each saddle's distance to each side
         phi_lo = smoothstep(d_lo / c_lo.min())
         phi_up = smoothstep(d_up / c_up.min())
         T_lo = d_lo + phi_lo * (W @ c_lo)
         T_up = d_up + phi_up * (W @ c_up)
         values = normalise(T_lo, T_up)
-    else:  # PAPER
+    else:  # PAPER: D_sn per boundary vertex needs the full rows (eq. A2-A3)
+        D_sv = solver.distances([np.array([s]) for s in saddles])  # (|S|, n): eq. A2 transposed
+        timings["saddle_distances"] = time.perf_counter() - t1
         values = _paper_field(mesh, boundaries, saddles, solver, config, d_lo, d_up, D_sv, R)
+    t2 = time.perf_counter()
     timings["bias"] = time.perf_counter() - t2
     return _result(values, method, config, saddles, R, d_lo, d_up, timings)
 
