@@ -292,10 +292,16 @@ class _Implicit:
 
     def _value(self, P):
         member = {}
+        X, Y, Z = np.ascontiguousarray(P.T)  # coordinate-wise arithmetic is ~10x faster here
         for a, b, r, g in zip(self.A, self.B, self.R, self.group):
             ab = b - a
-            t = np.clip((P - a) @ ab / (ab @ ab), 0.0, 1.0)
-            d = np.linalg.norm(P - a - t[:, None] * ab, axis=1) - r
+            u = ab / (ab @ ab)
+            x, y, z = X - a[0], Y - a[1], Z - a[2]
+            t = np.clip(x * u[0] + y * u[1] + z * u[2], 0.0, 1.0)
+            x -= t * ab[0]
+            y -= t * ab[1]
+            z -= t * ab[2]
+            d = np.sqrt(x * x + y * y + z * z) - r
             member[g] = d if g not in member else np.minimum(member[g], d)
         f = None
         k = self.k
@@ -739,18 +745,19 @@ def enclosed_volume(V: np.ndarray, F: np.ndarray) -> float:
 
     Positive when the faces are oriented with normals pointing out of the enclosed material.
     """
-    H = np.stack([F, np.roll(F, -1, axis=1)], -1).reshape(-1, 2)  # directed half-edges
-    n = len(V)
-    fwd = H[:, 0] * n + H[:, 1]
-    rev = H[:, 1] * n + H[:, 0]
-    border = H[~np.isin(fwd, rev)]
-    loop_of = np.full(n, -1, np.int64)
-    loops = igl.boundary_loop_all(F)
-    centers = np.zeros((max(len(loops), 1), 3))
-    for i, lp in enumerate(loops):
-        loop_of[np.asarray(lp, np.int64)] = i
-        centers[i] = V[np.asarray(lp, np.int64)].mean(0)
-    caps = np.stack([centers[loop_of[border[:, 0]]], V[border[:, 1]], V[border[:, 0]]], 1)
+    caps = []
+    for lp in igl.boundary_loop_all(F):
+        lp = np.asarray(lp, np.int64)
+        a, b = lp[0], lp[1]
+        # orient the loop like its faces: find the face holding edge (a, b) and its direction there
+        f = np.flatnonzero(((F == a) | (F == b)).sum(1) == 2)[0]
+        ca = int(np.flatnonzero(F[f] == a)[0])
+        if F[f, (ca + 1) % 3] != b:
+            lp = lp[::-1]
+        c = V[lp].mean(0)
+        nxt = np.roll(lp, -1)
+        caps.append(np.stack([np.broadcast_to(c, (len(lp), 3)), V[nxt], V[lp]], 1))
+    caps = np.concatenate(caps) if caps else np.zeros((0, 3, 3))
     T = np.concatenate([V[F], caps])
     return float(np.einsum("ij,ij->i", T[:, 0], np.cross(T[:, 1], T[:, 2])).sum() / 6.0)
 
