@@ -150,12 +150,16 @@ def cmd_slice(args) -> int:
     finally:
         bar.close()
     write_slices_json(result, out)
+    if args.printpoints:
+        from .toolpath import write_printpoints_csv
+
+        write_printpoints_csv(result, args.printpoints)
     s = result.summary()
     print(f"{mesh.name}: {s['layers']} layers, {s['curves']} curves "
           f"({s['closed_fraction']:.1%} closed, {s['open_curves']} open), {s['saddles']} saddles, "
           f"path {s['path_length']:.1f} {mesh.units}")
     print("time per stage: " + ", ".join(f"{k} {v:.2f} s" for k, v in s["timings_s"].items()))
-    print(f"wrote {out}")
+    print(f"wrote {out}" + (f" and {args.printpoints}" if args.printpoints else ""))
     return 0
 
 
@@ -184,6 +188,7 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("--samples", type=int, help="points per curve (default 200)")
     q.add_argument("--config", help="TOML configuration file")
     q.add_argument("--out", help="output slices JSON (default <mesh>_slices.json)")
+    q.add_argument("--printpoints", help="also write the seam-aligned toolpath as CSV (one row per print point)")
     q.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     q.set_defaults(func=cmd_slice)
     _add_optional_commands(sub)
