@@ -44,8 +44,8 @@ along the surface and random diagonal flips (an irregular, non-Delaunay triangul
 5. *Projection*: every interior vertex is relaxed tangentially (towards the area-weighted mean of
    its faces' centroids) and pulled back onto the implicit surface by Newton steps along the
    gradient; boundary vertices move only within their plane and are finally projected onto it.
-6. *Resolution*: remeshing cost grows quickly, so targets above 30k vertices are remeshed at a
-   quarter (or sixteenth) of the target and refined by midpoint subdivision (``igl.upsample``,
+6. *Resolution*: remeshing cost grows quickly, so targets above 30k vertices are remeshed at 1/4,
+   1/16, ... of the target (at most 30k) and refined by midpoint subdivision (``igl.upsample``,
    whose new boundary vertices are midpoints of boundary edges and so stay on their planes),
    each level followed by step 5. Each level multiplies the count by about four.
 7. *Checks*: the result is verified (:func:`check_shape`: manifold, one component, Euler
@@ -377,7 +377,9 @@ def _case_table() -> tuple[np.ndarray, np.ndarray]:
                 apex = ins[0] if len(ins) == 1 else out[0]
                 tris = [[edge(apex, o) for o in range(4) if o != apex]]
             else:
-                quad = [edge(ins[0], out[0]), edge(ins[0], out[1]), edge(ins[1], out[1]), edge(ins[1], out[0])]
+                i0, i1 = ins
+                o0, o1 = out
+                quad = [edge(i0, o0), edge(i0, o1), edge(i1, o1), edge(i1, o0)]  # cyclic order
                 tris = [quad[:3], [quad[0], quad[2], quad[3]]]
             direction = P[out].mean(0) - P[ins].mean(0)
             for j, tri in enumerate(tris):
@@ -622,15 +624,26 @@ def _remesh(V: np.ndarray, F: np.ndarray, edge: float, iterations: int = 4):
 
 
 def _project(
-    V: np.ndarray, F: np.ndarray, fn: _Implicit, ports: list[_Port], edge: float, steps: int = 3, relax: float = 0.5
+    V: np.ndarray,
+    F: np.ndarray,
+    fn: _Implicit,
+    ports: list[_Port],
+    edge: float,
+    steps: int = 3,
+    relax: float = 0.5,
 ):
     """Relax and move interior vertices onto ``fn = 0``; put boundary vertices onto their planes.
 
     Each step first moves every interior vertex by ``relax`` times the tangential part of its
-    offset to the area-weighted mean of its faces' centroids (evens out the triangles that subdivision and projection distort), then takes
-    a Newton step towards ``fn = 0`` along the gradient, capped at a quarter edge. Boundary vertices
-    are not relaxed; their Newton step has its plane-normal part removed, and they are finally
-    projected onto their planes exactly.
+    offset to the area-weighted mean of its faces' centroids (evens out the triangles that
+    subdivision and projection distort), then takes a Newton step towards ``fn = 0`` along the
+    gradient, capped at a quarter edge. Boundary vertices are not relaxed; their Newton step has
+    its plane-normal part removed, and they are finally projected onto their planes exactly.
+
+    Returns
+    -------
+    V : (n, 3) float64
+        The moved vertices (``F`` is unchanged).
     """
     V = V.copy()
     loops, owner = _boundary_ports(V, F, ports)
@@ -717,7 +730,8 @@ def _implicit_shape(
         V, F = igl.upsample(V, F, 1)
         edge *= 0.5
         V = _project(V, F, fn, ports, edge)
-    shape_ = Shape(np.ascontiguousarray(V, np.float64), np.ascontiguousarray(F, np.int64), genus, n_lower, n_upper)
+    V = np.ascontiguousarray(V, np.float64)
+    shape_ = Shape(V, np.ascontiguousarray(F, np.int64), genus, n_lower, n_upper)
     check_shape(shape_, [(p.center, p.normal) for p in ports])
     _check_folds(shape_.V, shape_.F, fn)
     return shape_
@@ -976,7 +990,9 @@ def ladder(
     tu = _check_range("tilt_upper_deg", tilt_upper_deg, -30.0, 30.0)
     target = _check_target(target_vertices)
     if spacing < 2.0 * r + 2.0 * rr:
-        raise ConfigError(f"spacing={spacing} leaves no gap between tubes of radius {r}; use >= {2 * r + 2 * rr}")
+        raise ConfigError(
+            f"spacing={spacing} leaves no gap between tubes of radius {r}; use >= {2 * r + 2 * rr}"
+        )
     rng = np.random.default_rng(seed)
     k = rr
     rise = spacing * math.tan(math.radians(inc))
@@ -1096,7 +1112,9 @@ def truss_segment(
     jitter = 0.05
     small = panel * (1.0 - 2.0 * jitter)
     # clear radius of the smallest cell (the fillets take at most k/4 more)
-    clear = min(_inradius(width, small) if n_diag else np.inf, (small / 2.0) if n_diag < m else np.inf) - rw - k / 4
+    tri = _inradius(width, small) if n_diag else np.inf
+    rect = small / 2.0 if n_diag < m else np.inf
+    clear = min(tri, rect) - rw - k / 4.0
     if width < 2.0 * rc + 2.0 * rw or panel <= 0 or clear < 0.4 * rw:
         raise ConfigError(
             f"{g} cells do not fit in a {height} x {width} mm truss with {d} mm members (tilts {tl}/{tu} "

@@ -269,6 +269,28 @@ def test_truss_resolution(target):
     assert 0.75 * target <= len(s.V) <= 1.25 * target
 
 
+def min_angles(V, F):
+    """Smallest interior angle of each triangle (degrees)."""
+    L = igl.edge_lengths(V, F)
+    a, b, c = L[:, 0], L[:, 1], L[:, 2]
+    A = np.degrees(np.arccos(np.clip((b * b + c * c - a * a) / (2 * b * c), -1, 1)))
+    B = np.degrees(np.arccos(np.clip((a * a + c * c - b * b) / (2 * a * c), -1, 1)))
+    return np.minimum(np.minimum(A, B), 180.0 - A - B)
+
+
+@pytest.mark.parametrize("target", [3000, 40000])  # 40k: remeshed at 10k, then one subdivision
+def test_truss_quality_and_subdivided_resolution(target):
+    s = truss_segment(genus=6, target_vertices=target, tilt_lower_deg=8.0, tilt_upper_deg=-12.0, stagger=60.0)
+    assert_clean(s)
+    assert_loops_on_planes(s, *truss_planes(tl=8.0, tu=-12.0, stagger=60.0))
+    assert 0.75 * target <= len(s.V) <= 1.25 * target
+    ang = min_angles(s.V, s.F)
+    assert ang.min() > 5.0 and np.percentile(ang, 1) > 25.0 and ang.mean() > 45.0
+    # near-uniform edges: the longest edge is within a small factor of the mean
+    L = igl.edge_lengths(s.V, s.F)
+    assert L.max() < 3.0 * L.mean()
+
+
 def test_truss_deterministic_and_seeded():
     a = truss_segment(genus=5, target_vertices=2500, stagger=30.0, seed=4)
     b = truss_segment(genus=5, target_vertices=2500, stagger=30.0, seed=4)
