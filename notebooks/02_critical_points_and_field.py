@@ -172,8 +172,9 @@ print(f"clustering only (persistence 0): {len(clustered_only.saddles)} saddles, 
       f"{len(clustered_only.maxima)} maxima, {len(clustered_only.minima)} minima")
 print(f"default (persistence, then clustering): {len(crit.saddles)} saddles, {len(crit.maxima)} maxima, "
       f"{len(crit.minima)} minima; {len(crit.cancelled)} extremum/saddle pairs cancelled")
-print(f"persistence of the cancelled pairs: {crit.persistence.min():.2f} .. {crit.persistence.max():.2f} mm "
-      f"(threshold {0.02 * np.ptp(V[:, 2]):.1f} mm)")
+if len(crit.cancelled):
+    print(f"persistence of the cancelled pairs: {crit.persistence.min():.2f} .. {crit.persistence.max():.2f} mm "
+          f"(threshold: 2 % of the height range, {0.02 * np.ptp(V[:, 2]):.1f} mm)")
 
 fig = plt.figure(figsize=(12, 8))
 ax = fig.add_subplot(1, 2, 1, projection="3d")

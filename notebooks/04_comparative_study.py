@@ -162,13 +162,23 @@ fig.tight_layout()
 # %% [markdown]
 # What to read from it, for these two small segments: `planar` has the smallest gradients
 # (flat layers have nearly constant spacing along each layer, except where they meet a tilted
-# cut, which is what conformance measures). Among the fields that follow both interfaces,
-# `both` and `conformal` are close, `both` a little lower on these segments; the one-sided
-# fields and the literal `paper` field have higher medians, and `paper` the widest spread. The
-# paper reports a clear advantage for its method on its larger, saddle-rich beams; these two
-# small segments do not show one. The full study, with more and larger segments, is
+# cut, which is what conformance measures). The interesting comparison is among the fields
+# that keep every curve closed, `both` and `conformal` (the saddle bias is the only difference
+# between them), against the one-sided fields and the literal `paper` field. The paper reports a
+# clear advantage for its method on its larger, saddle-rich beams; whether two small segments
+# show one is printed below. The full study, with more and larger segments, is
 # `benchmarks/comparative_study.py`.
-#
+
+# %%
+median = {m: float(np.median(values[m])) for m in METHODS}
+closed_fields = [m for m in METHODS if all(evaluations[n, m].conformance == 1.0 for n in meshes)]
+order = sorted(METHODS, key=median.get)
+print("methods by median normalised gradient, lowest first:", ", ".join(order))
+print("methods with every curve closed on both segments:", ", ".join(closed_fields))
+print(f"conformal vs both: median {median['conformal']:.3g} vs {median['both']:.3g} 1/mm "
+      f"({(median['conformal'] / median['both'] - 1):+.0%})")
+
+# %% [markdown]
 # ## Open curves in red (the paper's Fig. 19)
 #
 # Segment B sliced with `planar` and with `conformal`, closed curves in green and open curves
