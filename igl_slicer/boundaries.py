@@ -28,7 +28,7 @@ class BoundaryLoop:
     vertices: np.ndarray
     side: str
     mean_height: float
-    by_distance: bool = False  #: True when assigned by geodesic proximity (middle range)
+    middle_range: bool = False  #: in the middle range of eq. 13-14: side set by the middle rule
 
 
 @dataclass(frozen=True)
@@ -57,7 +57,7 @@ class Boundaries:
     def to_dict(self) -> list[dict]:
         return [
             {"side": loop.side, "mean_height": float(loop.mean_height), "n_vertices": int(loop.vertices.size),
-             "by_distance": bool(loop.by_distance)}
+             "middle_range": bool(loop.middle_range)}
             for loop in self.loops
         ]
 
@@ -108,16 +108,16 @@ def classify_boundaries(mesh: Mesh, axis="z", delta: float = 0.05, solver=None, 
     side = np.where(upper, UPPER, np.where(lower, LOWER, ""))
     rule = middle
     middle_loops = np.flatnonzero(side == "")
-    by_distance = np.zeros(len(loops), dtype=bool)
+    in_middle = np.zeros(len(loops), dtype=bool)
     if middle_loops.size:
         if rule == "geodesic":
             side = _assign_by_distance(mesh, loops, side, middle_loops, solver)
         else:
             side = _assign_by_material(mesh, loops, side, middle_loops, heights)
-        by_distance[middle_loops] = True
+        in_middle[middle_loops] = True
         log.info("%d middle-range loop(s) assigned by the %s rule", middle_loops.size, rule)
     out = tuple(
-        BoundaryLoop(np.asarray(loop, dtype=np.int64), str(side[j]), float(mu[j]), bool(by_distance[j]))
+        BoundaryLoop(np.asarray(loop, dtype=np.int64), str(side[j]), float(mu[j]), bool(in_middle[j]))
         for j, loop in enumerate(loops)
     )
     return Boundaries(out, a)

@@ -71,7 +71,7 @@ print(f"mean edge length {info['mean_edge_length']:.2f} mm")
 print("boundary loops:")
 for loop in info["loops"]:
     print(f"  {loop['side']:5s}  mean height {loop['mean_height']:7.1f} mm, {loop['n_vertices']} vertices"
-          + ("  (middle range: side taken from where the surface goes)" if loop["by_distance"] else ""))
+          + ("  (middle range: side taken from where the surface goes)" if loop["middle_range"] else ""))
 cp = info["critical_points"]
 print(f"{len(cp['saddles'])} saddles, Euler balance {cp['euler_balance']} "
       f"(equals the Euler characteristic: {cp['euler_balance'] == info['euler_characteristic']})")

@@ -50,12 +50,12 @@ def test_middle_loop_rules():
     s = truss_segment(genus=2, target_vertices=5000, stagger=300.0)
     m = mesh_of(s)
     b = classify_boundaries(m, delta=0.05)
-    mid = [loop for loop in b.loops if loop.by_distance]
+    mid = [loop for loop in b.loops if loop.middle_range]
     assert len(mid) == 1 and mid[0].side == "upper"  # the material leaves it downwards: a top cut
     assert len(b.loops_on("upper")) == 2 and len(b.loops_on("lower")) == 2
     # the paper's rule picks the geodesically nearest classified loop: the same chord's bottom cut
     paper = classify_boundaries(m, delta=0.05, middle="geodesic")
-    assert [loop.side for loop in paper.loops if loop.by_distance] == ["lower"]
+    assert [loop.side for loop in paper.loops if loop.middle_range] == ["lower"]
 
 
 def test_rigid_motion_and_units_invariant():
