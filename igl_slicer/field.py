@@ -221,7 +221,7 @@ def build_field(mesh, boundaries, saddles, solver, config: FieldConfig = FieldCo
     t1 = time.perf_counter()
     if method is FieldMethod.CONFORMAL:
         # the profile has compact support (rho <= PROFILE_RHO_MAX): truncated queries suffice
-        D_sv = np.stack([solver.distance([s], max_distance=PROFILE_RHO_MAX * r) for s, r in zip(saddles, R)])
+        D_sv = solver.distances([[s] for s in saddles], max_distance=PROFILE_RHO_MAX * R)
         timings["saddle_distances"] = time.perf_counter() - t1
         W = conformal_weights(D_sv.T, R, config.n)  # (n, |S|)
         phi_lo = smoothstep(d_lo / c_lo.min())

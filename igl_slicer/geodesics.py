@@ -11,8 +11,11 @@ Contract (all backends)
 *nearest* source vertex: exactly 0 on the sources, ``inf`` on vertices that no path reaches (other
 connected components, unreferenced vertices). With ``max_distance = r`` every value ``<= r`` is the
 backend's distance and every value ``> r`` is ``inf``; backends that can stop early do so
-(Dijkstra, exact), the heat method computes in full and masks. ``solver.distances(source_sets)``
-is the batched form, ``(k, n)``, row ``i`` equal to ``solver.distance(source_sets[i])``.
+(Dijkstra, exact), the heat method computes in full and masks. ``solver.distances(source_sets,
+max_distance)`` is the batched form, ``(k, n)``, row ``i`` equal to ``solver.distance(source_sets[i],
+r_i)``; ``max_distance`` is None, one radius for every set, or a sequence of k radii (None or inf
+entries: that set is not truncated), so a stage can hand over all its truncated queries at once
+(the field stage's saddle queries at ``2 R_k`` are one call).
 
 Backends
 --------
@@ -42,10 +45,16 @@ Backends
     so the values <= r are the full-mesh values. (pygeodesic's own ``max_distance`` cannot be used:
     for vertices the propagation never reached its wrapper converts an uninitialised source index
     and may raise ``OverflowError``; its stop points only stop propagation once ``max_distance``
-    is also reached.) Batches run in a pool of ``workers`` (default 2) forked processes that
-    inherit the built algorithm objects; small batches (fewer than 2 sets or fewer than
+    is also reached.) The sub-mesh is used when it keeps at most ``truncate_fraction`` (0.8) of
+    the part's faces: building it costs about as much as propagating over 5-10 % of the part.
+    Batches run in a pool of ``workers`` (default 2) forked processes that inherit the built
+    algorithm objects, longest task first (untruncated, then by decreasing radius) so that a
+    short task ends the batch; a source set that occurs twice in a batch is computed once, to
+    the larger radius, and masked per row (its truncated rows then agree with a single query's
+    to round-off, 1e-16 relative). Small batches (fewer than 2 distinct sets or fewer than
     ``min_parallel_work`` vertex-queries) and platforms without ``fork`` run serially. Results
-    do not depend on the pool: ``imap`` keeps the order and every query is deterministic.
+    do not depend on the pool: every row goes back to its place and every query is
+    deterministic.
 
 Measurements (this 2-core machine)
 ----------------------------------
@@ -173,8 +182,11 @@ class GeodesicSolver(Protocol):
         """(n,) float64 distance of every vertex to the nearest source (mesh units)."""
         ...
 
-    def distances(self, source_sets, max_distance: float | None = None) -> np.ndarray:
-        """(k, n) float64: row i is ``distance(source_sets[i], max_distance)``."""
+    def distances(self, source_sets, max_distance=None) -> np.ndarray:
+        """(k, n) float64: row i is ``distance(source_sets[i], max_distance[i])``.
+
+        ``max_distance`` is None, one radius for every set, or one radius per set.
+        """
         ...
 
 
@@ -220,6 +232,25 @@ def _as_limit(max_distance) -> float | None:
     if np.isnan(r) or r < 0:
         raise ConfigError(f"max_distance must be >= 0 (mesh units) or None, got {max_distance!r}")
     return None if np.isinf(r) else r
+
+
+def _as_limits(max_distance, k: int) -> list[float | None]:
+    """One truncation radius per source set: ``None``, one number for all, or a length-k sequence."""
+    if max_distance is None or np.ndim(max_distance) == 0:
+        return [_as_limit(max_distance)] * k
+    values = list(np.asarray(max_distance, dtype=object).reshape(-1)) if np.ndim(max_distance) == 1 else None
+    if values is None or len(values) != k:
+        raise ConfigError(
+            f"max_distance must be None, one number or one number per source set ({k} sets); got "
+            f"shape {np.shape(max_distance)}"
+        )
+    out = []
+    for i, v in enumerate(values):
+        try:
+            out.append(_as_limit(v))
+        except ConfigError as err:
+            raise ConfigError(f"max_distance[{i}]: {err}") from None
+    return out
 
 
 # --------------------------------------------------------------------------- components
@@ -312,37 +343,45 @@ class _SolverBase:
         limit = _as_limit(max_distance)
         return self._finish(self._query(src, limit), src, limit)
 
-    def distances(self, source_sets, max_distance: float | None = None) -> np.ndarray:
+    def distances(self, source_sets, max_distance=None) -> np.ndarray:
         """Batched :meth:`distance`: one row per source set.
 
         Parameters
         ----------
         source_sets : sequence of (s_i,) int array-like
             Each entry is one source set (an int is a singleton set).
-        max_distance : float, optional
-            Truncation radius in mesh units, as in :meth:`distance`.
+        max_distance : float or (k,) float array-like, optional
+            Truncation radius in mesh units, as in :meth:`distance`: one for every set, or one
+            per set (``None`` / ``inf`` entries: no truncation for that set).
 
         Returns
         -------
         D : (k, n) float64
-            ``D[i]`` equals ``distance(source_sets[i], max_distance)``.
+            ``D[i]`` equals ``distance(source_sets[i], max_distance[i])``.
+
+        Raises
+        ------
+        GeodesicSourceError
+            A source set is empty, out of range, boolean or non-integer (its position is named).
+        ConfigError
+            A radius is negative or NaN, or the radii do not match the sets in number.
         """
         sets = [_as_sources(s, self.n_vertices, where=f"source set {i}") for i, s in enumerate(source_sets)]
-        limit = _as_limit(max_distance)
+        limits = _as_limits(max_distance, len(sets))
         if not sets:
             return np.zeros((0, self.n_vertices))
-        D = self._query_many(sets, limit)
+        D = self._query_many(sets, limits)
         for i, src in enumerate(sets):
-            self._finish(D[i], src, limit)
+            self._finish(D[i], src, limits[i])
         return D
 
     # subclasses implement _query (and may override _query_many)
     def _query(self, src: np.ndarray, limit: float | None) -> np.ndarray:
         raise NotImplementedError
 
-    def _query_many(self, sets: list[np.ndarray], limit: float | None) -> np.ndarray:
+    def _query_many(self, sets: list[np.ndarray], limits: list[float | None]) -> np.ndarray:
         D = np.empty((len(sets), self.n_vertices))
-        for i, src in enumerate(sets):
+        for i, (src, limit) in enumerate(zip(sets, limits)):
             D[i] = self._query(src, limit)
         return D
 
@@ -403,16 +442,18 @@ class DijkstraSolver(_SolverBase):
         d = csgraph.dijkstra(self._graph, directed=True, indices=src, min_only=True, limit=lim)
         return np.asarray(d, dtype=np.float64)
 
-    def _query_many(self, sets, limit):
-        lim = np.inf if limit is None else limit
+    def _query_many(self, sets, limits):
         D = np.empty((len(sets), self.n_vertices))
         single = np.array([s.size == 1 for s in sets])
         if single.any():
+            # one sweep for every singleton set, to the largest radius (each row is masked to its own)
             rows = np.flatnonzero(single)
+            lims = [limits[i] for i in rows]
+            lim = np.inf if any(x is None for x in lims) else max(lims)
             idx = np.array([sets[i][0] for i in rows], dtype=np.int64)
             D[rows] = csgraph.dijkstra(self._graph, directed=True, indices=idx, min_only=False, limit=lim)
         for i in np.flatnonzero(~single):
-            D[i] = self._query(sets[i], limit)
+            D[i] = self._query(sets[i], limits[i])
         return D
 
 
@@ -523,12 +564,12 @@ class ExactSolver(_PartwiseSolver):
         took 20-45 ms; a full exact query takes 0.9-3 s at 20k vertices).
     truncate_fraction : float
         A truncated query uses the sub-mesh only if it keeps at most this fraction of the part's
-        faces (default 0.6); otherwise it runs on the whole part and masks.
+        faces (default 0.8); otherwise it runs on the whole part and masks.
     """
 
     name = "exact"
 
-    def __init__(self, mesh: Mesh, workers: int = 2, min_parallel_work: int = 20_000, truncate_fraction: float = 0.6):
+    def __init__(self, mesh: Mesh, workers: int = 2, min_parallel_work: int = 20_000, truncate_fraction: float = 0.8):
         super().__init__(mesh)
         if not (isinstance(workers, (int, np.integer)) and workers >= 1):
             raise ConfigError(f"exact workers must be an integer >= 1, got {workers!r}")
@@ -575,19 +616,42 @@ class ExactSolver(_PartwiseSolver):
         np.minimum.at(d, SVI, d_sub)
         return d
 
-    def _query_many(self, sets, limit):
+    def _query_many(self, sets, limits):
+        # a source set asked for twice is computed once, to the larger of its radii (no radius wins)
+        order: dict[bytes, int] = {}
+        tasks: list[tuple[np.ndarray, float | None]] = []
+        row_task = np.empty(len(sets), dtype=np.int64)
+        for i, (src, limit) in enumerate(zip(sets, limits)):
+            key = src.tobytes()
+            if key not in order:
+                order[key] = len(tasks)
+                tasks.append((src, limit))
+            t = order[key]
+            row_task[i] = t
+            old = tasks[t][1]
+            tasks[t] = (src, None if old is None or limit is None else max(old, limit))
+        rows = self._run_tasks(tasks)
+        return rows[row_task]
+
+    def _run_tasks(self, tasks: list[tuple[np.ndarray, float | None]]) -> np.ndarray:
+        """(t, n) rows of distinct (sources, limit) tasks, in the pool when it pays."""
+        D = np.empty((len(tasks), self.n_vertices))
         parallel = (
             self.workers > 1
-            and len(sets) >= 2
-            and len(sets) * self.n_vertices >= self.min_parallel_work
+            and len(tasks) >= 2
+            and len(tasks) * self.n_vertices >= self.min_parallel_work
             and "fork" in multiprocessing.get_all_start_methods()
         )
         if not parallel:
-            return super()._query_many(sets, limit)
-        D = np.empty((len(sets), self.n_vertices))
+            for i, (src, limit) in enumerate(tasks):
+                D[i] = self._query(src, limit)
+            return D
+        # longest first (untruncated, then by radius): the last task to finish is a short one
+        cost = np.array([np.inf if limit is None else limit for _, limit in tasks])
+        first = np.argsort(-cost, kind="stable")
         ctx = multiprocessing.get_context("fork")
-        with ctx.Pool(min(self.workers, len(sets)), initializer=_worker_init, initargs=(self,)) as pool:
-            for i, row in enumerate(pool.imap(_worker_query, [(s, limit) for s in sets], chunksize=1)):
+        with ctx.Pool(min(self.workers, len(tasks)), initializer=_worker_init, initargs=(self,)) as pool:
+            for i, row in zip(first, pool.imap(_worker_query, [tasks[i] for i in first], chunksize=1)):
                 D[i] = row
         return D
 

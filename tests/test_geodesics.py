@@ -301,3 +301,59 @@ def test_distances_scale_with_the_mesh(irregular):
 def test_empty_batch(solvers):
     out = solvers["regular", "heat"].distances([])
     assert out.shape == (0, solvers["regular", "heat"].mesh.n_vertices)
+
+
+# --------------------------------------------------------------------------- per-set radii
+@pytest.mark.parametrize("name", BACKENDS)
+def test_per_set_max_distance_matches_single_queries(solvers, name):
+    s = solvers["irregular", name]
+    sets = [[700], [0, 30], [1500], [700]]
+    radii = [0.3, 0.6, None, np.inf]
+    D = s.distances(sets, max_distance=radii)
+    for row, src, r in zip(D, sets, radii):
+        one = s.distance(src, max_distance=r)
+        # exact computes [700] once, untruncated, and masks it: equal to round-off to the sub-mesh run
+        np.testing.assert_array_equal(np.isinf(row), np.isinf(one))
+        np.testing.assert_allclose(row, one, rtol=1e-12, atol=0)
+    assert np.isinf(D[0]).sum() > np.isinf(D[1]).sum() > 0  # each row cut at its own radius
+    assert np.isfinite(D[2]).all() and np.isfinite(D[3]).all()
+    np.testing.assert_array_equal(s.distances(sets, max_distance=np.full(4, 0.6)), s.distances(sets, max_distance=0.6))
+
+
+def test_per_set_max_distance_is_validated(solvers):
+    s = solvers["regular", "dijkstra"]
+    with pytest.raises(ConfigError, match="one number per source set"):
+        s.distances([[0], [1]], max_distance=[0.5, 0.5, 0.5])
+    with pytest.raises(ConfigError, match=r"max_distance\[1\]"):
+        s.distances([[0], [1]], max_distance=[0.5, -1.0])
+    with pytest.raises(ConfigError, match=r"max_distance\[0\]"):
+        s.distances([[0], [1]], max_distance=[np.nan, 1.0])
+    with pytest.raises(ConfigError, match="one number per source set"):
+        s.distances([[0], [1]], max_distance=np.ones((2, 1)))
+
+
+def test_exact_batch_computes_a_repeated_set_once_to_its_largest_radius(irregular, monkeypatch):
+    mesh = irregular[0]
+    s = make_solver(mesh, "exact", workers=1)
+    ran = []
+    real = s._query
+    monkeypatch.setattr(s, "_query", lambda src, limit: ran.append((src.tolist(), limit)) or real(src, limit))
+    D = s.distances([[700], [5], [700], [700]], max_distance=[0.3, 0.5, 0.6, 0.2])
+    assert sorted(ran) == [([5], 0.5), ([700], 0.6)]
+    full = make_solver(mesh, "exact", workers=1).distance([700])
+    for row, r in zip(D[[0, 2, 3]], (0.3, 0.6, 0.2)):
+        inside = full <= r
+        np.testing.assert_allclose(row[inside], full[inside], rtol=1e-12)
+        assert np.isinf(row[~inside]).all()
+    ran.clear()
+    s.distances([[9], [9]], max_distance=[0.4, None])
+    assert ran == [([9], None)]  # no radius beats every radius
+
+
+def test_exact_pool_with_per_set_radii_equals_serial(regular):
+    mesh = regular[0]
+    pooled = make_solver(mesh, "exact", workers=2, min_parallel_work=0)
+    serial = make_solver(mesh, "exact", workers=1)
+    sets = [[0], [300], [600, 601], [1100], [300]]
+    radii = [0.4, None, 0.9, 0.2, 0.7]
+    np.testing.assert_array_equal(pooled.distances(sets, max_distance=radii), serial.distances(sets, max_distance=radii))
