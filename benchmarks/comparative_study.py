@@ -19,6 +19,8 @@ Outputs in ``benchmarks/results/comparative/`` (or ``--out``):
   IQR, p95) and h_eff / h (median, IQR, p5, p95, fraction in [0.5h, 1.5h]) per method, pooled over
   the beam segments and per part;
 * ``coverage_{pooled,per_part}.{md,csv}``: coverage max and boundary adherence;
+* ``backend_check.{md,csv}``: the beam segments' pooled statistics and slicing times with a
+  second geodesic backend (``--check-backend``, default heat) next to the main one;
 * ``tables.md``: every table in one file;
 * ``gradient_box_kde.png``: box plot and Gaussian kernel density of the normalised gradient per
   method, pooled over the beam segments (like Fig. 18);
@@ -66,11 +68,14 @@ SAMPLES = 600
 TARGET_VERTICES = 18_000
 QUICK_VERTICES = 5_000
 QUICK_SAMPLES = 300
-#: Geodesic backend. Measured on this machine (2 cores) for one 18k-vertex segment and all six
-#: methods: dijkstra 13.0 s, heat 15.7 s (heat pays ~1 s of factorisation per mesh and slower
-#: multi-source queries); see benchmarks/results/README.md.
+#: Geodesic backend: the faster one on this machine (2 cores). Slicing two 18k-vertex segments with
+#: all six methods took 9.8 s of CPU with dijkstra and 13.2 s with heat (which also factorises per
+#: mesh); every full run re-measures it in backend_check.md. Heat gives smoother fields, and so
+#: lower gradients: see benchmarks/results/README.md.
 BACKEND = "dijkstra"
-#: Longest samples given to the kernel density estimate (a deterministic subsample).
+#: Second backend the beam segments are sliced with, to show how much the backend moves the numbers.
+CHECK_BACKEND = "heat"
+#: Most samples given to the kernel density estimate per method (a deterministic subsample).
 KDE_MAX_POINTS = 20_000
 
 
@@ -258,7 +263,8 @@ class RunRecord:
     method: str
     metrics: dict
     slice_summary: dict
-    slice_s: float
+    slice_s: float  #: wall time of slice_mesh (the shared solver's setup not included)
+    slice_cpu_s: float  #: CPU time of this process during slice_mesh
     evaluate_s: float
     gradient: np.ndarray  #: (k,) finite normalised gradient samples, 1/mm
     h_eff_rel: np.ndarray  #: (p,) finite h_eff / h samples
@@ -277,14 +283,24 @@ def run_part(
     backend: str,
     keep_curves: bool,
     progress: Callable[[str], None],
-) -> list[RunRecord]:
-    """Slice ``mesh`` with every method (one shared solver) and evaluate each layer set."""
+) -> tuple[list[RunRecord], float]:
+    """Slice ``mesh`` with every method (one shared solver) and evaluate each layer set.
+
+    Returns
+    -------
+    records : list of RunRecord
+        One per method, in order.
+    solver_s : float
+        Wall time of building the solver (the heat method's factorisation).
+    """
     from igl_slicer.config import SliceConfig
     from igl_slicer.geodesics import make_solver
     from igl_slicer.metrics import evaluate
     from igl_slicer.slicer import slice_mesh
 
+    t = time.perf_counter()
     solver = make_solver(mesh, backend)
+    solver_s = time.perf_counter() - t
     records = []
     for method in methods:
         cfg = SliceConfig(geodesic=backend).replace(
@@ -295,9 +311,9 @@ def run_part(
                 "curves.samples": int(samples),
             }
         )
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         result = slice_mesh(mesh, cfg, solver=solver)
-        t_slice = time.perf_counter() - t
+        t_slice, c_slice = time.perf_counter() - t, time.process_time() - c
         t = time.perf_counter()
         ev = evaluate(result, mesh)
         t_eval = time.perf_counter() - t
@@ -309,6 +325,7 @@ def run_part(
             metrics=metrics,
             slice_summary=result.summary(),
             slice_s=t_slice,
+            slice_cpu_s=c_slice,
             evaluate_s=t_eval,
             gradient=_finite(_flat(ev.normalised_gradient)),
             h_eff_rel=_finite(he) / layer_height_mm,
@@ -317,10 +334,10 @@ def run_part(
         )
         records.append(rec)
         progress(
-            f"{name:>14s} {method:9s} {metrics['layers']:4d} layers {metrics['curves']:4d} curves "
+            f"{name:>14s} {backend[:4]} {method:9s} {metrics['layers']:4d} layers {metrics['curves']:4d} curves "
             f"conformance {metrics['conformance']:.3f}  slice {t_slice:5.1f} s  evaluate {t_eval:5.1f} s"
         )
-    return records
+    return records, solver_s
 
 
 def _part_info(mesh) -> dict:
@@ -345,6 +362,7 @@ def run_study(
     alpha: float = 0.5,
     layer_height_mm: float = BEAM_LAYER_HEIGHT_MM,
     backend: str = BACKEND,
+    check_backend: str | None = CHECK_BACKEND,
     figure_segment: str | None = None,
     stream=sys.stderr,
 ) -> dict:
@@ -367,6 +385,10 @@ def run_study(
         Field methods, in table order.
     samples, alpha, layer_height_mm, backend
         Shared slicing parameters (the layer height applies to the beam segments).
+    check_backend : str or None
+        Slice the beam segments once more with this geodesic backend and tabulate the pooled
+        statistics and times of both backends (``backend_check.{md,csv}``); None or ``backend``
+        skips it.
     figure_segment : str, optional
         Segment drawn in the layer figure; default the first central segment (else the first).
     stream : file or None
@@ -390,6 +412,7 @@ def run_study(
 
     parts: dict[str, dict] = {}
     records: list[RunRecord] = []
+    meshes = {}
     for seg in segments:
         t = time.perf_counter()
         mesh = seg.build(target_vertices)
@@ -397,10 +420,13 @@ def run_study(
         info = {"kind": "beam", **asdict(seg), "interfaces": seg.interfaces, **_part_info(mesh),
                 "layer_height_mm": layer_height_mm, "build_s": t_build}
         parts[seg.name] = info
+        meshes[seg.name] = mesh
         progress(f"built segment {seg.name}: {info['vertices']} vertices, genus {info['genus']}, "
                  f"interfaces {seg.interfaces} ({t_build:.1f} s)")
-        records += run_part(seg.name, mesh, layer_height_mm, methods, samples=samples, alpha=alpha,
-                            backend=backend, keep_curves=seg.name == figure_segment, progress=progress)
+        recs, info["solver_s"] = run_part(seg.name, mesh, layer_height_mm, methods, samples=samples, alpha=alpha,
+                                          backend=backend, keep_curves=seg.name == figure_segment,
+                                          progress=progress)
+        records += recs
 
     heights = DATA_LAYER_HEIGHT_MM if data_layer_heights is None else data_layer_heights
     data_dir = Path(data_dir) if data_dir is not None else None
@@ -416,17 +442,37 @@ def run_study(
             name = path.stem
             parts[name] = {"kind": "data", "file": fname, **_part_info(mesh), "layer_height_mm": h}
             progress(f"loaded {fname}: {mesh.n_vertices} vertices, h = {h:g} mm")
-            records += run_part(name, mesh, h, methods, samples=samples, alpha=alpha, backend=backend,
-                                keep_curves=False, progress=progress)
+            recs, parts[name]["solver_s"] = run_part(name, mesh, h, methods, samples=samples, alpha=alpha,
+                                                     backend=backend, keep_curves=False, progress=progress)
+            records += recs
+
+    check = None
+    if check_backend is not None and check_backend != backend and meshes:
+        progress(f"backend check: the beam segments again with {check_backend}")
+        solver_s = {}
+        check_records = []
+        for name, mesh in meshes.items():
+            recs, solver_s[name] = run_part(name, mesh, layer_height_mm, methods, samples=samples, alpha=alpha,
+                                            backend=check_backend, keep_curves=False, progress=progress)
+            check_records += recs
+        beam_parts = {k: v for k, v in parts.items() if k in meshes}
+        check = {
+            backend: _backend_summary([r for r in records if r.part in meshes], beam_parts, methods,
+                                      {k: parts[k]["solver_s"] for k in meshes}),
+            check_backend: _backend_summary(check_records, beam_parts, methods, solver_s),
+        }
 
     t_runs = time.perf_counter() - t_start
     study = _aggregate(parts, records, methods)
+    if check is not None:
+        study["backend_check"] = check
     study["config"] = {
         "methods": list(methods),
         "beam_layer_height_mm": layer_height_mm,
         "alpha": alpha,
         "samples": samples,
         "geodesic": backend,
+        "check_backend": check_backend if check is not None else None,
         "target_vertices": target_vertices,
         "figure_segment": figure_segment,
         "data_dir": str(data_dir) if data_dir is not None else None,
@@ -490,6 +536,18 @@ def _aggregate(parts: dict, records: list[RunRecord], methods: Sequence[str]) ->
             "upper_adherence_max_mm": max(up) if up else None,
         }
     return {"parts": parts, "runs": runs, "pooled_beam_segments": pooled}
+
+
+def _backend_summary(records: list[RunRecord], parts: dict, methods: Sequence[str], solver_s: dict) -> dict:
+    """Pooled statistics and total times of one backend over the beam segments."""
+    pooled = _aggregate(parts, records, methods)["pooled_beam_segments"]
+    return {
+        "pooled": pooled,
+        "solver_s": float(sum(solver_s.values())),
+        "slice_s": float(sum(r.slice_s for r in records)),
+        "slice_cpu_s": float(sum(r.slice_cpu_s for r in records)),
+        "slice_s_per_method": {m: float(sum(r.slice_s for r in records if r.method == m)) for m in methods},
+    }
 
 
 # ============================================================================ tables
@@ -564,7 +622,34 @@ def _write_tables(out: Path, study: dict, methods: Sequence[str]) -> None:
     c_md += "\n### Per part\n\n" + _md_table(sch, scrow)
     _write_text(out / "coverage_pooled.md", c_md)
     md.append(c_md)
+    if "backend_check" in study:
+        md.append(_write_backend_check(out, study["backend_check"], methods))
     _write_text(out / "tables.md", "\n".join(md))
+
+
+def _write_backend_check(out: Path, check: dict, methods: Sequence[str]) -> str:
+    """Write ``backend_check.{md,csv}``; return the markdown."""
+    header = ["backend", "method", "layers", "conformance", "grad median (1/mm)", "grad IQR", "grad p95",
+              "h_eff/h median", "h_eff/h IQR", "h_eff/h p5", "in [0.5h,1.5h]", "coverage max (mm)", "slice (s)"]
+    rows = []
+    for b, c in check.items():
+        for m in methods:
+            p = c["pooled"].get(m)
+            if p is None:
+                continue
+            g, he = p["gradient"], p["h_eff_rel"]
+            rows.append([b, m, p["layers"], p["conformance"], g["median"], g["iqr"], g["p95"], he["median"],
+                         he["iqr"], he["p5"], he["in_band"], p["coverage_max_mm"], c["slice_s_per_method"][m]])
+    _write_text(out / "backend_check.csv", _csv_text(header, rows))
+    times = "\n".join(
+        f"- {b}: solver setup {c['solver_s']:.1f} s, slicing {c['slice_s']:.1f} s wall / {c['slice_cpu_s']:.1f} s CPU"
+        for b, c in check.items()
+    )
+    text = ("## Geodesic backend check: beam segments pooled, per backend\n\n" + _md_table(header, rows)
+            + "\nTotal times over the beam segments (every method; wall times depend on the machine's load):\n\n"
+            + times + "\n")
+    _write_text(out / "backend_check.md", text)
+    return text
 
 
 # ============================================================================ figures
@@ -607,21 +692,29 @@ def _plot_distributions(path: Path, records: list[RunRecord], methods: Sequence[
     ax0.boxplot([data[m] for m in names], tick_labels=names, showfliers=False, whis=(5, 95))
     ax0.set_ylabel("normalised gradient (eq. 45), 1/mm")
     ax0.set_title("box: quartiles, whiskers p5-p95")
-    top = max(float(np.percentile(g, 99)) for g in data.values())
+    top = max(float(np.percentile(g, 97.5)) for g in data.values())
     x = np.linspace(0.0, top, 400)
     rng = np.random.default_rng(0)
+    curves = {}
     for m in names:
         g = data[m]
         sample = g if g.size <= KDE_MAX_POINTS else rng.choice(g, KDE_MAX_POINTS, replace=False)
         bw = robust_bandwidth(sample)
         if not bw > 0:
             continue
-        ax1.plot(x, gaussian_kde(sample, bw_method=bw / sample.std(ddof=1))(x), label=m,
-                 color=_COLOURS.get(m), lw=1.4)
+        kde = gaussian_kde(sample, bw_method=bw / sample.std(ddof=1))
+        curves[m] = kde(x) + kde(-x)  # reflected at 0: the gradient is never negative
+    peaks = sorted((float(c.max()) for c in curves.values()), reverse=True)
+    # one very sharp method (planar: most of its gradient is exactly 0) would flatten the others
+    ymax = 1.3 * peaks[1] if len(peaks) > 1 and peaks[0] > 3.0 * peaks[1] else 1.05 * peaks[0] if peaks else 1.0
+    for m, c in curves.items():
+        label = m if c.max() <= ymax else f"{m} (peak {c.max():.3g}, clipped)"
+        ax1.plot(x, c, label=label, color=_COLOURS.get(m), lw=1.4)
+    ax1.set_ylim(0.0, ymax)
     ax1.set_xlabel("normalised gradient (eq. 45), 1/mm")
     ax1.set_ylabel("density")
     ax1.set_xlim(0.0, top)
-    ax1.set_title("Gaussian KDE, robust Silverman bandwidth (x up to the pooled p99)", fontsize=10)
+    ax1.set_title("Gaussian KDE, reflected at 0 (x up to p97.5)", fontsize=10)
     ax1.legend()
     fig.suptitle(f"Beam segments {', '.join(parts)} pooled")
     _save_png(fig, path)
@@ -679,6 +772,8 @@ def main(argv=None) -> int:
                    help="beam segments to run (default all)")
     p.add_argument("--backend", default=BACKEND, choices=("heat", "dijkstra", "exact"),
                    help=f"geodesic backend (default {BACKEND}, the faster one here)")
+    p.add_argument("--check-backend", default=CHECK_BACKEND, choices=("heat", "dijkstra", "exact", "none"),
+                   help=f"re-slice the beam segments with this backend for comparison (default {CHECK_BACKEND}; none skips)")
     p.add_argument("--alpha", type=float, default=0.5)
     p.add_argument("--data", type=Path, default=DATA, help="folder of real meshes (skipped when absent)")
     p.add_argument("--no-data", action="store_true", help="skip the real meshes")
@@ -688,7 +783,8 @@ def main(argv=None) -> int:
     samples = args.samples or (QUICK_SAMPLES if args.quick else SAMPLES)
     segments = BEAM_SEGMENTS if args.segments is None else tuple(s for s in BEAM_SEGMENTS if s.name in args.segments)
     run_study(args.out, segments=segments, target_vertices=vertices, data_dir=None if args.no_data else args.data,
-              methods=args.methods, samples=samples, alpha=args.alpha, backend=args.backend)
+              methods=args.methods, samples=samples, alpha=args.alpha, backend=args.backend,
+              check_backend=None if args.check_backend == "none" else args.check_backend)
     return 0
 
 

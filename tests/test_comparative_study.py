@@ -27,7 +27,7 @@ METHODS = ("conformal", "both", "planar")
 FILES = (
     "conformance.csv", "conformance.md", "gradient_heff_pooled.csv", "gradient_heff_per_part.csv",
     "gradient_heff_pooled.md", "coverage_pooled.csv", "coverage_per_part.csv", "coverage_pooled.md",
-    "tables.md", "study.json", "gradient_box_kde.png", "layers_t2.png",
+    "tables.md", "study.json", "gradient_box_kde.png", "layers_t2.png", "backend_check.csv", "backend_check.md",
 )
 
 
@@ -36,7 +36,7 @@ def study(tmp_path_factory):
     out = tmp_path_factory.mktemp("comparative")
     result = cs.run_study(
         out, segments=SEGMENTS, target_vertices=3000, data_dir=out / "absent", methods=METHODS, samples=80,
-        stream=None,
+        backend="dijkstra", check_backend="heat", stream=None,
     )
     return out, result
 
@@ -118,6 +118,21 @@ def test_gradient_and_h_eff_tables(study):
     assert result["pooled_beam_segments"]["planar"]["h_eff_rel"]["median"] == pytest.approx(1.0, abs=0.05)
 
 
+def test_backend_check_has_both_backends_and_planar_does_not_depend_on_them(study):
+    out, result = study
+    check = result["backend_check"]
+    assert list(check) == ["dijkstra", "heat"]
+    assert check["dijkstra"]["pooled"] == result["pooled_beam_segments"]
+    rows = _rows(out / "backend_check.csv")
+    assert [(r["backend"], r["method"]) for r in rows] == [(b, m) for b in ("dijkstra", "heat") for m in METHODS]
+    # the planar field is the height: no geodesic enters it, so both backends give the same layers
+    a, b = check["dijkstra"]["pooled"]["planar"], check["heat"]["pooled"]["planar"]
+    assert a["layers"] == b["layers"] and a["gradient"] == b["gradient"] and a["h_eff_rel"] == b["h_eff_rel"]
+    # the geodesic fields do depend on it, and stay interface-exact with either
+    assert check["heat"]["pooled"]["both"]["gradient"] != a["gradient"]
+    assert check["heat"]["pooled"]["conformal"]["conformance"] == 1.0
+
+
 def test_figures_are_readable_images(study):
     import matplotlib.image as mpimg
 
@@ -133,11 +148,13 @@ def test_layer_figure_draws_open_curves_red_only_when_there_are_open_curves(tmp_
     import matplotlib.image as mpimg
 
     square = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0], [0, 0, 0]], dtype=float)
-    rec = lambda closed: cs.RunRecord(  # noqa: E731
-        "x", "both", {"layers": 1, "curves": 1, "open_curves": int(not closed), "conformance": float(closed)},
-        {}, 0.0, 0.0, np.zeros(0), np.zeros(0), 0,
-        curves=[(square + [0, 0, z], closed) for z in (0.0, 1.0)],
-    )
+    def rec(closed: bool):
+        return cs.RunRecord(
+            "x", "both", {"layers": 1, "curves": 1, "open_curves": int(not closed), "conformance": float(closed)},
+            {}, 0.0, 0.0, 0.0, np.zeros(0), np.zeros(0), 0,
+            curves=[(square + [0, 0, z], closed) for z in (0.0, 1.0)],
+        )
+
     info = {"genus": 0, "vertices": 4, "interfaces": "-"}
 
     def reddish(path):
