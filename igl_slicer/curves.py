@@ -908,6 +908,24 @@ def curves_at_level(
         projector = SurfaceProjector(mesh)
     elif not projector.serves(mesh):
         raise MeshFormatError("the SurfaceProjector was built for another mesh; build one with SurfaceProjector(mesh)")
+    segments, kept = level_polylines(mesh, f, tau, config, extractor)
+    curves = tuple(finish_polylines(mesh, kept, config, projector))
+    return LevelCurves(segments.tau, segments, curves)
+
+
+def level_polylines(
+    mesh: Mesh,
+    f,
+    tau: float,
+    config: CurvesConfig | None = None,
+    extractor: SegmentExtractor | None = None,
+) -> tuple[Segments, list[Polyline]]:
+    """Phases 1-4 for one level: its raw segments and the assembled polylines that pass eq. 41.
+
+    The pipeline calls this once per level (the TAGAS controller needs the segments at once) and
+    finishes the polylines of all levels together with :func:`finish_polylines`.
+    """
+    config = config if config is not None else CurvesConfig()
     if extractor is not None:
         if extractor.mesh is not mesh or not np.array_equal(extractor.f, np.asarray(f, dtype=np.float64)):
             raise FieldError(
@@ -922,8 +940,7 @@ def curves_at_level(
     if len(kept) < len(polys):
         dropped = len(polys) - len(kept)
         log.debug("level %g: %d of %d components below eq. 41 thresholds", segments.tau, dropped, len(polys))
-    curves = tuple(finish_polylines(mesh, kept, config, projector))
-    return LevelCurves(segments.tau, segments, curves)
+    return segments, kept
 
 
 def length_weighted_gradient(segments: Segments, face_gradient_norm) -> float:

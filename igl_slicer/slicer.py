@@ -16,7 +16,7 @@ import numpy as np
 from .boundaries import Boundaries, classify_boundaries
 from .config import SliceConfig
 from .critical import CriticalPoints, find_critical_points
-from .curves import Curve, SegmentExtractor, SurfaceProjector, curves_at_level, length_weighted_gradient
+from .curves import Curve, SegmentExtractor, SurfaceProjector, finish_polylines, length_weighted_gradient, level_polylines
 from .field import ScalarField, build_field
 from .geodesics import make_solver
 from .levels import LevelPlan, effective_gradient, face_gradient_norm, tagas_levels
@@ -152,17 +152,23 @@ def slice_mesh(
     projector = SurfaceProjector(mesh)
     extractor = SegmentExtractor(mesh, fld.values)
     h = mesh.to_units(config.levels.layer_height_mm)
-    extracted: list = []
+    extracted: list = []  # (tau, polylines) per level, finished together below
 
     def measure(tau: float) -> float:
-        level = curves_at_level(mesh, fld.values, tau, config.curves, projector=projector, extractor=extractor)
-        extracted.append(level)
+        segments, polys = level_polylines(mesh, fld.values, tau, config.curves, extractor)
+        extracted.append((float(segments.tau), polys))
         if on_level is not None:
             on_level(len(extracted) - 1, tau)
-        return length_weighted_gradient(level.segments, grad)
+        return length_weighted_gradient(segments, grad)
 
     plan = tagas_levels(measure, h, effective_gradient(grad), config.levels)
-    layers = tuple(Layer(i, float(lv.tau), tuple(lv.curves)) for i, lv in enumerate(extracted))
+    # phases 5-6 for every level at once: the surface queries go to the AABB tree in two calls
+    curves = finish_polylines(mesh, [p for _, polys in extracted for p in polys], config.curves, projector)
+    layers, start = [], 0
+    for i, (tau, polys) in enumerate(extracted):
+        layers.append(Layer(i, tau, tuple(curves[start : start + len(polys)])))
+        start += len(polys)
+    layers = tuple(layers)
     timings["levels_and_curves"] = time.perf_counter() - t
     timings["total"] = sum(timings.values())
     log.info("sliced %s: %d layers, %d curves", mesh.name, len(layers), sum(len(l.curves) for l in layers))
