@@ -11,16 +11,17 @@ Three parts, results in ``benchmarks/results/geodesics/`` (``geodesics.json``, `
    random; sphere: vertices jittered tangentially by up to 25 % of the spacing, then about a fifth
    of the edges flipped, no two in one triangle, none that would fold one). Mean and max relative
    error over the non-source vertices, setup and query time (wall and CPU; best of ``--repeats``
-   for the fast backends, one run for exact), a batch of ``--batch`` single-source queries on the sphere, and peak memory
-   (``ru_maxrss`` of a subprocess per backend and size, children included). A query that passes
-   ``--limit`` seconds kills its subprocess; that backend is marked and not run at larger sizes.
-   Where a query's time at the previous size predicts more than the limit (time ~ n^1.5), it is
-   skipped and marked as predicted.
+   for the fast backends, one run for exact), a batch of ``--batch`` single-source queries on the
+   sphere, and peak memory (``ru_maxrss`` of a subprocess per backend and size, children
+   included). A query that passes ``--limit`` seconds (a batch of k queries: k times that) kills
+   its subprocess; that backend is marked and not run at larger sizes. Where a query's time at the
+   previous size predicts more than the limit (time ~ n^1.5), it is skipped and marked as
+   predicted.
 2. *Effect on slicing.* Truss segments (:func:`igl_slicer.shapes.truss_segment`) sliced with every
    backend (default config: conformal field, 15 mm layers) and compared with the exact backend's
    layers. Displacement: for two layers, every point of each is measured to the other's polylines
-   (:func:`igl_slicer.metrics.polyline_distance`, symmetric); max and mean over all layers, divided
-   by the layer height. "same index" pairs layer i with exact layer i and needs equal layer counts;
+   (:func:`igl_slicer.metrics.polyline_distance`, symmetric); max, p95 and mean over all layers,
+   divided by the layer height. "same index" pairs layer i with exact layer i and needs equal layer counts;
    "same tau" pairs each layer with the exact field's iso-curves at the same level tau (extracted
    here), so it isolates the field's difference from the level planner's. Also: layer count,
    conformance and normalised-gradient statistics (:func:`igl_slicer.metrics.evaluate`), and the
@@ -65,8 +66,9 @@ MEAN_TOLERANCE = {"dijkstra": 0.10, "heat": 0.02, "heat-pp3d": 0.02, "exact": 0.
 #: time of one query grows about like n^SCALING (exact; the others grow slower)
 SCALING = 1.5
 
-FULL = dict(sizes=[5_000, 20_000, 80_000, 300_000], trusses=["g4-flat:12000", "g6-tilted:20000"], share=20_000)
-QUICK = dict(sizes=[2_000, 5_000], trusses=["g4-flat:4000"], share=5_000)
+FULL = dict(sizes=[5_000, 20_000, 80_000, 300_000], trusses=["g4-flat:12000", "g6-tilted:20000"], share=20_000,
+            share_repeats=2)
+QUICK = dict(sizes=[2_000, 5_000], trusses=["g4-flat:4000"], share=5_000, share_repeats=1)
 #: truss configurations: name -> truss_segment keywords
 TRUSSES = {
     "g4-flat": dict(genus=4, tilt_lower_deg=0.0, stagger=0.0, seed=2),
@@ -311,7 +313,7 @@ def run_accuracy_child(backend: str, size: int, kinds: list[str], repeats: int, 
                    mean_rel_error=float(err.mean()), max_rel_error=float(err.max()),
                    finite=bool(np.isfinite(d).all()))
         if kind.startswith("sphere") and batch > 1:
-            _emit({"event": "start", "kind": kind, "step": "batch"})
+            _emit({"event": "start", "kind": kind, "step": "batch", "queries": batch})
             rng = np.random.default_rng(1)
             sets = [[int(v)] for v in rng.choice(mesh.n_vertices, batch, replace=False)]
             best = None
@@ -351,7 +353,8 @@ def _run_child(args: list[str], limit: float) -> tuple[list[dict], dict | None]:
             break
         msg = json.loads(line)
         if msg.pop("event") == "start":
-            current, started = msg, time.perf_counter()
+            # the limit is per query: a batch of k queries may take k times as long
+            current, started = msg, time.perf_counter() - limit * (1 - msg.get("queries", 1))
         else:
             rows.append(msg)
             current = None
@@ -388,7 +391,7 @@ def accuracy_and_cost(sizes, backends, kinds, repeats, batch, limit, log) -> lis
                                             limit)
                 rows += got
                 for r in got:
-                    last[(backend, r["kind"])] = (r["vertices"], max(r["query_wall_s"], r.get("batch_wall_s", 0.0)))
+                    last[(backend, r["kind"])] = (r["vertices"], r["query_wall_s"])
                 done = {r["kind"] for r in got}
                 todo = [k for k in todo if k not in done]
                 if timed_out is not None:
@@ -535,21 +538,34 @@ def _makespan(times: list[float], workers: int) -> float:
     return max(free)
 
 
-def exact_share(size: int, log) -> list[dict]:
-    """Part 3: the exact backend's time inside the solver for one slicing run, per variant."""
+def exact_share(size: int, log, repeats: int = 1) -> list[dict]:
+    """Part 3: the exact backend's time inside the solver for one slicing run, per variant.
+
+    The variants run ``repeats`` times, interleaved (the machine's load drifts); each row keeps
+    every run and the fastest.
+    """
     from igl_slicer.geodesics import make_solver
 
     label, mesh = _truss(f"g6-tilted:{size}")
+    runs: dict[str, list[dict]] = {v: [] for v in SHARE_VARIANTS}
+    for rep in range(repeats):
+        for variant, options in SHARE_VARIANTS.items():
+            log(f"[geodesics] exact share on {label}: {variant} (run {rep + 1} of {repeats})")
+            load0 = os.getloadavg()[0]
+            result, solver = slice_with(mesh, "exact", **options)
+            saddle = [c for c in solver.calls if c["truncated"]]
+            runs[variant].append({"solver_wall_s": solver.wall, "solver_cpu_s": solver.cpu, "calls": solver.calls,
+                                  "saddle_wall_s": sum(c["wall_s"] for c in saddle),
+                                  "saddle_cpu_s": sum(c["cpu_s"] for c in saddle),
+                                  "load_before": load0, "load_after": os.getloadavg()[0]})
     rows = []
-    for variant, options in SHARE_VARIANTS.items():
-        log(f"[geodesics] exact share on {label}: {variant}")
-        load0 = os.getloadavg()[0]
-        result, solver = slice_with(mesh, "exact", **options)
-        saddle = [c for c in solver.calls if c["truncated"]]
-        rows.append({"truss": label, "vertices": mesh.n_vertices, "variant": variant, "options": options,
-                     "solver_wall_s": solver.wall, "solver_cpu_s": solver.cpu, "calls": solver.calls,
-                     "saddle_wall_s": sum(c["wall_s"] for c in saddle), "saddles": int(len(result.critical.saddles)),
-                     "layers": len(result.layers), "load_before": load0, "load_after": os.getloadavg()[0]})
+    for variant, got in runs.items():
+        best = min(got, key=lambda r: r["solver_wall_s"])
+        rows.append({"truss": label, "vertices": mesh.n_vertices, "variant": variant, "options": SHARE_VARIANTS[variant],
+                     "saddles": int(len(result.critical.saddles)), "layers": len(result.layers),
+                     "solver_wall_s": best["solver_wall_s"], "solver_cpu_s": min(r["solver_cpu_s"] for r in got),
+                     "saddle_wall_s": best["saddle_wall_s"], "load_before": best["load_before"],
+                     "load_after": best["load_after"], "runs": got})
     # per-saddle CPU times, serial, for the scheduling estimate (in order vs longest first)
     sad = result.critical.saddles
     R = result.field.radii
@@ -558,7 +574,7 @@ def exact_share(size: int, log) -> list[dict]:
     for s, r in zip(sad, R):
         _, _, cpu = timed(lambda: solver.distance([s], max_distance=2.0 * r))
         per.append(cpu)
-    lpt = sorted(per, reverse=True)
+    lpt = [per[i] for i in np.argsort(-np.asarray(R), kind="stable")]  # the pool's order: largest radius first
     rows.append({"truss": label, "vertices": mesh.n_vertices, "variant": "scheduling estimate",
                  "saddle_cpu_s": per, "in_order_2_workers_s": _makespan(per, 2),
                  "longest_first_2_workers_s": _makespan(lpt, 2), "serial_s": float(sum(per))})
@@ -646,19 +662,23 @@ def to_markdown(data: dict) -> str:
     sh = data["exact_share"]
     if sh:
         out += ["## Exact backend's share of a slicing run", "",
+                "Fastest of the runs (every run's wall time in brackets); CPU: the least over the runs, pool "
+                "workers included; load: the load average before and after the fastest run.", "",
                 "| truss | solver settings | solver wall s | solver CPU s | saddle queries wall s | load |",
                 "|---|---|---|---|---|---|"]
         for r in sh:
             if r["variant"] == "scheduling estimate":
                 continue
-            out.append(f"| {r['truss']} | {r['variant']} | {r['solver_wall_s']:.1f} | {r['solver_cpu_s']:.1f} | "
+            walls = ", ".join(f"{x['solver_wall_s']:.1f}" for x in r["runs"])
+            out.append(f"| {r['truss']} | {r['variant']} | {r['solver_wall_s']:.1f} ({walls}) | {r['solver_cpu_s']:.1f} | "
                        f"{r['saddle_wall_s']:.1f} | {r['load_before']:.1f}-{r['load_after']:.1f} |")
         est = [r for r in sh if r["variant"] == "scheduling estimate"]
         if est:
             e = est[0]
             out += ["", f"Saddle queries, serial CPU {e['serial_s']:.1f} s; on 2 free workers they would finish "
                         f"after {e['in_order_2_workers_s']:.1f} s in the field's order and "
-                        f"{e['longest_first_2_workers_s']:.1f} s longest first (from the measured per-query CPU times)."]
+                        f"{e['longest_first_2_workers_s']:.1f} s in the pool's order, largest radius first (from the measured "
+                        "per-query CPU times)."]
         out.append("")
     return "\n".join(out) + "\n"
 
@@ -734,6 +754,7 @@ def main(argv=None) -> int:
     p.add_argument("--trusses", nargs="*", help="truss cases NAME:VERTICES for the slicing part (none: skip it)")
     p.add_argument("--share-size", type=int, help="truss size of the exact-share part (0: skip it)")
     p.add_argument("--repeats", type=int, default=3, help="best of this many runs (not for exact)")
+    p.add_argument("--share-repeats", type=int, help="runs of every exact-share variant (full 2, quick 1)")
     p.add_argument("--batch", type=int, default=4, help="single-source sets per batched query")
     p.add_argument("--limit", type=float, default=120.0, help="seconds one query may take")
     p.add_argument("--out", type=Path, default=OUT)
@@ -762,7 +783,7 @@ def main(argv=None) -> int:
     if trusses:
         data["slicing"] = slicing_effect(trusses, args.backends, log)
     if share and "exact" in args.backends:
-        data["exact_share"] = exact_share(share, log)
+        data["exact_share"] = exact_share(share, log, args.share_repeats or preset["share_repeats"])
     meta["load_end"] = os.getloadavg()[0]
     meta["seconds"] = time.perf_counter() - t0
 

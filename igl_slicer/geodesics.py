@@ -543,11 +543,56 @@ def _exact_algorithm(V: np.ndarray, F: np.ndarray):
     return pygeodesic.PyGeodesicAlgorithmExact(V, F)
 
 
-def _exact_run(algorithm, src: np.ndarray) -> np.ndarray:
+def _exact_run(algorithm, src: np.ndarray, V: np.ndarray, F: np.ndarray) -> np.ndarray:
+    """Distances on one connected mesh (every vertex reachable); unreached vertices are filled."""
     d, _ = algorithm.geodesicDistances(src.astype(np.int32), None)
     if d is None:  # pygeodesic reports failures by printing and returning None
         raise RuntimeError("pygeodesic failed on a validated mesh part; report this mesh")
-    return np.asarray(d, dtype=np.float64)
+    return fill_unreached(V, F, np.asarray(d, dtype=np.float64))
+
+
+def fill_unreached(V: np.ndarray, F: np.ndarray, d: np.ndarray) -> np.ndarray:
+    """Give vertices that a propagation left at ``inf`` the edge-path bound from their neighbours.
+
+    On a connected mesh every vertex is reachable, but MMP can leave a vertex without a covering
+    window (pygeodesic did so for 1 of 80,089 vertices of the irregular cylinder). Such a vertex
+    gets ``min_u d(u) + |u v|`` over its finite neighbours u, repeated until none is left: an
+    upper bound of its distance, too long by less than one edge. A warning names the count.
+
+    Parameters
+    ----------
+    V : (n, 3) float64
+    F : (m, 3) int64
+        A connected mesh.
+    d : (n,) float64
+        Distances, modified in place.
+
+    Returns
+    -------
+    d : (n,) float64
+        The same array, finite wherever a path of edges reaches a finite vertex.
+    """
+    bad = ~np.isfinite(d)
+    if not bad.any() or bad.all():
+        return d
+    count = int(bad.sum())
+    E = np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]])
+    E = np.concatenate([E, E[:, ::-1]])
+    E = E[bad[E[:, 1]]]  # edges into the unreached vertices
+    L = np.linalg.norm(V[E[:, 0]] - V[E[:, 1]], axis=1)
+    while True:
+        cand = np.full(d.size, np.inf)
+        np.minimum.at(cand, E[:, 1], d[E[:, 0]] + L)
+        better = cand < d
+        if not better.any():
+            break
+        d[better] = cand[better]
+    log.warning(
+        "exact geodesics: the propagation left %d of %d reachable vertices without a distance "
+        "(first %s); they got the shortest edge path from their neighbours (too long by < 1 edge)",
+        count, d.size, first_indices(bad),
+    )
+    return d
 
 
 class ExactSolver(_PartwiseSolver):
@@ -588,7 +633,7 @@ class ExactSolver(_PartwiseSolver):
             d = self._truncated(part, src, limit)
             if d is not None:
                 return d
-        return _exact_run(part.solver, src)
+        return _exact_run(part.solver, src, part.V, part.F)
 
     def _truncated(self, part: _Part, src: np.ndarray, limit: float) -> np.ndarray | None:
         """Distances on the sub-mesh that can hold every path of length <= limit, or None."""
@@ -610,8 +655,9 @@ class ExactSolver(_PartwiseSolver):
             new[live] = np.arange(int(live.sum()))
             SF = new[SF[live[SF[:, 0]]]]
             SVI, is_src = SVI[live], is_src[live]
-        algorithm = _exact_algorithm(np.ascontiguousarray(part.V[SVI]), np.ascontiguousarray(SF))
-        d_sub = _exact_run(algorithm, np.flatnonzero(is_src))
+        SV = np.ascontiguousarray(part.V[SVI])
+        SF = np.ascontiguousarray(SF)
+        d_sub = _exact_run(_exact_algorithm(SV, SF), np.flatnonzero(is_src), SV, SF)
         d = np.full(len(part.V), np.inf)
         np.minimum.at(d, SVI, d_sub)
         return d

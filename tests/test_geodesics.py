@@ -357,3 +357,49 @@ def test_exact_pool_with_per_set_radii_equals_serial(regular):
     sets = [[0], [300], [600, 601], [1100], [300]]
     radii = [0.4, None, 0.9, 0.2, 0.7]
     np.testing.assert_array_equal(pooled.distances(sets, max_distance=radii), serial.distances(sets, max_distance=radii))
+
+
+# --------------------------------------------------------------------------- unreached vertices
+def test_fill_unreached_gives_an_edge_path_bound(irregular):
+    from igl_slicer.geodesics import fill_unreached
+
+    mesh = irregular[0]
+    true = make_solver(mesh, "exact").distance([700])
+    holes = np.array([100, 1234, 2000, 2001])  # 2000-2001 are neighbours
+    d = true.copy()
+    d[holes] = np.inf
+    out = fill_unreached(mesh.V, mesh.F, d)
+    assert out is d and np.isfinite(d).all()
+    np.testing.assert_array_equal(np.delete(d, holes), np.delete(true, holes))
+    L = mesh.edge_lengths.max()
+    assert np.all(d[holes] >= true[holes] - 1e-12)
+    assert np.all(d[holes[:2]] <= true[holes[:2]] + L) and np.all(d[holes[2:]] <= true[holes[2:]] + 2 * L)
+    lone = np.full(mesh.n_vertices, np.inf)
+    assert np.isinf(fill_unreached(mesh.V, mesh.F, lone)).all()  # nothing to start from
+
+
+def test_exact_solver_fills_vertices_the_propagation_missed(irregular, monkeypatch, caplog):
+    import igl_slicer.geodesics as geo
+
+    mesh = irregular[0]
+    true = make_solver(mesh, "exact").distance([700])
+    real = geo._exact_algorithm
+
+    class Leaky:  # pygeodesic leaving vertex 1234 uncovered, as it did once on an 80k mesh
+        def __init__(self, V, F):
+            self.inner = real(V, F)
+
+        def geodesicDistances(self, src, targets):
+            d, best = self.inner.geodesicDistances(src, targets)
+            d = d.copy()
+            d[1234 % len(d)] = np.inf
+            return d, best
+
+    monkeypatch.setattr(geo, "_exact_algorithm", Leaky)
+    s = make_solver(mesh, "exact")
+    with caplog.at_level("WARNING", logger="igl_slicer.geodesics"):
+        d = s.distance([700])
+    assert np.isfinite(d).all() and "1 of" in caplog.text
+    assert true[1234] <= d[1234] <= true[1234] + mesh.edge_lengths.max()
+    cut = s.distance([700], max_distance=0.5)  # the sub-mesh path fills too
+    assert not np.isnan(cut).any() and cut[700] == 0
