@@ -475,7 +475,8 @@ def run_study(
         "check_backend": check_backend if check is not None else None,
         "target_vertices": target_vertices,
         "figure_segment": figure_segment,
-        "data_dir": str(data_dir) if data_dir is not None else None,
+        # relative to the checkout, so the committed results name no path of this machine
+        "data_dir": os.path.relpath(data_dir, Path(__file__).resolve().parents[1]) if data_dir is not None else None,
     }
     study["environment"] = {
         "python": platform.python_version(),
