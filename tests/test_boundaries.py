@@ -1,5 +1,8 @@
 """Interface loops: lower / upper classification (paper 2.1.2-2.1.3)."""
 
+import json
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -85,3 +88,17 @@ def test_one_loop_and_flat_loops_are_errors():
         ring = [v for v in remap[m.boundary_loops[0]] if v >= 0]
         cap = np.array([[ring[i], ring[(i + 1) % len(ring)], len(used)] for i in range(len(ring))])
         classify_boundaries(Mesh(V2, np.vstack([remap[F], cap])))
+
+
+SHARED = Path(__file__).resolve().parents[2] / "shared" / "data"
+
+
+@pytest.mark.skipif(not (SHARED / "y_shape.obj").exists(), reason="../shared/data is not present")
+def test_y_shape_finds_the_loops_a_user_picks_by_hand():
+    from igl_slicer.intake import load_mesh
+
+    b = classify_boundaries(load_mesh(SHARED / "y_shape.obj"))
+    low = json.loads((SHARED / "y_shape.boundaryLOW.json").read_text())
+    high = json.loads((SHARED / "y_shape.boundaryHIGH.json").read_text())
+    assert b.lower.tolist() == sorted(low) and b.upper.tolist() == sorted(high)
+    assert len(b.loops_on("upper")) == 2  # two non-coplanar upper interfaces
