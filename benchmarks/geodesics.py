@@ -292,9 +292,16 @@ def run_accuracy_child(backend: str, size: int, kinds: list[str], repeats: int, 
     from igl_slicer.geodesics import make_solver
     from igl_slicer.mesh import Mesh
 
+    import logging
+
     name, options = BACKENDS[backend]
     reps = 1 if name == "exact" else repeats
+    caught: list[str] = []
+    handler = logging.Handler(logging.WARNING)
+    handler.emit = lambda record: caught.append(record.getMessage())
+    logging.getLogger("igl_slicer").addHandler(handler)
     for kind in kinds:
+        caught.clear()
         V, F, src, truth = make_case(kind, size)
         mesh = Mesh(V, F)
         rss0 = _rss_mb()
@@ -322,7 +329,7 @@ def run_accuracy_child(backend: str, size: int, kinds: list[str], repeats: int, 
                 if best is None or wall < best[0]:
                     best = (wall, cpu)
             row.update(batch_sets=batch, batch_wall_s=best[0], batch_cpu_s=best[1])
-        row.update(rss_before_setup_mb=rss0, peak_mb=_peak_mb())
+        row.update(rss_before_setup_mb=rss0, peak_mb=_peak_mb(), warnings=list(caught))
         del solver
         _emit(row)
 
@@ -330,8 +337,10 @@ def run_accuracy_child(backend: str, size: int, kinds: list[str], repeats: int, 
 # =============================================================================== part 1: parent
 def _run_child(args: list[str], limit: float) -> tuple[list[dict], dict | None]:
     """Run a child; returns its result rows and, if a step passed ``limit`` s, that step."""
-    proc = subprocess.Popen([sys.executable, __file__, *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True)
+    import tempfile
+
+    err = tempfile.TemporaryFile(mode="w+")
+    proc = subprocess.Popen([sys.executable, __file__, *args], stdout=subprocess.PIPE, stderr=err, text=True)
     lines: queue.Queue = queue.Queue()
 
     def pump():
@@ -348,6 +357,7 @@ def _run_child(args: list[str], limit: float) -> tuple[list[dict], dict | None]:
         except queue.Empty:
             proc.kill()
             proc.wait()
+            err.close()
             return rows, current
         if line is None:
             break
@@ -359,8 +369,10 @@ def _run_child(args: list[str], limit: float) -> tuple[list[dict], dict | None]:
             rows.append(msg)
             current = None
     proc.wait()
+    err.seek(0)
+    tail = err.read().strip().splitlines()[-3:]
+    err.close()
     if proc.returncode != 0:
-        tail = proc.stderr.read().strip().splitlines()[-3:]
         raise RuntimeError(f"benchmark child {args} failed: {' | '.join(tail)}")
     return rows, None
 
@@ -606,16 +618,21 @@ def to_markdown(data: dict) -> str:
                 "(wall / CPU); batch = wall time per set of a batch of single-source queries.", "",
                 "| mesh | vertices | backend | mean err | max err | setup s | query s | batch s/set |",
                 "|---|---|---|---|---|---|---|---|"]
+        notes: list[str] = []
         for r in acc:
             if "skipped" in r:
                 out.append(f"| {r['kind']} | ~{r['size_target']} | {r['backend']} | skipped: {r['skipped']} | | | | |")
                 continue
             batch = _fmt(r["batch_wall_s"] / r["batch_sets"]) if "batch_sets" in r else "-"
+            if r.get("warnings"):
+                notes.append(f"{r['kind']}, {r['vertices']} vertices, {r['backend']}: " + "; ".join(r["warnings"]))
             out.append(
                 f"| {r['kind']} | {r['vertices']} | {r['backend']} | {_pct(r['mean_rel_error'])} | "
                 f"{_pct(r['max_rel_error'])} | {_fmt(r['setup_wall_s'])} / {_fmt(r['setup_cpu_s'])} | "
                 f"{_fmt(r['query_wall_s'])} / {_fmt(r['query_cpu_s'])} | {batch} |")
         out.append("")
+        if notes:
+            out += ["Warnings logged by the solvers:", ""] + [f"* {n}" for n in notes] + [""]
         peaks: dict = {}
         for r in acc:
             if "peak_mb" in r:
@@ -711,9 +728,18 @@ def plot(data: dict, out: Path) -> list[str]:
         ax.set_xlabel("vertices")
         ax.grid(True, which="both", alpha=0.3)
     axes[0][0].set_ylabel("relative error")
-    axes[0][-1].legend(fontsize=7)
+    handles, labels = axes[0][0].get_legend_handles_labels()
+    for ax in axes[0][1:]:  # a backend with only exact zeros on the first mesh has no line there
+        for h, lab in zip(*ax.get_legend_handles_labels()):
+            if lab not in labels:
+                handles.append(h)
+                labels.append(lab)
+    order = sorted(range(len(labels)), key=lambda i: (list(BACKENDS).index(labels[i].rsplit(" ", 1)[0]), labels[i]))
     fig.tight_layout()
-    fig.savefig(out / "error_vs_size.png", dpi=110)
+    if handles:
+        fig.legend([handles[i] for i in order], [labels[i] for i in order], fontsize=7, loc="center left",
+                   bbox_to_anchor=(1.0, 0.5))
+    fig.savefig(out / "error_vs_size.png", dpi=110, bbox_inches="tight")
     plt.close(fig)
     written.append("error_vs_size.png")
 
@@ -736,9 +762,11 @@ def plot(data: dict, out: Path) -> list[str]:
         ax.set_xlabel("vertices")
         ax.grid(True, which="both", alpha=0.3)
     axes[0].set_ylabel("wall seconds")
-    axes[2].legend(fontsize=6)
+    handles, labels = axes[1].get_legend_handles_labels()
     fig.tight_layout()
-    fig.savefig(out / "time_vs_size.png", dpi=110)
+    if handles:
+        fig.legend(handles, labels, fontsize=7, loc="center left", bbox_to_anchor=(1.0, 0.5))
+    fig.savefig(out / "time_vs_size.png", dpi=110, bbox_inches="tight")
     plt.close(fig)
     written.append("time_vs_size.png")
     return written
@@ -758,12 +786,20 @@ def main(argv=None) -> int:
     p.add_argument("--batch", type=int, default=4, help="single-source sets per batched query")
     p.add_argument("--limit", type=float, default=120.0, help="seconds one query may take")
     p.add_argument("--out", type=Path, default=OUT)
+    p.add_argument("--from-json", type=Path, help="only re-render the markdown and figures of a stored run")
     p.add_argument("--child", nargs=5, help=argparse.SUPPRESS)
     args = p.parse_args(argv)
 
     if args.child:
         backend, size, kinds, repeats, batch = args.child
         run_accuracy_child(backend, int(size), kinds.split(","), int(repeats), int(batch))
+        return 0
+
+    if args.from_json:
+        data = json.loads(args.from_json.read_text())
+        args.out.mkdir(parents=True, exist_ok=True)
+        data["meta"]["figures"] = plot(data, args.out)
+        (args.out / "geodesics.md").write_text(to_markdown(data))
         return 0
 
     preset = QUICK if args.quick else FULL

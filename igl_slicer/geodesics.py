@@ -12,10 +12,10 @@ Contract (all backends)
 connected components, unreferenced vertices). With ``max_distance = r`` every value ``<= r`` is the
 backend's distance and every value ``> r`` is ``inf``; backends that can stop early do so
 (Dijkstra, exact), the heat method computes in full and masks. ``solver.distances(source_sets,
-max_distance)`` is the batched form, ``(k, n)``, row ``i`` equal to ``solver.distance(source_sets[i],
-r_i)``; ``max_distance`` is None, one radius for every set, or a sequence of k radii (None or inf
-entries: that set is not truncated), so a stage can hand over all its truncated queries at once
-(the field stage's saddle queries at ``2 R_k`` are one call).
+max_distance)`` is the batched form, ``(k, n)``, row ``i`` equal to
+``solver.distance(source_sets[i], r_i)``; ``max_distance`` is None, one radius for every set, or
+a sequence of k radii (None or inf entries: that set is not truncated), so a stage can hand over
+all its truncated queries at once (the field stage's saddle queries at ``2 R_k`` are one call).
 
 Backends
 --------
@@ -54,10 +54,20 @@ Backends
     to round-off, 1e-16 relative). Small batches (fewer than 2 distinct sets or fewer than
     ``min_parallel_work`` vertex-queries) and platforms without ``fork`` run serially. Results
     do not depend on the pool: every row goes back to its place and every query is
-    deterministic.
+    deterministic. MMP can leave a reachable vertex without a distance (pygeodesic did for 1 of
+    the 80,089 vertices of the irregular benchmark cylinder); :func:`fill_unreached` gives it the
+    edge-path bound from its neighbours and logs a warning.
 
 Measurements (this 2-core machine)
 ----------------------------------
+``benchmarks/geodesics.py`` measures every backend against analytic distances at 5k-300k
+vertices, and their effect on slicing; its tables and figures are in
+``benchmarks/results/geodesics/`` and its conclusions in ``benchmarks/results/README.md``
+("Geodesic backends"). In short: heat (libigl) stays the default, its layers lie 0.07-0.08 layer
+heights from the exact backend's on average; exact is affordable up to ~20-40k vertices (its
+share of a 21k-vertex slicing run is ~10 s on two free cores, 17 s serially). The tables below
+are the measurements that chose the libraries and options.
+
 Open cylinders of radius 1 (mesh units), rings spaced like the columns (h = 0.045 at 20k,
 0.023 at 80k). "regular": aligned rings, one diagonal per quad (every quad a planar rectangle, so
 the polyhedral truth is known exactly). "irregular": every vertex jittered along the surface by up
@@ -131,7 +141,16 @@ source, t = h^2: 0.85 % vs 1.53 %). The largest heat errors lie a few edges from
 Choice of the exact library: pygeodesic. One full single-source query on the irregular cylinder
 took 10.9 s CPU with ``igl.exact_geodesic`` (all vertices as targets) against 3.1 s with pygeodesic
 at 20k vertices (3.5x), and 0.61 s against 0.23 s at 5k; the distances agreed to 6e-9. Building
-pygeodesic's mesh costs 0.05 s at 20k and 0.2 s at 80k.
+pygeodesic's mesh costs 0.05 s at 20k and 0.2 s at 80k. On the 21k-vertex truss of the benchmark
+one query took 1.23 s CPU with pygeodesic, 1.27 s with tvb-gdist 2.9.2 (the same MMP code; its
+wheel works with numpy 2, but it rebuilds the mesh per call) and 5.64 s with ``igl.exact_geodesic``;
+tvb-gdist's working ``max_distance`` stops at the geodesic radius, which beat our sub-mesh by
+only ~10 % (1.20 s against 1.34 s CPU with 92 % of the vertices within the radius). No faster
+exact implementation installs here (the Chen-Han packages on PyPI do not build).
+
+Choice of ``truncate_fraction``: the field's saddle queries on that truss (radius 2 R_k) kept
+37-100 % of the faces; the sub-mesh took 0.34 s against 1.30 s for the full query at 37 %, 0.75 s
+against 1.23 s at 67 %, and the same time at 91 % (1.11 s), so the sub-mesh pays up to about 85 %.
 """
 
 from __future__ import annotations
