@@ -222,7 +222,8 @@ def build_field(mesh, boundaries, saddles, solver, config: FieldConfig = FieldCo
     if method is FieldMethod.CONFORMAL:
         # the profile has compact support (rho <= PROFILE_RHO_MAX): truncated queries suffice
         D_sv = solver.distances([[s] for s in saddles], max_distance=PROFILE_RHO_MAX * R)
-        timings["saddle_distances"] = time.perf_counter() - t1
+        t2 = time.perf_counter()
+        timings["saddle_distances"] = t2 - t1
         W = conformal_weights(D_sv.T, R, config.n)  # (n, |S|)
         phi_lo = smoothstep(d_lo / c_lo.min())
         phi_up = smoothstep(d_up / c_up.min())
@@ -231,10 +232,10 @@ def build_field(mesh, boundaries, saddles, solver, config: FieldConfig = FieldCo
         values = normalise(T_lo, T_up)
     else:  # PAPER: D_sn per boundary vertex needs the full rows (eq. A2-A3)
         D_sv = solver.distances([np.array([s]) for s in saddles])  # (|S|, n): eq. A2 transposed
-        timings["saddle_distances"] = time.perf_counter() - t1
+        t2 = time.perf_counter()
+        timings["saddle_distances"] = t2 - t1
         values = _paper_field(mesh, boundaries, saddles, solver, config, d_lo, d_up, D_sv, R)
-    t2 = time.perf_counter()
-    timings["bias"] = time.perf_counter() - t2
+    timings["bias"] = time.perf_counter() - t2  # (the paper variant's D_vn queries included)
     return _result(values, method, config, saddles, R, d_lo, d_up, timings)
 
 
