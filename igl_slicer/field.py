@@ -197,8 +197,12 @@ def build_field(mesh, boundaries, saddles, solver, config: FieldConfig = FieldCo
         values = (h - h.min()) / (h.max() - h.min())
         return ScalarField(values, method.value, config.n, "-", np.zeros(0, np.int64), empty, timings=timings)
 
-    d_lo = solver.distance(lower) if method is not FieldMethod.UPPER else None
-    d_up = solver.distance(upper) if method is not FieldMethod.LOWER else None
+    if method is FieldMethod.UPPER:
+        d_lo, d_up = None, solver.distance(upper)
+    elif method is FieldMethod.LOWER:
+        d_lo, d_up = solver.distance(lower), None
+    else:  # one batched call: the exact backend runs the two sides on both cores
+        d_lo, d_up = solver.distances([lower, upper])
     timings["boundary_distances"] = time.perf_counter() - t0
     if method is FieldMethod.LOWER:
         values = d_lo / d_lo.max()
