@@ -158,6 +158,7 @@ from __future__ import annotations
 import logging
 import multiprocessing
 import time
+from abc import ABC, abstractmethod
 from typing import Any, Protocol, runtime_checkable
 
 import igl
@@ -317,7 +318,7 @@ def _split_parts(mesh: Mesh) -> tuple[list[_Part], np.ndarray, np.ndarray]:
 
 
 # --------------------------------------------------------------------------- base class
-class _SolverBase:
+class _SolverBase(ABC):
     """Validation, truncation and the exact-zero guarantee shared by every backend."""
 
     name = "base"
@@ -395,8 +396,9 @@ class _SolverBase:
         return D
 
     # subclasses implement _query (and may override _query_many)
+    @abstractmethod
     def _query(self, src: np.ndarray, limit: float | None) -> np.ndarray:
-        raise NotImplementedError
+        """Distances from the source set ``src`` on the whole mesh, truncated at ``limit``."""
 
     def _query_many(self, sets: list[np.ndarray], limits: list[float | None]) -> np.ndarray:
         D = np.empty((len(sets), self.n_vertices))
@@ -434,8 +436,9 @@ class _PartwiseSolver(_SolverBase):
                 out[part.vertices] = d
         return out
 
+    @abstractmethod
     def _part_query(self, part: _Part, src: np.ndarray, limit: float | None) -> np.ndarray:
-        raise NotImplementedError
+        """Distances on one connected part from its local source indices ``src``."""
 
 
 # --------------------------------------------------------------------------- dijkstra
