@@ -312,7 +312,7 @@ def run_part(
             }
         )
         t, c = time.perf_counter(), time.process_time()
-        result = slice_mesh(mesh, cfg, solver=solver)
+        result = Slicer(mesh, cfg, solver=solver).slice()
         t_slice, c_slice = time.perf_counter() - t, time.process_time() - c
         t = time.perf_counter()
         ev = evaluate(result, mesh)

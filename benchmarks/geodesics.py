@@ -439,7 +439,7 @@ def slice_with(mesh, backend: str, **options):
 
     name, opts = BACKENDS[backend]
     solver = TimedSolver(make_solver(mesh, name, **{**opts, **options}))
-    result = slice_mesh(mesh, SliceConfig(geodesic=name), solver=solver)
+    result = Slicer(mesh, SliceConfig(geodesic=name), solver=solver).slice()
     return result, solver
 
 

@@ -40,7 +40,7 @@ def run_one(size: int, backend: str, workdir: Path) -> dict:
     t0 = time.perf_counter()
     mesh = load_mesh(path, units="mm")
     t_load = time.perf_counter() - t0
-    result = slice_mesh(mesh, SliceConfig(geodesic=backend))
+    result = slice_mesh(mesh, config=SliceConfig(geodesic=backend))
     t1 = time.perf_counter()
     write_slices_json(result, workdir / f"truss_{size}_{backend}.json")
     t_write = time.perf_counter() - t1

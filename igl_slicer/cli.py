@@ -14,7 +14,16 @@ from pathlib import Path
 
 import numpy as np
 
+from tqdm import tqdm
+
+from .config import SliceConfig
 from .errors import ConfigError, SlicerInputError
+from .export.toolpath import write_printpoints_csv
+from .files import atomic_write_text
+from .intake import load_mesh
+from .metrics import evaluate, format_table
+from .slicer import Slicer
+from .slices import read_slices
 
 EXAMPLE = "example_truss.npz"
 
@@ -34,43 +43,8 @@ def _axis(text: str):
 
 
 def _load(args):
-    from .intake import load_mesh
-
     source = args.mesh if args.mesh is not None else example_path()
     return load_mesh(source, units=args.units, keep_largest=args.keep_largest)
-
-
-def mesh_info(mesh, axis="z", delta: float = 0.05) -> dict:
-    """The facts ``igl-slicer info`` reports, as a JSON-ready dict."""
-    import igl
-
-    from .boundaries import classify_boundaries
-    from .intake import REPAIR_KEYS
-    from .critical import find_critical_points
-
-    boundaries = classify_boundaries(mesh, axis, delta)
-    critical = find_critical_points(mesh, axis=axis)
-    lo, hi = mesh.bbox
-    edge_ok = bool(igl.is_edge_manifold(mesh.F)[0])
-    vertex_ok = bool(np.all(igl.is_vertex_manifold(mesh.F)))
-    return {
-        "name": mesh.name,
-        "units": mesh.units,
-        "vertices": mesh.n_vertices,
-        "faces": mesh.n_faces,
-        "edges": int(len(mesh.edges)),
-        "components": mesh.n_components,
-        "genus": int(mesh.genus),
-        "euler_characteristic": int(mesh.euler_characteristic),
-        "manifold": {"edge": edge_ok, "vertex": vertex_ok},
-        "bbox": {"min": lo.tolist(), "max": hi.tolist(), "units": mesh.units},
-        "mean_edge_length": mesh.mean_edge_length,
-        "loops": boundaries.to_dict(),
-        "critical_points": critical.to_dict(mesh),
-        "repairs": {k: int(mesh.report.get(k, 0)) for k in REPAIR_KEYS},
-        "self_intersecting_faces": int(mesh.report.get("self_intersecting_faces", 0)),
-        "intake": mesh.report,
-    }
 
 
 def _print_info(info: dict) -> None:
@@ -92,7 +66,7 @@ def _print_info(info: dict) -> None:
 
 def cmd_info(args) -> int:
     mesh = _load(args)
-    info = mesh_info(mesh, _axis(args.axis))
+    info = Slicer(mesh, SliceConfig().replace(axis=_axis(args.axis))).describe()
     if args.json:
         print(json.dumps(info, default=_jsonable))
     else:
@@ -109,8 +83,6 @@ def _jsonable(x):
 
 
 def _config(args):
-    from .config import SliceConfig
-
     cfg = SliceConfig.from_toml(args.config) if args.config else SliceConfig()
     changes = {}
     if args.axis is not None:
@@ -129,11 +101,6 @@ def _config(args):
 
 
 def cmd_slice(args) -> int:
-    from tqdm import tqdm
-
-    from .io import write_slices_json
-    from .slicer import slice_mesh
-
     cfg = _config(args)
     mesh = _load(args)
     out = Path(args.out) if args.out else Path(f"{Path(mesh.name).stem}_slices.json")
@@ -146,14 +113,12 @@ def cmd_slice(args) -> int:
         bar.refresh()
 
     try:
-        result = slice_mesh(mesh, cfg, on_level=progress)
+        result = Slicer(mesh, cfg).slice(on_level=progress)
     finally:
         bar.close()
-    write_slices_json(result, out)
+    result.save(out)
     if args.printpoints:
-        from .toolpath import write_printpoints_csv
-
-        write_printpoints_csv(result, args.printpoints)
+        write_printpoints_csv(result.slices, args.printpoints)
     s = result.summary()
     print(f"{mesh.name}: {s['layers']} layers, {s['curves']} curves "
           f"({s['closed_fraction']:.1%} closed, {s['open_curves']} open), {s['saddles']} saddles, "
@@ -191,17 +156,35 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("--printpoints", help="also write the seam-aligned toolpath as CSV (one row per print point)")
     q.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     q.set_defaults(func=cmd_slice)
-    _add_optional_commands(sub)
+
+    q = sub.add_parser("evaluate", help="evaluate a slices file: h_eff, gradients, conformance, coverage")
+    q.add_argument("slices", help="slices JSON (igl-slicer slice, or any file of layers of curves of points)")
+    q.add_argument("mesh", help="the mesh that was sliced")
+    q.add_argument("--units", default=None, help="units of the mesh (default: the slices file's units)")
+    q.add_argument("--axis", default=None, help="build axis for classifying the interface loops (default: the file's)")
+    q.add_argument("--layer-height", type=float, default=None, help="target layer height in mm (default: the file's)")
+    q.add_argument("--json", metavar="OUT", help="also write the summary as JSON (atomically)")
+    q.set_defaults(func=cmd_evaluate)
     return p
 
 
-def _add_optional_commands(sub) -> None:
-    """Commands of later stages register themselves here (evaluate)."""
-    try:
-        from .metrics import add_evaluate_command
-    except ImportError:
-        return
-    add_evaluate_command(sub)
+def cmd_evaluate(args) -> int:
+    """``igl-slicer evaluate``: print the table; with ``--json`` also write the summary."""
+    slices = read_slices(args.slices)
+    units = args.units if args.units is not None else slices.units
+    if units != slices.units:
+        raise ConfigError(
+            f"{args.slices!r} is in {slices.units!r} but --units says {units!r}; omit --units to use the "
+            "slices file's units"
+        )
+    mesh = load_mesh(args.mesh, units=units)
+    axis = _axis(args.axis) if args.axis is not None else None
+    summary = evaluate(slices, mesh, args.layer_height, axis=axis).summary()
+    print(format_table(summary))
+    if args.json:
+        atomic_write_text(args.json, json.dumps(summary, indent=1) + "\n")
+        print(f"wrote {args.json}")
+    return 0
 
 
 def main(argv=None) -> int:

@@ -53,7 +53,6 @@ from __future__ import annotations
 import logging
 from dataclasses import dataclass
 
-import igl
 import numpy as np
 import scipy.sparse as sp
 from scipy.signal import savgol_filter
@@ -63,6 +62,7 @@ from scipy.spatial import cKDTree
 from .config import CurvesConfig
 from .errors import FieldError, MeshFormatError, NonOrientableError, first_indices
 from .mesh import Mesh
+from .model import Curve
 
 log = logging.getLogger(__name__)
 
@@ -168,33 +168,6 @@ class Polyline:
     @property
     def length(self) -> float:
         return _polyline_length(self.points)
-
-
-@dataclass(frozen=True, eq=False)
-class Curve:
-    """A final iso-curve: smoothed, resampled, on the surface.
-
-    Attributes
-    ----------
-    points : (s, 3) float64
-        Samples uniform in arc length; closed curves have ``points[0] == points[-1]``.
-    normals : (s, 3) float64
-        Unit surface normals (vertex normals interpolated barycentrically).
-    faces : (s,) int64
-        Face each point lies on.
-    closed : bool
-    component : int
-        Rank of the source component among the level's raw components.
-    length : float
-        Length of the polyline through ``points``, in mesh units.
-    """
-
-    points: np.ndarray
-    normals: np.ndarray
-    faces: np.ndarray
-    closed: bool
-    component: int
-    length: float
 
 
 @dataclass(frozen=True, eq=False)
@@ -649,7 +622,7 @@ def smooth_polyline(points, closed: bool, window: int = 7, order: int = 2) -> np
 
 # ==================================================================================== projection
 class SurfaceProjector:
-    """Closest points on a mesh (an ``igl.AABB`` built once) and interpolated normals.
+    """Closest points on a mesh (the mesh's own ``igl.AABB``, built once) and interpolated normals.
 
     Parameters
     ----------
@@ -658,8 +631,7 @@ class SurfaceProjector:
 
     def __init__(self, mesh: Mesh):
         self.mesh = mesh
-        self._tree = igl.AABB()
-        self._tree.init(mesh.V, mesh.F)
+        self._tree = mesh.aabb
 
     def serves(self, mesh: Mesh) -> bool:
         """True if this projector was built for ``mesh`` (same object or same arrays)."""
@@ -859,9 +831,7 @@ def _project_guarded(S: np.ndarray, polys, allowed: _AllowedFaces, projector: Su
 
 
 def _make_curve(poly: Polyline, Q: np.ndarray, faces: np.ndarray, N: np.ndarray) -> Curve:
-    for a in (Q, faces, N):
-        a.setflags(write=False)
-    return Curve(Q, N, faces, bool(poly.closed), int(poly.component), _polyline_length(Q))
+    return Curve(Q, N, bool(poly.closed), faces, int(poly.component))
 
 
 def _on_boundary(mesh: Mesh, poly: Polyline) -> bool:

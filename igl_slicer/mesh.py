@@ -8,6 +8,7 @@ cleanup and validation) or directly from arrays that are known to be clean
 
 from __future__ import annotations
 
+import hashlib
 from dataclasses import dataclass, field
 from functools import cached_property
 
@@ -256,6 +257,34 @@ class Mesh:
     def bbox_diagonal(self) -> float:
         lo, hi = self.bbox
         return float(np.linalg.norm(hi - lo))
+
+    @cached_property
+    def aabb(self) -> igl.AABB:
+        """An ``igl.AABB`` tree of the faces, built once (closest-point queries)."""
+        tree = igl.AABB()
+        tree.init(self.V, self.F)
+        return tree
+
+    @cached_property
+    def fingerprint(self) -> str:
+        """First 16 hex digits of the sha256 of the float64 vertices and int64 faces (identity)."""
+        h = hashlib.sha256()
+        h.update(np.int64(self.n_vertices).tobytes() + np.int64(self.n_faces).tobytes())
+        h.update(self.V.tobytes())
+        h.update(self.F.tobytes())
+        return h.hexdigest()[:16]
+
+    def identity(self) -> dict:
+        """What a slices file records of the mesh it was made from (JSON-ready)."""
+        lo, hi = self.bbox
+        return {
+            "name": self.name,
+            "units": self.units,
+            "vertices": self.n_vertices,
+            "faces": self.n_faces,
+            "fingerprint": self.fingerprint,
+            "bbox": [lo.tolist(), hi.tolist()],
+        }
 
     def heights(self, axis="z") -> np.ndarray:
         """(n,) coordinate of each vertex along the build axis (eq. 2 without the shift)."""

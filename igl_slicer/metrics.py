@@ -1,11 +1,11 @@
 """Evaluation metrics of a layer set (paper sec. 3.4, eq. 43-47, and a few beyond the paper).
 
-Input is duck-typed: a :class:`~igl_slicer.slicer.SliceResult`, a slices dict as returned by
-:func:`igl_slicer.io.read_slices_json`, or any sequence of layers, each a sequence of curves (or an
-object/dict with ``curves``), each curve an object or dict with ``points (s, 3)``,
-``normals (s, 3)`` and ``closed``. :func:`layer_curves` turns any of them into plain arrays.
-Points are in the mesh's units; every reported length is converted to mm (``mesh.mm_per_unit``)
-and also given as a fraction of the target layer height h.
+Input is the one layer model (:mod:`igl_slicer.model`): :func:`evaluate` takes a
+:class:`~igl_slicer.model.Slices` (from the pipeline or :func:`igl_slicer.slices.read_slices`) or a
+sequence of layers; the per-metric functions take a sequence of layers, each a sequence of
+:class:`~igl_slicer.model.Curve` (a :class:`~igl_slicer.model.Layer` is one). Points are in the
+mesh's units; every reported length is converted to mm (``mesh.mm_per_unit``) and also given as a
+fraction of the target layer height h.
 
 Definitions
 -----------
@@ -38,12 +38,10 @@ Interface boundary conformance (eq. 46, 47)
     (layer position, curve position).
 Coverage, boundary adherence, on-surface error (not in the paper)
     Coverage: the distance from every mesh vertex to the nearest layer polyline. Boundary
-    adherence: the distance from every lower-interface vertex to the first layer's polylines and
-    from every upper-interface vertex to the last layer's (the first and last layers that have
-    curves). Both use exact point-segment distances to the segment of the nearest of the polyline
-    samples spaced h/20 apart (error below ``s^2 / (8 d)`` for spacing s at distance d, and never
-    above s/2). On-surface error: the distance of every layer point to the mesh (libigl AABB
-    tree).
+    adherence: the distance from every lower-interface vertex to the first full layer's polylines
+    and from every upper-interface vertex to the last full layer's. Both are exact point-to-segment
+    distances (:func:`igl_slicer.model.closest_on_polylines`). On-surface error: the distance of
+    every layer point to the mesh (the mesh's AABB tree).
 
 Statistics are over points (the unique points of closed curves), unweighted: the pipeline's curves
 are resampled uniformly in arc length.
@@ -51,171 +49,47 @@ are resampled uniformly in arc length.
 
 from __future__ import annotations
 
-import json
 import logging
-from collections.abc import Mapping, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import NamedTuple
 
 import numpy as np
 from scipy.spatial import cKDTree
 
+from .boundaries import classify_boundaries
+from .curves import SurfaceProjector
 from .errors import BoundaryError, ConfigError, SlicesFileError, first_indices
 from .mesh import Mesh
+from .model import Curve, Layer, Slices, closest_on_polylines, unit_rows
 
 log = logging.getLogger(__name__)
 
 __all__ = [
-    "CurveData",
     "Evaluation",
-    "add_evaluate_command",
     "boundary_distances",
     "effective_layer_height",
     "evaluate",
     "format_table",
     "interface_conformance",
-    "layer_curves",
     "layer_height_gradient",
     "polyline_distance",
     "surface_distance",
+    "with_surface_normals",
 ]
 
 #: Band of h_eff / h counted as "on target".
 H_BAND = (0.5, 1.5)
 #: Summary lengths (keys ``<prefix>..._mm``) that also get a ``..._rel`` entry (h_eff has its own).
 _REL_PREFIXES = ("coverage_", "lower_adherence_", "upper_adherence_", "surface_error_")
-#: Polyline samples per target layer height for the distance queries.
-SAMPLES_PER_H = 20
-
-
-class CurveData(NamedTuple):
-    """One curve as plain arrays.
-
-    Attributes
-    ----------
-    points : (s, 3) float64
-        Closed curves repeat their first point at the end.
-    normals : (s, 3) float64
-        Unit surface normals (zero where the input normal was zero).
-    closed : bool
-    """
-
-    points: np.ndarray
-    normals: np.ndarray
-    closed: bool
-
-
-# ============================================================================ input adapter
-def _get(obj, name: str, where: str):
-    if isinstance(obj, Mapping):
-        if name not in obj:
-            raise SlicesFileError(f"{where} has no {name!r}; every curve needs points, normals and closed")
-        return obj[name]
-    if not hasattr(obj, name):
-        raise SlicesFileError(
-            f"{where} ({type(obj).__name__}) has no {name!r}; every curve needs points, normals and closed"
-        )
-    return getattr(obj, name)
-
-
-def _curves_of(layer):
-    if isinstance(layer, Mapping):
-        return layer.get("curves", ())
-    if hasattr(layer, "curves"):
-        return layer.curves
-    return layer
-
-
-def layer_curves(obj) -> list[list[CurveData]]:
-    """Normalise any supported layer set to ``list`` (layers) of ``list`` (curves) of :class:`CurveData`.
-
-    Parameters
-    ----------
-    obj : SliceResult, dict or sequence
-        A result of :func:`igl_slicer.slicer.slice_mesh`, a slices dict (``{"layers": [{"curves":
-        [{"points", "normals", "closed"}, ...]}, ...]}``), or a sequence of layers, each a sequence
-        of curves or an object with ``curves``.
-
-    Returns
-    -------
-    list of list of CurveData
-        A closed curve whose last point differs from its first gets the first point (and normal)
-        appended, so its polyline closes.
-
-    Raises
-    ------
-    SlicesFileError
-        A curve lacks a field, has fewer than 2 points, shapes that are not (s, 3), different
-        point and normal counts, or non-finite coordinates.
-    """
-    if isinstance(obj, Mapping):
-        if "layers" not in obj:
-            raise SlicesFileError("the slices dict has no 'layers'; read it with igl_slicer.io.read_slices_json")
-        layers = obj["layers"]
-    elif hasattr(obj, "layers"):
-        layers = obj.layers
-    else:
-        layers = obj
-    out: list[list[CurveData]] = []
-    for k, layer in enumerate(layers):
-        curves = []
-        for c, curve in enumerate(_curves_of(layer)):
-            where = f"layer {k}, curve {c}"
-            P = np.asarray(_get(curve, "points", where), dtype=np.float64)
-            N = np.asarray(_get(curve, "normals", where), dtype=np.float64)
-            closed = bool(_get(curve, "closed", where))
-            if P.ndim != 2 or P.shape[1] != 3 or P.shape[0] < 2:
-                raise SlicesFileError(f"{where}: points have shape {P.shape}, expected (s, 3) with s >= 2")
-            if N.shape != P.shape:
-                raise SlicesFileError(
-                    f"{where}: normals have shape {N.shape} but points {P.shape}; give one normal per point"
-                )
-            bad = ~np.all(np.isfinite(P), axis=1) | ~np.all(np.isfinite(N), axis=1)
-            if bad.any():
-                raise SlicesFileError(
-                    f"{where}: {int(bad.sum())} point(s)/normal(s) are NaN or infinite, first at "
-                    f"{first_indices(bad)}; drop or repair them"
-                )
-            norm = np.linalg.norm(N, axis=1, keepdims=True)
-            N = np.divide(N, norm, out=np.zeros_like(N), where=norm > 0)
-            if closed:
-                tol = 1e-9 * (1.0 + float(np.abs(P).max()))
-                if np.abs(P[0] - P[-1]).max() > tol:
-                    P = np.vstack([P, P[:1]])
-                    N = np.vstack([N, N[:1]])
-            curves.append(CurveData(P, N, closed))
-        out.append(curves)
-    return out
 
 
 # ============================================================================ geometry helpers
 def _unit(X: np.ndarray) -> np.ndarray:
     """Rows of ``X`` scaled to unit length; zero rows become NaN."""
-    n = np.linalg.norm(X, axis=1, keepdims=True)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        return np.where(n > 0, X / n, np.nan)
+    return unit_rows(X, zero=np.nan)
 
 
-def _unique(curve: CurveData) -> tuple[np.ndarray, np.ndarray]:
-    """Points and normals without the repeated closing point."""
-    if curve.closed:
-        return curve.points[:-1], curve.normals[:-1]
-    return curve.points, curve.normals
-
-
-def _tangents(U: np.ndarray, closed: bool) -> np.ndarray:
-    """(s, 3) unit tangents by central differences (periodic if closed, one-sided at open ends)."""
-    if closed:
-        T = np.roll(U, -1, axis=0) - np.roll(U, 1, axis=0)
-    else:
-        T = np.zeros_like(U)
-        T[1:-1] = U[2:] - U[:-2]
-        T[0] = U[1] - U[0]
-        T[-1] = U[-1] - U[-2]
-    return _unit(T)
-
-
-def _segments(curves: Sequence[CurveData]) -> tuple[np.ndarray, np.ndarray]:
+def _segments(curves: Sequence[Curve]) -> tuple[np.ndarray, np.ndarray]:
     """(M, 3) start and end points of every polyline segment of ``curves``."""
     if not curves:
         return np.zeros((0, 3)), np.zeros((0, 3))
@@ -236,7 +110,7 @@ def _point_segment_distance(X: np.ndarray, A: np.ndarray, C: np.ndarray) -> np.n
 
 # ============================================================================ metric 1
 def effective_layer_height(
-    layers: Sequence[Sequence[CurveData]],
+    layers: Sequence[Sequence[Curve]],
     layer_height: float,
     *,
     search_radius: float = 3.0,
@@ -247,8 +121,8 @@ def effective_layer_height(
 
     Parameters
     ----------
-    layers : sequence of sequence of CurveData
-        As returned by :func:`layer_curves`, in print order; points in mesh units.
+    layers : sequence of sequence of Curve
+        In print order (layers of curves); points in mesh units.
     layer_height : float
         Target layer height h, in the same units as the points.
     search_radius : float
@@ -279,11 +153,11 @@ def effective_layer_height(
         if k == 0 or not curves or len(A) == 0:
             out.append(nan)
             continue
-        uniq = [_unique(c) for c in curves]
-        U = np.concatenate([u for u, _ in uniq])
-        N = np.concatenate([n for _, n in uniq])
-        T = np.concatenate([_tangents(u, c.closed) for (u, _), c in zip(uniq, curves)])
-        cid = np.repeat(np.arange(len(curves)), [len(u) for u, _ in uniq])
+        sizes = [len(c.unique_points) for c in curves]
+        U = np.concatenate([c.unique_points for c in curves])
+        N = np.concatenate([c.unique_normals for c in curves])
+        T = np.concatenate([c.tangents[: len(c.unique_points)] for c in curves])
+        cid = np.repeat(np.arange(len(curves)), sizes)
         B = _unit(np.cross(N, T))  # eq. 43
         M = _unit(T - np.einsum("ij,ij->i", T, N)[:, None] * N)  # normal of span(b, n)
         d_plus, d_minus = _crossings(U, B, M, A, C, r, cos_max, chunk)
@@ -294,7 +168,7 @@ def effective_layer_height(
         side_minus = (n_minus >= n_plus)[cid]
         h = np.where(side_minus, d_minus, d_plus)
         h[~np.isfinite(h)] = np.nan
-        parts = np.split(h, np.cumsum([len(u) for u, _ in uniq])[:-1])
+        parts = np.split(h, np.cumsum(sizes)[:-1])
         out.append(tuple(np.append(p, p[0]) if c.closed else p for p, c in zip(parts, curves)))
     return tuple(out)
 
@@ -345,13 +219,13 @@ def _crossings(U, B, M, A, C, r, cos_max, chunk):
 
 
 def layer_height_gradient(
-    layers: Sequence[Sequence[CurveData]], h_eff: Sequence[Sequence[np.ndarray]]
+    layers: Sequence[Sequence[Curve]], h_eff: Sequence[Sequence[np.ndarray]]
 ) -> tuple[tuple[tuple[np.ndarray, ...], ...], tuple[tuple[np.ndarray, ...], ...], np.ndarray]:
     """Eq. 44 per segment and its normalisation eq. 45 by the layer's mean h_eff.
 
     Parameters
     ----------
-    layers : sequence of sequence of CurveData
+    layers : sequence of sequence of Curve
     h_eff : per layer, per curve (s,) float64
         From :func:`effective_layer_height` (any length unit, the same as the points).
 
@@ -385,7 +259,7 @@ def layer_height_gradient(
 
 
 # ============================================================================ metric 2
-def interface_conformance(layers: Sequence[Sequence[CurveData]]) -> tuple[float, tuple[tuple[int, int], ...]]:
+def interface_conformance(layers: Sequence[Sequence[Curve]]) -> tuple[float, tuple[tuple[int, int], ...]]:
     """Interface boundary conformance ``1 - N_open / N_total`` (eq. 46-47).
 
     Returns
@@ -401,52 +275,30 @@ def interface_conformance(layers: Sequence[Sequence[CurveData]]) -> tuple[float,
 
 
 # ============================================================================ beyond the paper
-def polyline_distance(X: np.ndarray, curves: Sequence[CurveData], spacing: float) -> np.ndarray:
-    """Distance from every point of ``X`` to the nearest polyline of ``curves``.
-
-    Parameters
-    ----------
-    X : (n, 3) float64
-    curves : sequence of CurveData
-    spacing : float
-        Sample spacing along the polylines; the result is the exact distance to the segment of
-        the nearest sample, at most ``spacing / 2`` above the true distance.
+def polyline_distance(X: np.ndarray, curves: Sequence[Curve]) -> np.ndarray:
+    """Exact distance from every point of ``X`` (n, 3) to the nearest polyline of ``curves``.
 
     Returns
     -------
     (n,) float64
         ``inf`` everywhere if there are no segments.
     """
-    X = np.asarray(X, dtype=np.float64).reshape(-1, 3)
-    A, C = _segments(curves)
-    if len(A) == 0 or len(X) == 0:
-        return np.full(len(X), np.inf)
-    L = np.linalg.norm(C - A, axis=1)
-    n_sub = np.maximum(1, np.ceil(L / spacing)).astype(np.int64)
-    seg = np.repeat(np.arange(len(A)), n_sub + 1)
-    start = np.repeat(np.cumsum(n_sub + 1) - (n_sub + 1), n_sub + 1)
-    lam = (np.arange(seg.size) - start) / n_sub[seg]
-    S = A[seg] + lam[:, None] * (C[seg] - A[seg])
-    _, nearest = cKDTree(S).query(X)
-    j = seg[nearest]
-    return _point_segment_distance(X, A[j], C[j])
+    return closest_on_polylines(X, [c.points for c in curves])[0]
 
 
 def boundary_distances(
-    mesh: Mesh, layers: Sequence[Sequence[CurveData]], lower, upper, spacing: float
+    mesh: Mesh, layers: Sequence[Sequence[Curve]], lower, upper
 ) -> tuple[np.ndarray, np.ndarray]:
     """Distances of lower-interface vertices to the first layer and upper ones to the last (mesh units).
 
-    First and last mean the first and last layers that have curves.
+    First and last mean the first and last layers that have curves (pass the full layers).
 
     Parameters
     ----------
     mesh : Mesh
-    layers : sequence of sequence of CurveData
+    layers : sequence of sequence of Curve
     lower, upper : (k,) int or sequence of (k_i,) int
         Vertex indices (one array or a list of loops).
-    spacing : float
-        See :func:`polyline_distance`.
 
     Returns
     -------
@@ -456,7 +308,7 @@ def boundary_distances(
     filled = [curves for curves in layers if len(curves)]
     first = filled[0] if filled else []
     last = filled[-1] if filled else []
-    return polyline_distance(mesh.V[lo], first, spacing), polyline_distance(mesh.V[up], last, spacing)
+    return polyline_distance(mesh.V[lo], first), polyline_distance(mesh.V[up], last)
 
 
 def _indices(idx, mesh: Mesh, side: str) -> np.ndarray:
@@ -478,15 +330,31 @@ def _indices(idx, mesh: Mesh, side: str) -> np.ndarray:
 
 def surface_distance(mesh: Mesh, P: np.ndarray) -> np.ndarray:
     """(n,) float64 distance of every point of ``P`` (n, 3) to the mesh surface (mesh units)."""
-    import igl
-
     P = np.ascontiguousarray(P, dtype=np.float64).reshape(-1, 3)
     if len(P) == 0:
         return np.zeros(0)
-    tree = igl.AABB()
-    tree.init(mesh.V, mesh.F)
-    sqrD, _, _ = tree.squared_distance(mesh.V, mesh.F, P)
+    sqrD, _, _ = mesh.aabb.squared_distance(mesh.V, mesh.F, P)
     return np.sqrt(np.maximum(np.asarray(sqrD).reshape(-1), 0.0))
+
+
+def with_surface_normals(layers: Sequence[Layer], mesh: Mesh) -> tuple[Layer, ...]:
+    """The layers with every curve that has no normals (all zero) given the mesh's normals.
+
+    Normals are the mesh's vertex normals interpolated at the closest surface point, as the
+    pipeline computes them; curves read from other slicers usually carry none.
+    """
+    projector = SurfaceProjector(mesh)
+    out = []
+    for layer in layers:
+        curves = []
+        for c in layer.curves:
+            if np.any(c.normals):
+                curves.append(c)
+                continue
+            _, faces, bary = projector.project(c.points)
+            curves.append(c.replace(normals=projector.normals(faces, bary), faces=faces))
+        out.append(Layer(layer.index, layer.level, tuple(curves), layer.partial))
+    return tuple(out)
 
 
 # ============================================================================ evaluation
@@ -528,8 +396,9 @@ class Evaluation:
     conformance : float
         Eq. 47.
     open_curves : tuple of (int, int)
-        (layer, curve) positions of the open curves.
+        (full layer, curve) positions of the open curves among the full layers.
     n_curves : int
+        Curves of the full layers.
     coverage : (n,) float64
         Distance of every mesh vertex to the nearest layer polyline (mm).
     lower_distance, upper_distance : (k,) float64
@@ -540,6 +409,8 @@ class Evaluation:
     path_length_mm : float
     closed : tuple of tuple of bool
         Closed flag of every curve.
+    partial : tuple of bool
+        Partial flag of every layer (print order).
     """
 
     layer_height_mm: float
@@ -556,10 +427,16 @@ class Evaluation:
     surface_error: np.ndarray
     path_length_mm: float
     closed: tuple
+    partial: tuple = ()
 
     @property
     def n_layers(self) -> int:
-        return len(self.h_eff)
+        """Full layers (the controller's levels)."""
+        return len(self.h_eff) - sum(self.partial)
+
+    @property
+    def n_partial_layers(self) -> int:
+        return int(sum(self.partial))
 
     def h_eff_points(self) -> np.ndarray:
         """(P,) float64 h_eff (mm) at the unique points of layers 1.. (NaN where undefined)."""
@@ -576,6 +453,7 @@ class Evaluation:
         s: dict = {
             "layer_height_mm": h,
             "layers": self.n_layers,
+            "partial_layers": self.n_partial_layers,
             "curves": self.n_curves,
             "open_curves": len(self.open_curves),
             "conformance": self.conformance,
@@ -620,13 +498,13 @@ class Evaluation:
 
 
 def evaluate(
-    layers_or_result,
+    slices: Slices | Sequence[Layer],
     mesh: Mesh,
     layer_height_mm: float | None = None,
     *,
     lower=None,
     upper=None,
-    axis="z",
+    axis=None,
     search_radius: float = 3.0,
     max_angle_deg: float = 60.0,
 ) -> Evaluation:
@@ -634,77 +512,74 @@ def evaluate(
 
     Parameters
     ----------
-    layers_or_result : SliceResult, slices dict or sequence of layers
-        See :func:`layer_curves`; points in ``mesh.units``.
+    slices : Slices, or sequence of Layer (or of sequences of Curve)
+        In print order; points in ``mesh.units``. Curves without normals get the mesh's.
     mesh : Mesh
         The sliced surface.
     layer_height_mm : float, optional
-        Target layer height in mm; default: the result's config or the dict's ``layer_height``.
+        Target layer height in mm; default: the slices' own.
     lower, upper : (k,) int or list of (k_i,) int, optional
-        Interface loop vertices. Default: the result's boundaries, else
-        :func:`igl_slicer.boundaries.classify_boundaries` ``(mesh, axis)``. Pass ``[]`` to skip
-        boundary adherence.
-    axis : str or (3,) float
-        Build axis, used only to classify the loops.
+        Interface loop vertices. Default: :func:`igl_slicer.boundaries.classify_boundaries`
+        ``(mesh, axis)``. Pass ``[]`` to skip boundary adherence.
+    axis : str or (3,) float, optional
+        Build axis, used only to classify the loops; default: the slices' axis, else z.
     search_radius, max_angle_deg : float
         See :func:`effective_layer_height`.
 
     Returns
     -------
     Evaluation
+        Closure, conformance and adherence are judged on the full layers; h_eff, gradients and
+        coverage on every layer in print order.
 
     Raises
     ------
     ConfigError
-        No usable layer height, or the dict's units differ from ``mesh.units``.
+        No usable layer height, or the slices' units differ from ``mesh.units``.
     SlicesFileError
-        Malformed layers or no layers at all.
+        No layers at all.
     """
-    obj = layers_or_result
-    if isinstance(obj, Mapping):
-        units = obj.get("units")
-        if units is not None and units != mesh.units:
+    if isinstance(slices, Slices):
+        if slices.units != mesh.units:
             raise ConfigError(
-                f"the slices are in {units!r} but the mesh is declared in {mesh.units!r}; load the mesh "
-                f"with units={units!r}"
+                f"the slices are in {slices.units!r} but the mesh is declared in {mesh.units!r}; load the mesh "
+                f"with units={slices.units!r}"
             )
         if layer_height_mm is None:
-            layer_height_mm = obj.get("layer_height")
-    elif layer_height_mm is None and hasattr(obj, "config"):
-        layer_height_mm = obj.config.levels.layer_height_mm
+            layer_height_mm = slices.layer_height_mm
+        axis = slices.axis if axis is None else axis
+        layers = slices.layers
+    else:
+        layers = tuple(layer if isinstance(layer, Layer) else Layer(k, np.nan, tuple(layer)) for k, layer in enumerate(slices))
+    axis = "z" if axis is None else axis
     try:
         h_mm = float(layer_height_mm)
     except (TypeError, ValueError):
         raise ConfigError(f"layer height {layer_height_mm!r} is not a number; pass it in mm") from None
     if not (np.isfinite(h_mm) and h_mm > 0):
-        raise ConfigError(f"layer height {layer_height_mm!r} mm must be positive")
-    if (lower is None or upper is None) and hasattr(obj, "boundaries") and not isinstance(obj, Mapping):
-        lower = obj.boundaries.lower if lower is None else lower
-        upper = obj.boundaries.upper if upper is None else upper
-    layers = layer_curves(obj)
+        raise ConfigError(f"layer height {layer_height_mm!r} mm must be a positive number; pass it in mm")
     if not layers:
         raise SlicesFileError("the layer set has no layers; slice the mesh first")
+    layers = with_surface_normals(layers, mesh)
     if lower is None or upper is None:
-        from .boundaries import classify_boundaries
-
         b = classify_boundaries(mesh, axis)
         lower = b.lower if lower is None else lower
         upper = b.upper if upper is None else upper
 
+    full = [layer for layer in layers if not layer.partial]
     mpu = mesh.mm_per_unit
     h = mesh.to_units(h_mm)
-    closed = tuple(tuple(c.closed for c in curves) for curves in layers)
+    closed = tuple(tuple(c.closed for c in layer) for layer in layers)
     h_eff = effective_layer_height(layers, h, search_radius=search_radius, max_angle_deg=max_angle_deg)
     h_eff_mm = tuple(tuple(a * mpu for a in arrs) for arrs in h_eff)
     grad, norm, means = layer_height_gradient(layers, h_eff_mm)
-    score, open_ids = interface_conformance(layers)
-    all_curves = [c for curves in layers for c in curves]
-    spacing = h / SAMPLES_PER_H
-    coverage = polyline_distance(mesh.V, all_curves, spacing) * mpu
-    d_lo, d_up = boundary_distances(mesh, layers, lower, upper, spacing)
-    P = np.concatenate([_unique(c)[0] for c in all_curves]) if all_curves else np.zeros((0, 3))
+    score, open_ids = interface_conformance(full)
+    all_curves = [c for layer in layers for c in layer]
+    coverage = polyline_distance(mesh.V, all_curves) * mpu
+    d_lo, d_up = boundary_distances(mesh, full, lower, upper)
+    P = np.concatenate([c.unique_points for c in all_curves]) if all_curves else np.zeros((0, 3))
     surf = surface_distance(mesh, P) * mpu
-    path = sum(float(np.linalg.norm(np.diff(c.points, axis=0), axis=1).sum()) for c in all_curves) * mpu
+    path = sum(c.length for c in all_curves) * mpu
     ev = Evaluation(
         layer_height_mm=h_mm,
         h_eff=h_eff_mm,
@@ -713,13 +588,14 @@ def evaluate(
         layer_mean_h_eff=means,
         conformance=score,
         open_curves=open_ids,
-        n_curves=len(all_curves),
+        n_curves=sum(len(layer) for layer in full),
         coverage=coverage,
         lower_distance=d_lo * mpu,
         upper_distance=d_up * mpu,
         surface_error=surf,
         path_length_mm=path,
         closed=closed,
+        partial=tuple(layer.partial for layer in layers),
     )
     he = ev.h_eff_points()
     log.info(
@@ -747,7 +623,8 @@ def format_table(summary: dict) -> str:
     """A compact two-column text table of :meth:`Evaluation.summary`."""
     s = summary
     rows = [
-        ("layers / curves / open", f"{s['layers']} / {s['curves']} / {s['open_curves']}"),
+        ("full layers / curves / open", f"{s['layers']} / {s['curves']} / {s['open_curves']}"),
+        ("partial layers", f"{s['partial_layers']}"),
         ("conformance (eq. 47)", _f(s["conformance"])),
         ("path length", f"{_f(s['path_length_mm'], '.6g')} mm"),
         ("h_eff / h median", _f(s["h_eff_rel_median"])),
@@ -769,38 +646,3 @@ def format_table(summary: dict) -> str:
     lines = [f"target layer height h = {_f(s['layer_height_mm'])} mm"]
     lines += [f"  {label:<{width}}  {value}" for label, value in rows]
     return "\n".join(lines)
-
-
-# ============================================================================ command line
-def cmd_evaluate(args) -> int:
-    """``igl-slicer evaluate``: print the table; with ``--json`` also write the summary."""
-    from .cli import _axis
-    from .intake import load_mesh
-    from .io import atomic_write_text, read_slices_json
-
-    data = read_slices_json(args.slices)
-    units = args.units if args.units is not None else data["units"]
-    if units != data["units"]:
-        raise ConfigError(
-            f"{args.slices!r} is in {data['units']!r} but --units says {units!r}; omit --units to use the "
-            "slices file's units"
-        )
-    mesh = load_mesh(args.mesh, units=units)
-    ev = evaluate(data, mesh, data["layer_height"], axis=_axis(args.axis))
-    summary = ev.summary()
-    print(format_table(summary))
-    if args.json:
-        atomic_write_text(args.json, json.dumps(summary, indent=1) + "\n")
-        print(f"wrote {args.json}")
-    return 0
-
-
-def add_evaluate_command(subparsers) -> None:
-    """Register ``igl-slicer evaluate SLICES.json MESH [--units U] [--axis z] [--json OUT]``."""
-    q = subparsers.add_parser("evaluate", help="evaluate a slices file: h_eff, gradients, conformance, coverage")
-    q.add_argument("slices", help="slices JSON written by igl-slicer slice")
-    q.add_argument("mesh", help="the mesh that was sliced")
-    q.add_argument("--units", default=None, help="units of the mesh (default: the slices file's units)")
-    q.add_argument("--axis", default="z", help="build axis for classifying the interface loops (default z)")
-    q.add_argument("--json", metavar="OUT", help="also write the summary as JSON (atomically)")
-    q.set_defaults(func=cmd_evaluate)

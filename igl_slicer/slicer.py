@@ -1,7 +1,15 @@
-"""The pipeline (paper sec. 2): ``slice_mesh(mesh, config) -> SliceResult``, and nothing else.
+"""The pipeline (paper sec. 2): ``Slicer(mesh, config).slice() -> SliceResult``, and nothing else.
 
-Stages run in the paper's order, each a call into its module; one geodesic solver serves them all
-(factored once, every query memoised so no distance is computed twice).
+Stages run in the paper's order, each a call into its module; one geodesic solver per mesh and
+backend serves them all (factored once, every query memoised so no distance is computed twice).
+A :class:`Slicer` keeps its solvers, the surface projector and the critical features between calls,
+so slicing one part with several layer heights or field methods pays for them once::
+
+    slicer = Slicer(mesh)
+    for h in (10.0, 15.0):
+        result = slicer.slice(layer_height_mm=h)
+
+:func:`slice_mesh` is the one-off form that also loads the mesh.
 """
 
 from __future__ import annotations
@@ -10,37 +18,55 @@ import logging
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from functools import cached_property
+from pathlib import Path
+from typing import Any
 
+import igl
 import numpy as np
 
 from .boundaries import Boundaries, classify_boundaries
 from .config import SliceConfig
 from .critical import CriticalPoints, find_critical_points
-from .curves import Curve, SegmentExtractor, SurfaceProjector, finish_polylines, length_weighted_gradient, level_polylines
+from .curves import SegmentExtractor, SurfaceProjector, finish_polylines, length_weighted_gradient, level_polylines
 from .field import ScalarField, build_field
 from .geodesics import make_solver
+from .intake import REPAIR_KEYS, load_mesh
 from .levels import LevelPlan, effective_gradient, face_gradient_norm, tagas_levels
 from .mesh import Mesh
+from .metrics import Evaluation, evaluate
+from .model import Layer, Slices
+from .slices import write_slices
 
 log = logging.getLogger(__name__)
 
-
-@dataclass(frozen=True)
-class Layer:
-    """One iso-level: its index (print order), field level tau and its curves."""
-
-    index: int
-    level: float
-    curves: tuple[Curve, ...]
-
-    @property
-    def closed(self) -> bool:
-        return all(c.closed for c in self.curves)
+__all__ = ["SliceResult", "Slicer", "describe_mesh", "slice_mesh"]
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class SliceResult:
-    """Everything the pipeline produced; metrics and exports need no recomputation."""
+    """Everything the pipeline produced; metrics and exports need no recomputation.
+
+    Attributes
+    ----------
+    mesh : Mesh
+        The sliced (repaired) mesh.
+    config : SliceConfig
+    boundaries : Boundaries
+        The interface loops (paper sec. 2.1.2-2.1.3).
+    critical : CriticalPoints
+        Saddles and extrema (sec. 2.1.1).
+    field : ScalarField
+        F in [0, 1], 0 on the lower loops and 1 on the upper ones (sec. 2.2).
+    plan : LevelPlan
+        The TAGAS controller's levels (sec. 2.3.1-2.3.2).
+    layers : tuple of Layer
+        In print order (sec. 2.3.3).
+    face_gradient : (m,) float64
+        |grad F| per face, in 1 / mesh units.
+    timings : dict
+        Seconds per stage.
+    """
 
     mesh: Mesh
     config: SliceConfig
@@ -49,26 +75,47 @@ class SliceResult:
     field: ScalarField
     plan: LevelPlan
     layers: tuple[Layer, ...]
-    face_gradient: np.ndarray  #: (m,) |grad F| per face, 1/mesh units
+    face_gradient: np.ndarray
     timings: dict = field(default_factory=dict)
 
     @property
-    def curves(self) -> list[Curve]:
-        return [c for layer in self.layers for c in layer.curves]
+    def curves(self):
+        """Every curve, in print order."""
+        return self.slices.curves
+
+    @cached_property
+    def slices(self) -> Slices:
+        """The layer set with what a file needs to stand alone (units, layer height, axis, mesh)."""
+        cfg = self.config
+        return Slices(
+            layers=self.layers,
+            units=self.mesh.units,
+            layer_height_mm=cfg.levels.layer_height_mm,
+            axis=tuple(self.boundaries.axis),
+            method=self.field.method,
+            geodesic=cfg.to_dict()["geodesic"]["backend"] if isinstance(cfg.to_dict()["geodesic"], dict)
+            else cfg.to_dict()["geodesic"],
+            config=cfg.to_dict(),
+            mesh=self.mesh.identity(),
+        )
 
     def summary(self) -> dict:
-        curves = self.curves
-        n_closed = sum(c.closed for c in curves)
+        """Counts (layers, curves, closed fraction, saddles), path length and timings."""
         return {
-            "layers": len(self.layers),
-            "curves": len(curves),
-            "closed_curves": n_closed,
-            "open_curves": len(curves) - n_closed,
-            "closed_fraction": n_closed / len(curves) if curves else 1.0,
+            **self.slices.summary(),
             "saddles": int(len(self.critical.saddles)),
-            "path_length": float(sum(c.length for c in curves)),
             "timings_s": {k: round(v, 4) for k, v in self.timings.items()},
         }
+
+    def save(self, path: str | Path) -> Path:
+        """Write the slices JSON (``igl_slicer.slices/1``) atomically; read it with :func:`read_slices`."""
+        return write_slices(self.slices, path)
+
+    def evaluate(self, **options) -> Evaluation:
+        """The paper's metrics and more (:func:`igl_slicer.metrics.evaluate`) on this result's mesh and loops."""
+        options.setdefault("lower", self.boundaries.lower)
+        options.setdefault("upper", self.boundaries.upper)
+        return evaluate(self.slices, self.mesh, **options)
 
 
 class _MemoSolver:
@@ -78,6 +125,7 @@ class _MemoSolver:
         self._solver = solver
         self.name = solver.name
         self.mesh = solver.mesh
+        self.setup_seconds = getattr(solver, "setup_seconds", 0.0)
         self._memo: dict[bytes, np.ndarray] = {}
 
     @staticmethod
@@ -104,72 +152,207 @@ class _MemoSolver:
         return np.stack([self._memo[k] for k in keys]) if keys else np.zeros((0, self.mesh.n_vertices))
 
 
-def slice_mesh(
-    mesh: Mesh,
-    config: SliceConfig = SliceConfig(),
-    *,
-    solver=None,
-    on_level: Callable[[int, float], None] | None = None,
-) -> SliceResult:
-    """Slice ``mesh`` into non-planar layers.
+def _geodesic_key(config: SliceConfig):
+    g = config.to_dict()["geodesic"]
+    return repr(g)
+
+
+class Slicer:
+    """The pipeline for one mesh: solvers, projector and critical features built once, reused.
 
     Parameters
     ----------
     mesh : Mesh
         A validated open surface (:func:`igl_slicer.intake.load_mesh`).
-    config : SliceConfig
-        The layer height is in mm whatever ``mesh.units``.
+    config : SliceConfig, optional
+        The default configuration of :meth:`slice`.
     solver : GeodesicSolver, optional
-        Reuse a solver built for this mesh (e.g. across methods); built from ``config.geodesic``
-        otherwise.
+        A solver already built for ``mesh`` with the config's backend (e.g. shared by benchmarks).
+    """
+
+    def __init__(self, mesh: Mesh, config: SliceConfig | None = None, *, solver=None):
+        self.mesh = mesh
+        self.config = config if config is not None else SliceConfig()
+        self._solvers: dict[str, _MemoSolver] = {}
+        if solver is not None:
+            self._solvers[_geodesic_key(self.config)] = _MemoSolver(solver)
+        self._features: dict[Any, tuple[Boundaries, CriticalPoints]] = {}
+        self.projector = SurfaceProjector(mesh)
+
+    def solver(self, config: SliceConfig | None = None) -> _MemoSolver:
+        """The (memoised) geodesic solver of ``config``'s backend, built on first use."""
+        config = config if config is not None else self.config
+        key = _geodesic_key(config)
+        if key not in self._solvers:
+            g = config.geodesic
+            backend = getattr(g, "backend", g)
+            options = g.options() if hasattr(g, "options") else {}
+            self._solvers[key] = _MemoSolver(make_solver(self.mesh, backend, **options))
+        return self._solvers[key]
+
+    def features(self, config: SliceConfig | None = None) -> tuple[Boundaries, CriticalPoints]:
+        """The interface loops and critical points under ``config`` (cached per axis and rules)."""
+        config = config if config is not None else self.config
+        d = config.to_dict()
+        key = repr((d["axis"], d["boundaries"], d["critical"], _geodesic_key(config)))
+        if key not in self._features:
+            solver = self.solver(config)
+            b = classify_boundaries(self.mesh, config.axis, config.boundaries.delta, solver=solver,
+                                    middle=config.boundaries.middle)
+            c = find_critical_points(self.mesh, axis=config.axis, config=config.critical, solver=solver)
+            self._features[key] = (b, c)
+        return self._features[key]
+
+    def slice(
+        self,
+        config: SliceConfig | None = None,
+        *,
+        on_level: Callable[[int, float], None] | None = None,
+        layer_height_mm: float | None = None,
+        method=None,
+        geodesic=None,
+        axis=None,
+    ) -> SliceResult:
+        """Slice the mesh into non-planar layers.
+
+        Parameters
+        ----------
+        config : SliceConfig, optional
+            Default: the slicer's configuration.
+        on_level : callable, optional
+            ``on_level(index, tau)`` after each level is extracted (the CLI's progress bar).
+        layer_height_mm, method, geodesic, axis : optional
+            Overrides of the configuration (layer height in mm whatever the mesh's units; field
+            method, geodesic backend and build axis by name).
+
+        Returns
+        -------
+        SliceResult
+        """
+        config = _override(config if config is not None else self.config, layer_height_mm, method, geodesic, axis)
+        mesh = self.mesh
+        timings: dict[str, float] = {}
+        t = time.perf_counter()
+        solver = self.solver(config)
+        timings["geodesic_setup"] = time.perf_counter() - t
+
+        t = time.perf_counter()
+        boundaries, critical = self.features(config)
+        timings["features"] = time.perf_counter() - t
+
+        t = time.perf_counter()
+        fld = build_field(mesh, boundaries, critical.saddles, solver, config.field, axis=boundaries.axis)
+        timings["field"] = time.perf_counter() - t
+
+        t = time.perf_counter()
+        grad = face_gradient_norm(mesh.V, mesh.F, fld.values)
+        extractor = SegmentExtractor(mesh, fld.values)
+        h = mesh.to_units(config.levels.layer_height_mm)
+        extracted: list = []  # (tau, polylines) per level, finished together below
+
+        def measure(tau: float) -> float:
+            segments, polys = level_polylines(mesh, fld.values, tau, config.curves, extractor)
+            extracted.append((float(segments.tau), polys))
+            if on_level is not None:
+                on_level(len(extracted) - 1, tau)
+            return length_weighted_gradient(segments, grad)
+
+        plan = tagas_levels(measure, h, effective_gradient(grad), config.levels)
+        # phases 5-6 for every level at once: the surface queries go to the AABB tree in two calls
+        polys = [p for _, level_polys in extracted for p in level_polys]
+        curves = finish_polylines(mesh, polys, config.curves, self.projector)
+        layers, start = [], 0
+        for i, (tau, level_polys) in enumerate(extracted):
+            layers.append(Layer(i, tau, tuple(curves[start : start + len(level_polys)])))
+            start += len(level_polys)
+        timings["levels_and_curves"] = time.perf_counter() - t
+        timings["total"] = sum(timings.values())
+        log.info("sliced %s: %d layers, %d curves", mesh.name, len(layers), len(curves))
+        return SliceResult(mesh, config, boundaries, critical, fld, plan, tuple(layers), grad, timings)
+
+    def describe(self, config: SliceConfig | None = None) -> dict:
+        """The facts ``igl-slicer info`` reports (:func:`describe_mesh`) under ``config``."""
+        config = config if config is not None else self.config
+        return describe_mesh(self.mesh, *self.features(config))
+
+
+def _override(config: SliceConfig, layer_height_mm=None, method=None, geodesic=None, axis=None) -> SliceConfig:
+    changes: dict[str, Any] = {}
+    if layer_height_mm is not None:
+        changes["levels.layer_height_mm"] = layer_height_mm
+    if method is not None:
+        changes["field.method"] = method
+    if geodesic is not None:
+        changes["geodesic"] = geodesic
+    if axis is not None:
+        changes["axis"] = axis
+    return config.replace(**changes) if changes else config
+
+
+def slice_mesh(
+    source,
+    *,
+    layer_height_mm: float | None = None,
+    units: str = "mm",
+    method=None,
+    geodesic=None,
+    axis=None,
+    config: SliceConfig | None = None,
+    on_level: Callable[[int, float], None] | None = None,
+) -> SliceResult:
+    """Load (if needed) and slice a part in one call.
+
+    Parameters
+    ----------
+    source : str, Path, (V, F) or Mesh
+        A mesh file (OBJ/STL/PLY/OFF/NPZ), arrays ``(V (n, 3), F (m, 3))`` or a loaded mesh.
+    layer_height_mm : float, optional
+        Target layer height in mm (default: the config's, 15 mm).
+    units : str
+        The units of the file's or arrays' coordinates (ignored for a Mesh, which declares its own).
+    method, geodesic, axis : optional
+        Field method, geodesic backend and build axis (default: the config's).
+    config : SliceConfig, optional
     on_level : callable, optional
-        ``on_level(index, tau)`` after each level is extracted (the CLI's progress bar).
+        See :meth:`Slicer.slice`.
 
     Returns
     -------
     SliceResult
     """
-    timings: dict[str, float] = {}
-    t = time.perf_counter()
-    solver = _MemoSolver(solver if solver is not None else make_solver(mesh, config.geodesic.value))
-    timings["geodesic_setup"] = time.perf_counter() - t
+    mesh = source if isinstance(source, Mesh) else load_mesh(source, units=units)
+    return Slicer(mesh, config).slice(on_level=on_level, layer_height_mm=layer_height_mm, method=method,
+                                      geodesic=geodesic, axis=axis)
 
-    t = time.perf_counter()
-    boundaries = classify_boundaries(mesh, config.axis, config.boundaries.delta, solver=solver,
-                                     middle=config.boundaries.middle)
-    timings["boundaries"] = time.perf_counter() - t
 
-    t = time.perf_counter()
-    critical = find_critical_points(mesh, axis=config.axis, config=config.critical, solver=solver)
-    timings["critical_points"] = time.perf_counter() - t
+def describe_mesh(mesh: Mesh, boundaries: Boundaries | None = None, critical: CriticalPoints | None = None) -> dict:
+    """What ``igl-slicer info`` reports of a mesh, as a JSON-ready dict.
 
-    t = time.perf_counter()
-    fld = build_field(mesh, boundaries, critical.saddles, solver, config.field, axis=boundaries.axis)
-    timings["field"] = time.perf_counter() - t
-
-    t = time.perf_counter()
-    grad = face_gradient_norm(mesh.V, mesh.F, fld.values)
-    projector = SurfaceProjector(mesh)
-    extractor = SegmentExtractor(mesh, fld.values)
-    h = mesh.to_units(config.levels.layer_height_mm)
-    extracted: list = []  # (tau, polylines) per level, finished together below
-
-    def measure(tau: float) -> float:
-        segments, polys = level_polylines(mesh, fld.values, tau, config.curves, extractor)
-        extracted.append((float(segments.tau), polys))
-        if on_level is not None:
-            on_level(len(extracted) - 1, tau)
-        return length_weighted_gradient(segments, grad)
-
-    plan = tagas_levels(measure, h, effective_gradient(grad), config.levels)
-    # phases 5-6 for every level at once: the surface queries go to the AABB tree in two calls
-    curves = finish_polylines(mesh, [p for _, polys in extracted for p in polys], config.curves, projector)
-    layers, start = [], 0
-    for i, (tau, polys) in enumerate(extracted):
-        layers.append(Layer(i, tau, tuple(curves[start : start + len(polys)])))
-        start += len(polys)
-    layers = tuple(layers)
-    timings["levels_and_curves"] = time.perf_counter() - t
-    timings["total"] = sum(timings.values())
-    log.info("sliced %s: %d layers, %d curves", mesh.name, len(layers), sum(len(l.curves) for l in layers))
-    return SliceResult(mesh, config, boundaries, critical, fld, plan, layers, grad, timings)
+    Topology, manifoldness, bounding box, interface loops, critical points and intake repairs;
+    the loops and critical points are computed with the defaults when not given.
+    """
+    if boundaries is None:
+        boundaries = classify_boundaries(mesh)
+    if critical is None:
+        critical = find_critical_points(mesh, axis=boundaries.axis)
+    lo, hi = mesh.bbox
+    return {
+        "name": mesh.name,
+        "units": mesh.units,
+        "vertices": mesh.n_vertices,
+        "faces": mesh.n_faces,
+        "edges": int(len(mesh.edges)),
+        "components": mesh.n_components,
+        "genus": int(mesh.genus),
+        "euler_characteristic": int(mesh.euler_characteristic),
+        "manifold": {"edge": bool(igl.is_edge_manifold(mesh.F)[0]),
+                     "vertex": bool(np.all(igl.is_vertex_manifold(mesh.F)))},
+        "bbox": {"min": lo.tolist(), "max": hi.tolist(), "units": mesh.units},
+        "mean_edge_length": mesh.mean_edge_length,
+        "fingerprint": mesh.fingerprint,
+        "loops": boundaries.to_dict(),
+        "critical_points": critical.to_dict(mesh),
+        "repairs": {k: int(mesh.report.get(k, 0)) for k in REPAIR_KEYS},
+        "self_intersecting_faces": int(mesh.report.get("self_intersecting_faces", 0)),
+        "intake": mesh.report,
+    }

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from igl_slicer.cli import example_path, main
-from igl_slicer.io import schema
+from igl_slicer.slices import schema
 from igl_slicer.shapes import branch
 
 

@@ -17,15 +17,15 @@ import pytest
 from igl_slicer.errors import BoundaryError, ConfigError, SlicesFileError
 from igl_slicer.mesh import Mesh
 from igl_slicer.metrics import (
-    CurveData,
     effective_layer_height,
     evaluate,
     format_table,
     interface_conformance,
-    layer_curves,
     layer_height_gradient,
     polyline_distance,
 )
+from igl_slicer.model import Curve
+from igl_slicer.slices import read_slices, slices_from_dict
 from igl_slicer.shapes import tube
 
 R, H = 50.0, 5.0
@@ -40,7 +40,7 @@ def circle(z0, tan=0.0, n=720, phase=0.0, reverse=False, radius=R, closed=True):
     N = np.c_[np.cos(phi), np.sin(phi), np.zeros(n)]
     if closed:
         P, N = np.vstack([P, P[:1]]), np.vstack([N, N[:1]])
-    return CurveData(P, N, closed)
+    return Curve(P, N, closed)
 
 
 def tilted_exact(phi, tan, h=H, radius=R):
@@ -104,7 +104,7 @@ def test_tilted_rings_match_geometry(theta_deg):
 def test_side_is_one_per_curve():
     # the previous layer: a full ring h below and a quarter arc h/2 above the current ring
     quarter = circle(1.5 * H, n=720, closed=False)
-    arc = CurveData(quarter.points[:181], quarter.normals[:181], False)
+    arc = Curve(quarter.points[:181], quarter.normals[:181], False)
     layers = [[circle(0.0), arc], [circle(H, phase=0.001)]]
     h = effective_layer_height(layers, H)
     np.testing.assert_allclose(h[1][0], H, rtol=1e-6)
@@ -129,7 +129,7 @@ def test_points_beyond_the_search_radius_get_nan():
 
 def test_open_curve_tangents_at_its_ends():
     full = circle(H, closed=False)
-    part = CurveData(full.points[:100], full.normals[:100], False)
+    part = Curve(full.points[:100], full.normals[:100], False)
     h = effective_layer_height([[circle(0.0)], [part]], H)
     np.testing.assert_allclose(h[1][0], H, rtol=1e-9)
 
@@ -138,7 +138,7 @@ def test_open_curve_tangents_at_its_ends():
 def test_conformance_lists_the_open_curve():
     layers = [[circle(k * H), circle(k * H, radius=20.0)] for k in range(3)]
     c = layers[1][0]
-    layers[1][0] = CurveData(c.points[:-5], c.normals[:-5], False)
+    layers[1][0] = Curve(c.points[:-5], c.normals[:-5], False)
     score, open_ids = interface_conformance(layers)
     assert score == pytest.approx(1 - 1 / 6)
     assert open_ids == ((1, 0),)
@@ -160,7 +160,7 @@ def polygon_ring(z, sub=4, scale=1.0):
     P = (corners[:, None] + t[None, :, None] * (nxt - corners)[:, None]).reshape(-1, 3)
     N = P * np.array([1.0, 1.0, 0.0])
     N /= np.linalg.norm(N, axis=1, keepdims=True)
-    return CurveData(np.vstack([P, P[:1]]) / scale, np.vstack([N, N[:1]]), True)
+    return Curve(np.vstack([P, P[:1]]) / scale, np.vstack([N, N[:1]]), True)
 
 
 def tube_layers(z_first=0.0, extra=(), scale=1.0):
@@ -239,7 +239,7 @@ def test_results_do_not_depend_on_mesh_units():
 def test_polyline_distance_is_exact_between_samples():
     ring = circle(0.0, n=8)
     X = np.array([[0.0, 0.0, 0.0], [R * 2, 0.0, 3.0]])
-    d = polyline_distance(X, [ring], spacing=100.0)  # one sample per segment end
+    d = polyline_distance(X, [ring])
     apothem = R * math.cos(math.pi / 8)
     np.testing.assert_allclose(d, [apothem, math.hypot(R, 3.0)], rtol=1e-12)
 
@@ -260,34 +260,35 @@ def slices_dict(layers, units="mm"):
 
 
 def test_slices_dict_input_matches_arrays(tmp_path):
-    from igl_slicer.io import read_slices_json
-
     mesh, _ = tube_mesh()
     layers = tube_layers(z_first=1.0)
     ref = evaluate(layers, mesh, H, lower=LOWER, upper=UPPER).summary()
     d = slices_dict(layers)
-    assert evaluate(d, mesh, lower=LOWER, upper=UPPER).summary() == ref  # layer height from the dict
+    assert evaluate(slices_from_dict(d), mesh, lower=LOWER, upper=UPPER).summary() == ref  # h from the dict
     path = tmp_path / "s.json"
     path.write_text(json.dumps(d))
-    assert evaluate(read_slices_json(path), mesh, H, lower=LOWER, upper=UPPER).summary() == ref
+    assert evaluate(read_slices(path), mesh, H, lower=LOWER, upper=UPPER).summary() == ref
     with pytest.raises(ConfigError, match="units"):
-        evaluate(slices_dict(layers, units="cm"), mesh, H)
+        evaluate(slices_from_dict(slices_dict(layers, units="cm")), mesh, H)
 
 
-def test_adapter_closes_and_validates():
+def test_reader_closes_and_validates():
     ring = circle(0.0, n=10)
-    open_form = {"points": ring.points[:-1], "normals": 2 * ring.normals[:-1], "closed": True}
-    (c,), = layer_curves([[open_form]])
+    open_form = {"points": ring.points[:-1].tolist(), "normals": (2 * ring.normals[:-1]).tolist(), "closed": True}
+    (c,), = slices_from_dict({"layers": [{"curves": [open_form]}]}).layers
     assert c.points.shape == (11, 3) and np.array_equal(c.points[0], c.points[-1])
     np.testing.assert_allclose(np.linalg.norm(c.normals, axis=1), 1.0)
-    with pytest.raises(SlicesFileError, match="layer 0, curve 0.*normals"):
-        layer_curves([[{"points": ring.points, "closed": True}]])
-    with pytest.raises(SlicesFileError, match=r"layer 1, curve 0: points have shape \(4, 2\)"):
-        layer_curves([[ring], [{"points": np.zeros((4, 2)), "normals": np.zeros((4, 2)), "closed": False}]])
+    bare = slices_from_dict({"layers": [[ring.points.tolist()]]})  # no normals, closed from the ends
+    assert bare.layers[0][0].closed and not np.any(bare.layers[0][0].normals)
+    with pytest.raises(SlicesFileError, match="layer 0, curve 0 has 11 normals for 12 points"):
+        slices_from_dict({"layers": [{"curves": [{"points": ring.points.tolist() + [[0, 0, 0]],
+                                                  "normals": ring.normals.tolist()}]}]})
+    with pytest.raises(SlicesFileError, match=r"layer 1, curve 0: 'points' must be a list of \[x, y, z\]"):
+        slices_from_dict({"layers": [[ring.points.tolist()], [np.zeros((4, 2)).tolist()]]})
     bad = ring.points.copy()
     bad[3, 1] = np.nan
-    with pytest.raises(SlicesFileError, match=r"NaN or infinite, first at \[3\]"):
-        layer_curves([[CurveData(bad, ring.normals, True)]])
+    with pytest.raises(SlicesFileError, match=r"non-finite point\(s\) or normal\(s\), first at \[3\]"):
+        Curve(bad, ring.normals, True)
 
 
 def test_bad_arguments_raise_named_errors():

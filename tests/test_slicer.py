@@ -7,13 +7,13 @@ from igl_slicer.config import SliceConfig
 from igl_slicer.curves import SurfaceProjector
 from igl_slicer.mesh import Mesh
 from igl_slicer.shapes import branch, ladder, truss_segment, tube
-from igl_slicer.slicer import slice_mesh
+from igl_slicer.slicer import Slicer, slice_mesh
 
 
 def run(shape, **changes):
     mesh = Mesh(shape.V, shape.F)
     cfg = SliceConfig().replace(**changes) if changes else SliceConfig()
-    return mesh, slice_mesh(mesh, cfg)
+    return mesh, slice_mesh(mesh, config=cfg)
 
 
 def loop_distance_to_layer(mesh, loop_vertices, layer):
@@ -101,20 +101,49 @@ def test_alpha_zero_uniform_and_alpha_one_adaptive():
 
 
 def test_deterministic_bytes(tmp_path):
-    from igl_slicer.io import write_slices_json
-
     s = ladder(k_rungs=2, target_vertices=3000)
     paths = []
     for k in range(2):
         mesh = Mesh(s.V, s.F)
-        paths.append(write_slices_json(slice_mesh(mesh, SliceConfig()), tmp_path / f"{k}.json"))
+        paths.append(slice_mesh(mesh).save(tmp_path / f"{k}.json"))
     assert paths[0].read_bytes() == paths[1].read_bytes()
 
 
 def test_units_give_the_same_layers_scaled():
     s = branch(target_vertices=3000)
-    r_mm = slice_mesh(Mesh(s.V, s.F, units="mm"), SliceConfig())
-    r_m = slice_mesh(Mesh(s.V * 1e-3, s.F, units="m"), SliceConfig())
+    r_mm = slice_mesh(Mesh(s.V, s.F, units="mm"))
+    r_m = slice_mesh(Mesh(s.V * 1e-3, s.F, units="m"))
     assert len(r_mm.layers) == len(r_m.layers)
     for a, b in zip(r_mm.curves, r_m.curves):
         np.testing.assert_allclose(b.points * 1e3, a.points, atol=1e-6)
+
+
+def test_front_door_paths_arrays_and_mesh_agree(tmp_path):
+    import igl_slicer as isl
+
+    s = tube(radius=30.0, height=60.0, n_around=24)
+    path = tmp_path / "t.npz"
+    np.savez(path, V=s.V, F=s.F)
+    a = isl.slice_mesh(path, layer_height_mm=10)
+    b = isl.slice_mesh((s.V, s.F), layer_height_mm=10)
+    c = isl.slice_mesh(isl.load_mesh(path), layer_height_mm=10, method="both", geodesic="dijkstra")
+    assert len(a.layers) == len(b.layers) == 7  # 60 mm / 10 mm
+    for x, y in zip(a.curves, b.curves):
+        np.testing.assert_array_equal(x.points, y.points)
+    assert c.field.method == "both" and c.config.levels.layer_height_mm == 10.0
+    back = isl.read_slices(a.save(tmp_path / "t.json"))
+    assert isinstance(back, isl.Slices) and len(back.layers) == 7
+    assert isl.evaluate(back, a.mesh).summary() == a.evaluate().summary()
+
+
+def test_slicer_reuses_its_solver_across_overrides():
+    s = branch(target_vertices=3000)
+    slicer = Slicer(Mesh(s.V, s.F))
+    r10 = slicer.slice(layer_height_mm=10.0)
+    r20 = slicer.slice(layer_height_mm=20.0)
+    assert slicer.solver() is slicer.solver(r20.config)  # one solver for both heights
+    assert len(r10.layers) > len(r20.layers) > 1
+    assert r10.boundaries is r20.boundaries  # features computed once
+    fresh = slice_mesh(Mesh(s.V, s.F), layer_height_mm=20.0)
+    for x, y in zip(r20.curves, fresh.curves):
+        np.testing.assert_array_equal(x.points, y.points)

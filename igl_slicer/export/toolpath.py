@@ -22,43 +22,28 @@ Files are written atomically; column names carry the mesh's units.
 from __future__ import annotations
 
 import io as _io
-from dataclasses import dataclass
+from collections.abc import Sequence
 
 import numpy as np
 from scipy.spatial import cKDTree
 
-from .io import atomic_write_text
-from .mesh import axis_vector
+from ..files import atomic_write_text
+from ..mesh import axis_vector, mm_per_unit
+from ..metrics import effective_layer_height
+from ..model import Curve, Layer, Slices
 
 
-@dataclass(frozen=True)
-class PathCurve:
-    """One curve of a toolpath: ``points`` (s, 3), ``normals`` (s, 3), ``tangents`` (s, 3), ``closed``."""
+def _rotate(curve: Curve, k: int) -> Curve:
+    """The closed ``curve`` starting at its point ``k`` (same geometry)."""
+    if not curve.closed or k == 0:
+        return curve
 
-    layer: int
-    points: np.ndarray
-    normals: np.ndarray
-    tangents: np.ndarray
-    closed: bool
+    def roll(A):
+        A = np.roll(A[:-1], -k, axis=0)
+        return np.concatenate([A, A[:1]])
 
-
-def _rotate(curve_points: np.ndarray, curve_normals: np.ndarray, k: int, closed: bool):
-    if not closed or k == 0:
-        return curve_points, curve_normals
-    P, N = curve_points[:-1], curve_normals[:-1]
-    P, N = np.roll(P, -k, axis=0), np.roll(N, -k, axis=0)
-    return np.vstack([P, P[:1]]), np.vstack([N, N[:1]])
-
-
-def _tangents(P: np.ndarray, closed: bool) -> np.ndarray:
-    if closed:
-        Q = P[:-1]
-        T = np.roll(Q, -1, axis=0) - np.roll(Q, 1, axis=0)
-        T = np.vstack([T, T[:1]])
-    else:
-        T = np.gradient(P, axis=0)
-    norm = np.linalg.norm(T, axis=1, keepdims=True)
-    return np.divide(T, norm, out=np.zeros_like(T), where=norm > 0)
+    faces = None if curve.faces is None else roll(curve.faces)
+    return curve.replace(points=roll(curve.points), normals=roll(curve.normals), faces=faces)
 
 
 def _first_seam(P: np.ndarray) -> int:
@@ -66,33 +51,31 @@ def _first_seam(P: np.ndarray) -> int:
     return int(np.lexsort((P[:-1, 1], P[:-1, 0]))[0])
 
 
-def plan_toolpath(layers, axis="z") -> list[list[PathCurve]]:
+def plan_toolpath(layers: Sequence[Layer], axis="z") -> list[Layer]:
     """Seam-aligned, travel-ordered curves per layer.
 
     Parameters
     ----------
-    layers : sequence of layers
-        ``SliceResult.layers`` (or anything whose layers have ``.curves`` with ``points``,
-        ``normals`` and ``closed``).
+    layers : sequence of Layer
+        In print order.
     axis : str or (3,) float
         Build axis; seams are aligned in the plane across it.
 
     Returns
     -------
-    list of list of PathCurve
-        In print order.
+    list of Layer
+        The same layers, each closed curve starting at its seam, curves in travel order.
     """
     a = axis_vector(axis)
     across = np.eye(3) - np.outer(a, a)  # projection onto the plane across the build axis
-    out: list[list[PathCurve]] = []
+    out: list[Layer] = []
     prev_seams = np.zeros((0, 3))
     nozzle = None
-    for index, layer in enumerate(layers):
-        curves = list(getattr(layer, "curves", layer))
+    for layer in layers:
         planned = []
-        for c in curves:
-            P, N, closed = np.asarray(c.points, float), np.asarray(c.normals, float), bool(c.closed)
-            if closed:
+        for c in layer.curves:
+            if c.closed:
+                P = c.points
                 if prev_seams.shape[0]:
                     flat = P[:-1] @ across
                     d, _ = cKDTree(flat).query(prev_seams @ across)
@@ -100,8 +83,8 @@ def plan_toolpath(layers, axis="z") -> list[list[PathCurve]]:
                     k = int(np.argmin(np.linalg.norm(flat - target, axis=1)))
                 else:
                     k = _first_seam(P)
-                P, N = _rotate(P, N, k, True)
-            planned.append(PathCurve(index, P, N, _tangents(P, closed), closed))
+                c = _rotate(c, k)
+            planned.append(c)
         # greedy travel order from where the nozzle is
         ordered = []
         todo = list(range(len(planned)))
@@ -114,12 +97,12 @@ def plan_toolpath(layers, axis="z") -> list[list[PathCurve]]:
             i = todo.pop(pick)
             ordered.append(planned[i])
             nozzle = planned[i].points[-1]
-        out.append(ordered)
+        out.append(Layer(layer.index, layer.level, tuple(ordered), layer.partial))
         prev_seams = np.array([c.points[0] for c in ordered if c.closed]).reshape(-1, 3)
     return out
 
 
-def printpoints_csv(path_layers, units: str, layer_height: float | None = None) -> str:
+def printpoints_csv(path_layers: Sequence[Layer], units: str, layer_height: float | None = None) -> str:
     """The toolpath as CSV text: one row per print point, in print order.
 
     Columns: ``layer, curve, point, travel`` (1 on the first point of a curve: the nozzle travels
@@ -127,17 +110,13 @@ def printpoints_csv(path_layers, units: str, layer_height: float | None = None) 
     ``nx, ny, nz``, direction ``tx, ty, tz`` and, when ``layer_height`` (mesh units) is given, the
     effective layer height below the point ``h_<u>`` (empty where there is none).
     """
-    heights = None
-    if layer_height is not None:
-        from .metrics import effective_layer_height, layer_curves
-
-        heights = effective_layer_height(layer_curves(path_layers), layer_height)
+    heights = None if layer_height is None else effective_layer_height(path_layers, layer_height)
     u = units
     cols = ["layer", "curve", "point", "travel", "closed", f"x_{u}", f"y_{u}", f"z_{u}",
             "nx", "ny", "nz", "tx", "ty", "tz"] + ([f"h_{u}"] if heights is not None else [])
     blocks = []
     for li, layer in enumerate(path_layers):
-        for ci, c in enumerate(layer):
+        for ci, c in enumerate(layer.curves):
             n = c.points.shape[0]
             ids = np.stack([np.full(n, li), np.full(n, ci), np.arange(n), np.arange(n) == 0, np.full(n, c.closed)], axis=1)
             parts = [ids.astype(np.float64), c.points, c.normals, c.tangents]
@@ -151,8 +130,8 @@ def printpoints_csv(path_layers, units: str, layer_height: float | None = None) 
     return buf.getvalue().replace(",nan", ",")
 
 
-def write_printpoints_csv(result, path, with_layer_height: bool = True):
-    """Plan the toolpath of a :class:`~igl_slicer.slicer.SliceResult` and write it as CSV, atomically."""
-    planned = plan_toolpath(result.layers, axis=result.boundaries.axis)
-    h = result.mesh.to_units(result.config.levels.layer_height_mm) if with_layer_height else None
-    return atomic_write_text(path, printpoints_csv(planned, result.mesh.units, h))
+def write_printpoints_csv(slices: Slices, path, with_layer_height: bool = True):
+    """Plan the toolpath of a layer set and write it as CSV, atomically."""
+    planned = plan_toolpath(slices.layers, axis=slices.axis)
+    h = slices.layer_height_mm / mm_per_unit(slices.units) if with_layer_height else None
+    return atomic_write_text(path, printpoints_csv(planned, slices.units, h))

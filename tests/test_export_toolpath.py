@@ -10,13 +10,13 @@ from igl_slicer.config import SliceConfig
 from igl_slicer.mesh import Mesh
 from igl_slicer.shapes import branch, tube
 from igl_slicer.slicer import slice_mesh
-from igl_slicer.toolpath import plan_toolpath, printpoints_csv, write_printpoints_csv
+from igl_slicer.export.toolpath import plan_toolpath, printpoints_csv, write_printpoints_csv
 
 
 @pytest.fixture(scope="module")
 def tube_result():
     s = tube(radius=40.0, height=150.0, n_around=40, tilt_upper_deg=15.0)
-    return slice_mesh(Mesh(s.V, s.F), SliceConfig().replace(**{"curves.samples": 120}))
+    return slice_mesh(Mesh(s.V, s.F), config=SliceConfig().replace(**{"curves.samples": 120}))
 
 
 def test_seams_stack_on_a_tube(tube_result):
@@ -55,7 +55,7 @@ def test_travel_order_starts_near_the_nozzle():
 
 
 def test_csv_rows_columns_and_heights(tube_result, tmp_path):
-    out = write_printpoints_csv(tube_result, tmp_path / "pp.csv")
+    out = write_printpoints_csv(tube_result.slices, tmp_path / "pp.csv")
     rows = list(csv.DictReader(out.open()))
     n_points = sum(c.points.shape[0] for c in tube_result.curves)
     assert len(rows) == n_points

@@ -1,0 +1,1 @@
+"""Writers of a layer set for the tools people print with; each reads the one layer model."""

@@ -1,0 +1,203 @@
+"""Slices files: the JSON form of :class:`~igl_slicer.model.Slices` (format ``igl_slicer.slices/1``).
+
+:func:`write_slices` writes a layer set atomically (same layers, same bytes); :func:`read_slices`
+reads a file back into the same :class:`~igl_slicer.model.Layer` / :class:`~igl_slicer.model.Curve`
+types, checking its structure on the way: every problem is a
+:class:`~igl_slicer.errors.SlicesFileError` that names the layer and curve. Files from other
+slicers need only ``{"layers": [{"curves": [{"points": [[x, y, z], ...]}, ...]}, ...]}``: normals
+default to zero (fill them from the mesh with :func:`igl_slicer.metrics.with_surface_normals`),
+``closed`` to "first point equals last", the units to mm and the layer height to ``None`` (give it
+when evaluating). The schema shipped in ``igl_slicer/data/slices.schema.json`` describes the
+full form.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+
+from .errors import SlicesFileError
+from .files import atomic_write_text
+from .model import Curve, Layer, Slices
+
+FORMAT = "igl_slicer.slices/1"
+
+__all__ = ["FORMAT", "read_slices", "schema", "slices_from_dict", "slices_to_dict", "write_slices"]
+
+
+def schema() -> dict:
+    """The JSON Schema of slices files, shipped with the package."""
+    return json.loads(resources.files("igl_slicer").joinpath("data/slices.schema.json").read_text())
+
+
+def slices_to_dict(slices: Slices) -> dict:
+    """The JSON-ready dict of a layer set."""
+    out = {
+        "format": FORMAT,
+        "units": slices.units,
+        "method": slices.method,
+        "geodesic_backend": slices.geodesic,
+        "layer_height": slices.layer_height_mm,
+        "axis": list(slices.axis),
+        "config": slices.config,
+        "mesh": slices.mesh,
+        "summary": slices.summary(),
+        "layers": [
+            {
+                "index": layer.index,
+                "level": layer.level,
+                "partial": layer.partial,
+                "curves": [
+                    {
+                        "closed": c.closed,
+                        "component": c.component,
+                        "points": c.points.tolist(),
+                        "normals": c.normals.tolist(),
+                        **({"faces": c.faces.tolist()} if c.faces is not None else {}),
+                    }
+                    for c in layer.curves
+                ],
+            }
+            for layer in slices.layers
+        ],
+    }
+    return {k: v for k, v in out.items() if v is not None}
+
+
+def write_slices(slices: Slices, path: str | Path) -> Path:
+    """Write ``slices`` as a slices file, atomically. Same layers, same bytes."""
+    text = json.dumps(slices_to_dict(slices), separators=(",", ":"), allow_nan=False)
+    return atomic_write_text(path, text + "\n")
+
+
+def read_slices(path: str | Path) -> Slices:
+    """Read and check a slices file.
+
+    Raises
+    ------
+    SlicesFileError
+        Missing or unreadable file, invalid JSON, another format, or a layer/curve that is not of
+        the documented form (the message names it).
+    """
+    path = Path(path)
+    try:
+        text = path.read_bytes().decode("utf-8")
+        data = json.loads(text, parse_constant=_reject_constant)
+    except FileNotFoundError:
+        raise SlicesFileError(f"slices file {str(path)!r} does not exist") from None
+    except IsADirectoryError:
+        raise SlicesFileError(f"slices file {str(path)!r} is a directory; give a .json file") from None
+    except (json.JSONDecodeError, UnicodeDecodeError) as err:
+        raise SlicesFileError(f"slices file {str(path)!r} is not valid JSON ({err}); was it truncated?") from None
+    except RecursionError:
+        raise SlicesFileError(f"slices file {str(path)!r} is nested too deeply to be a slices file") from None
+    return slices_from_dict(data, where=repr(str(path)))
+
+
+def _reject_constant(name: str):
+    raise SlicesFileError(f"the slices file contains {name}, which is not a number in JSON; write finite values")
+
+
+def slices_from_dict(data, where: str = "the slices") -> Slices:
+    """:class:`~igl_slicer.model.Slices` from a parsed slices file (see the module docstring)."""
+    if not isinstance(data, dict):
+        raise SlicesFileError(f"{where} is a JSON {type(data).__name__}, expected an object with 'layers'")
+    fmt = data.get("format", FORMAT)
+    if fmt != FORMAT:
+        raise SlicesFileError(f"{where} has format {fmt!r}, expected {FORMAT!r}: write it with igl-slicer slice")
+    if "layers" not in data:
+        raise SlicesFileError(f"{where} lacks the required key 'layers'")
+    layers = data["layers"]
+    if not isinstance(layers, list):
+        raise SlicesFileError(f"{where}: 'layers' is a {type(layers).__name__}, expected a list of layers")
+    units = data.get("units", "mm")
+    if not isinstance(units, str):
+        raise SlicesFileError(f"{where}: 'units' must be a string such as \"mm\", got {units!r}")
+    h = data.get("layer_height")
+    if h is not None and not (_is_number(h) and h > 0):
+        raise SlicesFileError(f"{where}: 'layer_height' must be a positive number of mm, got {h!r}")
+    axis = data.get("axis", [0.0, 0.0, 1.0])
+    if not (isinstance(axis, list) and len(axis) == 3 and all(_is_number(a) for a in axis) and any(axis)):
+        raise SlicesFileError(f"{where}: 'axis' must be a non-zero [x, y, z], got {axis!r}")
+    out = []
+    for k, layer in enumerate(layers):
+        out.append(_layer(layer, k, where))
+    mesh = data.get("mesh")
+    return Slices(
+        layers=tuple(out),
+        units=units,
+        layer_height_mm=float(h) if h is not None else math.nan,
+        axis=tuple(float(a) for a in axis),
+        method=data.get("method"),
+        geodesic=data.get("geodesic_backend"),
+        config=data.get("config") if isinstance(data.get("config"), dict) else None,
+        mesh=mesh if isinstance(mesh, dict) else None,
+    )
+
+
+def _layer(layer, k: int, where: str) -> Layer:
+    at = f"{where}, layer {k}"
+    if isinstance(layer, list):  # a bare list of curves
+        layer = {"curves": layer}
+    if not isinstance(layer, dict):
+        raise SlicesFileError(f"{at} is a JSON {type(layer).__name__}, expected an object with 'curves'")
+    curves = layer.get("curves")
+    if not isinstance(curves, list):
+        raise SlicesFileError(f"{at} has no list 'curves' (got {type(curves).__name__}); every layer needs its curves")
+    level = layer.get("level", math.nan)
+    if "level" in layer and not _is_number(level):
+        raise SlicesFileError(f"{at}: 'level' must be a number, got {level!r}")
+    partial = layer.get("partial", False)
+    if not isinstance(partial, bool):
+        raise SlicesFileError(f"{at}: 'partial' must be true or false, got {partial!r}")
+    return Layer(k, float(level), tuple(_curve(c, f"{at}, curve {j}") for j, c in enumerate(curves)), partial)
+
+
+def _curve(curve, at: str) -> Curve:
+    if isinstance(curve, list):  # a bare list of points
+        curve = {"points": curve}
+    if not isinstance(curve, dict):
+        raise SlicesFileError(f"{at} is a JSON {type(curve).__name__}, expected an object with 'points'")
+    if "points" not in curve:
+        raise SlicesFileError(f"{at} has no 'points'")
+    P = _vec3(curve["points"], at, "points")
+    N = _vec3(curve["normals"], at, "normals") if curve.get("normals") is not None else None
+    if N is not None and N.shape != P.shape:
+        raise SlicesFileError(f"{at} has {len(N)} normals for {len(P)} points; give one normal per point")
+    closed = curve.get("closed")
+    if closed is not None and not isinstance(closed, bool):
+        raise SlicesFileError(f"{at}: 'closed' must be true or false, got {closed!r}")
+    faces = curve.get("faces")
+    if faces is not None:
+        if not (isinstance(faces, list) and all(isinstance(f, int) and not isinstance(f, bool) and f >= 0 for f in faces)):
+            raise SlicesFileError(f"{at}: 'faces' must be a list of non-negative face indices")
+        if len(faces) != len(P):
+            faces = None  # the face list belongs to a different resampling: drop it rather than lie
+    component = curve.get("component", 0)
+    if not (isinstance(component, int) and not isinstance(component, bool)):
+        raise SlicesFileError(f"{at}: 'component' must be an integer, got {component!r}")
+    try:
+        return Curve.from_points(P, N, closed, faces=faces, component=component)
+    except SlicesFileError as err:
+        raise SlicesFileError(f"{at}: {err}") from None
+
+
+def _vec3(value, at: str, name: str) -> np.ndarray:
+    if not isinstance(value, list) or not all(isinstance(p, list) and len(p) == 3 for p in value):
+        raise SlicesFileError(f"{at}: '{name}' must be a list of [x, y, z] triples")
+    if not all(_is_number(x) for p in value for x in p):
+        raise SlicesFileError(f"{at}: '{name}' has entries that are not numbers (strings, null or booleans)")
+    A = np.asarray(value, dtype=np.float64).reshape(-1, 3)
+    if len(A) < 2:
+        raise SlicesFileError(f"{at}: '{name}' has {len(A)} point(s); a curve needs at least 2")
+    if not np.isfinite(A).all():
+        raise SlicesFileError(f"{at}: '{name}' has non-finite values")
+    return A
+
+
+def _is_number(x) -> bool:
+    return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
