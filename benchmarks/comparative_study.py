@@ -81,7 +81,7 @@ KDE_MAX_POINTS = 20_000
 
 @dataclass(frozen=True)
 class BeamSegment:
-    """One segment of a truss beam, built by :func:`igl_slicer.shapes.truss_segment`."""
+    """One segment of a truss beam, built by :func:`igl_slicer.examples.truss_segment`."""
 
     name: str  #: "1a", "1b", ...
     beam: int
@@ -116,7 +116,7 @@ class BeamSegment:
     def build(self, target_vertices: int):
         """The segment as a :class:`igl_slicer.mesh.Mesh` (mm)."""
         from igl_slicer.mesh import Mesh
-        from igl_slicer.shapes import truss_segment
+        from igl_slicer.examples import truss_segment
 
         shape = truss_segment(
             genus=self.genus,

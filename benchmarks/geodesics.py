@@ -17,7 +17,7 @@ Three parts, results in ``benchmarks/results/geodesics/`` (``geodesics.json``, `
    its subprocess; that backend is marked and not run at larger sizes. Where a query's time at the
    previous size predicts more than the limit (time ~ n^1.5), it is skipped and marked as
    predicted.
-2. *Effect on slicing.* Truss segments (:func:`igl_slicer.shapes.truss_segment`) sliced with every
+2. *Effect on slicing.* Truss segments (:func:`igl_slicer.examples.truss_segment`) sliced with every
    backend (default config: conformal field, 15 mm layers) and compared with the exact backend's
    layers. Displacement: for two layers, every point of each is measured to the other's polylines
    (:func:`igl_slicer.metrics.polyline_distance`, symmetric); max, p95 and mean over all layers,
@@ -420,7 +420,7 @@ def _truss(spec: str):
     import tempfile
 
     from igl_slicer.intake import load_mesh
-    from igl_slicer.shapes import truss_segment
+    from igl_slicer.examples import truss_segment
 
     name, n = spec.split(":")
     shape = truss_segment(target_vertices=int(n), **TRUSSES[name])

@@ -9,19 +9,13 @@ import argparse
 import json
 import logging
 import sys
-from importlib import resources
 from pathlib import Path
 
 import numpy as np
 
 from .errors import ConfigError, SlicerInputError
+from .examples import example_path
 
-EXAMPLE = "example_truss.npz"
-
-
-def example_path() -> Path:
-    """Path of the shipped example (a staggered, tilted truss segment of genus 6, in mm)."""
-    return Path(str(resources.files("igl_slicer").joinpath("data", EXAMPLE)))
 
 
 def _axis(text: str):

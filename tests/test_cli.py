@@ -10,7 +10,7 @@ import pytest
 
 from igl_slicer.cli import example_path, main
 from igl_slicer.io import schema
-from igl_slicer.shapes import branch
+from igl_slicer.examples import branch
 
 
 @pytest.fixture

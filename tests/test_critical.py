@@ -12,6 +12,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.sparse import csgraph
 
+from igl_slicer import examples
 from igl_slicer.config import CriticalConfig
 from igl_slicer.critical import (
     CriticalPoints,
@@ -652,12 +653,11 @@ def test_config_errors():
 
 @functools.lru_cache(maxsize=None)
 def _shape(kind, items):
-    shapes = pytest.importorskip("igl_slicer.shapes")  # written by another helper
-    return getattr(shapes, kind)(**dict(items))
+    return getattr(examples, kind)(**dict(items))
 
 
 def shape(kind, **kw):
-    """A cached :mod:`igl_slicer.shapes` surface (each is built once per test session)."""
+    """A cached :mod:`igl_slicer.examples` surface (each is built once per test session)."""
     return _shape(kind, tuple(sorted(kw.items())))
 
 

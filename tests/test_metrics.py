@@ -1,7 +1,7 @@
 """Evaluation metrics (paper sec. 3.4, eq. 43-47, plus coverage, adherence, on-surface error).
 
 Layer sets are built here analytically: rings on a cylinder of radius R, flat or cut by tilted
-planes, and rings through the vertices of :func:`igl_slicer.shapes.tube`, whose quads are planar
+planes, and rings through the vertices of :func:`igl_slicer.examples.tube`, whose quads are planar
 so points on its ring polygons lie exactly on the mesh.
 """
 
@@ -26,7 +26,7 @@ from igl_slicer.metrics import (
     layer_height_gradient,
     polyline_distance,
 )
-from igl_slicer.shapes import tube
+from igl_slicer.examples import tube
 
 R, H = 50.0, 5.0
 

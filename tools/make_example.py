@@ -1,4 +1,4 @@
-"""Regenerate the shipped example mesh ``igl_slicer/data/example_truss.npz``.
+"""Regenerate the shipped example mesh ``igl_slicer/examples/data/example_truss.npz``.
 
 One truss segment (paper sec. 3.1): genus 6, about 1 m tall, with non-coplanar interfaces (the
 upper cuts of the two chords are 60 mm apart in height, and both interfaces are tilted).
@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run from a checkout without installing
-from igl_slicer.shapes import truss_segment  # noqa: E402
+from igl_slicer.examples import truss_segment  # noqa: E402
 
 PARAMS = dict(
     genus=6,
@@ -33,7 +33,7 @@ PARAMS = dict(
     stagger=60.0,
     seed=1,
 )
-OUT = Path(__file__).resolve().parents[1] / "igl_slicer" / "data" / "example_truss.npz"
+OUT = Path(__file__).resolve().parents[1] / "igl_slicer" / "examples" / "data" / "example_truss.npz"
 
 
 def main(argv=None) -> Path:
@@ -43,7 +43,7 @@ def main(argv=None) -> Path:
     args = parser.parse_args(argv)
     s = truss_segment(**PARAMS)
     description = (
-        f"igl_slicer.shapes.truss_segment({', '.join(f'{k}={v!r}' for k, v in PARAMS.items())}): "
+        f"igl_slicer.examples.truss_segment({', '.join(f'{k}={v!r}' for k, v in PARAMS.items())}): "
         f"planar truss segment of tube members, genus {s.genus}, {s.n_lower} lower and {s.n_upper} upper "
         "boundary loops; interfaces tilted about x and staggered (non-coplanar); build axis +z; mm"
     )

@@ -1,19 +1,8 @@
-"""Parametric test geometry with known topology (paper sec. 3.1): tubes, branches, ladders, trusses.
+"""Implicit parts (capsule members with filleted junctions) turned into clean, exactly cut meshes.
 
-Every generator returns a :class:`Shape` ``(V, F, genus, n_lower, n_upper)``: an open,
-consistently oriented, edge- and vertex-manifold triangle surface in millimetres, one connected
-component, normals pointing out of the material (away from each member's axis), build axis +z,
-whose boundary loops lie exactly on their cut planes. ``n_lower`` / ``n_upper`` count the loops of
-the bottom / top interface, and ``V - E + F = 2 - 2 genus - (n_lower + n_upper)``. Every result is
-checked against these facts before it is returned (:func:`check_shape`), and the same arguments
-(seed included) always give identical arrays.
-
-Construction
-------------
-:func:`tube` is analytic: rings of vertices on the exact cylinder, split quads, optional jitter
-along the surface and random diagonal flips (an irregular, non-Delaunay triangulation).
-
-:func:`branch`, :func:`ladder` and :func:`truss_segment` are built from an implicit function:
+:func:`_implicit_shape` takes a part and its interface cuts and returns a :class:`Shape` that
+passes :func:`check_shape` and has no fold (no face normal against the implicit gradient), or
+raises ``RuntimeError``. The steps:
 
 1. *Members* are capsules (segment + radius); a bent member (a branch arm) is a chain of
    capsules joined by a hard minimum, so it stays a tube of constant radius. Members are combined
@@ -36,27 +25,21 @@ along the surface and random diagonal flips (an irregular, non-Delaunay triangul
    slivers), then triangles are clipped against the half-space with one shared vertex per crossed
    edge, so the mesh stays welded and every boundary vertex lies on its plane.
 4. *Quality*: pymeshlab's isotropic explicit remeshing at the target edge length, with its
-   surface-distance check off (it made the filter 4-10x slower; accuracy comes from step 5). The
-   filter keeps the border a border, but it leaves short border edges alone and moves border
-   vertices up to ~0.1 mm off a tilted plane. So border edges shorter than about half the target
+   surface-distance check off (accuracy comes from step 5; see benchmarks/results/measurements.md
+   for its cost). The filter keeps the border a border, but it leaves short border edges alone and
+   can move border vertices off a tilted plane. So border edges shorter than about half the target
    are collapsed to their midpoints before and after it (link condition checked, midpoints stay on
    the plane).
 5. *Projection*: every interior vertex is relaxed tangentially (towards the area-weighted mean of
    its faces' centroids) and pulled back onto the implicit surface by Newton steps along the
    gradient; boundary vertices move only within their plane and are finally projected onto it.
-6. *Resolution*: remeshing cost grows quickly, so targets above 30k vertices are remeshed at 1/4,
-   1/16, ... of the target (at most 30k) and refined by midpoint subdivision (``igl.upsample``,
-   whose new boundary vertices are midpoints of boundary edges and so stay on their planes),
-   each level followed by step 5. Each level multiplies the count by about four.
+6. *Resolution*: targets above 30k vertices are remeshed at 1/4, 1/16, ... of the target (at most
+   30k) and refined by midpoint subdivision (``igl.upsample``, whose new boundary vertices are
+   midpoints of boundary edges and so stay on their planes), each level followed by step 5. Each
+   level multiplies the count by about four.
 7. *Checks*: the result is verified (:func:`check_shape`: manifold, one component, Euler
    characteristic, loop count, outward orientation, loops on their planes) and no face normal may
    point against the implicit gradient (no folds); a failure raises ``RuntimeError``.
-
-Notes
------
-Units are millimetres throughout. Randomness (``seed``) only perturbs layouts (strut heights,
-diagonal directions, branch angles, rung heights) and the tube's jitter; the construction itself
-is deterministic.
 """
 
 from __future__ import annotations
@@ -65,18 +48,15 @@ import itertools
 import logging
 import math
 from dataclasses import dataclass
-from typing import NamedTuple
 
 import igl
 import numpy as np
 import pymeshlab as ml
 import scipy.sparse as sp
 
-from .errors import ConfigError
+from ._checks import Shape, _check_int, check_shape
 
 log = logging.getLogger(__name__)
-
-__all__ = ["Shape", "branch", "check_shape", "enclosed_volume", "ladder", "truss_segment", "tube"]
 
 #: Ratio of the vertex count of an isotropic mesh to ``area / edge_length**2`` (ideal: 2/sqrt(3)).
 _VERTS_PER_AREA = 1.0 / (math.sqrt(3.0) / 2.0)
@@ -91,154 +71,12 @@ _MT_CLEARANCE = 0.1
 #: Grid steps per smallest member radius, and per smallest cell clearance radius.
 _GRID_PER_RADIUS = 2.5
 _GRID_PER_CLEARANCE = 1.5
-#: Tolerance of the final checks (mm): boundary-on-plane distance.
-_PLANE_TOL = 1e-9
-
-
-class Shape(NamedTuple):
-    """A generated test surface.
-
-    Attributes
-    ----------
-    V : (n, 3) float64
-        Vertex positions in mm.
-    F : (m, 3) int64
-        Triangles, consistently oriented, normals pointing out of the material.
-    genus : int
-        Genus of the surface.
-    n_lower : int
-        Number of boundary loops on the bottom interface.
-    n_upper : int
-        Number of boundary loops on the top interface.
-    """
-
-    V: np.ndarray
-    F: np.ndarray
-    genus: int
-    n_lower: int
-    n_upper: int
-
-
-# ----------------------------------------------------------------------------------------------
-# validation helpers
-
-
-def _check_range(name: str, value, lo: float, hi: float, how: str = "") -> float:
-    """Raise :class:`ConfigError` unless ``lo <= value <= hi`` (and finite)."""
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ConfigError(f"{name}={value!r} is not a number; pass a value in [{lo}, {hi}]") from None
-    if not (math.isfinite(v) and lo <= v <= hi):
-        raise ConfigError(f"{name}={value!r} is outside [{lo}, {hi}]{'; ' + how if how else ''}")
-    return v
-
-
-def _check_int(name: str, value, lo: int, hi: int, how: str = "") -> int:
-    """Raise :class:`ConfigError` unless ``value`` is an integer in ``[lo, hi]``."""
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
-        raise ConfigError(f"{name}={value!r} must be an integer in [{lo}, {hi}]")
-    if not lo <= int(value) <= hi:
-        raise ConfigError(f"{name}={value} is outside [{lo}, {hi}]{'; ' + how if how else ''}")
-    return int(value)
 
 
 def _tilt_normal(tilt_deg: float) -> np.ndarray:
     """Unit normal of a plane tilted about the x axis: ``z = z0 + tan(tilt) * y``."""
     t = math.radians(tilt_deg)
     return np.array([0.0, -math.sin(t), math.cos(t)])
-
-
-# ----------------------------------------------------------------------------------------------
-# tube (analytic)
-
-
-def tube(
-    radius: float = 50.0,
-    height: float = 300.0,
-    n_around: int = 48,
-    n_along: int | None = None,
-    tilt_lower_deg: float = 0.0,
-    tilt_upper_deg: float = 0.0,
-    irregular: bool = False,
-    seed: int = 0,
-) -> Shape:
-    """Open cylinder of radius ``radius`` along +z: genus 0, one lower and one upper loop.
-
-    Ring ``i`` of ``n_along + 1`` lies in the plane interpolating the two cut planes
-    ``z = tan(tilt_lower) y`` and ``z = height + tan(tilt_upper) y`` (both tilted about the x axis),
-    so untilted rings are horizontal, the bottom one at z = 0 and the top one at z = height. Every
-    vertex lies exactly on the cylinder ``x^2 + y^2 = radius^2``.
-
-    Parameters
-    ----------
-    radius, height : float
-        Cylinder radius and axial height (mm).
-    n_around : int
-        Vertices per ring (>= 3).
-    n_along : int, optional
-        Number of quad rows; default: rows about as tall as the ring spacing
-        ``2 pi radius / n_around``.
-    tilt_lower_deg, tilt_upper_deg : float
-        Tilt of the bottom / top cut plane about the x axis (degrees, |tilt| < 80).
-    irregular : bool
-        Jitter every vertex along its ring and every interior ring along z (rings stay planar,
-        vertices stay on the cylinder) and flip the diagonal of a random half of the quads, giving an
-        irregular, non-Delaunay triangulation.
-    seed : int
-        Seed of the jitter and flips.
-
-    Returns
-    -------
-    Shape
-        ``V`` ((n_along + 1) * n_around, 3), ``F`` (2 * n_along * n_around, 3), genus 0, 1, 1.
-
-    Raises
-    ------
-    ConfigError
-        For a non-positive radius or height, too few vertices, or cut planes that meet inside the
-        tube (``radius * (|tan tilt_lower| + |tan tilt_upper|) >= height``).
-    """
-    radius = _check_range("radius", radius, 1e-6, 1e9)
-    height = _check_range("height", height, 1e-6, 1e9)
-    n_around = _check_int("n_around", n_around, 3, 10**6)
-    tl = _check_range("tilt_lower_deg", tilt_lower_deg, -80.0, 80.0)
-    tu = _check_range("tilt_upper_deg", tilt_upper_deg, -80.0, 80.0)
-    tan_l, tan_u = math.tan(math.radians(tl)), math.tan(math.radians(tu))
-    if radius * (abs(tan_l) + abs(tan_u)) >= 0.9 * height:
-        raise ConfigError(
-            f"the tilted cuts ({tl} and {tu} deg) meet inside the tube of radius {radius} and "
-            f"height {height}; reduce the tilts or increase the height"
-        )
-    if n_along is None:
-        n_along = max(1, round(height / (2.0 * math.pi * radius / n_around)))
-    n_along = _check_int("n_along", n_along, 1, 10**6)
-    rng = np.random.default_rng(seed)
-
-    theta = 2.0 * math.pi * np.arange(n_around) / n_around
-    theta = np.broadcast_to(theta, (n_along + 1, n_around)).copy()
-    t = np.broadcast_to(np.linspace(0.0, 1.0, n_along + 1)[:, None], theta.shape).copy()
-    if irregular:
-        theta += rng.uniform(-0.3, 0.3, theta.shape) * (2.0 * math.pi / n_around)
-        t[1:-1] += rng.uniform(-0.3, 0.3, (n_along - 1, 1)) / n_along
-    x, y = radius * np.cos(theta), radius * np.sin(theta)
-    z = (1.0 - t) * (tan_l * y) + t * (height + tan_u * y)
-    V = np.stack([x, y, z], -1).reshape(-1, 3)
-
-    i = np.arange(n_along)[:, None]
-    j = np.arange(n_around)[None, :]
-    a = i * n_around + j
-    b = i * n_around + (j + 1) % n_around
-    c = a + n_around
-    d = b + n_around
-    # counter-clockwise seen from outside: (a, b, d), (a, d, c); flipped diagonal (a, b, c), (b, d, c)
-    flip = rng.random(a.shape) < 0.5 if irregular else np.zeros(a.shape, bool)
-    T1 = np.where(flip[..., None], np.stack([a, b, c], -1), np.stack([a, b, d], -1))
-    T2 = np.where(flip[..., None], np.stack([b, d, c], -1), np.stack([a, d, c], -1))
-    F = np.concatenate([T1.reshape(-1, 3), T2.reshape(-1, 3)]).astype(np.int64)
-    shape = Shape(np.ascontiguousarray(V, np.float64), F, 0, 1, 1)
-    check_shape(shape, [((0.0, 0.0, 0.0), _tilt_normal(tl)), ((0.0, 0.0, height), _tilt_normal(tu))])
-    return shape
 
 
 # ----------------------------------------------------------------------------------------------
@@ -292,7 +130,7 @@ class _Implicit:
 
     def _value(self, P):
         member = {}
-        X, Y, Z = np.ascontiguousarray(P.T)  # coordinate-wise arithmetic is ~10x faster here
+        X, Y, Z = np.ascontiguousarray(P.T)  # coordinate-wise arithmetic (faster than (n, 3) rows)
         for a, b, r, g in zip(self.A, self.B, self.R, self.group):
             ab = b - a
             u = ab / (ab @ ab)
@@ -681,7 +519,7 @@ def _implicit_shape(
     member_radius: float,
     clearance: float,
 ) -> Shape:
-    """Iso-surface, cut, remesh and refine an implicit part; see the module docstring.
+    """Iso-surface, cut, remesh and refine an implicit part (module docstring, steps 2-7).
 
     Parameters
     ----------
@@ -751,70 +589,7 @@ def _check_folds(V: np.ndarray, F: np.ndarray, fn: _Implicit) -> None:
 
 
 # ----------------------------------------------------------------------------------------------
-# checks
-
-
-def enclosed_volume(V: np.ndarray, F: np.ndarray) -> float:
-    """Signed volume of the surface with every boundary loop capped by a fan to its centroid.
-
-    Positive when the faces are oriented with normals pointing out of the enclosed material.
-    """
-    caps = []
-    for lp in igl.boundary_loop_all(F):
-        lp = np.asarray(lp, np.int64)
-        a, b = lp[0], lp[1]
-        # orient the loop like its faces: find the face holding edge (a, b) and its direction there
-        f = np.flatnonzero(((F == a) | (F == b)).sum(1) == 2)[0]
-        ca = int(np.flatnonzero(F[f] == a)[0])
-        if F[f, (ca + 1) % 3] != b:
-            lp = lp[::-1]
-        c = V[lp].mean(0)
-        nxt = np.roll(lp, -1)
-        caps.append(np.stack([np.broadcast_to(c, (len(lp), 3)), V[nxt], V[lp]], 1))
-    caps = np.concatenate(caps) if caps else np.zeros((0, 3, 3))
-    T = np.concatenate([V[F], caps])
-    return float(np.einsum("ij,ij->i", T[:, 0], np.cross(T[:, 1], T[:, 2])).sum() / 6.0)
-
-
-def check_shape(shape: Shape, planes=None) -> None:
-    """Raise ``RuntimeError`` unless ``shape`` is a clean surface with its declared topology.
-
-    Checks: one component, edge- and vertex-manifold, no unreferenced vertex,
-    ``V - E + F = 2 - 2 genus - (n_lower + n_upper)``, ``n_lower + n_upper`` boundary loops, positive
-    enclosed volume (outward orientation) and, when ``planes`` (list of ``(point, normal)``) is
-    given, every boundary loop within 1e-9 mm of one of the planes.
-    """
-    V, F = shape.V, shape.F
-    problems = []
-    if not igl.is_edge_manifold(F)[0]:
-        problems.append("not edge-manifold")
-    vm = igl.is_vertex_manifold(F)
-    if len(vm) != len(V) or not np.all(vm):
-        problems.append(f"{int(np.sum(~np.asarray(vm, bool)))} non-manifold or unreferenced vertices")
-    ncc = igl.connected_components(igl.adjacency_matrix(F))[0]
-    if ncc != 1:
-        problems.append(f"{ncc} components")
-    loops = igl.boundary_loop_all(F)
-    nb = shape.n_lower + shape.n_upper
-    if len(loops) != nb:
-        problems.append(f"{len(loops)} boundary loops instead of {nb}")
-    chi = igl.euler_characteristic(F)
-    if chi != 2 - 2 * shape.genus - nb:
-        problems.append(f"chi={chi}, expected {2 - 2 * shape.genus - nb} (genus {shape.genus})")
-    if enclosed_volume(V, F) <= 0:
-        problems.append("faces point inward")
-    if planes is not None:
-        for lp in loops:
-            P = V[np.asarray(lp)]
-            dev = min(np.abs((P - c) @ n).max() for c, n in planes)
-            if dev > _PLANE_TOL:
-                problems.append(f"a boundary loop lies {dev:.3g} mm off every cut plane")
-    if problems:
-        raise RuntimeError("generated shape is invalid: " + "; ".join(problems))
-
-
-# ----------------------------------------------------------------------------------------------
-# implicit generators
+# ports of vertical members
 
 
 def _vertical_port(x: float, z: float, radius: float, tilt_deg: float, upper: bool) -> _Port:
@@ -840,308 +615,3 @@ def _check_target(target_vertices) -> int:
     return _check_int(
         "target_vertices", target_vertices, 2_000, 1_000_000, "pick a resolution between 2k and 1M vertices"
     )
-
-
-def branch(
-    radius: float = 40.0,
-    height: float = 600.0,
-    spread_deg: float = 30.0,
-    target_vertices: int = 5000,
-    tilt_lower_deg: float = 0.0,
-    tilt_upper_deg: float = 0.0,
-    seed: int = 0,
-) -> Shape:
-    """A tube that splits into two (a Y): genus 0, one lower loop, two upper loops.
-
-    A vertical trunk rises from the lower cut (at z = 0, centred on the z axis) to a junction at
-    ``0.35 * height``; two arms leave it in the x-z plane at about ``spread_deg`` from the vertical
-    (each jittered by up to 4 deg with ``seed``), bend back to vertical near ``0.65 * height`` and
-    are cut at z = ``height``. The junction has a smooth fillet, and the height function has exactly
-    one interior critical point: the saddle at the crotch between the arms.
-
-    Parameters
-    ----------
-    radius : float
-        Tube radius of trunk and arms (mm).
-    height : float
-        Distance between the lower and upper cuts, measured on the member axes (mm).
-    spread_deg : float
-        Angle of each arm from the vertical (15..60 deg).
-    target_vertices : int
-        Requested vertex count (met to within about 10%).
-    tilt_lower_deg, tilt_upper_deg : float
-        Tilt of the lower / upper cut planes about the x axis (degrees, |tilt| <= 30).
-    seed : int
-        Seed of the arm-angle jitter.
-
-    Returns
-    -------
-    Shape
-        genus 0, n_lower 1, n_upper 2.
-
-    Raises
-    ------
-    ConfigError
-        For out-of-range parameters or arms that would touch.
-    """
-    r = _check_range("radius", radius, 1.0, 1e5)
-    height = _check_range("height", height, 1.0, 1e6)
-    spread = _check_range("spread_deg", spread_deg, 15.0, 60.0)
-    tl = _check_range("tilt_lower_deg", tilt_lower_deg, -30.0, 30.0)
-    tu = _check_range("tilt_upper_deg", tilt_upper_deg, -30.0, 30.0)
-    target = _check_target(target_vertices)
-    rng = np.random.default_rng(seed)
-    k = 0.5 * r
-    zj, zb = 0.35 * height, 0.65 * height
-    angles = np.radians(spread + rng.uniform(-4.0, 4.0, 2))
-    xs = np.array([-1.0, 1.0]) * (zb - zj) * np.tan(angles)
-    if zj < 1.5 * r + _end_reach(r, tl) or height - zb < 1.5 * r + _end_reach(r, tu):
-        raise ConfigError(
-            f"branch of height {height} is too short for radius {r} and tilts {tl}/{tu} deg; "
-            f"use height >= {math.ceil(5 * r + 3 * r * math.tan(math.radians(max(abs(tl), abs(tu)))))}"
-        )
-    if float(np.min(np.abs(xs))) < 1.6 * r:
-        raise ConfigError(
-            f"the arms (spread {spread} deg, radius {r}) end only {2 * np.min(np.abs(xs)):.1f} mm apart; "
-            "increase spread_deg or height, or reduce radius"
-        )
-    ext_lo = _end_reach(r, tl) + 2.0 * r
-    ext_hi = _end_reach(r, tu) + 2.0 * r
-    J = np.array([0.0, 0.0, zj])
-    A = [np.array([0.0, 0.0, -ext_lo])]
-    B = [J]
-    group = [0]
-    for i, (x, a) in enumerate(zip(xs, angles)):
-        # polyline: straight from J, a circular bend of radius 2r (8 pieces), straight up to the cut
-        sgn = math.copysign(1.0, x)
-        u = np.array([sgn * math.sin(a), 0.0, math.cos(a)])
-        corner = np.array([x, 0.0, zb])
-        cut_back = 2.0 * r * math.tan(a / 2.0)  # tangent length of the bend
-        p1 = corner + np.array([0.0, 0.0, cut_back])  # the arc runs from corner - cut_back * u to p1
-        centre = p1 + np.array([-sgn * 2.0 * r, 0.0, 0.0])
-        phis = np.linspace(-a, 0.0, 9)
-        arc = [centre + 2.0 * r * np.array([sgn * math.cos(ph), 0.0, math.sin(ph)]) for ph in phis]
-        pts = [J, *arc, np.array([x, 0.0, height + ext_hi])]
-        A += pts[:-1]
-        B += pts[1:]
-        group += [i + 1] * (len(pts) - 1)
-    fn = _Implicit(A, B, np.full(len(A), r), fillet=k, group=group)
-    ports = [_vertical_port(0.0, 0.0, r, tl, False)] + [_vertical_port(x, height, r, tu, True) for x in xs]
-    return _implicit_shape(fn, ports, 0, target, member_radius=r, clearance=r)
-
-
-def ladder(
-    k_rungs: int = 3,
-    radius: float = 30.0,
-    height: float | None = None,
-    spacing: float = 200.0,
-    rung_radius: float | None = None,
-    incline_deg: float = 20.0,
-    target_vertices: int = 6000,
-    tilt_lower_deg: float = 0.0,
-    tilt_upper_deg: float = 0.0,
-    seed: int = 0,
-) -> Shape:
-    """Two vertical tubes joined by ``k_rungs`` inclined rungs: genus ``k_rungs - 1``, 2 + 2 loops.
-
-    The tubes stand at x = -spacing/2 and x = +spacing/2 (y = 0) between the cuts at z = 0 and
-    z = ``height``. Rung ``i`` rises from the left tube to the right one at ``incline_deg`` above
-    horizontal, so the height function has isolated saddles (two per rung) and no horizontal
-    critical circles. ``seed`` jitters the rung heights by up to 10% of their pitch.
-
-    Parameters
-    ----------
-    k_rungs : int
-        Number of rungs (1..12).
-    radius : float
-        Tube radius (mm).
-    height : float, optional
-        Distance between the cuts (mm); default: 600, or taller when the rungs need it (a rung
-        pitch of about four rung diameters).
-    spacing : float
-        Distance between the tube axes (mm).
-    rung_radius : float, optional
-        Rung radius; default ``0.75 * radius``; must be below ``0.9 * radius``.
-    incline_deg : float
-        Rung inclination above horizontal (5..60 deg).
-    target_vertices : int
-        Requested vertex count (met to within about 10%).
-    tilt_lower_deg, tilt_upper_deg : float
-        Tilt of the lower / upper cut planes about the x axis (degrees, |tilt| <= 30).
-    seed : int
-        Seed of the rung-height jitter.
-
-    Returns
-    -------
-    Shape
-        genus ``k_rungs - 1``, n_lower 2, n_upper 2.
-
-    Raises
-    ------
-    ConfigError
-        For out-of-range parameters or rungs that do not fit between the cuts.
-    """
-    k_rungs = _check_int("k_rungs", k_rungs, 1, 12)
-    r = _check_range("radius", radius, 1.0, 1e5)
-    spacing = _check_range("spacing", spacing, 1.0, 1e6)
-    rr = 0.75 * r if rung_radius is None else _check_range("rung_radius", rung_radius, 0.1 * r, 0.9 * r)
-    inc = _check_range("incline_deg", incline_deg, 5.0, 60.0)
-    tl = _check_range("tilt_lower_deg", tilt_lower_deg, -30.0, 30.0)
-    tu = _check_range("tilt_upper_deg", tilt_upper_deg, -30.0, 30.0)
-    target = _check_target(target_vertices)
-    if spacing < 2.0 * r + 2.0 * rr:
-        raise ConfigError(
-            f"spacing={spacing} leaves no gap between tubes of radius {r}; use >= {2 * r + 2 * rr}"
-        )
-    rng = np.random.default_rng(seed)
-    k = rr
-    rise = spacing * math.tan(math.radians(inc))
-    end_lo = _end_reach(r, tl) + rr / math.cos(math.radians(inc)) + k + 1.5 * r + rise / 2.0
-    end_hi = _end_reach(r, tu) + rr / math.cos(math.radians(inc)) + k + 1.5 * r + rise / 2.0
-    if height is None:
-        pitch_nominal = 8.0 * rr / math.cos(math.radians(inc))
-        height = max(600.0, end_lo + end_hi + (k_rungs - 1) * pitch_nominal)
-    height = _check_range("height", height, 1.0, 1e6)
-    z0, z1 = end_lo, height - end_hi
-    pitch = (z1 - z0) / max(k_rungs - 1, 1)
-    # clear radius of the smallest cell: half the gap between rungs (pitch down to 0.8 with the
-    # jitter) or between tubes, less the fillets' k/4
-    gap = pitch * math.cos(math.radians(inc)) * 0.8 - 2.0 * rr if k_rungs > 1 else np.inf
-    clear = 0.5 * min(gap, spacing - 2.0 * r) - k / 4.0
-    if z1 < z0 or clear < 0.4 * rr:
-        raise ConfigError(
-            f"{k_rungs} rungs inclined {inc} deg do not fit in height {height} (tube radius {r}, rung "
-            f"radius {rr}); use fewer rungs, a smaller incline or a taller ladder"
-        )
-    zc = np.linspace(z0, z1, k_rungs) if k_rungs > 1 else np.array([(z0 + z1) / 2.0])
-    if k_rungs > 1:
-        zc[1:-1] += rng.uniform(-0.1, 0.1, k_rungs - 2) * pitch
-    xl, xr = -spacing / 2.0, spacing / 2.0
-    ext_lo, ext_hi = _end_reach(r, tl) + 2.0 * r, _end_reach(r, tu) + 2.0 * r
-    A = [np.array([x, 0.0, -ext_lo]) for x in (xl, xr)]
-    B = [np.array([x, 0.0, height + ext_hi]) for x in (xl, xr)]
-    R = [r, r]
-    inset = max(0.0, k + rr - r) + 0.1 * r  # rung caps stay more than k inside the tubes' far sides
-    slope = rise / spacing
-    for z in zc:
-        A.append(np.array([xl + inset, 0.0, z - rise / 2.0 + inset * slope]))
-        B.append(np.array([xr - inset, 0.0, z + rise / 2.0 - inset * slope]))
-        R.append(rr)
-    fn = _Implicit(A, B, R, fillet=k)
-    ports = [_vertical_port(x, 0.0, r, tl, False) for x in (xl, xr)]
-    ports += [_vertical_port(x, height, r, tu, True) for x in (xl, xr)]
-    return _implicit_shape(fn, ports, k_rungs - 1, target, member_radius=rr, clearance=clear)
-
-
-def _inradius(a: float, b: float) -> float:
-    """Inradius of the right triangle with legs ``a`` and ``b``."""
-    return a * b / (a + b + math.hypot(a, b))
-
-
-def truss_segment(
-    genus: int = 5,
-    height: float = 1000.0,
-    width: float = 400.0,
-    member_diameter: float = 80.0,
-    target_vertices: int = 20000,
-    tilt_lower_deg: float = 0.0,
-    tilt_upper_deg: float = 0.0,
-    stagger: float = 0.0,
-    seed: int = 0,
-) -> Shape:
-    """A segment of a planar truss of tubes, like a cut of a topology-optimised beam.
-
-    Two vertical chords (diameter ``member_diameter``) stand at x = -width/2 and x = +width/2
-    (y = 0); horizontal struts and diagonals (web members, 0.75 of the chord diameter) join them
-    into ``genus`` closed cells: ``ceil(genus / 2)`` panels between struts, ``genus // 2`` of them
-    split by a diagonal. Junctions are filleted. The interfaces are cuts through the chords: the
-    lower ones through (x, 0, 0), the upper one of the left chord through (-width/2, 0, height) and
-    of the right chord through (width/2, 0, height - stagger); all tilted about the x axis by
-    ``tilt_lower_deg`` / ``tilt_upper_deg``. With ``stagger != 0`` the upper loops are on parallel
-    but distinct planes (non-coplanar interfaces). ``seed`` jitters the strut heights (up to 5% of a
-    panel), picks the panels that get a diagonal and the diagonals' directions.
-
-    Parameters
-    ----------
-    genus : int
-        Number of cells, 2..10.
-    height : float
-        Height of the segment between the cuts of the left chord (mm).
-    width : float
-        Distance between the chord axes (mm).
-    member_diameter : float
-        Chord diameter (mm); web members are 0.75 of it.
-    target_vertices : int
-        Requested vertex count, 2k..1M (met to within about 10%).
-    tilt_lower_deg, tilt_upper_deg : float
-        Tilt of the lower / upper cut planes about the x axis (degrees, |tilt| <= 30).
-    stagger : float
-        Height offset of the right chord's upper cut below the left one's (mm, may be negative).
-    seed : int
-        Seed of the layout jitter.
-
-    Returns
-    -------
-    Shape
-        genus ``genus``, n_lower 2, n_upper 2.
-
-    Raises
-    ------
-    ConfigError
-        For a genus outside 2..10, out-of-range dimensions, or cells too small to stay open.
-    """
-    g = _check_int("genus", genus, 2, 10, "a truss segment has 2..10 cells")
-    height = _check_range("height", height, 100.0, 1e6)
-    width = _check_range("width", width, 10.0, 1e6)
-    d = _check_range("member_diameter", member_diameter, 1.0, 1e5)
-    tl = _check_range("tilt_lower_deg", tilt_lower_deg, -30.0, 30.0)
-    tu = _check_range("tilt_upper_deg", tilt_upper_deg, -30.0, 30.0)
-    stagger = _check_range("stagger", stagger, -0.3 * height, 0.3 * height, "keep |stagger| <= 0.3 * height")
-    target = _check_target(target_vertices)
-    rng = np.random.default_rng(seed)
-    rc, rw = d / 2.0, 0.375 * d
-    k = 1.0 * rw
-    xl, xr = -width / 2.0, width / 2.0
-    top_l, top_r = height, height - stagger
-    # the chord is a pure cylinder from rw + k beyond the end strut's axis; the cut leaves d/2 more
-    z_first = _end_reach(rc, tl) + rw + k + 0.5 * d
-    z_last = min(top_l, top_r) - (_end_reach(rc, tu) + rw + k + 0.5 * d)
-    m = (g + 1) // 2
-    n_diag = g - m
-    panel = (z_last - z_first) / m
-    jitter = 0.05
-    small = panel * (1.0 - 2.0 * jitter)
-    # clear radius of the smallest cell (the fillets take at most k/4 more)
-    tri = _inradius(width, small) if n_diag else np.inf
-    rect = small / 2.0 if n_diag < m else np.inf
-    clear = min(tri, rect) - rw - k / 4.0
-    if width < 2.0 * rc + 2.0 * rw or panel <= 0 or clear < 0.4 * rw:
-        raise ConfigError(
-            f"{g} cells do not fit in a {height} x {width} mm truss with {d} mm members (tilts {tl}/{tu} "
-            f"deg, stagger {stagger}); lower the genus or member_diameter, or enlarge height/width"
-        )
-    zs = z_first + panel * np.arange(m + 1)
-    zs[1:-1] += rng.uniform(-jitter, jitter, m - 1) * panel
-    with_diag = np.sort(rng.choice(m, n_diag, replace=False))
-    phase = int(rng.integers(2))
-    ext_lo, ext_hi = _end_reach(rc, tl) + 2.0 * rc, _end_reach(rc, tu) + 2.0 * rc
-    A = [np.array([xl, 0.0, -ext_lo]), np.array([xr, 0.0, -ext_lo])]
-    B = [np.array([xl, 0.0, top_l + ext_hi]), np.array([xr, 0.0, top_r + ext_hi])]
-    R = [rc, rc]
-    # web members end `inset` inside the chord axis, so their caps stay more than k inside the
-    # chord's outer side (no fillet bulge on the outside of a chord)
-    inset = max(0.0, k + rw - rc) + 0.1 * rc
-    wl, wr = xl + inset, xr - inset
-    for z in zs:  # struts
-        A.append(np.array([wl, 0.0, z]))
-        B.append(np.array([wr, 0.0, z]))
-        R.append(rw)
-    for i in with_diag:  # diagonals, alternating direction
-        lo_x, hi_x = (wl, wr) if (i + phase) % 2 == 0 else (wr, wl)
-        A.append(np.array([lo_x, 0.0, zs[i]]))
-        B.append(np.array([hi_x, 0.0, zs[i + 1]]))
-        R.append(rw)
-    fn = _Implicit(A, B, R, fillet=k)
-    ports = [_vertical_port(x, 0.0, rc, tl, False) for x in (xl, xr)]
-    ports += [_vertical_port(xl, top_l, rc, tu, True), _vertical_port(xr, top_r, rc, tu, True)]
-    return _implicit_shape(fn, ports, g, target, member_radius=rw, clearance=clear)

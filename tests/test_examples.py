@@ -1,4 +1,4 @@
-"""Tests of the parametric test geometry (igl_slicer.shapes): topology, exact cuts, orientation."""
+"""Tests of the parametric test geometry (igl_slicer.examples): topology, exact cuts, orientation."""
 
 from __future__ import annotations
 
@@ -8,19 +8,19 @@ import igl
 import numpy as np
 import pytest
 
-from igl_slicer import shapes
+from igl_slicer import examples
 from igl_slicer.errors import ConfigError, SlicerInputError
-from igl_slicer.shapes import branch, ladder, truss_segment, tube
+from igl_slicer.examples import branch, ladder, truss_segment, tube
 
 # ------------------------------------------------------------------------------------------------
-# independent checks (not shapes.check_shape, which the generators already run)
+# independent checks (not examples.check_shape, which the generators already run)
 
 
 def boundary_loops(F):
     return [np.asarray(lp, np.int64) for lp in igl.boundary_loop_all(F)]
 
 
-def assert_clean(s: shapes.Shape):
+def assert_clean(s: examples.Shape):
     """Manifold, one component, consistent orientation, declared topology, outward normals."""
     V, F = s.V, s.F
     assert V.dtype == np.float64 and V.ndim == 2 and V.shape[1] == 3
@@ -41,7 +41,7 @@ def assert_clean(s: shapes.Shape):
     chi = len(V) - n_edges + len(F)
     assert chi == igl.euler_characteristic(F)
     assert chi == 2 - 2 * s.genus - (s.n_lower + s.n_upper)
-    assert shapes.enclosed_volume(V, F) > 0
+    assert examples.enclosed_volume(V, F) > 0
     # no degenerate triangles
     assert igl.doublearea(V, F).min() > 0
 
@@ -126,15 +126,15 @@ def test_tube_analytic_facts():
 def test_enclosed_volume_and_check_shape_detect_flips():
     s = tube(radius=30.0, height=100.0, n_around=20, n_along=5)
     prism = 0.5 * 20 * 30.0**2 * math.sin(2 * math.pi / 20) * 100.0  # capped 20-gon prism
-    assert shapes.enclosed_volume(s.V, s.F) == pytest.approx(prism, rel=1e-12)
+    assert examples.enclosed_volume(s.V, s.F) == pytest.approx(prism, rel=1e-12)
     flipped = s._replace(F=s.F[:, ::-1].copy())
-    assert shapes.enclosed_volume(flipped.V, flipped.F) == pytest.approx(-prism, rel=1e-12)
+    assert examples.enclosed_volume(flipped.V, flipped.F) == pytest.approx(-prism, rel=1e-12)
     with pytest.raises(RuntimeError, match="inward"):
-        shapes.check_shape(flipped)
+        examples.check_shape(flipped)
     with pytest.raises(RuntimeError, match="chi"):
-        shapes.check_shape(s._replace(genus=1))
+        examples.check_shape(s._replace(genus=1))
     with pytest.raises(RuntimeError, match="off every cut plane"):
-        shapes.check_shape(s, [((0.0, 0.0, 1.0), (0.0, 0.0, 1.0))])
+        examples.check_shape(s, [((0.0, 0.0, 1.0), (0.0, 0.0, 1.0))])
 
 
 def test_tube_default_rows_are_square():
@@ -399,7 +399,8 @@ def test_branch_ladder_bad_parameters(fn, kw):
 def test_shipped_example_truss():
     from pathlib import Path
 
-    path = Path(shapes.__file__).parent / "data" / "example_truss.npz"
+    path = Path(examples.__file__).parent / "data" / "example_truss.npz"
+    assert examples.example_path() == path
     assert path.stat().st_size < 1.5e6
     d = np.load(path)
     V, F = d["V"], d["F"]
@@ -407,7 +408,7 @@ def test_shipped_example_truss():
     assert 10_000 <= len(V) <= 30_000
     genus = int(d["genus"])
     assert genus >= 5
-    s = shapes.Shape(V, F.astype(np.int64), genus, int(d["n_lower"]), int(d["n_upper"]))
+    s = examples.Shape(V, F.astype(np.int64), genus, int(d["n_lower"]), int(d["n_upper"]))
     assert (s.n_lower, s.n_upper) == (2, 2)
     assert_clean(s)
     # non-coplanar interfaces: every loop is planar, no two upper loops share a plane, and
