@@ -115,8 +115,8 @@ class BeamSegment:
 
     def build(self, target_vertices: int):
         """The segment as a :class:`igl_slicer.mesh.Mesh` (mm)."""
-        from igl_slicer.mesh import Mesh
         from igl_slicer.examples import truss_segment
+        from igl_slicer.mesh import Mesh
 
         shape = truss_segment(
             genus=self.genus,

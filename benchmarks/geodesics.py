@@ -80,6 +80,9 @@ TRUSSES = {
 def cylinder(n_target: int, irregular: bool, seed: int = 0):
     """Open cylinder, radius 1, height ~2 pi, about ``n_target`` vertices.
 
+    :func:`igl_slicer.examples.cylinder` with ``k = round(sqrt(n_target))`` (at least 8) vertices
+    per ring and ``k`` rings (square cells).
+
     Returns
     -------
     V : (n, 3) float64
@@ -87,27 +90,11 @@ def cylinder(n_target: int, irregular: bool, seed: int = 0):
     z : (n,) float64
         Height of every vertex (the distance to the bottom ring).
     """
+    from igl_slicer.examples import cylinder as cylinder_grid  # here: keeps the subprocesses' baseline small
+
     k = max(8, int(round(np.sqrt(n_target))))
-    rng = np.random.default_rng(seed)
-    dth = 2 * np.pi / k
-    theta = np.tile(np.arange(k) * dth, (k, 1))
-    z = np.repeat(np.arange(k) * dth, k).reshape(k, k)
-    if irregular:
-        theta = theta + rng.uniform(-0.25, 0.25, theta.shape) * dth
-        jz = rng.uniform(-0.25, 0.25, z.shape) * dth
-        jz[[0, -1]] = 0.0
-        z = z + jz
-    theta, z = theta.ravel(), z.ravel()
-    V = np.column_stack([np.cos(theta), np.sin(theta), z])
-    i = np.arange(k)
-    j = np.arange(k - 1)[:, None]
-    a = (j * k + i).ravel()
-    b = (j * k + (i + 1) % k).ravel()
-    c, d = a + k, b + k
-    flip = rng.random(a.size) < 0.5 if irregular else np.zeros(a.size, bool)
-    F1 = np.where(flip[:, None], np.column_stack([a, b, c]), np.column_stack([a, b, d]))
-    F2 = np.where(flip[:, None], np.column_stack([b, d, c]), np.column_stack([a, d, c]))
-    return V, np.vstack([F1, F2]).astype(np.int64), z
+    V, F, z, _ = cylinder_grid(k, k, irregular=irregular, seed=seed)
+    return V, F, z
 
 
 def _icosahedron():
@@ -419,8 +406,8 @@ def _truss(spec: str):
     """``name:vertices`` -> (label, Mesh) of a truss segment, loaded through the intake."""
     import tempfile
 
-    from igl_slicer.intake import load_mesh
     from igl_slicer.examples import truss_segment
+    from igl_slicer.intake import load_mesh
 
     name, n = spec.split(":")
     shape = truss_segment(target_vertices=int(n), **TRUSSES[name])

@@ -29,9 +29,9 @@ def run_one(size: int, backend: str, workdir: Path) -> dict:
     import numpy as np
 
     from igl_slicer.config import SliceConfig
+    from igl_slicer.examples import truss_segment
     from igl_slicer.intake import load_mesh
     from igl_slicer.io import write_slices_json
-    from igl_slicer.examples import truss_segment
     from igl_slicer.slicer import slice_mesh
 
     shape = truss_segment(genus=6, target_vertices=size, tilt_lower_deg=8.0, stagger=60.0, seed=1)

@@ -38,10 +38,10 @@ from matplotlib.colors import LogNorm, Normalize
 from matplotlib.tri import Triangulation
 
 from igl_slicer.config import SliceConfig
+from igl_slicer.examples import branch, tube
 from igl_slicer.geodesics import make_solver
 from igl_slicer.intake import load_mesh
 from igl_slicer.metrics import layer_curves, polyline_distance
-from igl_slicer.examples import branch, tube
 from igl_slicer.slicer import slice_mesh
 
 BACKENDS = ["dijkstra", "heat", "exact"]

@@ -37,10 +37,10 @@ from IPython.display import Markdown, display
 from scipy.stats import gaussian_kde
 
 from igl_slicer.config import SliceConfig
+from igl_slicer.examples import truss_segment
 from igl_slicer.geodesics import make_solver
 from igl_slicer.intake import load_mesh
 from igl_slicer.metrics import evaluate
-from igl_slicer.examples import truss_segment
 from igl_slicer.slicer import slice_mesh
 
 METHODS = ["conformal", "paper", "both", "upper", "lower", "planar"]

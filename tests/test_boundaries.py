@@ -8,8 +8,8 @@ import pytest
 
 from igl_slicer.boundaries import classify_boundaries
 from igl_slicer.errors import BoundaryError
-from igl_slicer.mesh import Mesh
 from igl_slicer.examples import branch, truss_segment, tube
+from igl_slicer.mesh import Mesh
 
 
 def mesh_of(shape, units="mm"):

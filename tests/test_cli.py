@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 from igl_slicer.cli import example_path, main
-from igl_slicer.io import schema
 from igl_slicer.examples import branch
+from igl_slicer.io import schema
 
 
 @pytest.fixture

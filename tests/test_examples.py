@@ -201,6 +201,75 @@ def test_tube_bad_parameters(kw):
 
 
 # ------------------------------------------------------------------------------------------------
+# cylinder grid
+
+
+def cylinder_facts(c, n_around, n_rings, radius):
+    """Counts, vertex layout, surface, boundary and orientation of a cylinder grid."""
+    V, F, z, theta = c
+    assert V.shape == (n_rings * n_around, 3) and V.dtype == np.float64
+    assert F.shape == (2 * (n_rings - 1) * n_around, 3) and F.dtype == np.int64
+    np.testing.assert_allclose(np.hypot(V[:, 0], V[:, 1]), radius, rtol=1e-12)
+    np.testing.assert_array_equal(V[:, 2], z)
+    np.testing.assert_allclose(V[:, 0], radius * np.cos(theta), rtol=0, atol=1e-12 * radius)
+    np.testing.assert_allclose(V[:, 1], radius * np.sin(theta), rtol=0, atol=1e-12 * radius)
+    ring = np.arange(len(V)) // n_around
+    assert np.all(z[ring == 0] == 0.0)
+    assert np.ptp(z[ring == n_rings - 1]) == 0.0
+    assert igl.is_edge_manifold(F)[0] and igl.euler_characteristic(F) == 0
+    loops = boundary_loops(F)
+    assert sorted(int(ring[lp[0]]) for lp in loops) == [0, n_rings - 1]
+    assert all(np.ptp(ring[lp]) == 0 and len(lp) == n_around for lp in loops)
+    assert examples.enclosed_volume(V, F) > 0
+    assert igl.doublearea(V, F).min() > 0
+
+
+def test_cylinder_regular_grid():
+    c = examples.cylinder(n_around=12, n_rings=5, radius=2.0)
+    cylinder_facts(c, 12, 5, 2.0)
+    dth = 2 * math.pi / 12
+    j, i = np.divmod(np.arange(60), 12)
+    np.testing.assert_allclose(c.theta, i * dth, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(c.z, j * 2.0 * dth, rtol=1e-15)  # square cells: dz = radius * dtheta
+    # default diagonal: (a, b, d), (a, d, c) for every quad
+    a = (j[:48] * 12 + i[:48])
+    b = j[:48] * 12 + (i[:48] + 1) % 12
+    np.testing.assert_array_equal(c.F[:48], np.column_stack([a, b, b + 12]))
+    np.testing.assert_array_equal(c.F[48:], np.column_stack([a, b + 12, a + 12]))
+
+
+def test_cylinder_height():
+    c = examples.cylinder(8, 4, height=1.0)
+    cylinder_facts(c, 8, 4, 1.0)
+    np.testing.assert_allclose(np.unique(c.z), [0.0, 1 / 3, 2 / 3, 1.0], rtol=1e-15)
+
+
+def test_cylinder_irregular():
+    c = examples.cylinder(40, 21, irregular=True, seed=7)
+    cylinder_facts(c, 40, 21, 1.0)
+    reg = examples.cylinder(40, 21)
+    dth = 2 * math.pi / 40
+    assert 0 < np.abs(c.theta - reg.theta).max() <= 0.25 * dth
+    inner = (np.arange(len(c.z)) // 40 > 0) & (np.arange(len(c.z)) // 40 < 20)
+    assert 0 < np.abs(c.z - reg.z)[inner].max() <= 0.25 * dth
+    np.testing.assert_array_equal(c.z[~inner], reg.z[~inner])  # end rings stay at their heights
+    flipped = (np.sort(c.F, axis=1) != np.sort(reg.F, axis=1)).any(axis=1).mean()
+    assert 0.3 < flipped < 0.7
+    again = examples.cylinder(40, 21, irregular=True, seed=7)
+    other = examples.cylinder(40, 21, irregular=True, seed=8)
+    assert all(np.array_equal(x, y) for x, y in zip(c, again))
+    assert not np.array_equal(c.V, other.V)
+
+
+@pytest.mark.parametrize(
+    "kw", [dict(n_around=2), dict(n_rings=1), dict(radius=0.0), dict(height=-1.0), dict(n_around=8.0)]
+)
+def test_cylinder_bad_parameters(kw):
+    with pytest.raises(ConfigError):
+        examples.cylinder(**kw)
+
+
+# ------------------------------------------------------------------------------------------------
 # truss segment
 
 TRUSS_N = 3000
@@ -426,3 +495,13 @@ def test_shipped_example_truss():
     (c0, n0), (c1, _) = upper
     assert abs((c1 - c0) @ n0) > 10.0
     assert all(abs(n[2]) < math.cos(math.radians(3.0)) for _, n in lower)
+
+
+def test_load_example_is_the_shipped_truss():
+    mesh = examples.load_example()
+    with np.load(examples.example_path()) as d:
+        np.testing.assert_array_equal(mesh.V, d["V"])
+        np.testing.assert_array_equal(mesh.F, d["F"])
+        genus, loops = int(d["genus"]), int(d["n_lower"]) + int(d["n_upper"])
+    assert mesh.units == "mm" and mesh.F.dtype == np.int64 and genus == 6
+    assert igl.euler_characteristic(mesh.F) == 2 - 2 * genus - loops

@@ -6,10 +6,10 @@ import pytest
 from igl_slicer.boundaries import classify_boundaries
 from igl_slicer.config import FieldConfig
 from igl_slicer.critical import find_critical_points
+from igl_slicer.examples import branch, truss_segment, tube
 from igl_slicer.field import build_field, log_csch, paper_weights, softmax_rows
 from igl_slicer.geodesics import make_solver
 from igl_slicer.mesh import Mesh
-from igl_slicer.examples import branch, truss_segment, tube
 
 METHODS = ["conformal", "paper", "both", "upper", "lower", "planar"]
 

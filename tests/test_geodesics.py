@@ -6,6 +6,7 @@ import pytest
 
 from igl_slicer.config import GeodesicBackend
 from igl_slicer.errors import ConfigError, GeodesicSourceError, MeshFormatError
+from igl_slicer.examples import cylinder
 from igl_slicer.geodesics import GeodesicSolver, make_solver
 from igl_slicer.mesh import Mesh
 
@@ -18,35 +19,6 @@ SYM_TOL = {"dijkstra": 1e-12, "heat": 0.03, "exact": 1e-6}
 
 
 # --------------------------------------------------------------------------- analytic meshes
-def cylinder(n_theta=48, n_rings=25, r=1.0, irregular=False, seed=0):
-    """Open cylinder; ring j at height j * dz with dz = r * 2 pi / n_theta.
-
-    Returns V, F, z, theta. ``irregular`` jitters every vertex along the surface (theta and, off
-    the boundary rings, z) by up to 25 % of the spacing and flips each quad's diagonal at random.
-    """
-    rng = np.random.default_rng(seed)
-    dth = 2 * np.pi / n_theta
-    dz = r * dth
-    theta = np.tile(np.arange(n_theta) * dth, (n_rings, 1))
-    z = np.repeat(np.arange(n_rings) * dz, n_theta).reshape(n_rings, n_theta)
-    if irregular:
-        theta = theta + rng.uniform(-0.25, 0.25, theta.shape) * dth
-        jz = rng.uniform(-0.25, 0.25, z.shape) * dz
-        jz[[0, -1]] = 0.0
-        z = z + jz
-    theta, z = theta.ravel(), z.ravel()
-    V = np.column_stack([r * np.cos(theta), r * np.sin(theta), z])
-    i = np.arange(n_theta)
-    j = np.arange(n_rings - 1)[:, None]
-    a = (j * n_theta + i).ravel()
-    b = (j * n_theta + (i + 1) % n_theta).ravel()
-    c, d = a + n_theta, b + n_theta
-    flip = rng.random(a.size) < 0.5 if irregular else np.zeros(a.size, bool)
-    F1 = np.where(flip[:, None], np.column_stack([a, b, c]), np.column_stack([a, b, d]))
-    F2 = np.where(flip[:, None], np.column_stack([b, d, c]), np.column_stack([a, d, c]))
-    return V, np.vstack([F1, F2]).astype(np.int64), z, theta
-
-
 def icosphere(levels=3):
     """Unit icosphere (2 + 10 * 4^levels vertices)."""
     V, F = igl.icosahedron()
@@ -63,14 +35,14 @@ def rel_err(d, ref, exclude):
 
 
 @pytest.fixture(scope="module")
-def regular():
-    V, F, z, theta = cylinder(n_theta=64, n_rings=40, irregular=False)
+def regular(regular_cylinder):
+    V, F, z, theta = regular_cylinder
     return Mesh(V, F), z, theta
 
 
 @pytest.fixture(scope="module")
-def irregular():
-    V, F, z, theta = cylinder(n_theta=80, n_rings=41, irregular=True, seed=3)
+def irregular(irregular_cylinder):
+    V, F, z, theta = irregular_cylinder
     return Mesh(V, F), z, theta
 
 

@@ -1,7 +1,8 @@
 """Tests of igl_slicer.intake: readers, repairs (counted), and one named error per broken assumption.
 
-Every input file is written here, into tmp_path. The base shape is igl.cylinder(8, 4): an open tube
-of 32 vertices, 48 triangles and two boundary loops, vertex ``8 * ring + column``.
+Every input file is written here, into tmp_path. The base shape is the ``float32_tube`` fixture
+(tests/conftest.py): an open tube of 32 vertices, 48 triangles and two boundary loops, vertex
+``8 * ring + column``.
 """
 
 from __future__ import annotations
@@ -35,12 +36,6 @@ DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
 
 
 # ---------------------------------------------------------------- shapes
-def cylinder():
-    """Open tube, coordinates exactly representable in float32 (so binary STL round-trips)."""
-    V, F = igl.cylinder(8, 4)
-    return V.astype(np.float32).astype(np.float64), F.astype(np.int64)
-
-
 def moebius(n=16, w=0.3):
     t = np.linspace(0, 2 * np.pi, n, endpoint=False)
 
@@ -152,8 +147,8 @@ def write_stl_ascii(path, V, F, loops=None):
     ],
     ids=["obj", "off", "ply-ascii", "ply-binary-le", "ply-binary-be"],
 )
-def test_indexed_formats_round_trip_byte_identical(tmp_path, writer, suffix):
-    V, F = cylinder()
+def test_indexed_formats_round_trip_byte_identical(tmp_path, writer, suffix, float32_tube):
+    V, F = float32_tube
     mesh = load_mesh(writer(tmp_path / f"tube{suffix}", V, F))
     assert_identical(mesh, V, F)
     assert_clean(mesh)
@@ -162,8 +157,8 @@ def test_indexed_formats_round_trip_byte_identical(tmp_path, writer, suffix):
 
 
 @pytest.mark.parametrize("writer, fmt", [(write_stl_binary, "stl-binary"), (write_stl_ascii, "stl-ascii")])
-def test_stl_soup_is_welded_to_the_same_surface(tmp_path, writer, fmt):
-    V, F = cylinder()
+def test_stl_soup_is_welded_to_the_same_surface(tmp_path, writer, fmt, float32_tube):
+    V, F = float32_tube
     mesh = load_mesh(writer(tmp_path / "tube.stl", V, F))
     assert mesh.report["format"] == fmt
     assert mesh.report["stl_welded_vertices"] == 3 * 48 - 32  # welding the soup is not a repair
@@ -176,8 +171,8 @@ def test_stl_soup_is_welded_to_the_same_surface(tmp_path, writer, fmt):
     np.testing.assert_array_equal(mesh.V, V[order])
 
 
-def test_npz_and_arrays_round_trip(tmp_path):
-    V, F = cylinder()
+def test_npz_and_arrays_round_trip(tmp_path, float32_tube):
+    V, F = float32_tube
     np.savez(tmp_path / "tube.npz", V=V, F=F.astype(np.int32), units="cm")
     mesh = load_mesh(tmp_path / "tube.npz")
     assert_identical(mesh, V, F)
@@ -215,8 +210,8 @@ def test_library_writers_are_read_too(tmp_path):
             assert_identical(mesh, V0, F0)
 
 
-def test_obj_negative_indices_are_relative(tmp_path):
-    V, F = cylinder()
+def test_obj_negative_indices_are_relative(tmp_path, float32_tube):
+    V, F = float32_tube
     # the first 8 faces are written before the last ring of vertices exists: -k counts back from
     # the vertices defined so far
     early = F.max(axis=1) < 24
@@ -243,8 +238,8 @@ def cut_seam(F):
     return F2, seam
 
 
-def test_unwelded_seam_duplicates_are_merged():
-    V, F = cylinder()
+def test_unwelded_seam_duplicates_are_merged(float32_tube):
+    V, F = float32_tube
     F2, seam = cut_seam(F)
     V2 = np.vstack([V, V[seam]])
     assert len(igl.boundary_loop_all(F2)) == 1  # cut open along the seam before welding
@@ -253,8 +248,8 @@ def test_unwelded_seam_duplicates_are_merged():
     assert_identical(mesh, V, F)
 
 
-def test_near_duplicates_need_weld_tolerance():
-    V, F = cylinder()
+def test_near_duplicates_need_weld_tolerance(float32_tube):
+    V, F = float32_tube
     F2, seam = cut_seam(F)
     V2 = np.vstack([V, V[seam] + 1e-7])
     with pytest.raises(BoundaryError, match="only one boundary loop"):
@@ -267,16 +262,16 @@ def test_near_duplicates_need_weld_tolerance():
         load_mesh((V, F), weld_tolerance=-1.0)
 
 
-def test_duplicate_faces_are_removed():
-    V, F = cylinder()
+def test_duplicate_faces_are_removed(float32_tube):
+    V, F = float32_tube
     F2 = np.vstack([F, F[3][[1, 2, 0]], F[10][::-1]])  # a rotated copy and a reversed copy
     mesh = load_mesh((V, F2))
     assert mesh.report["duplicate_faces"] == 2
     assert_identical(mesh, V, F)
 
 
-def test_unreferenced_vertex_is_removed():
-    V, F = cylinder()
+def test_unreferenced_vertex_is_removed(float32_tube):
+    V, F = float32_tube
     V2 = np.insert(V, 5, [[7.0, 7.0, 7.0]], axis=0)
     F2 = np.where(F >= 5, F + 1, F)
     mesh = load_mesh((V2, F2))
@@ -284,8 +279,8 @@ def test_unreferenced_vertex_is_removed():
     assert_identical(mesh, V, F)
 
 
-def test_null_faces_are_removed():
-    V, F = cylinder()
+def test_null_faces_are_removed(float32_tube):
+    V, F = float32_tube
     mid = 0.5 * (V[0] + V[1])  # on the boundary edge (0, 1): the sliver (1, 32, 0) has zero area
     V2 = np.vstack([V, mid])
     F2 = np.vstack([F, [[1, 32, 0], [0, 0, 1]]])  # plus a face with a repeated corner
@@ -298,8 +293,8 @@ def test_null_faces_are_removed():
 
 
 @pytest.mark.parametrize("flip", [[5], [0], [0, 17, 30]])
-def test_flipped_faces_are_reoriented_to_the_majority(flip):
-    V, F = cylinder()
+def test_flipped_faces_are_reoriented_to_the_majority(flip, float32_tube):
+    V, F = float32_tube
     F2 = F.copy()
     F2[flip] = F2[flip][:, ::-1]
     mesh = load_mesh((V, F2))
@@ -313,8 +308,8 @@ def test_flipped_faces_are_reoriented_to_the_majority(flip):
     np.testing.assert_array_equal(mesh.F, F[:, ::-1])
 
 
-def test_two_components_keep_largest():
-    V, F = cylinder()
+def test_two_components_keep_largest(float32_tube):
+    V, F = float32_tube
     V2, F2 = igl.cylinder(6, 3)
     VV = np.vstack([V2 + [5.0, 0, 0], V])  # the small tube first, to check which one is kept
     FF = np.vstack([F2, F + len(V2)])
@@ -334,8 +329,8 @@ def test_two_components_keep_largest():
     assert_identical(mesh, V, F)
 
 
-def test_self_intersections_are_reported_not_raised(caplog):
-    V, F = cylinder()
+def test_self_intersections_are_reported_not_raised(caplog, float32_tube):
+    V, F = float32_tube
     V2 = V.copy()
     V2[9] = [-1.6, -0.3, 1 / 3]  # pull a ring vertex across the tube through the opposite wall
     with caplog.at_level(logging.WARNING, logger="igl_slicer.intake"):
@@ -364,8 +359,8 @@ def test_empty_and_faceless_files(tmp_path):
         load_mesh(tmp_path / "missing.obj")
 
 
-def test_nan_vertex(tmp_path):
-    V, F = cylinder()
+def test_nan_vertex(tmp_path, float32_tube):
+    V, F = float32_tube
     V[3] = [np.nan, 0, 0]
     V[20, 2] = np.inf
     with pytest.raises(NonFiniteVertexError, match=r"2 vertices .*vertices \[3, 20\]"):
@@ -375,8 +370,8 @@ def test_nan_vertex(tmp_path):
 
 
 @pytest.mark.parametrize("writer, suffix", [(write_obj, ".obj"), (write_off, ".off"), (write_ply_ascii, ".ply")])
-def test_quads_are_rejected_before_triangulation(tmp_path, writer, suffix):
-    V, F = cylinder()
+def test_quads_are_rejected_before_triangulation(tmp_path, writer, suffix, float32_tube):
+    V, F = float32_tube
     quads = [
         [8 * i + j, 8 * i + (j + 1) % 8, 8 * (i + 1) + (j + 1) % 8, 8 * (i + 1) + j] for i in range(3) for j in range(8)
     ]
@@ -387,8 +382,8 @@ def test_quads_are_rejected_before_triangulation(tmp_path, writer, suffix):
         load_mesh(writer(tmp_path / f"mixed{suffix}", V, F, polys=mixed))
 
 
-def test_polygons_in_binary_ply_stl_and_arrays(tmp_path):
-    V, F = cylinder()
+def test_polygons_in_binary_ply_stl_and_arrays(tmp_path, float32_tube):
+    V, F = float32_tube
     arity = np.full(len(F), 3)
     arity[5] = 4
     with pytest.raises(NonTriangleFaceError, match="face 5 has 4 corners"):
@@ -403,8 +398,8 @@ def test_polygons_in_binary_ply_stl_and_arrays(tmp_path):
         load_mesh((V, [[0, 1, 8], [1, 2, 10, 9], [1, 9, 8]]))
 
 
-def test_non_manifold_edge():
-    V, F = cylinder()
+def test_non_manifold_edge(float32_tube):
+    V, F = float32_tube
     V2 = np.vstack([V, [[2.0, 0.0, 1 / 6]]])
     F2 = np.vstack([F, [[0, 8, 32]]])  # a fin on the seam edge (0, 8): three faces share it
     with pytest.raises(NonManifoldError, match=r"1 non-manifold edges .*\(0, 8\).*faces \["):
@@ -438,14 +433,14 @@ def test_moebius_strip_is_not_orientable():
         load_mesh((V, F))
 
 
-def test_wrong_file_types(tmp_path):
+def test_wrong_file_types(tmp_path, float32_tube):
     (tmp_path / "mesh.txt").write_text("v 0 0 0\n")
     with pytest.raises(MeshFileError, match=r"unsupported file type '\.txt'"):
         load_mesh(tmp_path / "mesh.txt")
     (tmp_path / "image.obj").write_bytes(b"\x89PNG\r\n\x1a\n" + bytes(range(256)) * 4)
     with pytest.raises(MeshFileError, match="image.obj.*PNG image"):
         load_mesh(tmp_path / "image.obj")
-    V, F = cylinder()
+    V, F = float32_tube
     write_ply_ascii(tmp_path / "tube.ply", V, F).rename(tmp_path / "ply_inside.obj")
     with pytest.raises(MeshFileError, match="extension says OBJ but the content looks like a PLY"):
         load_mesh(tmp_path / "ply_inside.obj")
@@ -470,8 +465,8 @@ def _mkdir(path):
     return path
 
 
-def test_truncated_files(tmp_path):
-    V, F = cylinder()
+def test_truncated_files(tmp_path, float32_tube):
+    V, F = float32_tube
     data = write_stl_binary(tmp_path / "tube.stl", V, F).read_bytes()
     (tmp_path / "cut.stl").write_bytes(data[: 84 + 50 * 20 + 17])
     with pytest.raises(MeshFileError, match=r"cut.stl.*declaring 48 triangles .*2484 bytes .*1101.*truncated"):
@@ -493,8 +488,8 @@ def test_truncated_files(tmp_path):
         load_mesh(tmp_path / "cut_a.stl")
 
 
-def test_face_index_out_of_range(tmp_path):
-    V, F = cylinder()
+def test_face_index_out_of_range(tmp_path, float32_tube):
+    V, F = float32_tube
     F2 = F.copy()
     F2[2, 1] = 99
     with pytest.raises(FaceIndexError, match=r"1 faces index vertices outside 0\.\.31 \(first faces \[2\]"):
@@ -504,8 +499,8 @@ def test_face_index_out_of_range(tmp_path):
         load_mesh((V, F2))
 
 
-def test_bad_arrays_and_arguments():
-    V, F = cylinder()
+def test_bad_arrays_and_arguments(float32_tube):
+    V, F = float32_tube
     with pytest.raises(MeshFormatError, match=r"shape \(n, 3\)"):
         load_mesh((V[:, :2], F))
     with pytest.raises(MeshFormatError, match="non-integer"):
@@ -516,15 +511,15 @@ def test_bad_arrays_and_arguments():
         load_mesh((V, F), units="furlong")
 
 
-def test_crlf_and_byte_order_mark(tmp_path):
-    V, F = cylinder()
+def test_crlf_and_byte_order_mark(tmp_path, float32_tube):
+    V, F = float32_tube
     text = write_obj(tmp_path / "tube.obj", V, F).read_text().split("\n", 1)[1]  # starts with 'v '
     (tmp_path / "dos.obj").write_bytes(b"\xef\xbb\xbf" + text.replace("\n", "\r\n").encode())
     assert_identical(load_mesh(tmp_path / "dos.obj"), V, F)
 
 
-def test_read_mesh_file_does_not_clean(tmp_path):
-    V, F = cylinder()
+def test_read_mesh_file_does_not_clean(tmp_path, float32_tube):
+    V, F = float32_tube
     V2 = np.vstack([V, [[9.0, 9.0, 9.0]]])
     Vr, Fr, info = read_mesh_file(write_obj(tmp_path / "extra.obj", V2, F))
     assert info == {"format": "obj"}
@@ -570,9 +565,9 @@ def test_shared_facade_infill_is_messy():
      (write_stl_binary, ".stl"), (write_stl_ascii, ".stl")],
     ids=["obj", "off", "ply-ascii", "ply-binary", "stl-binary", "stl-ascii"],
 )  # fmt: skip
-def test_damaged_files_raise_only_named_errors(tmp_path, writer, suffix):
+def test_damaged_files_raise_only_named_errors(tmp_path, writer, suffix, float32_tube):
     """Truncated or byte-corrupted files give a SlicerInputError (or load), never a library exception."""
-    V, F = cylinder()
+    V, F = float32_tube
     data = writer(tmp_path / f"tube{suffix}", V, F).read_bytes()
     rng = np.random.default_rng(7)
     variants = [data[:k] for k in np.linspace(1, len(data) - 1, 12).astype(int)]

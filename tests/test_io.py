@@ -9,9 +9,9 @@ import pytest
 
 from igl_slicer.config import SliceConfig
 from igl_slicer.errors import SlicesFileError
+from igl_slicer.examples import tube
 from igl_slicer.io import atomic_write_text, read_slices_json, schema, write_slices_json
 from igl_slicer.mesh import Mesh
-from igl_slicer.examples import tube
 from igl_slicer.slicer import slice_mesh
 
 

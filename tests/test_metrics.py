@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 
 from igl_slicer.errors import BoundaryError, ConfigError, SlicesFileError
+from igl_slicer.examples import tube
 from igl_slicer.mesh import Mesh
 from igl_slicer.metrics import (
     CurveData,
@@ -26,7 +27,6 @@ from igl_slicer.metrics import (
     layer_height_gradient,
     polyline_distance,
 )
-from igl_slicer.examples import tube
 
 R, H = 50.0, 5.0
 

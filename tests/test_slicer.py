@@ -5,8 +5,8 @@ import pytest
 
 from igl_slicer.config import SliceConfig
 from igl_slicer.curves import SurfaceProjector
-from igl_slicer.mesh import Mesh
 from igl_slicer.examples import branch, ladder, truss_segment, tube
+from igl_slicer.mesh import Mesh
 from igl_slicer.slicer import slice_mesh
 
 

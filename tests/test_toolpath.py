@@ -7,8 +7,8 @@ import pytest
 
 from igl_slicer.cli import main
 from igl_slicer.config import SliceConfig
-from igl_slicer.mesh import Mesh
 from igl_slicer.examples import branch, tube
+from igl_slicer.mesh import Mesh
 from igl_slicer.slicer import slice_mesh
 from igl_slicer.toolpath import plan_toolpath, printpoints_csv, write_printpoints_csv
 
