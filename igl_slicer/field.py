@@ -49,8 +49,8 @@ their own distance to that side, with a csch profile) and fixes its three defect
 
 At a saddle both sides are raised by the saddle's own distance to them, so F(s) keeps its ``both``
 value ``d_lo(s) / (d_lo(s) + d_up(s))`` while F around it is drawn towards F(s): the field flattens
-near saddles (lower |grad F|), which widens the layer spacing there. The comparative study measures
-what this does to the layer-height gradient against ``both``.
+near saddles (lower |grad F|), which widens the layer spacing there. Its measured effect on the
+layer-height gradient, against ``both``, is in ``benchmarks/results/`` (see ``measurements.md``).
 """
 
 from __future__ import annotations

@@ -133,7 +133,8 @@ def tagas_levels(
         step = min(max(step, lo), min(hi, 1.0 - tau))  # eq. 32
         nxt = tau + step  # eq. 33
         # terminal condition (paper: tau >= 1 - delta_min). We also end when less than half a
-        # step would remain: the paper's rule leaves a sliver layer there (steps of 5e-4 seen).
+        # step would remain: the paper's rule leaves a sliver layer there (see
+        # benchmarks/results/measurements.md).
         if nxt >= 1.0 - lo or 1.0 - nxt < 0.5 * step:
             nxt = 1.0
         steps.append(nxt - tau)

@@ -62,8 +62,8 @@ log = logging.getLogger(__name__)
 _VERTS_PER_AREA = 1.0 / (math.sqrt(3.0) / 2.0)
 #: Largest target that is remeshed directly; above it, remesh coarser and subdivide.
 _MAX_DIRECT_REMESH = 30_000
-#: Grid step of the iso-surface relative to the coarse target edge (marching tetrahedra make about
-#: 2.8 vertices per h^2 of area, an isotropic mesh 1.15 per edge^2: 1.5 gives about the target count).
+#: Grid step of the iso-surface relative to the coarse target edge. The remeshing sets the final
+#: vertex count; this only sizes its input (marching-tetrahedra density: benchmarks/results/measurements.md).
 _GRID_PER_EDGE = 1.5
 #: Smallest |f| on a grid point, in grid steps (moves the surface by at most this much locally;
 #: the projection onto the implicit surface undoes it).
@@ -452,7 +452,7 @@ def _remesh(V: np.ndarray, F: np.ndarray, edge: float, iterations: int = 4):
         iterations=iterations,
         targetlen=ml.PureValue(edge),
         featuredeg=89.0,
-        checksurfdist=False,  # 4-10x slower; fidelity comes from the projection afterwards
+        checksurfdist=False,  # fidelity comes from the projection afterwards (cost: measurements.md)
     )
     cm = ms.current_mesh()
     V2 = np.ascontiguousarray(cm.vertex_matrix(), np.float64)

@@ -47,7 +47,8 @@ def ladder(
     incline_deg : float
         Rung inclination above horizontal (5..60 deg).
     target_vertices : int
-        Requested vertex count (met to within about 10%).
+        Requested vertex count, 2k..1M; the remeshing aims at it (measured counts:
+        benchmarks/results/measurements.md).
     tilt_lower_deg, tilt_upper_deg : float
         Tilt of the lower / upper cut planes about the x axis (degrees, |tilt| <= 30).
     seed : int
@@ -154,7 +155,8 @@ def truss_segment(
     member_diameter : float
         Chord diameter (mm); web members are 0.75 of it.
     target_vertices : int
-        Requested vertex count, 2k..1M (met to within about 10%).
+        Requested vertex count, 2k..1M; the remeshing aims at it (measured counts:
+        benchmarks/results/measurements.md).
     tilt_lower_deg, tilt_upper_deg : float
         Tilt of the lower / upper cut planes about the x axis (degrees, |tilt| <= 30).
     stagger : float

@@ -232,7 +232,8 @@ def branch(
     spread_deg : float
         Angle of each arm from the vertical (15..60 deg).
     target_vertices : int
-        Requested vertex count (met to within about 10%).
+        Requested vertex count, 2k..1M; the remeshing aims at it (measured counts:
+        benchmarks/results/measurements.md).
     tilt_lower_deg, tilt_upper_deg : float
         Tilt of the lower / upper cut planes about the x axis (degrees, |tilt| <= 30).
     seed : int
