@@ -81,7 +81,7 @@ KDE_MAX_POINTS = 20_000
 
 @dataclass(frozen=True)
 class BeamSegment:
-    """One segment of a truss beam, built by :func:`igl_slicer.shapes.truss_segment`."""
+    """One segment of a truss beam, built by :func:`igl_slicer.examples.truss_segment`."""
 
     name: str  #: "1a", "1b", ...
     beam: int
@@ -115,8 +115,8 @@ class BeamSegment:
 
     def build(self, target_vertices: int):
         """The segment as a :class:`igl_slicer.mesh.Mesh` (mm)."""
+        from igl_slicer.examples import truss_segment
         from igl_slicer.mesh import Mesh
-        from igl_slicer.shapes import truss_segment
 
         shape = truss_segment(
             genus=self.genus,
@@ -234,7 +234,7 @@ def _csv_text(header: Sequence[str], rows: Sequence[Sequence]) -> str:
 
 
 def _write_text(path: Path, text: str) -> None:
-    from igl_slicer.io import atomic_write_text
+    from igl_slicer.files import atomic_write_text
 
     atomic_write_text(path, text)
 
@@ -295,8 +295,7 @@ def run_part(
     """
     from igl_slicer.config import SliceConfig
     from igl_slicer.geodesics import make_solver
-    from igl_slicer.metrics import evaluate
-    from igl_slicer.slicer import slice_mesh
+    from igl_slicer.slicer import Slicer
 
     t = time.perf_counter()
     solver = make_solver(mesh, backend)
@@ -315,7 +314,7 @@ def run_part(
         result = Slicer(mesh, cfg, solver=solver).slice()
         t_slice, c_slice = time.perf_counter() - t, time.process_time() - c
         t = time.perf_counter()
-        ev = evaluate(result, mesh)
+        ev = result.evaluate()
         t_eval = time.perf_counter() - t
         metrics = ev.summary()
         he = ev.h_eff_points()

@@ -17,7 +17,7 @@ Three parts, results in ``benchmarks/results/geodesics/`` (``geodesics.json``, `
    its subprocess; that backend is marked and not run at larger sizes. Where a query's time at the
    previous size predicts more than the limit (time ~ n^1.5), it is skipped and marked as
    predicted.
-2. *Effect on slicing.* Truss segments (:func:`igl_slicer.shapes.truss_segment`) sliced with every
+2. *Effect on slicing.* Truss segments (:func:`igl_slicer.examples.truss_segment`) sliced with every
    backend (default config: conformal field, 15 mm layers) and compared with the exact backend's
    layers. Displacement: for two layers, every point of each is measured to the other's polylines
    (:func:`igl_slicer.metrics.polyline_distance`, symmetric); max, p95 and mean over all layers,
@@ -80,6 +80,9 @@ TRUSSES = {
 def cylinder(n_target: int, irregular: bool, seed: int = 0):
     """Open cylinder, radius 1, height ~2 pi, about ``n_target`` vertices.
 
+    :func:`igl_slicer.examples.cylinder` with ``k = round(sqrt(n_target))`` (at least 8) vertices
+    per ring and ``k`` rings (square cells).
+
     Returns
     -------
     V : (n, 3) float64
@@ -87,27 +90,11 @@ def cylinder(n_target: int, irregular: bool, seed: int = 0):
     z : (n,) float64
         Height of every vertex (the distance to the bottom ring).
     """
+    from igl_slicer.examples import cylinder as cylinder_grid  # here: keeps the subprocesses' baseline small
+
     k = max(8, int(round(np.sqrt(n_target))))
-    rng = np.random.default_rng(seed)
-    dth = 2 * np.pi / k
-    theta = np.tile(np.arange(k) * dth, (k, 1))
-    z = np.repeat(np.arange(k) * dth, k).reshape(k, k)
-    if irregular:
-        theta = theta + rng.uniform(-0.25, 0.25, theta.shape) * dth
-        jz = rng.uniform(-0.25, 0.25, z.shape) * dth
-        jz[[0, -1]] = 0.0
-        z = z + jz
-    theta, z = theta.ravel(), z.ravel()
-    V = np.column_stack([np.cos(theta), np.sin(theta), z])
-    i = np.arange(k)
-    j = np.arange(k - 1)[:, None]
-    a = (j * k + i).ravel()
-    b = (j * k + (i + 1) % k).ravel()
-    c, d = a + k, b + k
-    flip = rng.random(a.size) < 0.5 if irregular else np.zeros(a.size, bool)
-    F1 = np.where(flip[:, None], np.column_stack([a, b, c]), np.column_stack([a, b, d]))
-    F2 = np.where(flip[:, None], np.column_stack([b, d, c]), np.column_stack([a, d, c]))
-    return V, np.vstack([F1, F2]).astype(np.int64), z
+    V, F, z, _ = cylinder_grid(k, k, irregular=irregular, seed=seed)
+    return V, F, z
 
 
 def _icosahedron():
@@ -419,8 +406,8 @@ def _truss(spec: str):
     """``name:vertices`` -> (label, Mesh) of a truss segment, loaded through the intake."""
     import tempfile
 
+    from igl_slicer.examples import truss_segment
     from igl_slicer.intake import load_mesh
-    from igl_slicer.shapes import truss_segment
 
     name, n = spec.split(":")
     shape = truss_segment(target_vertices=int(n), **TRUSSES[name])
@@ -435,7 +422,7 @@ def slice_with(mesh, backend: str, **options):
     """Slice ``mesh`` (default config) through a timed solver of ``backend``; (result, TimedSolver)."""
     from igl_slicer.config import SliceConfig
     from igl_slicer.geodesics import make_solver
-    from igl_slicer.slicer import slice_mesh
+    from igl_slicer.slicer import Slicer
 
     name, opts = BACKENDS[backend]
     solver = TimedSolver(make_solver(mesh, name, **{**opts, **options}))
@@ -448,10 +435,10 @@ def _layer_points(layer) -> np.ndarray:
     return np.concatenate(pts) if pts else np.zeros((0, 3))
 
 
-def layer_displacement(layers_a, layers_b, spacing: float) -> np.ndarray:
+def layer_displacement(layers_a, layers_b) -> np.ndarray:
     """Symmetric point-to-polyline distances between paired layers (all points, mesh units).
 
-    ``layers_a[i]`` is compared with ``layers_b[i]`` (lists of :class:`~igl_slicer.metrics.CurveData`);
+    ``layers_a[i]`` is compared with ``layers_b[i]`` (layers, or lists of :class:`~igl_slicer.model.Curve`);
     a pair where one side has curves and the other none gives ``inf``.
     """
     from igl_slicer.metrics import polyline_distance
@@ -464,7 +451,7 @@ def layer_displacement(layers_a, layers_b, spacing: float) -> np.ndarray:
         if len(pa) == 0 or len(pb) == 0:
             out.append(np.array([np.inf]))
             continue
-        out += [polyline_distance(pa, lb, spacing), polyline_distance(pb, la, spacing)]
+        out += [polyline_distance(pa, lb), polyline_distance(pb, la)]
     return np.concatenate(out) if out else np.zeros(0)
 
 
@@ -480,24 +467,21 @@ def compare_with_exact(mesh, result, reference) -> dict:
     counts agree, else None) and the number of paired layers whose curve counts differ.
     """
     from igl_slicer.curves import SegmentExtractor, SurfaceProjector, curves_at_level
-    from igl_slicer.metrics import layer_curves
-
     h = mesh.to_units(result.config.levels.layer_height_mm)
-    spacing = h / 20.0
-    mine, ref = layer_curves(result), layer_curves(reference)
+    mine, ref = result.layers, reference.layers
     out: dict = {"layers": len(mine), "exact_layers": len(ref)}
     if len(mine) == len(ref):
-        out.update(_stats(layer_displacement(mine, ref, spacing) / h, "same_index"))
+        out.update(_stats(layer_displacement(mine, ref) / h, "same_index"))
         out["same_index_curve_count_differs"] = sum(len(a) != len(b) for a, b in zip(mine, ref))
     else:
         out.update(same_index_max=None, same_index_p95=None, same_index_mean=None,
                    same_index_curve_count_differs=None)
     projector = SurfaceProjector(mesh)
     extractor = SegmentExtractor(mesh, reference.field.values)
-    at_tau = layer_curves([curves_at_level(mesh, reference.field.values, layer.level, reference.config.curves,
-                                           projector=projector, extractor=extractor).curves
-                           for layer in result.layers])
-    out.update(_stats(layer_displacement(mine, at_tau, spacing) / h, "same_tau"))
+    at_tau = [curves_at_level(mesh, reference.field.values, layer.level, reference.config.curves,
+                              projector=projector, extractor=extractor).curves
+              for layer in result.layers]
+    out.update(_stats(layer_displacement(mine, at_tau) / h, "same_tau"))
     out["same_tau_curve_count_differs"] = sum(len(a) != len(b) for a, b in zip(mine, at_tau))
     return out
 
@@ -513,7 +497,7 @@ def slicing_effect(trusses, backends, log) -> list[dict]:
         for backend in backends:
             log(f"[geodesics] slicing {label} with {backend}")
             (result, solver), wall, cpu = timed(lambda: slice_with(mesh, backend))
-            s = evaluate(result, mesh).summary()
+            s = result.evaluate().summary()
             results[backend] = result
             rows.append({
                 "truss": label, "vertices": mesh.n_vertices, "backend": backend, "layers": s["layers"],

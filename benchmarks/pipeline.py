@@ -29,9 +29,8 @@ def run_one(size: int, backend: str, workdir: Path) -> dict:
     import numpy as np
 
     from igl_slicer.config import SliceConfig
+    from igl_slicer.examples import truss_segment
     from igl_slicer.intake import load_mesh
-    from igl_slicer.io import write_slices_json
-    from igl_slicer.shapes import truss_segment
     from igl_slicer.slicer import slice_mesh
 
     shape = truss_segment(genus=6, target_vertices=size, tilt_lower_deg=8.0, stagger=60.0, seed=1)
@@ -42,7 +41,7 @@ def run_one(size: int, backend: str, workdir: Path) -> dict:
     t_load = time.perf_counter() - t0
     result = slice_mesh(mesh, config=SliceConfig(geodesic=backend))
     t1 = time.perf_counter()
-    write_slices_json(result, workdir / f"truss_{size}_{backend}.json")
+    result.save(workdir / f"truss_{size}_{backend}.json")
     t_write = time.perf_counter() - t1
     stages = {"load": t_load, **result.timings, "write_json": t_write}
     stages["total"] = t_load + result.timings["total"] + t_write

@@ -9,7 +9,6 @@ import argparse
 import json
 import logging
 import sys
-from importlib import resources
 from pathlib import Path
 
 import numpy as np
@@ -18,6 +17,7 @@ from tqdm import tqdm
 
 from .config import SliceConfig
 from .errors import ConfigError, SlicerInputError
+from .examples import example_path
 from .export.toolpath import write_printpoints_csv
 from .files import atomic_write_text
 from .intake import load_mesh
@@ -25,12 +25,6 @@ from .metrics import evaluate, format_table
 from .slicer import Slicer
 from .slices import read_slices
 
-EXAMPLE = "example_truss.npz"
-
-
-def example_path() -> Path:
-    """Path of the shipped example (a staggered, tilted truss segment of genus 6, in mm)."""
-    return Path(str(resources.files("igl_slicer").joinpath("data", EXAMPLE)))
 
 
 def _axis(text: str):

@@ -33,11 +33,8 @@ from pathlib import Path
 import matplotlib.pyplot as plt
 import numpy as np
 
-from igl_slicer.cli import example_path, mesh_info
-from igl_slicer.config import SliceConfig
-from igl_slicer.intake import REPAIR_KEYS, load_mesh
-from igl_slicer.io import read_slices_json, write_slices_json
-from igl_slicer.slicer import slice_mesh
+import igl_slicer as isl
+from igl_slicer.intake import REPAIR_KEYS
 
 # %% [markdown]
 # ## 1. The mesh
@@ -52,18 +49,18 @@ from igl_slicer.slicer import slice_mesh
 # always given in mm.
 
 # %%
-mesh = load_mesh(example_path(), units="mm")
+mesh = isl.load_mesh(isl.examples.example_path(), units="mm")
 mesh
 
 # %% [markdown]
-# `mesh_info` collects the facts that `igl-slicer info` prints: size, topology (genus, Euler
+# `describe_mesh` collects the facts that `igl-slicer info` prints: size, topology (genus, Euler
 # characteristic), the boundary loops and which side of the part each belongs to, and the saddle
 # points found on the height function. The right chord's upper cut (at about 940 mm) lies
 # neither near the top nor near the bottom of the range of loop heights; its side comes from
 # the direction in which the surface leaves it (downwards: it is an upper loop).
 
 # %%
-info = mesh_info(mesh)
+info = isl.describe_mesh(mesh)
 print(f"{info['vertices']} vertices, {info['faces']} faces, genus {info['genus']}, "
       f"Euler characteristic {info['euler_characteristic']}")
 print(f"bounding box {np.round(info['bbox']['min'], 1)} .. {np.round(info['bbox']['max'], 1)} {info['units']}")
@@ -95,8 +92,8 @@ print(json.dumps(cp["saddles"][0], indent=1))
 # points per curve than the default 200 to keep the notebook quick.
 
 # %%
-config = SliceConfig().replace(**{"levels.layer_height_mm": 15.0, "curves.samples": 150})
-result = slice_mesh(mesh, config)
+config = isl.SliceConfig().replace(**{"levels.layer_height_mm": 15.0, "curves.samples": 150})
+result = isl.slice_mesh(mesh, config=config)
 summary = result.summary()
 for key, value in summary.items():
     print(f"{key:16s} {value}")
@@ -146,18 +143,18 @@ ax.set_axis_off()
 # %% [markdown]
 # ## 4. Save the layers
 #
-# `write_slices_json` writes the slices file (format `igl_slicer.slices/1`, with a JSON schema in
+# `result.save` writes the slices file (format `igl_slicer.slices/1`, with a JSON schema in
 # the package), atomically. We write it into a temporary folder and read it back;
-# `read_slices_json` checks the format and returns the arrays as numpy arrays.
+# `isl.read_slices` checks the file and returns the same layer and curve types.
 
 # %%
 out_dir = Path(tempfile.mkdtemp(prefix="igl_slicer_quickstart_"))
-path = write_slices_json(result, out_dir / "example_slices.json")
-data = read_slices_json(path)
-print(f"{path.name}: {path.stat().st_size / 1e6:.2f} MB, format {data['format']}, units {data['units']}, "
-      f"method {data['method']}, {len(data['layers'])} layers")
-first = data["layers"][0]["curves"][0]
-print("first curve of layer 0:", first["points"].shape, "points, closed =", first["closed"])
+path = result.save(out_dir / "example_slices.json")
+back = isl.read_slices(path)
+print(f"{path.name}: {path.stat().st_size / 1e6:.2f} MB, units {back.units}, "
+      f"method {back.method}, {len(back.layers)} layers")
+first = back.layers[0].curves[0]
+print("first curve of layer 0:", first.points.shape, "points, closed =", first.closed)
 
 # %% [markdown]
 # The same file can be evaluated from the command line with

@@ -30,7 +30,7 @@ from IPython.display import Markdown, display
 from matplotlib.colors import LogNorm, Normalize
 from mpl_toolkits.mplot3d.art3d import Line3DCollection, Poly3DCollection
 
-from igl_slicer.cli import example_path
+from igl_slicer.examples import example_path
 from igl_slicer.config import CriticalConfig, FieldConfig, SliceConfig
 from igl_slicer.critical import find_critical_points
 from igl_slicer.curves import extract_segments_batch
@@ -89,7 +89,7 @@ def front_lines(ax, segments, colour="k", width=0.6):
 # upper ones; the layers (black) are its level sets at the levels the controller chose.
 
 # %%
-result = slice_mesh(mesh, SliceConfig().replace(**{"curves.samples": 100}))
+result = slice_mesh(mesh, config=SliceConfig().replace(**{"curves.samples": 100}))
 field = result.field.values
 print(f"field '{result.field.method}': {len(result.layers)} layers, {len(result.critical.saddles)} saddles used")
 

@@ -38,10 +38,10 @@ from matplotlib.colors import LogNorm, Normalize
 from matplotlib.tri import Triangulation
 
 from igl_slicer.config import SliceConfig
+from igl_slicer.examples import branch, tube
 from igl_slicer.geodesics import make_solver
 from igl_slicer.intake import load_mesh
-from igl_slicer.metrics import layer_curves, polyline_distance
-from igl_slicer.shapes import branch, tube
+from igl_slicer.metrics import polyline_distance
 from igl_slicer.slicer import slice_mesh
 
 BACKENDS = ["dijkstra", "heat", "exact"]
@@ -169,22 +169,22 @@ config = SliceConfig().replace(**{"levels.layer_height_mm": 15.0, "curves.sample
 results, seconds = {}, {}
 for backend in BACKENDS:
     t = time.perf_counter()
-    results[backend] = slice_mesh(mesh, config.replace(geodesic=backend))
+    results[backend] = slice_mesh(mesh, config=config.replace(geodesic=backend))
     seconds[backend] = time.perf_counter() - t
     print(f"{backend:9s} {len(results[backend].layers)} layers, {seconds[backend]:.2f} s")
 
-reference = layer_curves(results["exact"])
+reference = results["exact"].layers
 h = config.levels.layer_height_mm
 displacement = {}
 rows = ["| backend | layers | compared | median | p95 | max |", "|---|---:|---:|---:|---:|---:|"]
 for backend in ["dijkstra", "heat"]:
-    layers = layer_curves(results[backend])
+    layers = results[backend].layers
     n = min(len(layers), len(reference))
     pts, dist = [], []
     for k in range(n):
         P = np.concatenate([c.points for c in layers[k]])
         pts.append(P)
-        dist.append(polyline_distance(P, reference[k], spacing=h / 20))
+        dist.append(polyline_distance(P, reference[k]))
     displacement[backend] = (np.concatenate(pts), np.concatenate(dist))
     d = displacement[backend][1]
     rows.append(f"| {backend} | {len(layers)} | {n} | {np.median(d):.2f} mm | {np.percentile(d, 95):.2f} mm | "

@@ -37,11 +37,11 @@ from IPython.display import Markdown, display
 from scipy.stats import gaussian_kde
 
 from igl_slicer.config import SliceConfig
+from igl_slicer.examples import truss_segment
 from igl_slicer.geodesics import make_solver
 from igl_slicer.intake import load_mesh
-from igl_slicer.metrics import evaluate
-from igl_slicer.shapes import truss_segment
-from igl_slicer.slicer import slice_mesh
+
+from igl_slicer.slicer import Slicer
 
 METHODS = ["conformal", "paper", "both", "upper", "lower", "planar"]
 COLOURS = dict(zip(METHODS, plt.cm.tab10.colors))
@@ -90,9 +90,9 @@ t0 = time.perf_counter()
 for name, mesh in meshes.items():
     solver = make_solver(mesh, "heat")
     for method in METHODS:
-        result = slice_mesh(mesh, config.replace(**{"field.method": method}), solver=solver)
+        result = Slicer(mesh, config.replace(**{"field.method": method}), solver=solver).slice()
         results[name, method] = result
-        evaluations[name, method] = evaluate(result, mesh)
+        evaluations[name, method] = result.evaluate()
 print(f"{len(results)} runs in {time.perf_counter() - t0:.1f} s")
 
 # %% [markdown]

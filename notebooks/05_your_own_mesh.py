@@ -40,10 +40,11 @@ import matplotlib.pyplot as plt
 import numpy as np
 from mpl_toolkits.mplot3d.art3d import Line3DCollection
 
-from igl_slicer.cli import example_path, mesh_info
+import igl_slicer as isl
+from igl_slicer.examples import example_path
 from igl_slicer.config import SliceConfig
 from igl_slicer.intake import REPAIR_KEYS, load_mesh
-from igl_slicer.metrics import evaluate, format_table
+from igl_slicer.metrics import format_table
 from igl_slicer.slicer import slice_mesh
 
 source = example_path() if MESH_PATH is None else MESH_PATH
@@ -59,7 +60,7 @@ mesh
 # probably is (set `AXIS`).
 
 # %%
-info = mesh_info(mesh, axis=AXIS)
+info = isl.Slicer(mesh, isl.SliceConfig().replace(axis=AXIS)).describe()
 repairs = {key: mesh.report[key] for key in REPAIR_KEYS if mesh.report[key]}
 print(f"{info['vertices']} vertices, {info['faces']} faces, genus {info['genus']}, "
       f"mean edge {info['mean_edge_length']:.3g} {mesh.units} = {mesh.mean_edge_length * mesh.mm_per_unit:.3g} mm")
@@ -87,7 +88,7 @@ config = SliceConfig().replace(**{
     "levels.layer_height_mm": LAYER_HEIGHT_MM,
     "curves.samples": SAMPLES,
 })
-result = slice_mesh(mesh, config)
+result = slice_mesh(mesh, config=config)
 s = result.summary()
 print(f"{s['layers']} layers, {s['curves']} curves ({s['open_curves']} open), {s['saddles']} saddles, "
       f"path length {s['path_length'] * mesh.mm_per_unit / 1000:.1f} m")
@@ -109,7 +110,7 @@ print("seconds per stage:", s["timings_s"])
 #   layer points are from the mesh.
 
 # %%
-evaluation = evaluate(result, mesh)
+evaluation = result.evaluate()
 summary = evaluation.summary()
 print(format_table(summary))
 
@@ -160,6 +161,6 @@ ax.set_title(f"median {np.median(rel):.2f}, {summary['h_eff_rel_in_band']:.0%} w
 fig.tight_layout()
 
 # %% [markdown]
-# To save the layers, use `igl_slicer.io.write_slices_json(result, "part_slices.json")` (see
+# To save the layers, use `result.save("part_slices.json")` (see
 # notebook 01), or slice from the command line:
 # `igl-slicer slice part.obj --units mm --layer-height 15 --out part_slices.json`.

@@ -8,7 +8,7 @@ import igl
 import numpy as np
 import pytest
 
-from igl_slicer.metrics import CurveData
+from igl_slicer.model import Curve
 
 ROOT = Path(__file__).resolve().parents[1]
 spec = importlib.util.spec_from_file_location("bench_geodesics", ROOT / "benchmarks" / "geodesics.py")
@@ -135,12 +135,12 @@ def test_layer_displacement_of_a_shifted_circle_is_the_shift():
     t = np.linspace(0, 2 * np.pi, 401)
     P = np.column_stack([np.cos(t), np.sin(t), np.zeros_like(t)])
     N = np.tile([0.0, 0.0, 1.0], (len(t), 1))
-    a = [[CurveData(P, N, True)]]
-    b = [[CurveData(P + [0, 0, 0.3], N, True)]]
-    d = bench.layer_displacement(a, b, spacing=0.01)
+    a = [[Curve(P, N, True)]]
+    b = [[Curve(P + [0, 0, 0.3], N, True)]]
+    d = bench.layer_displacement(a, b)
     np.testing.assert_allclose(d, 0.3, rtol=1e-9)
-    assert bench.layer_displacement(a, a, spacing=0.01).max() == 0
-    assert np.isinf(bench.layer_displacement(a, [[]], spacing=0.01)).all()
+    assert bench.layer_displacement(a, a).max() == 0
+    assert np.isinf(bench.layer_displacement(a, [[]])).all()
 
 
 def test_makespan_longest_first():

@@ -1,7 +1,7 @@
 """Evaluation metrics (paper sec. 3.4, eq. 43-47, plus coverage, adherence, on-surface error).
 
 Layer sets are built here analytically: rings on a cylinder of radius R, flat or cut by tilted
-planes, and rings through the vertices of :func:`igl_slicer.shapes.tube`, whose quads are planar
+planes, and rings through the vertices of :func:`igl_slicer.examples.tube`, whose quads are planar
 so points on its ring polygons lie exactly on the mesh.
 """
 
@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 
 from igl_slicer.errors import BoundaryError, ConfigError, SlicesFileError
+from igl_slicer.examples import tube
 from igl_slicer.mesh import Mesh
 from igl_slicer.metrics import (
     effective_layer_height,
@@ -26,7 +27,6 @@ from igl_slicer.metrics import (
 )
 from igl_slicer.model import Curve
 from igl_slicer.slices import read_slices, slices_from_dict
-from igl_slicer.shapes import tube
 
 R, H = 50.0, 5.0
 

@@ -11,7 +11,7 @@ from igl_slicer.errors import SlicesFileError
 from igl_slicer.model import Layer
 from igl_slicer.slices import read_slices, schema, write_slices
 from igl_slicer.mesh import Mesh
-from igl_slicer.shapes import tube
+from igl_slicer.examples import tube
 from igl_slicer.slicer import slice_mesh
 
 

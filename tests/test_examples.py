@@ -1,4 +1,4 @@
-"""Tests of the parametric test geometry (igl_slicer.shapes): topology, exact cuts, orientation."""
+"""Tests of the parametric test geometry (igl_slicer.examples): topology, exact cuts, orientation."""
 
 from __future__ import annotations
 
@@ -8,19 +8,19 @@ import igl
 import numpy as np
 import pytest
 
-from igl_slicer import shapes
+from igl_slicer import examples
 from igl_slicer.errors import ConfigError, SlicerInputError
-from igl_slicer.shapes import branch, ladder, truss_segment, tube
+from igl_slicer.examples import branch, ladder, truss_segment, tube
 
 # ------------------------------------------------------------------------------------------------
-# independent checks (not shapes.check_shape, which the generators already run)
+# independent checks (not examples.check_shape, which the generators already run)
 
 
 def boundary_loops(F):
     return [np.asarray(lp, np.int64) for lp in igl.boundary_loop_all(F)]
 
 
-def assert_clean(s: shapes.Shape):
+def assert_clean(s: examples.Shape):
     """Manifold, one component, consistent orientation, declared topology, outward normals."""
     V, F = s.V, s.F
     assert V.dtype == np.float64 and V.ndim == 2 and V.shape[1] == 3
@@ -41,7 +41,7 @@ def assert_clean(s: shapes.Shape):
     chi = len(V) - n_edges + len(F)
     assert chi == igl.euler_characteristic(F)
     assert chi == 2 - 2 * s.genus - (s.n_lower + s.n_upper)
-    assert shapes.enclosed_volume(V, F) > 0
+    assert examples.enclosed_volume(V, F) > 0
     # no degenerate triangles
     assert igl.doublearea(V, F).min() > 0
 
@@ -126,15 +126,15 @@ def test_tube_analytic_facts():
 def test_enclosed_volume_and_check_shape_detect_flips():
     s = tube(radius=30.0, height=100.0, n_around=20, n_along=5)
     prism = 0.5 * 20 * 30.0**2 * math.sin(2 * math.pi / 20) * 100.0  # capped 20-gon prism
-    assert shapes.enclosed_volume(s.V, s.F) == pytest.approx(prism, rel=1e-12)
+    assert examples.enclosed_volume(s.V, s.F) == pytest.approx(prism, rel=1e-12)
     flipped = s._replace(F=s.F[:, ::-1].copy())
-    assert shapes.enclosed_volume(flipped.V, flipped.F) == pytest.approx(-prism, rel=1e-12)
+    assert examples.enclosed_volume(flipped.V, flipped.F) == pytest.approx(-prism, rel=1e-12)
     with pytest.raises(RuntimeError, match="inward"):
-        shapes.check_shape(flipped)
+        examples.check_shape(flipped)
     with pytest.raises(RuntimeError, match="chi"):
-        shapes.check_shape(s._replace(genus=1))
+        examples.check_shape(s._replace(genus=1))
     with pytest.raises(RuntimeError, match="off every cut plane"):
-        shapes.check_shape(s, [((0.0, 0.0, 1.0), (0.0, 0.0, 1.0))])
+        examples.check_shape(s, [((0.0, 0.0, 1.0), (0.0, 0.0, 1.0))])
 
 
 def test_tube_default_rows_are_square():
@@ -198,6 +198,75 @@ def test_tube_deterministic():
 def test_tube_bad_parameters(kw):
     with pytest.raises(ConfigError):
         tube(**kw)
+
+
+# ------------------------------------------------------------------------------------------------
+# cylinder grid
+
+
+def cylinder_facts(c, n_around, n_rings, radius):
+    """Counts, vertex layout, surface, boundary and orientation of a cylinder grid."""
+    V, F, z, theta = c
+    assert V.shape == (n_rings * n_around, 3) and V.dtype == np.float64
+    assert F.shape == (2 * (n_rings - 1) * n_around, 3) and F.dtype == np.int64
+    np.testing.assert_allclose(np.hypot(V[:, 0], V[:, 1]), radius, rtol=1e-12)
+    np.testing.assert_array_equal(V[:, 2], z)
+    np.testing.assert_allclose(V[:, 0], radius * np.cos(theta), rtol=0, atol=1e-12 * radius)
+    np.testing.assert_allclose(V[:, 1], radius * np.sin(theta), rtol=0, atol=1e-12 * radius)
+    ring = np.arange(len(V)) // n_around
+    assert np.all(z[ring == 0] == 0.0)
+    assert np.ptp(z[ring == n_rings - 1]) == 0.0
+    assert igl.is_edge_manifold(F)[0] and igl.euler_characteristic(F) == 0
+    loops = boundary_loops(F)
+    assert sorted(int(ring[lp[0]]) for lp in loops) == [0, n_rings - 1]
+    assert all(np.ptp(ring[lp]) == 0 and len(lp) == n_around for lp in loops)
+    assert examples.enclosed_volume(V, F) > 0
+    assert igl.doublearea(V, F).min() > 0
+
+
+def test_cylinder_regular_grid():
+    c = examples.cylinder(n_around=12, n_rings=5, radius=2.0)
+    cylinder_facts(c, 12, 5, 2.0)
+    dth = 2 * math.pi / 12
+    j, i = np.divmod(np.arange(60), 12)
+    np.testing.assert_allclose(c.theta, i * dth, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(c.z, j * 2.0 * dth, rtol=1e-15)  # square cells: dz = radius * dtheta
+    # default diagonal: (a, b, d), (a, d, c) for every quad
+    a = (j[:48] * 12 + i[:48])
+    b = j[:48] * 12 + (i[:48] + 1) % 12
+    np.testing.assert_array_equal(c.F[:48], np.column_stack([a, b, b + 12]))
+    np.testing.assert_array_equal(c.F[48:], np.column_stack([a, b + 12, a + 12]))
+
+
+def test_cylinder_height():
+    c = examples.cylinder(8, 4, height=1.0)
+    cylinder_facts(c, 8, 4, 1.0)
+    np.testing.assert_allclose(np.unique(c.z), [0.0, 1 / 3, 2 / 3, 1.0], rtol=1e-15)
+
+
+def test_cylinder_irregular():
+    c = examples.cylinder(40, 21, irregular=True, seed=7)
+    cylinder_facts(c, 40, 21, 1.0)
+    reg = examples.cylinder(40, 21)
+    dth = 2 * math.pi / 40
+    assert 0 < np.abs(c.theta - reg.theta).max() <= 0.25 * dth
+    inner = (np.arange(len(c.z)) // 40 > 0) & (np.arange(len(c.z)) // 40 < 20)
+    assert 0 < np.abs(c.z - reg.z)[inner].max() <= 0.25 * dth
+    np.testing.assert_array_equal(c.z[~inner], reg.z[~inner])  # end rings stay at their heights
+    flipped = (np.sort(c.F, axis=1) != np.sort(reg.F, axis=1)).any(axis=1).mean()
+    assert 0.3 < flipped < 0.7
+    again = examples.cylinder(40, 21, irregular=True, seed=7)
+    other = examples.cylinder(40, 21, irregular=True, seed=8)
+    assert all(np.array_equal(x, y) for x, y in zip(c, again))
+    assert not np.array_equal(c.V, other.V)
+
+
+@pytest.mark.parametrize(
+    "kw", [dict(n_around=2), dict(n_rings=1), dict(radius=0.0), dict(height=-1.0), dict(n_around=8.0)]
+)
+def test_cylinder_bad_parameters(kw):
+    with pytest.raises(ConfigError):
+        examples.cylinder(**kw)
 
 
 # ------------------------------------------------------------------------------------------------
@@ -399,7 +468,8 @@ def test_branch_ladder_bad_parameters(fn, kw):
 def test_shipped_example_truss():
     from pathlib import Path
 
-    path = Path(shapes.__file__).parent / "data" / "example_truss.npz"
+    path = Path(examples.__file__).parent / "data" / "example_truss.npz"
+    assert examples.example_path() == path
     assert path.stat().st_size < 1.5e6
     d = np.load(path)
     V, F = d["V"], d["F"]
@@ -407,7 +477,7 @@ def test_shipped_example_truss():
     assert 10_000 <= len(V) <= 30_000
     genus = int(d["genus"])
     assert genus >= 5
-    s = shapes.Shape(V, F.astype(np.int64), genus, int(d["n_lower"]), int(d["n_upper"]))
+    s = examples.Shape(V, F.astype(np.int64), genus, int(d["n_lower"]), int(d["n_upper"]))
     assert (s.n_lower, s.n_upper) == (2, 2)
     assert_clean(s)
     # non-coplanar interfaces: every loop is planar, no two upper loops share a plane, and
@@ -425,3 +495,13 @@ def test_shipped_example_truss():
     (c0, n0), (c1, _) = upper
     assert abs((c1 - c0) @ n0) > 10.0
     assert all(abs(n[2]) < math.cos(math.radians(3.0)) for _, n in lower)
+
+
+def test_load_example_is_the_shipped_truss():
+    mesh = examples.load_example()
+    with np.load(examples.example_path()) as d:
+        np.testing.assert_array_equal(mesh.V, d["V"])
+        np.testing.assert_array_equal(mesh.F, d["F"])
+        genus, loops = int(d["genus"]), int(d["n_lower"]) + int(d["n_upper"])
+    assert mesh.units == "mm" and mesh.F.dtype == np.int64 and genus == 6
+    assert igl.euler_characteristic(mesh.F) == 2 - 2 * genus - loops
