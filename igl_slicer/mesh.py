@@ -17,6 +17,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from .errors import ConfigError, MeshFormatError
+from .topology import ordered_one_rings
 
 #: Millimetres per declared unit. The method's physical parameters (layer height, radii) are in mm.
 UNIT_MM: dict[str, float] = {"mm": 1.0, "cm": 10.0, "m": 1000.0, "um": 1e-3, "in": 25.4, "ft": 304.8}
@@ -206,8 +207,6 @@ class Mesh:
     @cached_property
     def one_rings(self):
         """Ordered one-rings (see :func:`igl_slicer.topology.ordered_one_rings`)."""
-        from .topology import ordered_one_rings
-
         return ordered_one_rings(self.F, self.n_vertices)
 
     # ----------------------------------------------------------------- global topology

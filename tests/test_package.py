@@ -1,0 +1,51 @@
+"""The package's shape: the front door, one direction of imports, no printing outside the CLI."""
+
+from __future__ import annotations
+
+import ast
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+import igl_slicer as isl
+
+PACKAGE = Path(isl.__file__).resolve().parent
+
+
+def test_front_door_names_resolve():
+    for name in isl.__all__:
+        assert getattr(isl, name) is not None, name
+    assert issubclass(isl.ConfigError, isl.SlicerInputError) and issubclass(isl.SlicerInputError, ValueError)
+    assert isl.examples.example_path().is_file()
+    with pytest.raises(AttributeError):
+        isl.no_such_name  # noqa: B018
+
+
+def test_import_is_lazy():
+    code = "import sys, igl_slicer; print(sorted(m for m in ('igl', 'scipy', 'pymeshlab') if m in sys.modules))"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.strip() == "[]"
+
+
+def _calls_print(path: Path) -> list[int]:
+    tree = ast.parse(path.read_text(), filename=str(path))
+    return [n.lineno for n in ast.walk(tree)
+            if isinstance(n, ast.Call) and isinstance(n.func, ast.Name) and n.func.id == "print"]
+
+
+@pytest.mark.parametrize("path", sorted(p for p in PACKAGE.rglob("*.py") if p.name != "cli.py"),
+                         ids=lambda p: str(p.relative_to(PACKAGE)))
+def test_only_the_cli_prints(path):
+    assert _calls_print(path) == [], f"{path.name} calls print(); use logging (the CLI owns the terminal)"
+
+
+def test_import_contracts_hold():
+    pytest.importorskip("importlinter.cli", reason="import-linter comes with the test extra")
+    root = PACKAGE.parent
+    if not (root / "pyproject.toml").is_file():
+        pytest.skip("the contracts live in the checkout's pyproject.toml")
+    proc = subprocess.run([sys.executable, "-c", "import sys; from importlinter.cli import lint_imports_command;"
+                           "sys.exit(lint_imports_command())"], cwd=root, capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
