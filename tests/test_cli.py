@@ -8,7 +8,8 @@ import jsonschema
 import numpy as np
 import pytest
 
-from igl_slicer.cli import example_path, main
+from igl_slicer.cli import main
+from igl_slicer.examples import example_path
 from igl_slicer.examples import branch
 from igl_slicer.slices import schema
 

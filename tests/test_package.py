@@ -35,7 +35,7 @@ def _calls_print(path: Path) -> list[int]:
             if isinstance(n, ast.Call) and isinstance(n.func, ast.Name) and n.func.id == "print"]
 
 
-@pytest.mark.parametrize("path", sorted(p for p in PACKAGE.rglob("*.py") if p.name != "cli.py"),
+@pytest.mark.parametrize("path", sorted(p for p in PACKAGE.rglob("*.py") if "cli" not in p.relative_to(PACKAGE).parts),
                          ids=lambda p: str(p.relative_to(PACKAGE)))
 def test_only_the_cli_prints(path):
     assert _calls_print(path) == [], f"{path.name} calls print(); use logging (the CLI owns the terminal)"

@@ -1,0 +1,7 @@
+"""``python -m igl_slicer.cli``."""
+
+import sys
+
+from . import main
+
+sys.exit(main())
