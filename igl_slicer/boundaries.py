@@ -13,8 +13,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .config import MiddleRule, as_enum
 from .errors import BoundaryError
 from .mesh import Mesh, axis_vector
+from .tolerances import TOL
 
 log = logging.getLogger(__name__)
 
@@ -62,7 +64,8 @@ class Boundaries:
         ]
 
 
-def classify_boundaries(mesh: Mesh, axis="z", delta: float = 0.05, solver=None, middle: str = "material") -> Boundaries:
+def classify_boundaries(mesh: Mesh, axis="z", delta: float = 0.05, solver=None,
+                        middle: MiddleRule | str = MiddleRule.MATERIAL) -> Boundaries:
     """Find and classify the boundary loops of ``mesh``.
 
     Parameters
@@ -74,7 +77,7 @@ def classify_boundaries(mesh: Mesh, axis="z", delta: float = 0.05, solver=None, 
         Tolerance of eq. 13-14, a fraction of the spread of loop means, in (0, 0.5).
     solver : GeodesicSolver, optional
         Used only by the ``"geodesic"`` rule for middle-range loops; graph Dijkstra otherwise.
-    middle : {"material", "geodesic"}
+    middle : MiddleRule or {"material", "geodesic"}
         Rule for loops in the middle range (see the module docstring).
 
     Returns
@@ -88,6 +91,7 @@ def classify_boundaries(mesh: Mesh, axis="z", delta: float = 0.05, solver=None, 
         Fewer than two loops, or no loop at one end of the build axis.
     """
     a = axis_vector(axis)
+    rule = as_enum(MiddleRule, middle, "boundaries.middle")
     loops = mesh.boundary_loops
     if len(loops) < 2:
         raise BoundaryError(
@@ -98,7 +102,7 @@ def classify_boundaries(mesh: Mesh, axis="z", delta: float = 0.05, solver=None, 
     mu = np.array([heights[loop].mean() for loop in loops])  # eq. 12
     lo, hi = mu.min(), mu.max()
     spread = hi - lo
-    if spread <= 1e-9 * max(mesh.bbox_diagonal, 1e-300):
+    if spread <= TOL.flat_spread * max(mesh.bbox_diagonal, TOL.tiny):
         raise BoundaryError(
             f"{mesh.name}: all {len(loops)} boundary loops have the same mean height along the build axis "
             f"{np.round(a, 6).tolist()}; choose the axis along which the part is printed (--axis)"
@@ -106,16 +110,15 @@ def classify_boundaries(mesh: Mesh, axis="z", delta: float = 0.05, solver=None, 
     upper = mu > hi - delta * spread  # eq. 13
     lower = mu < lo + delta * spread  # eq. 14
     side = np.where(upper, UPPER, np.where(lower, LOWER, ""))
-    rule = middle
     middle_loops = np.flatnonzero(side == "")
     in_middle = np.zeros(len(loops), dtype=bool)
     if middle_loops.size:
-        if rule == "geodesic":
+        if rule is MiddleRule.GEODESIC:
             side = _assign_by_distance(mesh, loops, side, middle_loops, solver)
         else:
             side = _assign_by_material(mesh, loops, side, middle_loops, heights)
         in_middle[middle_loops] = True
-        log.info("%d middle-range loop(s) assigned by the %s rule", middle_loops.size, rule)
+        log.info("%d middle-range loop(s) assigned by the %s rule", middle_loops.size, rule.value)
     out = tuple(
         BoundaryLoop(np.asarray(loop, dtype=np.int64), str(side[j]), float(mu[j]), bool(in_middle[j]))
         for j, loop in enumerate(loops)

@@ -5,28 +5,70 @@ pipeline converts them with :meth:`igl_slicer.mesh.Mesh.to_units`. Lengths tied 
 resolution are in multiples of the mean edge length (``*_edges``). Everything else is
 dimensionless.
 
+Every section is a frozen dataclass that validates *and converts* its values when it is built,
+whichever way it is built (constructor, :meth:`SliceConfig.replace`, :meth:`SliceConfig.from_dict`,
+:meth:`SliceConfig.from_toml`): strings become enums, whole numbers become floats where a float is
+meant, every number must be finite and in its range, a bool is not a number, nested tables become
+sections. Any unknown key or bad value is a :class:`~igl_slicer.errors.ConfigError` naming the
+dotted key (``levels.layer_height_mm``) and what is allowed.
+
 ``SliceConfig.from_toml(path)`` reads the same tree from TOML::
 
-    geodesic = "heat"
+    geodesic = "heat"              # shorthand for [geodesic] backend = "heat"
     [levels]
     layer_height_mm = 15.0
     alpha = 0.5
     [field]
     method = "conformal"
+    [geodesic.heat]
+    t_coef = 1.0
+
+Each setting carries metadata (help text, unit, range, CLI flag); :func:`settings` lists them and
+:func:`cli_options` gives the command line its flags, choices, defaults and help.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import math
+import numbers
 import tomllib
+from collections.abc import Iterator, Mapping
 from dataclasses import dataclass
 from enum import Enum
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar, NamedTuple
+
+import numpy as np
 
 from .errors import ConfigError
 
+__all__ = [
+    "FieldMethod",
+    "GeodesicBackend",
+    "BoundaryReading",
+    "MiddleRule",
+    "HeatLibrary",
+    "BoundaryConfig",
+    "CriticalConfig",
+    "FieldConfig",
+    "LevelsConfig",
+    "CurvesConfig",
+    "HeatOptions",
+    "ExactOptions",
+    "DijkstraOptions",
+    "GeodesicConfig",
+    "SliceConfig",
+    "Setting",
+    "CliOption",
+    "settings",
+    "cli_options",
+    "as_enum",
+    "solver_options",
+]
 
+
+# ============================================================================ enums
 class FieldMethod(str, Enum):
     """Scalar-field variants (paper sec. 2.2 and the comparison fields of sec. 3.2)."""
 
@@ -53,119 +95,400 @@ class BoundaryReading(str, Enum):
     LOOPS = "loops"
 
 
-@dataclass(frozen=True)
-class BoundaryConfig:
-    delta: float = 0.05  #: classification tolerance of eq. 13-14, in (0, 0.5)
-    #: rule for loops in the middle range: "material" (the side the surface leaves the loop towards)
-    #: or "geodesic" (the paper's: the side of the geodesically nearest classified loop)
-    middle: str = "material"
+class MiddleRule(str, Enum):
+    """Side of a boundary loop in the middle range of eq. 13-14."""
+
+    MATERIAL = "material"  #: the side the surface leaves the loop towards (our default)
+    GEODESIC = "geodesic"  #: the paper's: the side of the geodesically nearest classified loop
+
+
+class HeatLibrary(str, Enum):
+    """Implementation of the heat method."""
+
+    IGL = "igl"  #: libigl's heat_geodesics
+    POTPOURRI3D = "potpourri3d"  #: geometry-central's, through potpourri3d
+
+
+# ============================================================================ metadata
+def setting(default: Any, help: str, *, unit: str = "", lo: float | None = None, hi: float | None = None,
+            lo_open: bool = False, hi_open: bool = False, flag: str | None = None, convert=None):
+    """A dataclass field with its help text, unit, allowed range and optional CLI flag."""
+    meta = {"help": help, "unit": unit, "lo": lo, "hi": hi, "lo_open": lo_open, "hi_open": hi_open,
+            "flag": flag, "convert": convert}
+    return dataclasses.field(default=default, metadata=meta)
+
+
+def section(kind: type, help: str):
+    """A dataclass field holding a nested section (built from its defaults)."""
+    return dataclasses.field(default_factory=kind, metadata={"help": help, "section": kind})
+
+
+def _interval(meta: Mapping[str, Any]) -> str:
+    lo, hi = meta.get("lo"), meta.get("hi")
+    left = "(-inf" if lo is None else ("(" if meta.get("lo_open") else "[") + f"{lo:g}"
+    right = "inf)" if hi is None else f"{hi:g}" + (")" if meta.get("hi_open") else "]")
+    return f"{left}, {right}"
+
+
+def _join(prefix: str, name: str) -> str:
+    return f"{prefix}.{name}" if prefix else name
+
+
+def _is_real(value: Any) -> bool:
+    return isinstance(value, numbers.Real) and not isinstance(value, (bool, np.bool_))
+
+
+def _number(value: Any, key: str, kind: type, meta: Mapping[str, Any]) -> int | float:
+    what = "a whole number" if kind is int else "a number"
+    if not _is_real(value):
+        raise ConfigError(f"{key} must be {what} in {_interval(meta)}, got {value!r}")
+    try:
+        x = float(value)
+    except (OverflowError, ValueError):
+        x = math.inf
+    if not math.isfinite(x):
+        raise ConfigError(f"{key} must be a finite number in {_interval(meta)}, got {value!r}")
+    if kind is int:
+        if not x.is_integer():
+            raise ConfigError(f"{key} must be a whole number in {_interval(meta)}, got {value!r}")
+        out: int | float = int(value) if isinstance(value, numbers.Integral) else int(x)
+    else:
+        out = x
+    lo, hi = meta.get("lo"), meta.get("hi")
+    below = lo is not None and (x <= lo if meta.get("lo_open") else x < lo)
+    above = hi is not None and (x >= hi if meta.get("hi_open") else x > hi)
+    if below or above:
+        raise ConfigError(f"{key} must lie in {_interval(meta)}, got {value!r}")
+    return out
+
+
+def _bool(value: Any, key: str) -> bool:
+    if isinstance(value, (bool, np.bool_)):
+        return bool(value)
+    raise ConfigError(f"{key} must be true or false, got {value!r}")
+
+
+def as_enum(kind: type[Enum], value: Any, key: str):
+    """``value`` (an enum member or its string value) as a member of ``kind``, else ConfigError."""
+    if isinstance(value, kind):
+        return value
+    if isinstance(value, str):
+        try:
+            return kind(value)
+        except ValueError:
+            pass
+    choices = ", ".join(m.value for m in kind)
+    raise ConfigError(f"{key} = {value!r} is not one of: {choices}")
+
+
+def _axis(value: Any, key: str) -> str | tuple[float, float, float]:
+    """``"x"|"y"|"z"`` with an optional sign (normalised, ``"+Z"`` -> ``"z"``) or a 3-tuple of floats."""
+    if isinstance(value, str):
+        text = value.strip().lower()
+        sign = "-" if text.startswith("-") else ""
+        name = text[1:] if text[:1] in ("+", "-") else text
+        if name in ("x", "y", "z"):
+            return sign + name
+    elif isinstance(value, (list, tuple, np.ndarray)):
+        items = list(value) if not isinstance(value, np.ndarray) else (list(value) if value.ndim == 1 else [])
+        if len(items) == 3 and all(_is_real(v) for v in items):
+            try:
+                vec = tuple(float(v) for v in items)
+            except OverflowError:
+                vec = (math.inf,) * 3
+            if all(math.isfinite(v) for v in vec) and any(v != 0.0 for v in vec):
+                return vec  # type: ignore[return-value]
+    raise ConfigError(
+        f"{key} must be x, y or z with an optional sign (e.g. \"-z\") or a finite non-zero 3-vector "
+        f"such as [0, 0, 1], got {value!r}"
+    )
+
+
+def _str_keys(data: Mapping, where: str) -> dict[str, Any]:
+    bad = [k for k in data if not isinstance(k, str)]
+    if bad:
+        raise ConfigError(f"[{where or 'config'}] has non-string key(s): {', '.join(repr(k) for k in bad[:5])}")
+    return dict(data)
+
+
+# ============================================================================ sections
+class _Section:
+    """Base of every section: conversion and validation on construction, replace, dict I/O."""
+
+    _key: ClassVar[str] = ""  #: dotted position in the tree, for messages ("levels")
+    _shorthand: ClassVar[str | None] = None  #: field a bare (non-table) value sets, if any
+
+    def __new__(cls, *args, **kwargs):
+        names = [f.name for f in dataclasses.fields(cls)]
+        if len(args) > len(names):
+            raise ConfigError(f"{cls.__name__} takes at most {len(names)} settings, got {len(args)} positional")
+        unknown = sorted(set(kwargs) - set(names)) + sorted(set(kwargs) & set(names[: len(args)]))
+        if unknown:
+            raise ConfigError(cls._unknown(unknown))
+        return super().__new__(cls)
+
+    @classmethod
+    def _unknown(cls, names) -> str:
+        known = ", ".join(f.name for f in dataclasses.fields(cls)) or "none"
+        dotted = ", ".join(_join(cls._key, str(n)) for n in names)
+        return f"unknown setting(s) {dotted}; known in [{cls._key or 'config'}]: {known}"
+
+    def __post_init__(self) -> None:
+        for f in dataclasses.fields(self):
+            object.__setattr__(self, f.name, self._convert(f, getattr(self, f.name)))
+        self._check()
+
+    def _convert(self, f: dataclasses.Field, value: Any) -> Any:
+        key = _join(self._key, f.name)
+        meta = f.metadata
+        kind = meta.get("section")
+        if kind is not None:
+            if isinstance(value, kind):
+                return value
+            if isinstance(value, Mapping):
+                return kind.from_dict(value)
+            if kind._shorthand is not None and not isinstance(value, (list, tuple, dict)):
+                return kind(**{kind._shorthand: value})
+            raise ConfigError(f"[{key}] must be a table of settings, got {type(value).__name__} {value!r}")
+        if meta.get("convert") is not None:
+            return meta["convert"](value, key)
+        default = f.default
+        if isinstance(default, Enum):
+            return as_enum(type(default), value, key)
+        if isinstance(default, bool):
+            return _bool(value, key)
+        if isinstance(default, (int, float)):
+            return _number(value, key, type(default), meta)
+        return value
+
+    def _check(self) -> None:
+        """Constraints between fields (none by default)."""
 
     def validate(self) -> None:
-        _check(0.0 < self.delta < 0.5, f"boundaries.delta must lie in (0, 0.5), got {self.delta}")
-        _check(self.middle in ("material", "geodesic"), f"boundaries.middle must be material or geodesic, got {self.middle!r}")
+        """Check the values again (construction already did; kept for callers that call it)."""
+        self.__post_init__()
 
+    def replace(self, **changes: Any):
+        """A copy with fields changed; dotted keys reach into sections.
 
-@dataclass(frozen=True)
-class CriticalConfig:
-    eps_global: float = 1e-9  #: floor of the adaptive epsilon (eq. 5), relative to the field range
-    cluster_radius_edges: float = 1.5  #: clustering radius tau of eq. 10, in mean edge lengths
-    persistence: float = 0.02  #: saddle/extremum pairs below this fraction of the field range cancel
-
-    def validate(self) -> None:
-        _check(self.eps_global >= 0, f"critical.eps_global must be >= 0, got {self.eps_global}")
-        _check(self.cluster_radius_edges >= 0, "critical.cluster_radius_edges must be >= 0")
-        _check(0 <= self.persistence < 1, "critical.persistence must lie in [0, 1)")
-
-
-@dataclass(frozen=True)
-class FieldConfig:
-    method: FieldMethod = FieldMethod.CONFORMAL
-    n: float = 2.0  #: exponent of R_k in eq. 20
-    reading: BoundaryReading = BoundaryReading.VERTICES
-    memory_budget_mb: float = 256.0  #: cap for chunked (|V| x |N_b|) distance blocks
-
-    def validate(self) -> None:
-        _check(self.n >= 0, f"field.n must be >= 0, got {self.n}")
-        _check(self.memory_budget_mb > 0, "field.memory_budget_mb must be > 0")
-
-
-@dataclass(frozen=True)
-class LevelsConfig:
-    layer_height_mm: float = 15.0  #: target physical layer height h
-    alpha: float = 0.5  #: controller blend (eq. 31): 0 uniform, 1 purely adaptive
-    step_min: float = 1e-4  #: delta_min of eq. 32 (normalised field units)
-    step_max: float = 0.2  #: delta_max of eq. 32
-
-    def validate(self) -> None:
-        _check(self.layer_height_mm > 0, f"levels.layer_height_mm must be > 0, got {self.layer_height_mm}")
-        _check(0.0 <= self.alpha <= 1.0, f"levels.alpha must lie in [0, 1], got {self.alpha}")
-        _check(0 < self.step_min < self.step_max <= 1, "need 0 < levels.step_min < levels.step_max <= 1")
-
-
-@dataclass(frozen=True)
-class CurvesConfig:
-    samples: int = 200  #: points per resampled curve (paper's study: 1800)
-    savgol_window: int = 7  #: Savitzky-Golay window w (odd)
-    savgol_order: int = 2  #: Savitzky-Golay polynomial degree p
-    min_points: int = 3  #: n_min of eq. 41
-    min_length_mm: float = 1e-6  #: eps_length of eq. 41
-
-    def validate(self) -> None:
-        _check(self.samples >= 4, f"curves.samples must be >= 4, got {self.samples}")
-        _check(self.savgol_window >= 3 and self.savgol_window % 2 == 1, "curves.savgol_window must be odd and >= 3")
-        _check(0 <= self.savgol_order < self.savgol_window, "curves.savgol_order must be < savgol_window")
-        _check(self.min_points >= 2, "curves.min_points must be >= 2")
-
-
-@dataclass(frozen=True)
-class SliceConfig:
-    """The whole pipeline's configuration."""
-
-    axis: str | tuple[float, float, float] = "z"  #: build axis
-    geodesic: GeodesicBackend = GeodesicBackend.HEAT
-    boundaries: BoundaryConfig = dataclasses.field(default_factory=BoundaryConfig)
-    critical: CriticalConfig = dataclasses.field(default_factory=CriticalConfig)
-    field: FieldConfig = dataclasses.field(default_factory=FieldConfig)
-    levels: LevelsConfig = dataclasses.field(default_factory=LevelsConfig)
-    curves: CurvesConfig = dataclasses.field(default_factory=CurvesConfig)
-
-    def __post_init__(self):
-        # accept plain strings for the enums (TOML, CLI)
-        object.__setattr__(self, "geodesic", _enum(GeodesicBackend, self.geodesic, "geodesic"))
-        for part in (self.boundaries, self.critical, self.field, self.levels, self.curves):
-            part.validate()
-
-    def replace(self, **changes: Any) -> SliceConfig:
-        """A copy with top-level fields or dotted sub-fields changed: ``replace(**{"levels.alpha": 0})``."""
+        ``replace(**{"levels.alpha": 0})``, ``replace(levels=LevelsConfig(alpha=0))``,
+        ``replace(levels={"alpha": 0})`` (a table changes only the keys it names) and, where a
+        section has a shorthand, ``replace(geodesic="exact")`` (sets ``geodesic.backend``).
+        """
+        fields = {f.name: f for f in dataclasses.fields(self)}
         top: dict[str, Any] = {}
         nested: dict[str, dict[str, Any]] = {}
         for key, value in changes.items():
-            if "." in key:
-                section, name = key.split(".", 1)
-                nested.setdefault(section, {})[name] = value
+            name, dot, rest = key.partition(".")
+            if name not in fields:
+                raise ConfigError(self._unknown([key]))
+            if dot:
+                if "section" not in fields[name].metadata:
+                    raise ConfigError(f"{_join(self._key, name)} is a setting, not a section: {_join(self._key, key)}")
+                nested.setdefault(name, {})[rest] = value
             else:
-                top[key] = value
-        for section, values in nested.items():
-            top[section] = _build(type(getattr(self, section)), {**dataclasses.asdict(getattr(self, section)), **values}, section)
-        return dataclasses.replace(self, **top)
+                top[name] = value
+        values: dict[str, Any] = {}
+        for name, value in top.items():
+            kind = fields[name].metadata.get("section")
+            if kind is not None and not isinstance(value, kind):
+                current = getattr(self, name)
+                if isinstance(value, Mapping):
+                    value = current.replace(**_str_keys(value, _join(self._key, name)))
+                elif kind._shorthand is not None and not isinstance(value, (list, tuple)):
+                    value = current.replace(**{kind._shorthand: value})
+            values[name] = value
+        for name, sub in nested.items():
+            base = values.get(name, getattr(self, name))
+            if not isinstance(base, _Section):
+                base = self._convert(fields[name], base)
+            values[name] = base.replace(**sub)
+        return dataclasses.replace(self, **values)
 
     def to_dict(self) -> dict[str, Any]:
-        """Plain JSON-ready dict (enums as their values)."""
+        """Plain JSON/TOML-ready dict (enums as their values, tuples as lists)."""
 
         def plain(x):
+            if isinstance(x, _Section):
+                return x.to_dict()
             if isinstance(x, Enum):
                 return x.value
-            if isinstance(x, dict):
-                return {k: plain(v) for k, v in x.items()}
             if isinstance(x, (list, tuple)):
                 return [plain(v) for v in x]
             return x
 
-        return plain(dataclasses.asdict(self))
+        return {f.name: plain(getattr(self, f.name)) for f in dataclasses.fields(self)}
 
     @classmethod
-    def from_dict(cls, data: dict[str, Any]) -> SliceConfig:
-        return _build(cls, data, "config")
+    def from_dict(cls, data: Mapping[str, Any]):
+        """Build from a (nested) dict such as TOML gives; unknown keys are errors."""
+        if not isinstance(data, Mapping):
+            raise ConfigError(f"[{cls._key or 'config'}] must be a table of settings, got {type(data).__name__}")
+        data = _str_keys(data, cls._key)
+        unknown = sorted(set(data) - {f.name for f in dataclasses.fields(cls)})
+        if unknown:
+            raise ConfigError(cls._unknown(unknown))
+        return cls(**data)
+
+
+@dataclass(frozen=True)
+class BoundaryConfig(_Section):
+    """Classification of the boundary loops (paper eq. 12-14)."""
+
+    _key: ClassVar[str] = "boundaries"
+    delta: float = setting(0.05, "classification tolerance of eq. 13-14, a fraction of the spread of loop heights",
+                           lo=0.0, hi=0.5, lo_open=True, hi_open=True)
+    middle: MiddleRule = setting(MiddleRule.MATERIAL, "rule for loops in the middle range: material (the side the "
+                                 "surface leaves the loop towards) or geodesic (the paper's: nearest classified loop)",
+                                 flag="--middle")
+
+
+@dataclass(frozen=True)
+class CriticalConfig(_Section):
+    """Critical points of the height field (paper eq. 4-10)."""
+
+    _key: ClassVar[str] = "critical"
+    eps_global: float = setting(1e-9, "floor of the adaptive epsilon (eq. 5), relative to the field range", lo=0.0)
+    cluster_radius_edges: float = setting(1.5, "clustering radius tau of eq. 10", unit="mean edge lengths", lo=0.0)
+    persistence: float = setting(0.02, "saddle/extremum pairs below this fraction of the field range cancel",
+                                 lo=0.0, hi=1.0, hi_open=True)
+
+
+@dataclass(frozen=True)
+class FieldConfig(_Section):
+    """The scalar field (paper sec. 2.2)."""
+
+    _key: ClassVar[str] = "field"
+    method: FieldMethod = setting(FieldMethod.CONFORMAL, "scalar-field variant", flag="--method")
+    n: float = setting(2.0, "exponent of R_k in eq. 20", lo=0.0)
+    reading: BoundaryReading = setting(BoundaryReading.VERTICES, "what N_b indexes in eq. A1/A3")
+    memory_budget_mb: float = setting(256.0, "cap for chunked (|V| x |N_b|) distance blocks", unit="MB",
+                                      lo=0.0, lo_open=True)
+
+
+@dataclass(frozen=True)
+class LevelsConfig(_Section):
+    """The TAGAS level controller (paper sec. 2.3, eq. 26-32)."""
+
+    _key: ClassVar[str] = "levels"
+    layer_height_mm: float = setting(15.0, "target layer height h", unit="mm", lo=0.0, lo_open=True,
+                                     flag="--layer-height")
+    alpha: float = setting(0.5, "controller blend (eq. 31): 0 uniform, 1 purely adaptive", lo=0.0, hi=1.0,
+                           flag="--alpha")
+    step_min: float = setting(1e-4, "delta_min of eq. 32", unit="field units", lo=0.0, hi=1.0,
+                              lo_open=True, hi_open=True)
+    step_max: float = setting(0.2, "delta_max of eq. 32", unit="field units", lo=0.0, hi=1.0, lo_open=True)
+
+    def _check(self) -> None:
+        if not self.step_min < self.step_max:
+            raise ConfigError(f"need 0 < levels.step_min < levels.step_max <= 1, got step_min={self.step_min}, "
+                              f"step_max={self.step_max}")
+
+
+@dataclass(frozen=True)
+class CurvesConfig(_Section):
+    """Curve extraction and clean-up (paper sec. 2.3, eq. 36-41)."""
+
+    _key: ClassVar[str] = "curves"
+    samples: int = setting(200, "points per resampled curve (paper's study: 1800)", lo=4, flag="--samples")
+    savgol_window: int = setting(7, "Savitzky-Golay window w (odd)", unit="points", lo=3)
+    savgol_order: int = setting(2, "Savitzky-Golay polynomial degree p (< savgol_window)", lo=0)
+    min_points: int = setting(3, "n_min of eq. 41: shorter curves are dropped", unit="points", lo=2)
+    min_length_mm: float = setting(1e-6, "eps_length of eq. 41: shorter curves are dropped", unit="mm", lo=0.0)
+
+    def _check(self) -> None:
+        if self.savgol_window % 2 != 1:
+            raise ConfigError(f"curves.savgol_window must be odd and >= 3, got {self.savgol_window}")
+        if not self.savgol_order < self.savgol_window:
+            raise ConfigError(f"curves.savgol_order must be < curves.savgol_window ({self.savgol_window}), "
+                              f"got {self.savgol_order}")
+
+
+# --------------------------------------------------------------------------- geodesics
+# Options of one backend: one field per keyword of its solver's constructor. Adding an option is
+# one line here (the solver takes a keyword of the same name).
+@dataclass(frozen=True)
+class HeatOptions(_Section):
+    """Options of :class:`igl_slicer.geodesics.HeatSolver`."""
+
+    _key: ClassVar[str] = "geodesic.heat"
+    t_coef: float = setting(1.0, "heat time step", unit="mean squared edge lengths", lo=0.0, lo_open=True)
+    library: HeatLibrary = setting(HeatLibrary.IGL, "implementation of the heat method")
+    intrinsic_delaunay: bool = setting(True, "factor the intrinsic Delaunay Laplacian (robust on poor triangles)")
+
+
+@dataclass(frozen=True)
+class ExactOptions(_Section):
+    """Options of :class:`igl_slicer.geodesics.ExactSolver`."""
+
+    _key: ClassVar[str] = "geodesic.exact"
+    workers: int = setting(2, "processes for batched queries", lo=1)
+    min_parallel_work: int = setting(20_000, "smallest batch (source sets x vertices) sent to the pool", lo=0)
+    truncate_fraction: float = setting(0.8, "a truncated query uses the sub-mesh if it keeps at most this "
+                                       "fraction of the faces", lo=0.0, hi=1.0)
+
+
+@dataclass(frozen=True)
+class DijkstraOptions(_Section):
+    """Options of :class:`igl_slicer.geodesics.DijkstraSolver` (none)."""
+
+    _key: ClassVar[str] = "geodesic.dijkstra"
+
+
+@dataclass(frozen=True)
+class GeodesicConfig(_Section):
+    """The geodesic backend and the options of each backend (only the chosen one's are used).
+
+    A bare backend name stands for the section: ``geodesic = "exact"``.
+    """
+
+    _key: ClassVar[str] = "geodesic"
+    _shorthand: ClassVar[str | None] = "backend"
+    backend: GeodesicBackend = setting(GeodesicBackend.HEAT, "geodesic distance backend", flag="--geodesic")
+    heat: HeatOptions = section(HeatOptions, "options of the heat backend")
+    exact: ExactOptions = section(ExactOptions, "options of the exact backend")
+    dijkstra: DijkstraOptions = section(DijkstraOptions, "options of the dijkstra backend")
+
+    @staticmethod
+    def option_type(backend: GeodesicBackend | str) -> type[_Section]:
+        """The options dataclass of ``backend``."""
+        backend = as_enum(GeodesicBackend, backend, "geodesic.backend")
+        return _field(GeodesicConfig, backend.value).metadata["section"]
+
+    def options(self) -> dict[str, Any]:
+        """Keyword options of the chosen backend: ``make_solver(mesh, backend, **options())``."""
+        return getattr(self, self.backend.value).to_dict()
+
+
+def solver_options(backend: GeodesicBackend | str, options: Mapping[str, Any]) -> dict[str, Any]:
+    """Check keyword ``options`` of ``backend`` against its options dataclass; plain values back.
+
+    Only the keys given are returned, so the solvers' own defaults apply to the rest.
+    """
+    backend = as_enum(GeodesicBackend, backend, "geodesic backend")
+    kind = GeodesicConfig.option_type(backend)
+    known = [f.name for f in dataclasses.fields(kind)]
+    unknown = sorted(set(options) - set(known))
+    if unknown:
+        raise ConfigError(f"unknown option(s) for the {backend.value} backend: {', '.join(unknown)}; "
+                          f"known: {', '.join(known) or 'none'}")
+    plain = kind(**options).to_dict()
+    return {k: plain[k] for k in options}
+
+
+# --------------------------------------------------------------------------- the tree
+@dataclass(frozen=True)
+class SliceConfig(_Section):
+    """The whole pipeline's configuration."""
+
+    axis: str | tuple[float, float, float] = setting(
+        "z", "build axis: x, y, z (optionally signed, -z) or a vector such as [0, 0, 1]", convert=_axis)
+    geodesic: GeodesicConfig = section(GeodesicConfig, "geodesic distances (backend and its options)")
+    boundaries: BoundaryConfig = section(BoundaryConfig, "boundary-loop classification")
+    critical: CriticalConfig = section(CriticalConfig, "critical points")
+    field: FieldConfig = section(FieldConfig, "scalar field")
+    levels: LevelsConfig = section(LevelsConfig, "level controller")
+    curves: CurvesConfig = section(CurvesConfig, "curves")
 
     @classmethod
     def from_toml(cls, path: str | Path) -> SliceConfig:
@@ -179,51 +502,58 @@ class SliceConfig:
         return cls.from_dict(data)
 
 
-_SECTIONS = {
-    "boundaries": BoundaryConfig,
-    "critical": CriticalConfig,
-    "field": FieldConfig,
-    "levels": LevelsConfig,
-    "curves": CurvesConfig,
-}
-_ENUMS = {"method": FieldMethod, "reading": BoundaryReading, "geodesic": GeodesicBackend}
+# ============================================================================ introspection
+def _field(kind: type, name: str) -> dataclasses.Field:
+    return next(f for f in dataclasses.fields(kind) if f.name == name)
 
 
-def _check(ok: bool, message: str) -> None:
-    if not ok:
-        raise ConfigError(message)
+class Setting(NamedTuple):
+    """One leaf of the configuration tree."""
+
+    key: str  #: dotted key, e.g. ``"levels.layer_height_mm"``
+    type: type  #: python type of the value (an Enum class for choices)
+    default: Any  #: the dataclass default, plain (enum value)
+    help: str
+    unit: str
+    range: str | None  #: allowed interval of a number, e.g. ``"(0, inf)"``
+    flag: str | None  #: command-line flag, if any
 
 
-def _enum(kind: type[Enum], value: Any, name: str):
-    try:
-        return kind(value.value if isinstance(value, Enum) else value)
-    except ValueError:
-        choices = ", ".join(m.value for m in kind)
-        raise ConfigError(f"{name} = {value!r} is not one of: {choices}") from None
+def settings(kind: type = SliceConfig, prefix: str = "") -> Iterator[Setting]:
+    """Every leaf setting under ``kind``, depth first, in declaration order."""
+    for f in dataclasses.fields(kind):
+        key = _join(prefix, f.name)
+        sub = f.metadata.get("section")
+        if sub is not None:
+            yield from settings(sub, key)
+            continue
+        default = f.default
+        typ = type(default)
+        number = isinstance(default, (int, float)) and not isinstance(default, bool)
+        plain = default.value if isinstance(default, Enum) else default
+        yield Setting(key, typ, plain, f.metadata.get("help", ""), f.metadata.get("unit", ""),
+                      _interval(f.metadata) if number else None, f.metadata.get("flag"))
 
 
-def _build(kind: type, data: dict[str, Any], where: str):
-    if not isinstance(data, dict):
-        raise ConfigError(f"[{where}] must be a table of settings, got {type(data).__name__}")
-    names = {f.name: f for f in dataclasses.fields(kind)}
-    unknown = sorted(set(data) - set(names))
-    if unknown:
-        raise ConfigError(f"unknown setting(s) in [{where}]: {', '.join(unknown)}; known: {', '.join(names)}")
-    values: dict[str, Any] = {}
-    for key, value in data.items():
-        if kind is SliceConfig and key in _SECTIONS:
-            values[key] = value if isinstance(value, _SECTIONS[key]) else _build(_SECTIONS[key], value, key)
-        elif key in _ENUMS:
-            values[key] = _enum(_ENUMS[key], value, f"{where}.{key}")
-        elif key == "axis" and isinstance(value, list):
-            values[key] = tuple(float(v) for v in value)
-        else:
-            default = names[key].default
-            if isinstance(default, (int, float)) and not isinstance(default, bool):
-                if isinstance(value, bool) or not isinstance(value, (int, float)):
-                    raise ConfigError(f"{where}.{key} must be a number, got {value!r}")
-                if isinstance(default, int) and not float(value).is_integer():
-                    raise ConfigError(f"{where}.{key} must be a whole number, got {value!r}")
-                value = type(default)(value)
-            values[key] = value
-    return kind(**values)
+class CliOption(NamedTuple):
+    """What the command line needs to declare one option."""
+
+    flag: str  #: ``"--layer-height"``
+    key: str  #: dotted config key it sets
+    type: type  #: argparse ``type`` (str for choices)
+    choices: tuple[str, ...] | None
+    default: Any  #: the config default (shown in the help; the parser's own default is None)
+    help: str  #: help text with unit, range and default
+
+
+def cli_options() -> Iterator[CliOption]:
+    """The command-line options of ``igl-slicer slice``, derived from the settings' metadata."""
+    for s in settings():
+        if s.flag is None:
+            continue
+        choices = tuple(m.value for m in s.type) if issubclass(s.type, Enum) else None
+        typ = str if choices else s.type
+        unit = f" {s.unit}" if s.unit else ""
+        extent = f", in {s.range}" if s.range and s.range != "(-inf, inf)" else ""
+        text = f"{s.help}{extent} (default {s.default}{unit})"
+        yield CliOption(s.flag, s.key, typ, choices, s.default, text)

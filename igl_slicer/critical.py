@@ -101,6 +101,7 @@ from scipy.spatial import cKDTree
 
 from .config import CriticalConfig
 from .errors import ConfigError, FieldError, first_indices
+from .tolerances import TOL
 
 log = logging.getLogger(__name__)
 
@@ -730,7 +731,7 @@ def find_critical_points(mesh, field=None, *, axis="z", config: CriticalConfig =
         slope = float(np.median(np.abs(f[E[ok, 0]] - f[E[ok, 1]]) / L[ok])) if ok.any() else 0.0
         if slope == 0.0 and mesh.bbox_diagonal > 0:
             slope = frange / mesh.bbox_diagonal
-    tiny = 1e-10 * frange if frange > 0 else 1e-300
+    tiny = TOL.confidence_floor * frange if frange > 0 else TOL.tiny
     scored = np.union1d(raw.saddles, rel.saddles)
     conf_all = np.zeros(n)
     conf_all[scored] = _confidence(mesh, rings, f, eps, scored, C_f, slope, tiny)

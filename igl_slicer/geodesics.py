@@ -167,7 +167,7 @@ import scipy.sparse as sp
 from scipy.sparse import csgraph
 from scipy.spatial import cKDTree
 
-from .config import GeodesicBackend
+from .config import GeodesicBackend, as_enum, solver_options
 from .errors import ConfigError, DegenerateMeshError, GeodesicSourceError, MeshFormatError, first_indices
 from .mesh import Mesh
 
@@ -731,13 +731,6 @@ BACKENDS: dict[str, type[_SolverBase]] = {
     GeodesicBackend.EXACT.value: ExactSolver,
 }
 
-_OPTIONS = {
-    "dijkstra": (),
-    "heat": ("t_coef", "library", "intrinsic_delaunay"),
-    "exact": ("workers", "min_parallel_work", "truncate_fraction"),
-}
-
-
 def make_solver(mesh: Mesh, name: str | GeodesicBackend = "heat", **options) -> GeodesicSolver:
     """Build the geodesic solver for ``mesh`` (factorisations happen here, once).
 
@@ -748,8 +741,11 @@ def make_solver(mesh: Mesh, name: str | GeodesicBackend = "heat", **options) -> 
     name : {"heat", "dijkstra", "exact"} or GeodesicBackend
         The backend (see the module notes for accuracy and cost).
     **options
-        Backend options: heat ``t_coef``, ``library``, ``intrinsic_delaunay``; exact ``workers``,
-        ``min_parallel_work``, ``truncate_fraction``; dijkstra none.
+        Backend options, checked against the backend's options dataclass in
+        :mod:`igl_slicer.config` (:class:`~igl_slicer.config.HeatOptions`: ``t_coef``, ``library``,
+        ``intrinsic_delaunay``; :class:`~igl_slicer.config.ExactOptions`: ``workers``,
+        ``min_parallel_work``, ``truncate_fraction``; dijkstra none). A configured backend's
+        options are ``SliceConfig.geodesic.options()``.
 
     Returns
     -------
@@ -761,11 +757,5 @@ def make_solver(mesh: Mesh, name: str | GeodesicBackend = "heat", **options) -> 
     ConfigError
         Unknown backend or option.
     """
-    key = name.value if isinstance(name, GeodesicBackend) else name
-    if key not in BACKENDS:
-        raise ConfigError(f"geodesic backend {name!r} is not one of: {', '.join(BACKENDS)}")
-    unknown = sorted(set(options) - set(_OPTIONS[key]))
-    if unknown:
-        known = ", ".join(_OPTIONS[key]) or "none"
-        raise ConfigError(f"unknown option(s) for the {key} backend: {', '.join(unknown)}; known: {known}")
-    return BACKENDS[key](mesh, **options)
+    backend = as_enum(GeodesicBackend, name, "geodesic backend")
+    return BACKENDS[backend.value](mesh, **solver_options(backend, options))

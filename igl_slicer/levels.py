@@ -17,6 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .config import LevelsConfig
+from .tolerances import TOL
 
 
 def face_gradient_norm(V: np.ndarray, F: np.ndarray, f: np.ndarray) -> np.ndarray:
@@ -59,8 +60,8 @@ def initial_intervals(layer_height: float, g_eff: float) -> int:
     if not np.isfinite(step) or step <= 0:
         return 1
     # floor of a value that is an integer up to round-off (a part exactly 20 layers tall) must not
-    # lose a layer: a relative slack of 1e-9 absorbs the round-off of the gradient
-    return max(1, int(np.floor((1.0 / step) * (1.0 + 1e-9))))
+    # lose a layer: a relative slack (TOL.floor_slack) absorbs the round-off of the gradient
+    return max(1, int(np.floor((1.0 / step) * (1.0 + TOL.floor_slack))))
 
 
 @dataclass(frozen=True)

@@ -12,12 +12,12 @@ def test_paper_defaults():
     assert (c.levels.step_min, c.levels.step_max) == (1e-4, 0.2)
     assert c.curves.samples == 200 and (c.curves.savgol_window, c.curves.savgol_order) == (7, 2)
     assert c.boundaries.delta == 0.05 and c.field.n == 2.0
-    assert c.field.method is FieldMethod.CONFORMAL and c.geodesic is GeodesicBackend.HEAT
+    assert c.field.method is FieldMethod.CONFORMAL and c.geodesic.backend is GeodesicBackend.HEAT
 
 
 def test_dict_round_trip_and_replace():
     c = SliceConfig().replace(**{"levels.alpha": 0.0, "geodesic": "exact", "field.method": "both"})
-    assert c.levels.alpha == 0.0 and c.geodesic is GeodesicBackend.EXACT and c.field.method is FieldMethod.BOTH
+    assert c.levels.alpha == 0.0 and c.geodesic.backend is GeodesicBackend.EXACT and c.field.method is FieldMethod.BOTH
     assert SliceConfig.from_dict(c.to_dict()) == c
 
 

@@ -6,7 +6,7 @@ import argparse
 
 import numpy as np
 
-from ..config import SliceConfig
+from ..config import SliceConfig, cli_options
 from ..errors import ConfigError
 from ..examples import example_path
 from ..intake import load_mesh
@@ -35,13 +35,19 @@ def load(args) -> Mesh:
     return load_mesh(source, units=args.units, keep_largest=args.keep_largest)
 
 
+def _dest(flag: str) -> str:
+    return flag.lstrip("-").replace("-", "_")
+
+
 def add_slice_arguments(q: argparse.ArgumentParser) -> None:
-    """The slicing options of ``slice`` (and of commands that slice many parts)."""
-    q.add_argument("--layer-height", type=float, help="target layer height in mm (default 15)")
-    q.add_argument("--method", choices=["conformal", "paper", "planar", "upper", "lower", "both"])
-    q.add_argument("--geodesic", choices=["heat", "dijkstra", "exact"])
-    q.add_argument("--alpha", type=float, help="controller blend in [0, 1] (default 0.5)")
-    q.add_argument("--samples", type=int, help="points per curve (default 200)")
+    """The slicing options of ``slice`` (and of commands that slice many parts).
+
+    Flags, types, choices, defaults and help come from the settings' metadata in
+    :mod:`igl_slicer.config` (:func:`~igl_slicer.config.cli_options`).
+    """
+    for opt in cli_options():
+        q.add_argument(opt.flag, dest=_dest(opt.flag), type=opt.type, choices=opt.choices, default=None,
+                       help=opt.help.replace("%", "%%") + f" [{opt.key}]")
     q.add_argument("--config", help="TOML configuration file")
 
 
@@ -51,16 +57,10 @@ def config_from(args) -> SliceConfig:
     changes = {}
     if args.axis is not None:
         changes["axis"] = parse_axis(args.axis)
-    if args.geodesic is not None:
-        changes["geodesic"] = args.geodesic
-    if args.method is not None:
-        changes["field.method"] = args.method
-    if args.layer_height is not None:
-        changes["levels.layer_height_mm"] = args.layer_height
-    if args.alpha is not None:
-        changes["levels.alpha"] = args.alpha
-    if args.samples is not None:
-        changes["curves.samples"] = args.samples
+    for opt in cli_options():
+        value = getattr(args, _dest(opt.flag))
+        if value is not None:
+            changes[opt.key] = value
     return cfg.replace(**changes) if changes else cfg
 
 

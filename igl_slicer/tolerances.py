@@ -1,0 +1,38 @@
+"""Numeric tolerances of the kernels, in one place (not user settings: they guard round-off).
+
+Every literal a stage compares against lives here as a named field of :class:`Tolerances`; stages
+read the shared instance ``TOL`` (``from .tolerances import TOL``). Relative tolerances multiply a
+scale the caller names (bounding-box diagonal, field range, a step count); absolute ones are in the
+units stated per field. This module imports nothing from the package.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class Tolerances:
+    #: smallest positive scale used in a guard such as ``max(scale, tiny)``, so that a zero scale
+    #: never turns a relative test into ``0 <= 0`` nor a division into 0/0
+    tiny: float = 1e-300
+    #: boundaries: loops whose mean heights spread by at most this fraction of the bounding-box
+    #: diagonal are "all at one height" (the build axis is wrong)
+    flat_spread: float = 1e-9
+    #: critical: floor of the confidence denominator, relative to the field range
+    confidence_floor: float = 1e-10
+    #: levels: relative slack in ``floor(1 / step)`` so that a count that is an integer up to
+    #: round-off does not lose a layer
+    floor_slack: float = 1e-9
+    #: geodesics (exact, truncated queries): relative slack on the reach radius
+    reach_slack: float = 1e-9
+    #: curves: endpoint-merge radius of eq. 36-38, relative to the bounding-box diagonal
+    round_relative: float = 1e-6
+    #: curves: vertex normals shorter than this are degenerate
+    normal_length: float = 1e-12
+    #: metrics: a curve is closed when its end points agree to this, relative to ``1 + |P|_max``
+    closed_curve: float = 1e-9
+
+
+#: The tolerances every stage uses.
+TOL = Tolerances()
