@@ -222,9 +222,12 @@ class _Section:
         names = [f.name for f in dataclasses.fields(cls)]
         if len(args) > len(names):
             raise ConfigError(f"{cls.__name__} takes at most {len(names)} settings, got {len(args)} positional")
-        unknown = sorted(set(kwargs) - set(names)) + sorted(set(kwargs) & set(names[: len(args)]))
+        unknown = sorted(set(kwargs) - set(names))
         if unknown:
             raise ConfigError(cls._unknown(unknown))
+        twice = [n for n in names[: len(args)] if n in kwargs]
+        if twice:
+            raise ConfigError(f"{', '.join(_join(cls._key, n) for n in twice)} given both by position and by name")
         return super().__new__(cls)
 
     @classmethod
