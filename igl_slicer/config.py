@@ -233,7 +233,7 @@ class _Section:
     @classmethod
     def _unknown(cls, names) -> str:
         known = ", ".join(f.name for f in dataclasses.fields(cls)) or "none"
-        dotted = ", ".join(_join(cls._key, str(n)) for n in names)
+        dotted = ", ".join(_join(cls._key, n) if n.isidentifier() else repr(_join(cls._key, n)) for n in map(str, names))
         return f"unknown setting(s) {dotted}; known in [{cls._key or 'config'}]: {known}"
 
     def __post_init__(self) -> None:

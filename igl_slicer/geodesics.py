@@ -731,6 +731,7 @@ BACKENDS: dict[str, type[_SolverBase]] = {
     GeodesicBackend.EXACT.value: ExactSolver,
 }
 
+
 def make_solver(mesh: Mesh, name: str | GeodesicBackend = "heat", **options) -> GeodesicSolver:
     """Build the geodesic solver for ``mesh`` (factorisations happen here, once).
 
@@ -755,7 +756,7 @@ def make_solver(mesh: Mesh, name: str | GeodesicBackend = "heat", **options) -> 
     Raises
     ------
     ConfigError
-        Unknown backend or option.
+        Unknown backend or option, or an option value out of range.
     """
     backend = as_enum(GeodesicBackend, name, "geodesic backend")
     return BACKENDS[backend.value](mesh, **solver_options(backend, options))

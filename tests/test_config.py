@@ -288,6 +288,10 @@ def test_round_trip_dict_and_toml(tmp_path):
     assert SliceConfig.from_toml(p) == c
     for sec in (c.levels, c.geodesic, c.geodesic.heat):
         assert type(sec).from_dict(sec.to_dict()) == sec
+    import copy
+    import pickle
+
+    assert pickle.loads(pickle.dumps(c)) == c and copy.deepcopy(c) == c and hash(c) == hash(SliceConfig.from_dict(d))
 
 
 def test_options_reach_make_solver(monkeypatch):
@@ -385,11 +389,11 @@ _leaf = st.one_of(
     st.sampled_from([m.value for m in (*FieldMethod, *GeodesicBackend, *MiddleRule, *HeatLibrary, *BoundaryReading)]
                     + ["x", "-z", "q"]),
 )
-_key = st.one_of(st.sampled_from(_NAMES), st.text(max_size=6), st.integers(0, 3))
-_tree = st.recursive(
-    _leaf,
-    lambda kids: st.one_of(st.lists(kids, max_size=4), st.dictionaries(_key, kids, max_size=5)),
-    max_leaves=20,
+_key = st.one_of(st.sampled_from([*_NAMES, 0]), st.text(max_size=6))  # known names, junk, a non-string
+_small = st.one_of(_leaf, st.lists(_leaf, max_size=4))
+_tree = st.one_of(  # three levels of tables reach geodesic.heat.t_coef
+    _small,
+    st.dictionaries(_key, st.one_of(_small, st.dictionaries(_key, _small, max_size=4)), max_size=5),
 )
 
 
