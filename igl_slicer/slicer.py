@@ -93,8 +93,7 @@ class SliceResult:
             layer_height_mm=cfg.levels.layer_height_mm,
             axis=tuple(self.boundaries.axis),
             method=self.field.method,
-            geodesic=cfg.to_dict()["geodesic"]["backend"] if isinstance(cfg.to_dict()["geodesic"], dict)
-            else cfg.to_dict()["geodesic"],
+            geodesic=cfg.geodesic.backend.value,
             config=cfg.to_dict(),
             mesh=self.mesh.identity(),
         )
@@ -185,9 +184,7 @@ class Slicer:
         key = _geodesic_key(config)
         if key not in self._solvers:
             g = config.geodesic
-            backend = getattr(g, "backend", g)
-            options = g.options() if hasattr(g, "options") else {}
-            self._solvers[key] = _MemoSolver(make_solver(self.mesh, backend, **options))
+            self._solvers[key] = _MemoSolver(make_solver(self.mesh, g.backend, **g.options()))
         return self._solvers[key]
 
     def features(self, config: SliceConfig | None = None) -> tuple[Boundaries, CriticalPoints]:

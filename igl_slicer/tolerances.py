@@ -30,8 +30,10 @@ class Tolerances:
     round_relative: float = 1e-6
     #: curves: vertex normals shorter than this are degenerate
     normal_length: float = 1e-12
-    #: metrics: a curve is closed when its end points agree to this, relative to ``1 + |P|_max``
+    #: model/metrics: a curve is closed when its end points agree to this, relative to ``1 + |P|_max``
     closed_curve: float = 1e-9
+    #: model: a normal whose length is within this of 1 is already unit (kept bit for bit)
+    unit_norm: float = 1e-12
 
 
 #: The tolerances every stage uses.

@@ -80,7 +80,7 @@ from igl_slicer.config import (  # noqa: E402
 )
 from igl_slicer.config import settings as config_settings  # noqa: E402
 from igl_slicer.mesh import Mesh  # noqa: E402
-from igl_slicer.shapes import tube  # noqa: E402
+from igl_slicer.examples import tube  # noqa: E402
 from igl_slicer.tolerances import TOL, Tolerances  # noqa: E402
 
 
@@ -311,7 +311,7 @@ def test_options_reach_make_solver(monkeypatch):
     cfg = SliceConfig().replace(**{"geodesic.backend": "exact", "geodesic.exact.workers": 1,
                                    "geodesic.exact.truncate_fraction": 0.25})
     with pytest.raises(Stop):
-        slicer.slice_mesh(Mesh(s.V, s.F), cfg)
+        slicer.slice_mesh(Mesh(s.V, s.F), config=cfg)
     assert seen == {"backend": GeodesicBackend.EXACT,
                     "options": {"workers": 1, "min_parallel_work": 20000, "truncate_fraction": 0.25}}
 
