@@ -62,7 +62,8 @@ from hypothesis import HealthCheck, given, settings  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402
 
 from igl_slicer import geodesics  # noqa: E402
-from igl_slicer.cli import _config, build_parser  # noqa: E402
+from igl_slicer.cli import build_parser  # noqa: E402
+from igl_slicer.cli._common import config_from  # noqa: E402
 from igl_slicer.config import (  # noqa: E402
     BoundaryConfig,
     BoundaryReading,
@@ -364,11 +365,11 @@ def test_cli_flags_reach_the_config(tmp_path):
     args = build_parser().parse_args(["slice", "--middle", "geodesic", "--geodesic", "exact", "--method", "both",
                                       "--layer-height", "7", "--samples", "40", "--axis", "0,1,0",
                                       "--config", str(p)])
-    c = _config(args)
+    c = config_from(args)
     assert c.boundaries.middle is MiddleRule.GEODESIC and c.geodesic.backend is GeodesicBackend.EXACT
     assert c.field.method is FieldMethod.BOTH and c.levels.layer_height_mm == 7.0
     assert c.curves.samples == 40 and c.levels.alpha == 0.25 and c.axis == (0.0, 1.0, 0.0)
-    assert _config(build_parser().parse_args(["slice"])) == SliceConfig()
+    assert config_from(build_parser().parse_args(["slice"])) == SliceConfig()
     with pytest.raises(SystemExit):
         build_parser().parse_args(["slice", "--method", "magic"])
 
