@@ -21,8 +21,9 @@ below the field minimum, where it is read as ``tau + 0`` (``f_v > tau`` is above
 triangle then has exactly 0 or 2 crossed edges, the crossed set is the level set of a generic
 field, so the curves are 1-manifolds: no segment is dropped or duplicated, and the terminal
 levels ``tau = min f`` and ``tau = max f`` return the boundary loops on which ``f`` is constant.
-A crossing point depends on its edge only (``t`` on the edge's canonical orientation
-``edges[e] = (a, b)``, ``a < b``), so the two faces of an edge share it bit for bit. A vertex on
+A crossing point depends on its edge only (it is interpolated from the edge's end that comes
+first in :attr:`Mesh.vertex_rank`, a geometric order), so the two faces of an edge share it bit for
+bit and it does not change when the mesh is renumbered. A vertex on
 the level makes the crossings of several edges coincide (``t`` is exactly 0 or 1): the segments
 in the faces of its fan then have zero length. They are kept in :class:`Segments` (they carry
 the connectivity, and weigh nothing in eq. 28) and the repeated points are removed when the
@@ -52,6 +53,7 @@ from __future__ import annotations
 
 import logging
 from dataclasses import dataclass
+from functools import cached_property
 
 import igl
 import numpy as np
@@ -70,6 +72,9 @@ log = logging.getLogger(__name__)
 EPS_ROUND = 1e-6
 #: Connectivity factor k_theta of eq. 38.
 K_THETA = 0.1
+#: Near-tie tolerance of the surface projection, relative to the mesh's bounding-box diagonal:
+#: candidate faces this close to the smallest distance are ranked by geometry, not by index.
+TIE_TOL = 1e-10
 #: Point-piece pairs per block in brute-force point-to-polyline queries (bounds the memory).
 _CHUNK = 1 << 18
 
@@ -324,9 +329,16 @@ def _segments_of_faces(mesh: Mesh, f: np.ndarray, tau: float, faces: np.ndarray,
                 "is non-manifold; load the mesh through igl_slicer.intake.load_mesh to repair it"
             )
     E = mesh.edges[edge_ids]
-    fa, fb = f[E[:, 0]], f[E[:, 1]]
-    t = np.clip((tau - fa) / (fb - fa), 0.0, 1.0)  # fa != fb: the two ends lie on opposite sides
-    P = (1.0 - t)[:, None] * mesh.V[E[:, 0]] + t[:, None] * mesh.V[E[:, 1]]
+    # the point is interpolated from the edge's geometrically lower end (Mesh.vertex_rank), so it
+    # is the same bit for bit however the vertices are numbered
+    rk = mesh.vertex_rank
+    swap = rk[E[:, 0]] > rk[E[:, 1]]
+    lo_v = np.where(swap, E[:, 1], E[:, 0])
+    hi_v = np.where(swap, E[:, 0], E[:, 1])
+    fa, fb = f[lo_v], f[hi_v]
+    u = np.clip((tau - fa) / (fb - fa), 0.0, 1.0)  # fa != fb: the two ends lie on opposite sides
+    P = (1.0 - u)[:, None] * mesh.V[lo_v] + u[:, None] * mesh.V[hi_v]
+    t = np.where(swap, 1.0 - u, u)
     lengths = np.linalg.norm(P[ends[:, 1]] - P[ends[:, 0]], axis=1)
     return Segments(
         tau=tau,
@@ -349,9 +361,13 @@ def assemble(mesh: Mesh, segments: Segments, dedupe: bool = True) -> list[Polyli
     from :func:`scipy.sparse.csgraph.connected_components` and the order within each from list
     ranking (pointer jumping), both vectorised.
 
-    Deterministic order: components by segment count (descending), then lowest crossed edge id.
-    A closed curve starts at the crossing on its lowest-id edge; an open one at its tail end. The
-    direction is ``n x grad f`` (module docstring).
+    Deterministic order, from geometry only (the same for any numbering of vertices and faces):
+    components by segment count (descending), then by the coordinates of their start point and of
+    the point after it (lexicographically). A closed curve starts at its lexicographically smallest
+    point in ``(x, y, z)`` (the extreme along -x, ties along -y, then -z; a point visited twice
+    starts at the visit with the smaller next point); an open one at its tail end. The direction
+    is ``n x grad f`` (module docstring). The start is fixed here, before any resampling, so the
+    final curves of :func:`finish_polylines` are uniform samples from that geometric start.
 
     Parameters
     ----------
@@ -399,14 +415,13 @@ def assemble(mesh: Mesh, segments: Segments, dedupe: bool = True) -> list[Polyli
     is_open = np.zeros(n_comp, dtype=bool)
     is_open[label[succ < 0]] = True
 
-    # start: the chain head of an open component, the lowest tail edge of a closed one
-    key = np.where(pred < 0, -1, tails)
+    # start: the chain head of an open component, any segment of a closed one (its start is
+    # chosen by geometry below)
+    key = np.where(pred < 0, -1, 0)
     by = np.lexsort((key, label))
     first = by[np.r_[0, np.flatnonzero(np.diff(label[by])) + 1]]
     start = np.empty(n_comp, dtype=np.int64)
     start[label[first]] = first
-    min_edge = np.full(n_comp, c, dtype=np.int64)
-    np.minimum.at(min_edge, label, np.minimum(tails, heads))
 
     # cut every cycle before its start, then rank by pointer jumping (distance to chain end)
     nxt = succ.copy()
@@ -420,23 +435,43 @@ def assemble(mesh: Mesh, segments: Segments, dedupe: bool = True) -> list[Polyli
         live = live[nxt[live] >= 0]
     pos = size[label] - 1 - dist
 
-    rank = np.empty(n_comp, dtype=np.int64)
-    rank[np.lexsort((min_edge, -size))] = np.arange(n_comp)
-    seq = np.lexsort((pos, rank[label]))
-    bounds = np.r_[0, np.cumsum(size[np.argsort(rank)])]
-    comp_of_rank = np.argsort(rank)
+    seq = np.lexsort((pos, label))
+    bounds = np.r_[0, np.cumsum(size)]
 
-    out: list[Polyline] = []
-    for r in range(n_comp):
-        s = seq[bounds[r] : bounds[r + 1]]
+    built, keys = [], []
+    for c in range(n_comp):
+        s = seq[bounds[c] : bounds[c + 1]]
         idx = np.r_[tails[s[0]], heads[s]]
         pts = segments.edge_points[idx]
         eids = segments.edge_ids[idx]
         fcs = segments.faces[s]
         if dedupe:
             pts, eids, fcs = _dedupe(pts, eids, fcs)
-        out.append(Polyline(pts, bool(not is_open[comp_of_rank[r]]), r, eids, fcs))
-    return out
+        closed = bool(not is_open[c])
+        if closed and pts.shape[0] > 2:
+            pts, eids, fcs = _rotate_closed(pts, eids, fcs, _canonical_start(pts[:-1]))
+        second = pts[1] if closed and pts.shape[0] > 1 else pts[-1]
+        built.append((pts, closed, eids, fcs))
+        keys.append((-int(size[c]), *pts[0].tolist(), *second.tolist()))
+    order = sorted(range(n_comp), key=keys.__getitem__)
+    return [Polyline(built[c][0], built[c][1], r, built[c][2], built[c][3]) for r, c in enumerate(order)]
+
+
+def _canonical_start(P: np.ndarray) -> int:
+    """Start of a closed curve with distinct points ``P`` (m, 3): its lexicographically smallest
+    point in ``(x, y, z)``; if the curve visits that point twice, the visit whose next point is
+    smaller."""
+    N = np.roll(P, -1, axis=0)
+    return int(np.lexsort((N[:, 2], N[:, 1], N[:, 0], P[:, 2], P[:, 1], P[:, 0]))[0])
+
+
+def _rotate_closed(pts: np.ndarray, eids: np.ndarray, faces: np.ndarray, i: int):
+    """A closed polyline (first point repeated at the end) restarted at its point ``i``."""
+    if i == 0:
+        return pts, eids, faces
+    P = np.roll(pts[:-1], -i, axis=0)
+    E = np.roll(eids[:-1], -i)
+    return np.vstack([P, P[:1]]), np.r_[E, E[:1]], np.roll(faces, -i)
 
 
 def _dedupe(pts: np.ndarray, eids: np.ndarray, faces: np.ndarray):
@@ -670,7 +705,16 @@ class SurfaceProjector:
         )
 
     def project(self, P) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Closest surface points.
+        """Closest surface points, independent of the numbering of vertices and faces.
+
+        The AABB tree finds one closest face; the candidates are that face and every face sharing
+        a vertex with it. Each candidate's closest point is computed from its corners in
+        :attr:`Mesh.vertex_rank` order (so bit for bit the same under any renumbering or corner
+        roll). Among the candidates within ``TIE_TOL * diagonal`` of the smallest distance, the
+        winner has the lexicographically smallest closest point (coordinates rounded to that
+        tolerance), then the smallest sorted corner ranks (a geometric face key). A point on an
+        edge or vertex shared by several faces therefore always reports the same face, and a point
+        equidistant from two facets (on a symmetry plane over a concave crease) the same side.
 
         Parameters
         ----------
@@ -688,10 +732,38 @@ class SurfaceProjector:
         P = np.ascontiguousarray(P, dtype=np.float64).reshape(-1, 3)
         if P.shape[0] == 0:
             return P.copy(), np.zeros(0, np.int64), np.zeros((0, 3))
-        _, I, C = self._tree.squared_distance(self.mesh.V, self.mesh.F, P)
+        mesh = self.mesh
+        _, I, _ = self._tree.squared_distance(mesh.V, mesh.F, P)
         I = np.asarray(I, dtype=np.int64).reshape(-1)
-        C = np.asarray(C, dtype=np.float64).reshape(-1, 3)
-        return C, I, self.barycentric(C, I)
+        # candidates: the faces around the three corners of the AABB's face
+        ptr, vf = mesh.vertex_faces
+        corners = mesh.F[I].reshape(-1)
+        count = ptr[corners + 1] - ptr[corners]
+        query = np.repeat(np.arange(P.shape[0], dtype=np.int64), count.reshape(-1, 3).sum(axis=1))
+        offset = np.arange(int(count.sum()), dtype=np.int64) - np.repeat(np.cumsum(count) - count, count)
+        cand = vf[np.repeat(ptr[corners], count) + offset]
+        Fr = self._ranked_faces
+        V = mesh.V
+        C = _closest_on_triangles(P[query], V[Fr[cand, 0]], V[Fr[cand, 1]], V[Fr[cand, 2]])
+        d = np.linalg.norm(C - P[query], axis=1)
+        best = np.full(P.shape[0], np.inf)
+        np.minimum.at(best, query, d)
+        tol = TIE_TOL * max(mesh.bbox_diagonal, 1e-300)
+        near = d <= best[query] + tol
+        q, cand, C = query[near], cand[near], C[near]
+        G = np.round(C / tol)
+        R = mesh.vertex_rank[Fr[cand]]
+        pick = np.lexsort((R[:, 2], R[:, 1], R[:, 0], G[:, 2], G[:, 1], G[:, 0], q))
+        first = pick[np.r_[True, q[pick][1:] != q[pick][:-1]]]
+        Q, faces = C[first], cand[first]
+        return Q, faces, self.barycentric(Q, faces)
+
+    @cached_property
+    def _ranked_faces(self) -> np.ndarray:
+        """(m, 3) each face's corners sorted by :attr:`Mesh.vertex_rank`."""
+        F = self.mesh.F
+        order = np.argsort(self.mesh.vertex_rank[F], axis=1)
+        return np.take_along_axis(F, order, axis=1)
 
     def barycentric(self, P, faces) -> np.ndarray:
         """(k, 3) barycentric coordinates of points ``P`` (k, 3) in ``faces`` (k,), clipped to the face."""
@@ -721,6 +793,39 @@ class SurfaceProjector:
         if bad.any():
             N[bad] = self.mesh.face_normals[faces[bad]]
         return N
+
+
+def _closest_on_triangles(P: np.ndarray, A: np.ndarray, B: np.ndarray, C: np.ndarray) -> np.ndarray:
+    """Closest points of ``P`` (k, 3) on the triangles ``(A, B, C)`` (k, 3 each), by Voronoi region."""
+
+    def dot(x, y):
+        return np.einsum("ij,ij->i", x, y)
+
+    ab, ac, ap, bp, cp = B - A, C - A, P - A, P - B, P - C
+    d1, d2, d3, d4, d5, d6 = dot(ab, ap), dot(ac, ap), dot(ab, bp), dot(ac, bp), dot(ab, cp), dot(ac, cp)
+    va, vb, vc = d3 * d6 - d5 * d4, d5 * d2 - d1 * d6, d1 * d4 - d3 * d2
+
+    def ratio(num, den):
+        return np.clip(np.divide(num, den, out=np.zeros_like(num), where=den != 0), 0.0, 1.0)
+
+    t_ab = ratio(d1, d1 - d3)
+    t_ac = ratio(d2, d2 - d6)
+    t_bc = ratio(d4 - d3, (d4 - d3) + (d5 - d6))
+    den = va + vb + vc
+    v, w = ratio(vb, den), ratio(vc, den)
+    regions = [
+        (d1 <= 0) & (d2 <= 0),  # vertex A
+        (d3 >= 0) & (d4 <= d3),  # vertex B
+        (vc <= 0) & (d1 >= 0) & (d3 <= 0),  # edge AB
+        (d6 >= 0) & (d5 <= d6),  # vertex C
+        (vb <= 0) & (d2 >= 0) & (d6 <= 0),  # edge AC
+        (va <= 0) & (d4 - d3 >= 0) & (d5 - d6 >= 0),  # edge BC
+    ]
+    points = [A, B, A + t_ab[:, None] * ab, C, A + t_ac[:, None] * ac, B + t_bc[:, None] * (C - B)]
+    Q = A + v[:, None] * ab + w[:, None] * ac  # interior
+    for r, x in zip(regions[::-1], points[::-1]):  # the first region that applies wins
+        Q = np.where(r[:, None], x, Q)
+    return Q
 
 
 def _closest_on_polyline(X: np.ndarray, P: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -104,6 +104,23 @@ class Mesh:
         """A length given in mm expressed in the mesh's units."""
         return float(length_mm) / self.mm_per_unit
 
+    # ----------------------------------------------------------------- geometric order
+    @cached_property
+    def vertex_rank(self) -> np.ndarray:
+        """(n,) int64 position of each vertex in the lexicographic order of ``(x, y, z)``.
+
+        A numbering-independent total order of the vertices (ties only between coincident
+        vertices, broken by index): every tie-break that would otherwise use a vertex index (the
+        symbolic perturbation of :mod:`igl_slicer.critical`, the orientation of a crossing on an
+        edge in :mod:`igl_slicer.curves`) uses this rank, so the results do not depend on how the
+        vertices are numbered.
+        """
+        order = np.lexsort(self.V.T[::-1])
+        rank = np.empty(self.n_vertices, dtype=np.int64)
+        rank[order] = np.arange(self.n_vertices, dtype=np.int64)
+        rank.setflags(write=False)
+        return rank
+
     # ----------------------------------------------------------------- edges
     @cached_property
     def edges(self) -> np.ndarray:

@@ -151,7 +151,12 @@ def test_shared_edge_points_are_bitwise_identical(cyl):
     assert np.array_equal(np.sort(seg.ends[:, 1]), np.arange(seg.edge_ids.size))
     E = cyl.edges[seg.edge_ids]
     lin = (1 - seg.edge_t)[:, None] * cyl.V[E[:, 0]] + seg.edge_t[:, None] * cyl.V[E[:, 1]]
-    assert np.array_equal(lin, seg.edge_points)
+    assert np.allclose(lin, seg.edge_points, rtol=0, atol=1e-15)
+    # the stored point is interpolated from the end that comes first in the geometric vertex order
+    swap = cyl.vertex_rank[E[:, 0]] > cyl.vertex_rank[E[:, 1]]
+    lo, hi = np.where(swap, E[:, 1], E[:, 0]), np.where(swap, E[:, 0], E[:, 1])
+    u = np.clip((0.41 - f[lo]) / (f[hi] - f[lo]), 0, 1)
+    assert np.array_equal((1 - u)[:, None] * cyl.V[lo] + u[:, None] * cyl.V[hi], seg.edge_points)
     assert np.all((seg.edge_t >= 0) & (seg.edge_t <= 1))
     # the field interpolated at every crossing equals the level
     ft = (1 - seg.edge_t) * f[E[:, 0]] + seg.edge_t * f[E[:, 1]]
