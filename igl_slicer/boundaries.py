@@ -80,7 +80,9 @@ def classify_boundaries(mesh: Mesh, axis="z", delta: float = 0.05, solver=None, 
     Returns
     -------
     Boundaries
-        Loops in libigl's order, each with side and mean height.
+        Loops in a geometric order (by mean height, then by their lexicographically smallest
+        vertex, where each loop starts; direction as libigl gives it), each with side and mean
+        height.
 
     Raises
     ------
@@ -88,7 +90,13 @@ def classify_boundaries(mesh: Mesh, axis="z", delta: float = 0.05, solver=None, 
         Fewer than two loops, or no loop at one end of the build axis.
     """
     a = axis_vector(axis)
-    loops = mesh.boundary_loops
+    # numbering-independent order: each loop starts at its first vertex in the geometric order
+    # (Mesh.vertex_rank); loops are sorted by mean height (eq. 12, to 1e-9 of the diagonal), then
+    # by that vertex
+    rk = mesh.vertex_rank
+    loops = [np.roll(loop, -int(np.argmin(rk[loop]))) for loop in mesh.boundary_loops]
+    quantum = 1e-9 * max(mesh.bbox_diagonal, 1e-300)
+    loops.sort(key=lambda loop: (round(float((mesh.V[loop] @ a).mean()) / quantum), int(rk[loop[0]])))
     if len(loops) < 2:
         raise BoundaryError(
             f"{mesh.name}: {len(loops)} boundary loop(s); the method needs a lower and an upper "

@@ -4,7 +4,8 @@ Pipeline (every step vectorised over vertices; Python loops run only over critic
 ---------------------------------------------------------------------------------------------
 1. **Field** (eq. 2): ``f = p^a - min p^a`` along the build axis, or any finite (n,) array.
 2. **Symbolic perturbation**: vertex ``u`` is *below* ``w`` iff ``(f_u, s_u, u) < (f_w, s_w, w)``
-   lexicographically (simulation of simplicity by vertex index), where ``s`` is -1 on boundary
+   lexicographically (simulation of simplicity; ``u`` stands for the vertex's position in the
+   geometric order :attr:`Mesh.vertex_rank`, not its index), where ``s`` is -1 on boundary
    loops whose mean value is below mid-range, +1 on the others and 0 inside: at equal values a
    lower loop is below and an upper loop above its interior neighbours (an infinitesimal outward
    push). No difference ``d_i = f_v - f_i`` (eq. 3) is ever zero and the field is generic.
@@ -72,7 +73,8 @@ Refined set
   mesh.mean_edge_length`` (geodesically: the solver's distances if one is given, else graph
   Dijkstra on :attr:`Mesh.edge_graph` truncated at ``tau``; candidate pairs come from a k-d tree,
   as the Euclidean distance bounds the geodesic one from below) form clusters (single linkage). The
-  representative has the highest confidence, ties to the lowest field value then the lowest index,
+  representative has the highest confidence, ties to the lowest field value then the lowest
+  geometric rank (:attr:`Mesh.vertex_rank`),
   and carries the summed multiplicity, so the balance is kept.
 
 Confidence (eq. 6-9), made unit-free
@@ -284,8 +286,13 @@ def validate_field(field, n_vertices: int) -> np.ndarray:
     return f
 
 
-def symbolic_rank(f: np.ndarray, side: np.ndarray | None = None, interface: np.ndarray | None = None) -> np.ndarray:
-    """Position of each vertex in the ``(interface, f, side, index)`` order (simulation of simplicity).
+def symbolic_rank(
+    f: np.ndarray,
+    side: np.ndarray | None = None,
+    interface: np.ndarray | None = None,
+    tiebreak: np.ndarray | None = None,
+) -> np.ndarray:
+    """Position of each vertex in the ``(interface, f, side, tiebreak)`` order (simulation of simplicity).
 
     Parameters
     ----------
@@ -297,6 +304,9 @@ def symbolic_rank(f: np.ndarray, side: np.ndarray | None = None, interface: np.n
     interface : (n,) int, optional
         Primary key (see :func:`interface_sides`): -1 vertices come before every other vertex, +1
         after, i.e. those loops are pushed beyond the field's extremes (the refined detector).
+    tiebreak : (n,) int64, optional
+        Last key, a permutation of ``0..n-1``; default the vertex index. The pipeline passes
+        :attr:`Mesh.vertex_rank` (a geometric order), so exact ties do not depend on the numbering.
 
     Returns
     -------
@@ -304,10 +314,10 @@ def symbolic_rank(f: np.ndarray, side: np.ndarray | None = None, interface: np.n
         A permutation of ``0..n-1``; ``rank[u] < rank[w]`` iff the key of ``u`` is smaller,
         compared lexicographically (so never a tie).
     """
-    if side is None and interface is None:
+    if side is None and interface is None and tiebreak is None:
         order = np.argsort(f, kind="stable")
     else:
-        keys = [np.arange(f.size)]
+        keys = [np.arange(f.size) if tiebreak is None else np.asarray(tiebreak)]
         if side is not None:
             keys.append(side)
         keys.append(f)
@@ -604,13 +614,17 @@ def persistence_pairs(rings, edges: np.ndarray, f: np.ndarray, rank: np.ndarray)
     return dead_v, merge_v, f[merge_v] - f[dead_v]
 
 
-def _cancel_pairs(ext, sad, pers, capacity, threshold):
-    """Accept pairs with persistence < threshold, at most ``capacity[saddle]`` per saddle."""
+def _cancel_pairs(ext, sad, pers, capacity, threshold, tiebreak=None):
+    """Accept pairs with persistence < threshold, at most ``capacity[saddle]`` per saddle.
+
+    Equal persistences are decided by ``tiebreak[extremum]`` (a vertex order; default the index).
+    """
     ok = pers < threshold
     ext, sad, pers = ext[ok], sad[ok], pers[ok]
     if ext.size == 0:
         return ext, sad, pers
-    srt = np.lexsort((ext, pers, sad))  # by saddle, then persistence, then vertex
+    tb = ext if tiebreak is None else np.asarray(tiebreak)[ext]
+    srt = np.lexsort((tb, pers, sad))  # by saddle, then persistence, then vertex order
     s_sorted = sad[srt]
     first = np.ones(srt.size, dtype=bool)
     first[1:] = s_sorted[1:] != s_sorted[:-1]
@@ -619,6 +633,14 @@ def _cancel_pairs(ext, sad, pers, capacity, threshold):
     take = srt[within < capacity[s_sorted]]
     take = take[np.lexsort((ext[take], pers[take]))]
     return ext[take], sad[take], pers[take]
+
+
+def _significant(x: np.ndarray, digits: int) -> np.ndarray:
+    """``x`` rounded to ``digits`` significant digits (0 stays 0)."""
+    x = np.asarray(x, dtype=np.float64)
+    mag = np.floor(np.log10(np.abs(np.where(x == 0, 1.0, x))))
+    scale = 10.0 ** (digits - 1 - mag)
+    return np.round(x * scale) / scale
 
 
 # --------------------------------------------------------------------------------------- clustering
@@ -695,7 +717,8 @@ def find_critical_points(mesh, field=None, *, axis="z", config: CriticalConfig =
 
     # ---- raw detector with the symbolic perturbation (eq. 3-4)
     side = boundary_sides(mesh, f)
-    rank = symbolic_rank(f, side)
+    geo = mesh.vertex_rank  # geometric tie-break: the result does not depend on the numbering
+    rank = symbolic_rank(f, side, tiebreak=geo)
     raw = _detect(rings, rank)
     raw_balance = int(raw.maxima.size + raw.minima.size - raw.multiplicity.sum())
     chi = int(mesh.euler_characteristic)
@@ -718,7 +741,7 @@ def find_critical_points(mesh, field=None, *, axis="z", config: CriticalConfig =
     # ---- refined detection: interface loops pushed beyond the field's extremes
     threshold = config.persistence * frange
     iface = interface_sides(mesh, f, threshold)
-    rank_rel = rank if not iface.any() else symbolic_rank(f, side, iface)
+    rank_rel = rank if not iface.any() else symbolic_rank(f, side, iface, tiebreak=geo)
     rel = raw if rank_rel is rank else _detect(rings, rank_rel)
 
     # ---- confidence (eq. 6-9) of raw and refined candidates
@@ -748,7 +771,7 @@ def find_critical_points(mesh, field=None, *, axis="z", config: CriticalConfig =
     sad = np.concatenate([m_sad, M_sad])
     pers = np.concatenate([m_pers, M_pers])
     interior = np.concatenate([is_min[m_ext], is_max[M_ext]]) & (capacity[sad] > 0)
-    c_ext, c_sad, c_pers = _cancel_pairs(ext[interior], sad[interior], pers[interior], capacity, threshold)
+    c_ext, c_sad, c_pers = _cancel_pairs(ext[interior], sad[interior], pers[interior], capacity, threshold, geo)
     remaining = capacity.copy()
     np.subtract.at(remaining, c_sad, 1)
     dropped = np.zeros(n, dtype=bool)
@@ -762,8 +785,9 @@ def find_critical_points(mesh, field=None, *, axis="z", config: CriticalConfig =
     tau = config.cluster_radius_edges * mesh.mean_edge_length if E.size else 0.0
     labels = _cluster(mesh, live, tau, solver)
     n_clusters = int(labels.max()) + 1 if labels.size else 0
-    # representative: highest confidence, then lowest field value, then lowest index
-    pick = np.lexsort((live, f[live], -live_conf, labels))
+    # representative: highest confidence (compared to 12 significant digits, so round-off from the
+    # ring order cannot decide), then lowest field value, then the geometric vertex order
+    pick = np.lexsort((geo[live], f[live], -_significant(live_conf, 12), labels))
     first = np.ones(pick.size, dtype=bool)
     first[1:] = labels[pick][1:] != labels[pick][:-1]
     reps = pick[first]  # one per cluster, in label order

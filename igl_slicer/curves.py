@@ -733,22 +733,27 @@ class SurfaceProjector:
         if P.shape[0] == 0:
             return P.copy(), np.zeros(0, np.int64), np.zeros((0, 3))
         mesh = self.mesh
-        _, I, _ = self._tree.squared_distance(mesh.V, mesh.F, P)
+        sqrD, I, _ = self._tree.squared_distance(mesh.V, mesh.F, P)
         I = np.asarray(I, dtype=np.int64).reshape(-1)
-        # candidates: the faces around the three corners of the AABB's face
-        ptr, vf = mesh.vertex_faces
-        corners = mesh.F[I].reshape(-1)
-        count = ptr[corners + 1] - ptr[corners]
-        query = np.repeat(np.arange(P.shape[0], dtype=np.int64), count.reshape(-1, 3).sum(axis=1))
+        tol = TIE_TOL * max(mesh.bbox_diagonal, 1e-300)
+        reach = np.sqrt(np.maximum(np.asarray(sqrD, dtype=np.float64).reshape(-1), 0.0)) + 2.0 * tol
+        # candidates: the faces sharing a vertex with the AABB's face
+        ptr, ring = self._face_rings
+        count = ptr[I + 1] - ptr[I]
+        query = np.repeat(np.arange(P.shape[0], dtype=np.int64), count)
         offset = np.arange(int(count.sum()), dtype=np.int64) - np.repeat(np.cumsum(count) - count, count)
-        cand = vf[np.repeat(ptr[corners], count) + offset]
+        cand = ring[np.repeat(ptr[I], count) + offset]
+        # skip the faces whose bounding sphere lies beyond the AABB's distance (they cannot tie)
+        centre, radius = self._face_spheres
+        delta = P[query] - centre[cand]
+        keep = np.sqrt(np.einsum("ij,ij->i", delta, delta)) - radius[cand] <= reach[query]
+        query, cand = query[keep], cand[keep]
         Fr = self._ranked_faces
         V = mesh.V
         C = _closest_on_triangles(P[query], V[Fr[cand, 0]], V[Fr[cand, 1]], V[Fr[cand, 2]])
         d = np.linalg.norm(C - P[query], axis=1)
         best = np.full(P.shape[0], np.inf)
         np.minimum.at(best, query, d)
-        tol = TIE_TOL * max(mesh.bbox_diagonal, 1e-300)
         near = d <= best[query] + tol
         q, cand, C = query[near], cand[near], C[near]
         G = np.round(C / tol)
@@ -757,6 +762,27 @@ class SurfaceProjector:
         first = pick[np.r_[True, q[pick][1:] != q[pick][:-1]]]
         Q, faces = C[first], cand[first]
         return Q, faces, self.barycentric(Q, faces)
+
+    @cached_property
+    def _face_rings(self) -> tuple[np.ndarray, np.ndarray]:
+        """CSR ``(ptr, faces)``: the faces sharing a vertex with face f are ``faces[ptr[f]:ptr[f+1]]``."""
+        mesh = self.mesh
+        m = mesh.n_faces
+        A = sp.csr_matrix(
+            (np.ones(3 * m, dtype=np.int32), (np.repeat(np.arange(m), 3), mesh.F.reshape(-1))),
+            shape=(m, mesh.n_vertices),
+        )
+        R = (A @ A.T).tocsr()
+        R.sort_indices()
+        return R.indptr.astype(np.int64), R.indices.astype(np.int64)
+
+    @cached_property
+    def _face_spheres(self) -> tuple[np.ndarray, np.ndarray]:
+        """Per face, the centroid (m, 3) and the largest corner distance from it (m,)."""
+        X = self.mesh.V[self._ranked_faces]
+        centre = X.mean(axis=1)
+        radius = np.linalg.norm(X - centre[:, None, :], axis=2).max(axis=1) * (1.0 + 1e-12)
+        return centre, radius
 
     @cached_property
     def _ranked_faces(self) -> np.ndarray:
