@@ -929,9 +929,9 @@ def _loop_curve(poly: Polyline, s: int, projector: SurfaceProjector) -> Curve:
     Q = resample_polyline(P, s)
     piece = np.clip(np.searchsorted(cum, lam, side="right") - 1, 0, P.shape[0] - 2)
     faces = poly.faces[piece]
-    bary = projector.barycentric(Q, faces)
     if closed:
         faces[-1] = faces[0]
+    bary = projector.barycentric(Q, faces)
     return _make_curve(poly, Q, faces, projector.normals(faces, bary))
 
 

@@ -569,21 +569,61 @@ def test_determinism_and_face_permutation_invariance():
         for name in ("points", "normals", "faces"):
             assert np.array_equal(getattr(ca, name), getattr(cb, name))
     rng = np.random.default_rng(11)
-    perm = rng.permutation(len(F))
-    roll = rng.integers(0, 3, len(F))
-    Fp = np.stack([np.roll(row, k) for row, k in zip(F[perm], roll)])  # same orientation
-    mp = Mesh(V, Fp)
-    c = curves_at_level(mp, f, 1.2, CFG)
-    assert len(c.curves) == len(a.curves)
-    for ca, cc in zip(a.curves, c.curves):
-        assert ca.closed == cc.closed and ca.component == cc.component
-        assert np.allclose(ca.points, cc.points, atol=1e-12)
-        assert np.allclose(ca.normals, cc.normals, atol=1e-9)
-    ra = assemble(mesh, extract_segments(mesh, f, 1.2))
-    rc = assemble(mp, extract_segments(mp, f, 1.2))
-    for pa, pc in zip(ra, rc):
-        assert np.array_equal(pa.points, pc.points)  # identical raw polylines, same start
-        assert np.array_equal(perm[pc.faces], pa.faces)
+    for renumber_vertices in (False, True):
+        perm = rng.permutation(len(F))
+        roll = rng.integers(0, 3, len(F))
+        Fp = np.stack([np.roll(row, k) for row, k in zip(F[perm], roll)])  # same orientation
+        Vp, fp = V, f
+        if renumber_vertices:
+            pv = rng.permutation(len(V))  # new vertex i is old vertex pv[i]
+            new_of_old = np.empty_like(pv)
+            new_of_old[pv] = np.arange(len(V))
+            Vp, fp, Fp = V[pv], f[pv], new_of_old[Fp]
+        mp = Mesh(Vp, Fp)
+        c = curves_at_level(mp, fp, 1.2, CFG)
+        assert len(c.curves) == len(a.curves)
+        for ca, cc in zip(a.curves, c.curves):
+            assert ca.closed == cc.closed and ca.component == cc.component
+            assert np.allclose(ca.points, cc.points, atol=1e-12)
+            assert np.allclose(ca.normals, cc.normals, atol=1e-9)
+            assert np.array_equal(perm[cc.faces], ca.faces)
+        ra = assemble(mesh, extract_segments(mesh, f, 1.2))
+        rc = assemble(mp, extract_segments(mp, fp, 1.2))
+        for pa, pc in zip(ra, rc):
+            assert np.array_equal(pa.points, pc.points)  # identical raw polylines, same start
+            assert np.array_equal(perm[pc.faces], pa.faces)
+
+
+def test_closed_curve_starts_at_its_lexicographically_smallest_point():
+    V, F = cylinder(24, 9)
+    mesh = Mesh(V, F)
+    f = V[:, 2] + 0.2 * V[:, 0] * V[:, 1]
+    for poly in assemble(mesh, extract_segments(mesh, f, 0.45)):
+        assert poly.closed
+        P = poly.points[:-1]
+        assert np.array_equal(P[0], P[np.lexsort(P.T[::-1])[0]])
+    (curve,) = curves_at_level(mesh, f, 0.45, CFG).curves
+    assert np.linalg.norm(curve.points[0] - P[0]) < 0.05  # the final curve starts there too
+
+
+def test_projection_ties_broken_by_geometry():
+    # a concave crease: two facets meet at the x = 0 edge, a point on the symmetry plane above it
+    # is equally close to both, and a point straight above a shared edge or vertex hits several
+    V = np.array([[0, 0, 0], [0, 1, 0], [1, 0, 0.5], [1, 1, 0.5], [-1, 0, 0.5], [-1, 1, 0.5]], float)
+    F = np.array([[0, 2, 3], [0, 3, 1], [0, 1, 5], [0, 5, 4]])
+    P = np.array([[0.0, 0.5, 2.0], [0.0, 0.3, 0.001], [0.5, 0.5, 0.25], [0.0, 0.0, 0.3]])
+    ref = None
+    rng = np.random.default_rng(5)
+    for _ in range(12):
+        pf = rng.permutation(len(F))
+        Fp = np.stack([np.roll(row, k) for row, k in zip(F[pf], rng.integers(0, 3, len(F)))])
+        Q, faces, _ = SurfaceProjector(Mesh(V, Fp)).project(P)
+        got = (Q, pf[faces])
+        if ref is None:
+            ref = got
+        assert np.array_equal(got[0], ref[0]) and np.array_equal(got[1], ref[1])
+    # the symmetric point lands on the facet whose closest point is lexicographically smaller
+    assert ref[0][0, 0] < 0 and ref[1][0] in (2, 3)
 
 
 # ============================================================================ g_m (eq. 28)
