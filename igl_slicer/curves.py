@@ -43,10 +43,18 @@ passes near a vertex (several edges of a fan crossed at ``t`` close to 0 or 1), 
 raw points there spans a fraction of an edge while elsewhere it spans several: the cluster is
 over-weighted and the filter pulls neighbouring points toward it. After the first resampling the
 window is a fixed arc length (7 mean spacings, i.e. a few edge lengths, the scale of the
-discretisation noise the filter is meant to remove). Measured on jittered meshes at 25 levels
-placed just off vertex values (clustered crossings), final curves vs the paper's order: largest
-|f - tau| 0.031 vs 0.070 field steps per edge on a cylinder, 0.068 vs 0.083 on a curved patch,
-where the paper's order also left a 169-degree kink.
+discretisation noise the filter is meant to remove). The measured effect is in
+``benchmarks/results/measurements-curves.md``.
+
+Numbering independence. Nothing here depends on how vertices and faces are numbered or on the
+corner order of a face: crossing points are bit-identical under renumbering (see above), a closed
+curve starts at its lexicographically smallest raw point in ``(x, y, z)`` (fixed in
+:func:`assemble`, i.e. *before* the resamplings, which therefore sample the same curve from the
+same arc-length origin), components are ordered by geometry, and the surface projection breaks
+near-ties between faces by geometry (:meth:`SurfaceProjector.project`), so the reported face, the
+normal and the guard decisions that use the face are numbering-independent too. What remains is
+the round-off of the field itself (the geodesic solve). The start rule is not invariant under a
+rotation about the build axis; :mod:`igl_slicer.toolpath` re-seams closed curves anyway.
 """
 
 from __future__ import annotations

@@ -1,8 +1,8 @@
 """Toolpaths a robot can use: seam-aligned, ordered print points with frames, as CSV.
 
-Layers from :func:`igl_slicer.slicer.slice_mesh` are geometry: every closed curve starts where its
-lowest mesh edge is, so the seams (where the nozzle starts and stops a loop) scatter over the part,
-and the curves of a layer come in component order. A printer wants the opposite:
+Layers from :func:`igl_slicer.slicer.slice_mesh` are geometry: every closed curve starts at its
+lowest point along -x (then -y, -z), so the seams (where the nozzle starts and stops a loop)
+scatter over the part, and the curves of a layer come in component order. A printer wants the opposite:
 
 * **Aligned seams.** Each closed curve is rotated to start at its point nearest the previous
   layer's seam (the nearest previous seam to the curve), distances measured across the build axis
