@@ -82,13 +82,13 @@ def main():
         diag = float(np.linalg.norm(V.max(axis=0) - V.min(axis=0)))
         for cname, cfg in configs.items():
             t = time.perf_counter()
-            a = slice_mesh(Mesh(V, F), cfg)
+            a = slice_mesh(Mesh(V, F), config=cfg)
             dt = time.perf_counter() - t
             worst = [0.0, 0.0]
             same = True
             for seed in range(1, args.seeds + 1):
                 V2, F2 = renumber(V, F, seed)
-                p, g, s = displacement(a, slice_mesh(Mesh(V2, F2), cfg))
+                p, g, s = displacement(a, slice_mesh(Mesh(V2, F2), config=cfg))
                 worst = [max(worst[0], p), max(worst[1], g)]
                 same &= s
             rows.append({"part": name, "vertices": len(V), "config": cname, "diag_mm": diag,

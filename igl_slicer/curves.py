@@ -101,7 +101,8 @@ class Segments:
     edge_ids : (c,) int64
         Rows of ``mesh.edges`` crossed by the level, ascending.
     edge_t : (c,) float64
-        Crossing parameter in [0, 1] on the edge ``edges[e] = (a, b)``: point = (1-t) p_a + t p_b.
+        Crossing parameter in [0, 1] on the edge ``edges[e] = (a, b)``: point = (1-t) p_a + t p_b
+        (to round-off: the stored point is interpolated from the end first in ``Mesh.vertex_rank``).
     edge_points : (c, 3) float64
         The crossing points.
 

@@ -16,10 +16,17 @@ from igl_slicer.critical import find_critical_points
 from igl_slicer.mesh import Mesh
 from igl_slicer.slicer import slice_mesh
 
-try:  # the generators are moving to igl_slicer.examples
-    from igl_slicer.examples import branch, truss_segment, tube
-except ImportError:  # pragma: no cover - until that move lands
+# the generators are moving to igl_slicer.examples and the toolpath to igl_slicer.export: use
+# whichever this checkout has (the old location first, so an editable install elsewhere that
+# already has the new one is not picked up)
+try:
     from igl_slicer.shapes import branch, truss_segment, tube
+except ImportError:  # pragma: no cover
+    from igl_slicer.examples import branch, truss_segment, tube
+try:
+    from igl_slicer.toolpath import plan_toolpath, printpoints_csv
+except ImportError:  # pragma: no cover
+    from igl_slicer.export.toolpath import plan_toolpath, printpoints_csv
 
 REL_TOL = 1e-9
 
@@ -75,11 +82,11 @@ CONFIGS = {
 def test_layers_independent_of_numbering(parts, name, config):
     V, F = parts[name]
     cfg = CONFIGS[config]
-    a = slice_mesh(Mesh(V, F), cfg)
+    a = slice_mesh(Mesh(V, F), config=cfg)
     tol = REL_TOL * Mesh(V, F).bbox_diagonal
     for seed in (1, 2):
         V2, F2, new_of_old, pf = renumber(V, F, seed)
-        b = slice_mesh(Mesh(V2, F2), cfg)
+        b = slice_mesh(Mesh(V2, F2), config=cfg)
         assert_same_layers(a, b, tol, face_map=pf)
         # the stages above the curves: loops, saddles, field
         assert [l.side for l in a.boundaries.loops] == [l.side for l in b.boundaries.loops]
@@ -97,6 +104,8 @@ def test_rerun_is_byte_identical(parts):
     for ca, cb in zip(a.curves, b.curves):
         for name in ("points", "normals", "faces"):
             assert getattr(ca, name).tobytes() == getattr(cb, name).tobytes()
+    # and the exported toolpath text
+    assert printpoints_csv(plan_toolpath(a.layers), "mm", 15.0) == printpoints_csv(plan_toolpath(b.layers), "mm", 15.0)
 
 
 def test_critical_ties_use_geometry_not_index():
