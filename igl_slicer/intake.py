@@ -43,10 +43,12 @@ Report keys (all JSON-ready):
 
 from __future__ import annotations
 
+import errno
 import logging
 import math
 import os
 import re
+import stat
 import zipfile
 from pathlib import Path
 
@@ -173,7 +175,7 @@ def load_mesh(source, units: str = "mm", *, keep_largest: bool = False, weld_tol
     V, F = _single_component(V, F, keep_largest, report, label)
     F = _orient(V, F, report, label)
     _check_orientable(F, V.shape[0], label)
-    report["boundary_loops"] = _check_boundary(F, label)
+    report["boundary_loops"] = _check_boundary(V, F, label)
     _report_self_intersections(V, F, report, label)
 
     repairs = {k: report[k] for k in REPAIR_KEYS if report[k]}
@@ -214,14 +216,7 @@ def read_mesh_file(path) -> tuple[np.ndarray, np.ndarray, dict]:
             f"{path}: unsupported file type {ext or '(no extension)'!r}; "
             f"save the mesh as one of {', '.join(SUPPORTED_EXTENSIONS)}"
         )
-    try:
-        data = path.read_bytes()
-    except FileNotFoundError:
-        raise MeshFileError(f"{path}: no such file; check the path") from None
-    except IsADirectoryError:
-        raise MeshFileError(f"{path}: is a directory, not a mesh file") from None
-    except OSError as err:
-        raise MeshFileError(f"{path}: cannot be read ({err.strerror or err}); check its permissions") from None
+    data = _read_regular_file(path)
     if data.startswith(b"\xef\xbb\xbf"):  # UTF-8 byte-order mark of some text exporters
         data = data[3:]
     if not data.strip():
@@ -248,6 +243,58 @@ def read_mesh_file(path) -> tuple[np.ndarray, np.ndarray, dict]:
     return V, F, info
 
 
+def _describe_mode(mode: int) -> str:
+    """What a non-regular file is, for messages."""
+    kinds = [
+        (stat.S_ISDIR, "a directory"),
+        (stat.S_ISFIFO, "a named pipe (FIFO)"),
+        (stat.S_ISSOCK, "a socket"),
+        (stat.S_ISCHR, "a character device"),
+        (stat.S_ISBLK, "a block device"),
+    ]
+    return next((what for test, what in kinds if test(mode)), "not a regular file")
+
+
+def _read_regular_file(path: Path) -> bytes:
+    """The bytes of ``path``, refusing anything but a regular file (symlinks to one are followed).
+
+    A FIFO would block the read forever and a device (``/dev/zero``) never ends, so the type is
+    checked with ``os.stat`` before opening and again with ``os.fstat`` on the descriptor, which is
+    opened non-blocking (so a FIFO swapped in between cannot block either).
+    """
+    def refuse(err: OSError):
+        if err.errno == errno.ENOENT:
+            return MeshFileError(f"{path}: no such file; check the path")
+        if err.errno == errno.ELOOP:
+            return MeshFileError(f"{path}: too many levels of symbolic links (a symlink loop?); point it at the mesh file")
+        if err.errno == errno.ENOTDIR:
+            return MeshFileError(f"{path}: a component of the path is not a folder; check the path")
+        return MeshFileError(f"{path}: cannot be read ({err.strerror or err}); check its permissions")
+
+    def check(mode: int) -> None:
+        if not stat.S_ISREG(mode):
+            raise MeshFileError(
+                f"{path}: is {_describe_mode(mode)}, not a regular mesh file; give the path of a mesh file "
+                "(to read from a pipe, save the mesh to a file first)"
+            )
+
+    try:
+        check(os.stat(path).st_mode)
+        fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_NOCTTY", 0))
+    except OSError as err:
+        raise refuse(err) from None
+    try:
+        check(os.fstat(fd).st_mode)
+        chunks = []
+        while chunk := os.read(fd, 1 << 24):
+            chunks.append(chunk)
+        return b"".join(chunks)
+    except OSError as err:
+        raise refuse(err) from None
+    finally:
+        os.close(fd)
+
+
 # ====================================================================== sniffing
 def _sniff(data: bytes) -> str:
     """A short description of what ``data`` contains (``"OBJ"``, ``"STL (binary)"``, ``"a PNG image"``...)."""
@@ -267,9 +314,9 @@ def _sniff(data: bytes) -> str:
             return what
     if head.startswith(b"ply") and head[3:4] in (b"\n", b"\r"):
         return "PLY"
-    if _binary_stl_count(data) is not None:
-        return "STL (binary)"
     stripped = head.lstrip()
+    if _binary_stl_count(data) is not None and not (_is_text(head) and stripped[:5].lower() == b"solid"):
+        return "STL (binary)"
     if b"\x00" in head:
         return "binary data" if not stripped[:5].lower() == b"solid" else "STL (binary, wrong size)"
     if re.match(rb"(ST)?C?N?4?n?OFF\b", stripped):
@@ -279,6 +326,23 @@ def _sniff(data: bytes) -> str:
     if re.search(rb"(?m)^\s*[vf][ \t]", head):
         return "OBJ"
     return "text"
+
+
+_PRINTABLE = frozenset(range(32, 127)) | {9, 10, 12, 13}
+
+
+def _is_text(head: bytes) -> bool:
+    """Mostly printable ASCII (>= 95 % of the first bytes) and no NUL: a text file, not binary data."""
+    if not head or b"\x00" in head:
+        return False
+    printable = sum(b in _PRINTABLE for b in head[:4096])
+    return printable >= 0.95 * min(len(head), 4096)
+
+
+def _first_line(data: bytes, width: int = 40) -> str:
+    line = data.lstrip()[:200].splitlines()[0] if data.strip() else b""
+    text = line.decode("latin-1")
+    return repr(text[:width] + ("..." if len(text) > width else ""))
 
 
 def _article(kind: str) -> str:
@@ -399,17 +463,37 @@ _STL_RECORD = np.dtype([("normal", "<f4", (3,)), ("v", "<f4", (3, 3)), ("attr", 
 
 
 def _read_stl(data: bytes, path: Path):
+    """Binary STL when the size is exactly ``84 + 50 n`` (unless it is an ASCII STL), else ASCII.
+
+    A binary header may itself start with ``solid`` (some exporters write that), so the size decides
+    first; only a file that is text, starts with ``solid`` and has facets is ASCII regardless of size.
+    """
     n = _binary_stl_count(data)
     head = data[:4096]
-    if n is not None:
+    text = _is_text(head)
+    ascii_stl = text and head.lstrip()[:5].lower() == b"solid"
+    if n is not None and not (ascii_stl and b"facet" in head.lower()):
         corners = np.frombuffer(data, dtype=_STL_RECORD, count=n, offset=84)["v"].reshape(-1, 3)
         fmt = "stl-binary"
-    elif b"\x00" in head or head.lstrip()[:5].lower() != b"solid":
-        declared = int(np.frombuffer(data, dtype="<u4", count=1, offset=80)[0]) if len(data) >= 84 else 0
+    elif text and not ascii_stl:
         raise MeshFileError(
-            f"{path}: not a valid STL: a binary STL declaring {declared} triangles should have "
-            f"{84 + 50 * declared} bytes but the file has {len(data)}; it is truncated or not an STL, "
-            "export it again"
+            f"{path}: not a valid STL: the file is text (it starts with {_first_line(data)}) but an ASCII "
+            f"STL starts with 'solid', and at {len(data)} bytes it is not a binary STL (84 + 50 bytes per "
+            "triangle); it is not an STL mesh: export the mesh as STL again"
+        )
+    elif not ascii_stl:
+        declared = int(np.frombuffer(data, dtype="<u4", count=1, offset=80)[0]) if len(data) >= 84 else None
+        if declared is None:
+            size = f"it has {len(data)} bytes, fewer than the 84-byte header of a binary STL"
+        elif 84 + 50 * declared > len(data):
+            size = (f"its header declaring {declared} triangles needs {84 + 50 * declared} bytes but the file has "
+                    f"{len(data)} bytes: it is truncated")  # fmt: skip
+        else:
+            size = (f"its header declaring {declared} triangles needs {84 + 50 * declared} bytes but the file has "
+                    f"{len(data)} bytes: extra data follows, or it is not an STL")  # fmt: skip
+        raise MeshFileError(
+            f"{path}: not a valid STL: binary data that is not a binary STL ({size}; "
+            f"a binary STL has exactly 84 + 50 n bytes); export it again"
         )
     else:
         corners = _stl_ascii_corners(data, path)
@@ -606,12 +690,16 @@ def _read_npz(data: bytes, path: Path):
 def _check_tolerance(tol):
     if tol is None:
         return 0.0
+    if isinstance(tol, bool):
+        raise ConfigError(f"weld_tolerance must be a distance in mesh units, got {tol!r} (CLI: --weld-tolerance)")
     try:
         tol = float(tol)
     except (TypeError, ValueError):
-        raise ConfigError(f"weld_tolerance must be a number, got {tol!r}") from None
+        raise ConfigError(f"weld_tolerance must be a number, got {tol!r} (CLI: --weld-tolerance)") from None
     if not math.isfinite(tol) or tol < 0:
-        raise ConfigError(f"weld_tolerance must be a finite distance >= 0 in mesh units, got {tol}")
+        raise ConfigError(
+            f"weld_tolerance must be a finite distance >= 0 in mesh units, got {tol} (CLI: --weld-tolerance)"
+        )
     return tol
 
 
@@ -817,7 +905,7 @@ def _check_orientable(F: np.ndarray, n: int, label: str) -> None:
         )
 
 
-def _check_boundary(F: np.ndarray, label: str) -> int:
+def _check_boundary(V: np.ndarray, F: np.ndarray, label: str) -> int:
     loops = igl.boundary_loop_all(F)
     if len(loops) == 0:
         raise BoundaryError(
@@ -825,14 +913,58 @@ def _check_boundary(F: np.ndarray, label: str) -> int:
             "open surfaces: cut the part's interfaces open (delete the faces of the bottom and top "
             "caps where the part meets its neighbours or the print bed) and export again"
         )
+    seam = _unwelded_seam(V, F, loops)
     if len(loops) == 1:
         loop = np.asarray(loops[0], dtype=np.int64)
+        if seam is not None:
+            raise BoundaryError(
+                f"{label}: the surface has only one boundary loop ({loop.size} vertices, first vertices "
+                f"{first_indices(loop)}), and {seam[0]} of its vertices lie within {seam[1]:.3g} of another "
+                f"boundary vertex (first vertices {first_indices(seam[2])}): an unwelded seam, whose two sides "
+                f"were exported as separate vertices; weld it: load with weld_tolerance={seam[3]:g} "
+                f"(CLI: --weld-tolerance {seam[3]:g}, in mesh units) or merge close vertices in a modeller"
+            )
         raise BoundaryError(
             f"{label}: the surface has only one boundary loop ({loop.size} vertices, first vertices "
-            f"{first_indices(loop)}); the method needs at least two, a lower and an upper interface: "
-            "cut the part open at both ends (a disk-like patch cannot be sliced this way)"
+            f"{first_indices(loop)}); the method needs at least two, a lower and an upper interface. "
+            "A disk-like patch cannot be sliced this way: model the part as a tube open at both ends. "
+            "If the part is a tube whose seam was exported unwelded, weld it with weld_tolerance "
+            "(CLI: --weld-tolerance, in mesh units)"
         )
+    if seam is not None:
+        log.warning(
+            "%s: %d boundary vertices lie within %.3g of another boundary vertex (first vertices %s): an "
+            "unwelded seam adds boundary loops; weld it with weld_tolerance=%g (CLI: --weld-tolerance)",
+            label, seam[0], seam[1], first_indices(seam[2]), seam[3],
+        )  # fmt: skip
     return len(loops)
+
+
+def _unwelded_seam(V: np.ndarray, F: np.ndarray, loops) -> tuple | None:
+    """Boundary vertices closer to another boundary vertex than 1 % of the median edge length.
+
+    Returns ``(count, largest gap, vertex indices, suggested weld_tolerance)`` or ``None``. Such
+    pairs are the two sides of a seam that was exported without welding (cleanup already merged
+    bit-identical ones); the suggestion is the largest gap doubled, rounded up to one digit.
+    """
+    from scipy.spatial import cKDTree
+
+    if not loops:
+        return None
+    b = np.unique(np.concatenate([np.asarray(lp, dtype=np.int64) for lp in loops]))
+    E = F[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)
+    scale = float(np.median(np.linalg.norm(V[E[:, 0]] - V[E[:, 1]], axis=1)))
+    if b.size < 2 or not scale > 0:
+        return None
+    pairs = cKDTree(V[b]).query_pairs(0.01 * scale, output_type="ndarray")
+    if pairs.size == 0:
+        return None
+    gap = float(np.linalg.norm(V[b[pairs[:, 0]]] - V[b[pairs[:, 1]]], axis=1).max())
+    close = np.unique(b[pairs.reshape(-1)])
+    want = max(2 * gap, np.finfo(float).tiny)
+    digits = math.floor(math.log10(want))
+    suggest = math.ceil(want / 10**digits) * 10**digits
+    return int(close.size), gap, close, float(f"{suggest:.1g}")
 
 
 def _report_self_intersections(V, F, report: dict, label: str) -> None:
