@@ -85,3 +85,8 @@ def list_counts(label: str, counts: Sequence[int], k: int = 6) -> str:
 
 class GeodesicSourceError(SlicerInputError):
     """Geodesic source vertices are missing, out of range or not integer indices."""
+
+
+class OutputPathError(SlicerInputError):
+    """An output path cannot be written: it names a directory, FIFO, device or socket, a symlink
+    loop, a folder that is a file, or a place without write permission."""

@@ -235,7 +235,10 @@ def read_mesh_file(path) -> tuple[np.ndarray, np.ndarray, dict]:
         V, F, info = reader(data, path)
     except SlicerInputError:
         raise
-    except (ValueError, TypeError, IndexError, OverflowError, KeyError, EOFError, OSError, zipfile.BadZipFile) as err:
+    except (
+        ValueError, TypeError, IndexError, OverflowError, KeyError, EOFError, OSError, NotImplementedError,
+        zipfile.BadZipFile,
+    ) as err:  # NotImplementedError: zip compression methods or versions the zipfile module lacks
         raise MeshFileError(
             f"{path}: could not read it as {expected} ({type(err).__name__}: {err}); "
             "the file is probably truncated or corrupt: export it again"
