@@ -385,7 +385,20 @@ def _to_int(tokens: list[str], path: Path, what: str) -> np.ndarray:
     try:
         return np.array(tokens, dtype=np.int64)
     except (ValueError, OverflowError):
-        raise MeshFileError(f"{path}: {what} contain non-integer indices; the file is corrupt: export it again") from None
+        raise MeshFileError(
+            f"{path}: {what} contain non-integer or out-of-range indices; the file is corrupt: export it again"
+        ) from None
+
+
+def _count(token: str, what: str, path: Path) -> int:
+    """A record count from a PLY/OFF header: a non-negative integer, or a named error."""
+    try:
+        n = int(token)
+    except ValueError:
+        raise MeshFileError(f"{path}: the header's {what} count {token!r} is not an integer; the file is corrupt: export it again") from None
+    if n < 0:
+        raise MeshFileError(f"{path}: the header declares {n} {what}, a negative count; the file is corrupt: export it again")
+    return n
 
 
 def _reject_polygons(arity: np.ndarray, path, fmt: str) -> None:
@@ -440,7 +453,7 @@ def _read_off(data: bytes, path: Path):
     body = lines[1:] if len(header) > 1 else lines[2:]
     if len(counts) < 2:
         raise MeshFileError(f"{path}: the OFF header has no 'vertices faces edges' counts; export it again")
-    nv, nf = int(counts[0]), int(counts[1])
+    nv, nf = _count(counts[0], "vertices", path), _count(counts[1], "faces", path)
     if len(body) < nv + nf:
         raise MeshFileError(
             f"{path}: the header declares {nv} vertices and {nf} faces but the file holds only "
@@ -552,14 +565,28 @@ def _ply_header(data: bytes, path: Path):
     if end is None:
         raise MeshFileError(f"{path}: the PLY header has no end_header line: the file is truncated or corrupt")
     fmt, elements = None, []
-    for line in data[: end.start()].decode("latin-1").splitlines():
+    for number, line in enumerate(data[: end.start()].decode("latin-1").splitlines(), start=1):
         t = line.split()
         if not t or t[0] in ("comment", "obj_info", "ply"):
             continue
+        need = {"format": 2, "element": 3, "property": 3}.get(t[0], 0)
+        if t[0] == "property" and len(t) > 1 and t[1] == "list":
+            need = 5
+        if len(t) < need:
+            raise MeshFileError(
+                f"{path}: PLY header line {number} ({line.strip()!r}) is incomplete; the file is corrupt: export it again"
+            )
+        types = t[2:4] if t[0] == "property" and t[1] == "list" else t[1:2] if t[0] == "property" else []
+        unknown = [x for x in types if x not in _PLY_TYPES]
+        if unknown:
+            raise MeshFileError(
+                f"{path}: PLY header line {number} ({line.strip()!r}) uses the unknown type {unknown[0]!r}; "
+                f"PLY types are {', '.join(sorted(set(_PLY_TYPES)))}: export the file again"
+            )
         if t[0] == "format":
             fmt = t[1]
         elif t[0] == "element":
-            elements.append({"name": t[1], "count": int(t[2]), "props": []})
+            elements.append({"name": t[1], "count": _count(t[2], f"{t[1]} records", path), "props": []})
         elif t[0] == "property" and elements:
             if t[1] == "list":
                 elements[-1]["props"].append((t[4], "list", _PLY_TYPES[t[2]], _PLY_TYPES[t[3]]))
@@ -709,9 +736,12 @@ def _check_tolerance(tol):
 def _coerce_arrays(V, F, label: str) -> tuple[np.ndarray, np.ndarray]:
     """``V`` as (n, 3) float64 and ``F`` as (m, 3) int64, or a named error."""
     try:
-        V = np.ascontiguousarray(V, dtype=np.float64)
+        Va = np.asarray(V)
+        if Va.dtype.kind not in "fiu":  # complex, bool, strings, objects: not coordinates
+            raise TypeError(Va.dtype)
+        V = np.ascontiguousarray(Va, dtype=np.float64)
     except (TypeError, ValueError):
-        raise MeshFormatError(f"{label}: V must be an (n, 3) array of numbers") from None
+        raise MeshFormatError(f"{label}: V must be an (n, 3) array of real numbers") from None
     try:
         Fa = np.asarray(F)
     except ValueError:  # ragged rows: polygons of different sizes
@@ -732,6 +762,15 @@ def _coerce_arrays(V, F, label: str) -> tuple[np.ndarray, np.ndarray]:
             raise MeshFormatError(f"{label}: F holds non-integer values; pass integer vertex indices")
     elif Fa.dtype.kind not in "iu":
         raise MeshFormatError(f"{label}: F must hold integer indices, got dtype {Fa.dtype}")
+    lim = np.iinfo(np.int64)
+    if Fa.size and Fa.dtype.kind in "uf":  # values past int64 would wrap around when cast
+        huge = (Fa > lim.max) | (Fa < lim.min) if Fa.dtype.kind == "f" else Fa > lim.max
+        if huge.any():
+            big = huge.any(axis=1)
+            raise FaceIndexError(
+                f"{label}: {int(big.sum())} faces index vertices far outside 0..{V.shape[0] - 1} (first faces "
+                f"{first_indices(big)}, e.g. index {Fa[huge][0]:.6g}); the file is corrupt: export it again"
+            )
     return V, np.ascontiguousarray(Fa.reshape(-1, 3), dtype=np.int64)
 
 
