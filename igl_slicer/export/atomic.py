@@ -75,6 +75,7 @@ import sys
 import tempfile
 import threading
 from collections.abc import Callable
+from contextlib import contextmanager
 from pathlib import Path
 from typing import BinaryIO
 
@@ -181,14 +182,18 @@ def _new_mode(target: Path) -> int:
         return 0o666 & ~umask
 
 
-def _write_temp(target: Path, data, user) -> Path:
-    """Write ``data`` (bytes or a writer callback) to a fsynced temp file next to ``target``."""
+def _create_temp(target: Path, user) -> tuple[int, Path]:
+    """An empty temp file ``.<name>.<pid>.<random>.igl-tmp`` next to ``target``: (descriptor, path)."""
     try:
         target.parent.mkdir(parents=True, exist_ok=True)
         fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.{os.getpid()}.", suffix=TMP_SUFFIX, dir=target.parent)
     except OSError as err:
         raise _user_error(err, user) from None
-    tmp = Path(tmp)
+    return fd, Path(tmp)
+
+
+def _fill_temp(fd: int, tmp: Path, target: Path, data, user) -> Path:
+    """Write ``data`` (bytes or a writer callback) through ``fd`` and fsync; on failure remove ``tmp``."""
     try:
         os.fchmod(fd, _new_mode(target))  # mkstemp makes 0600
         with os.fdopen(fd, "wb") as fh:
@@ -204,6 +209,12 @@ def _write_temp(target: Path, data, user) -> Path:
             raise _user_error(err, user) from None
         raise
     return tmp
+
+
+def _write_temp(target: Path, data, user) -> Path:
+    """Write ``data`` to a fsynced temp file next to ``target``; return its path."""
+    fd, tmp = _create_temp(target, user)
+    return _fill_temp(fd, tmp, target, data, user)
 
 
 def _unlink(path: Path) -> None:
@@ -499,8 +510,26 @@ class OutputSet:
         if target in self._pending:
             raise OutputPathError(f"{path}: added twice to the same output set (as {target}); give each output its own path")
         self._recover_once(target.parent)
-        self._pending[target] = (_write_temp(target, data, path), path)
+        with self._deferring():  # the temp file is registered before a signal can strike
+            fd, tmp = _create_temp(target, path)
+            self._pending[target] = (tmp, path)
+        try:
+            _fill_temp(fd, tmp, target, data, path)
+        except BaseException:
+            del self._pending[target]
+            raise
         return target
+
+    @contextmanager
+    def _deferring(self):
+        """A short critical section: SIGTERM/SIGINT are recorded, then raised when it ends."""
+        outer, self._critical = self._critical, True
+        try:
+            yield
+        finally:
+            self._critical = outer
+        if not outer and self._deferred:
+            raise _exception_for(self._deferred.pop(0))
 
     def add_text(self, path, text: str) -> Path:
         """:meth:`add` of ``text`` encoded as UTF-8."""
