@@ -90,3 +90,8 @@ class GeodesicSourceError(SlicerInputError):
 class OutputPathError(SlicerInputError):
     """An output path cannot be written: it names a directory, FIFO, device or socket, a symlink
     loop, a folder that is a file, or a place without write permission."""
+
+
+class CoordinateRangeError(NonFiniteVertexError):
+    """Some vertex coordinates are finite but so large that lengths and areas overflow or lose all
+    precision (beyond :data:`igl_slicer.intake.MAX_COORDINATE` mesh units)."""

@@ -9,7 +9,8 @@ and non-manifold elements". :func:`load_mesh` turns a file or a ``(V, F)`` pair 
    Faces are read by our own vectorised parsers so that polygons are *rejected*, with the index of
    the first offending face, instead of being triangulated silently as the library readers do.
    STL triangle soups are welded at read time (exact duplicate corners); that is not a repair.
-2. **Raw checks**: some vertices and faces, finite coordinates, face indices in range.
+2. **Raw checks**: some vertices and faces, finite coordinates (within :data:`MAX_COORDINATE`),
+   face indices in range.
 3. **Cleanup** with pymeshlab, each repair counted in ``Mesh.report``: exact duplicate vertices,
    optional welding within ``weld_tolerance``, duplicate faces, zero-area (null) faces,
    unreferenced vertices. When nothing is repaired the input arrays are returned unchanged.
@@ -60,6 +61,7 @@ from .errors import (
     BoundaryError,
     ComponentsError,
     ConfigError,
+    CoordinateRangeError,
     DegenerateMeshError,
     FaceIndexError,
     MeshFileError,
@@ -89,6 +91,10 @@ REPAIR_KEYS: tuple[str, ...] = (
     "reoriented_faces",
     "dropped_components",
 )
+
+#: Largest accepted coordinate magnitude, in mesh units. Beyond it squared lengths overflow (from
+#: about 1e154) or float64 spacing exceeds 0.1 (from about 1e15): no real part is that large.
+MAX_COORDINATE = 1e15
 
 #: How many offending indices a report list keeps.
 MAX_REPORTED_INDICES = 10
@@ -137,7 +143,8 @@ def load_mesh(source, units: str = "mm", *, keep_largest: bool = False, weld_tol
     MeshFormatError
         Arrays of the wrong shape or type.
     NonTriangleFaceError, NonFiniteVertexError, FaceIndexError, DegenerateMeshError
-        Polygons, NaN/inf coordinates, indices out of range, no faces left.
+        Polygons, NaN/inf coordinates (or beyond :data:`MAX_COORDINATE`: CoordinateRangeError, a
+        NonFiniteVertexError), indices out of range, no faces left.
     NonManifoldError, NonOrientableError, ComponentsError, BoundaryError
         The surface violates the method's assumptions.
     ConfigError
@@ -786,6 +793,13 @@ def _check_raw(V: np.ndarray, F: np.ndarray, label: str) -> None:
             f"{label}: {int(bad_v.sum())} vertices have NaN or infinite coordinates "
             f"(first vertices {first_indices(bad_v)}); fix or delete them and export again"
         )
+    huge = (np.abs(V) > MAX_COORDINATE).any(axis=1)
+    if huge.any():
+        raise CoordinateRangeError(
+            f"{label}: {int(huge.sum())} vertices have coordinates beyond {MAX_COORDINATE:.0e} mesh units "
+            f"(first vertices {first_indices(huge)}, e.g. {V[huge][0].tolist()}); lengths would overflow: "
+            "the file is corrupt, or the units are wrong: fix or delete them and export again"
+        )
     bad_f = ((F < 0) | (F >= n)).any(axis=1)
     if bad_f.any():
         raise FaceIndexError(
@@ -995,13 +1009,17 @@ def _unwelded_seam(V: np.ndarray, F: np.ndarray, loops) -> tuple | None:
         return None
     b = np.unique(np.concatenate([np.asarray(lp, dtype=np.int64) for lp in loops]))
     E = F[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)
-    scale = float(np.median(np.linalg.norm(V[E[:, 0]] - V[E[:, 1]], axis=1)))
-    if b.size < 2 or not scale > 0:
-        return None
-    pairs = cKDTree(V[b]).query_pairs(0.01 * scale, output_type="ndarray")
-    if pairs.size == 0:
-        return None
-    gap = float(np.linalg.norm(V[b[pairs[:, 0]]] - V[b[pairs[:, 1]]], axis=1).max())
+    with np.errstate(over="ignore", invalid="ignore"):  # coordinates near 1e308 overflow squared
+        scale = float(np.median(np.linalg.norm(V[E[:, 0]] - V[E[:, 1]], axis=1)))
+        if b.size < 2 or not (math.isfinite(scale) and scale > 0):
+            return None
+        try:
+            pairs = cKDTree(V[b]).query_pairs(0.01 * scale, output_type="ndarray")
+        except ValueError:  # scipy refuses distances that overflow; such a mesh has no welding hint
+            return None
+        if pairs.size == 0:
+            return None
+        gap = float(np.linalg.norm(V[b[pairs[:, 0]]] - V[b[pairs[:, 1]]], axis=1).max())
     close = np.unique(b[pairs.reshape(-1)])
     want = max(2 * gap, np.finfo(float).tiny)
     digits = math.floor(math.log10(want))

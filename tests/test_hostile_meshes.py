@@ -44,6 +44,7 @@ from igl_slicer.errors import (
     BoundaryError,
     ComponentsError,
     ConfigError,
+    CoordinateRangeError,
     DegenerateMeshError,
     FaceIndexError,
     MeshFileError,
@@ -228,6 +229,8 @@ CORPUS = [
     ("ply-binary -inf vertex", via(write_ply_binary, "inf.ply", with_vertex(V0, 31, [0, 0, -np.inf]), F0), NonFiniteVertexError, r"\[31\]"),
     ("stl-binary NaN corner", via(write_stl_binary, "nan.stl", with_vertex(V0, 9, [np.nan] * 3), F0), NonFiniteVertexError, "NaN"),
     ("npz inf vertex", npz("inf.npz", V=with_vertex(V0, 4, [np.inf] * 3), F=F0), NonFiniteVertexError, r"\[4\]"),
+    ("ply-binary coordinate 6e293 (fuzzer find)", via(write_ply_binary, "huge.ply", with_vertex(V0, 30, [0, -1, -6.4e293]), F0), CoordinateRangeError, r"beyond 1e\+15 mesh units \(first vertices \[30\]"),
+    ("obj coordinate 1e16", put("far.obj", TUBE_OBJ.replace("v ", "v 1e16 0 0 # ", 1)), CoordinateRangeError, r"vertices \[0\]"),
     ("npz complex vertices", npz("cplx.npz", V=V0.astype(complex), F=F0), MeshFormatError, "real numbers"),
     ("npz V with 2 columns", npz("flat.npz", V=V0[:, :2], F=F0), MeshFormatError, r"shape \(n, 3\)"),
     # --- indices
