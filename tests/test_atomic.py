@@ -139,18 +139,18 @@ def test_os_errors_name_the_users_path(tmp_path, monkeypatch):
 def test_output_set_commits_together_and_discards_on_error(tmp_path):
     with OutputSet(tmp_path) as out:
         out.add(tmp_path / "a.json", b"A1")
-        out.add_text(tmp_path / "sub" / "b.csv", "B1")
+        out.add_text(tmp_path / "b.csv", "B1")
         out.add(tmp_path / "c.txt", lambda fh: fh.write(b"C1"))
         assert not (tmp_path / "a.json").exists()  # nothing visible before the commit
     assert [p.name for p in out.committed] == ["a.json", "b.csv", "c.txt"]
-    assert (tmp_path / "a.json").read_bytes() == b"A1" and (tmp_path / "sub" / "b.csv").read_text() == "B1"
+    assert (tmp_path / "a.json").read_bytes() == b"A1" and (tmp_path / "b.csv").read_text() == "B1"
     with pytest.raises(RuntimeError, match="boom"):
         with OutputSet() as out:
             out.add(tmp_path / "a.json", b"A2")
             out.add(tmp_path / "c.txt", b"C2")
             raise RuntimeError("boom")
     assert (tmp_path / "a.json").read_bytes() == b"A1" and (tmp_path / "c.txt").read_bytes() == b"C1"
-    assert leftovers(tmp_path) == [] and leftovers(tmp_path / "sub") == []
+    assert leftovers(tmp_path) == []
 
 
 def test_output_set_refuses_stdout_special_targets_and_duplicates(tmp_path):
@@ -272,3 +272,28 @@ def test_interrupted_output_set_leaves_old_or_new_set(tmp_path, signame, seed):
         assert child.returncode in expected  # SystemExit(143) / KeyboardInterrupt, or between sets
     assert leftovers(tmp_path) == []  # after SIGTERM/SIGINT without any recovery
     read_generation(tmp_path)
+
+
+def test_an_output_set_writes_into_one_folder(tmp_path):
+    with OutputSet() as out:
+        out.add(tmp_path / "a", b"a")
+        with pytest.raises(OutputPathError, match="an output set writes into one folder"):
+            out.add(tmp_path / "sub" / "b", b"b")
+    assert (tmp_path / "a").read_bytes() == b"a" and not (tmp_path / "sub" / "b").exists()
+
+
+def test_journal_is_recovered_by_the_next_set_and_live_journals_are_kept(tmp_path):
+    dead = 2**22 + 54321
+    tmp_b = tmp_path / f".b.{dead}.q{atomic.TMP_SUFFIX}"
+    tmp_b.write_text("new")
+    (tmp_path / "a").write_text("new")  # renamed before the kill
+    (tmp_path / "b").write_text("old")
+    moves = [[str(tmp_path / f".a.{dead}.q{atomic.TMP_SUFFIX}"), str(tmp_path / "a")], [str(tmp_b), str(tmp_path / "b")]]
+    journal = tmp_path / f"{atomic.JOURNAL_PREFIX}{dead}.cafe{atomic.JOURNAL_SUFFIX}"
+    journal.write_text(json.dumps({"format": atomic.JOURNAL_FORMAT, "pid": dead, "moves": moves}))
+    mine = tmp_path / f"{atomic.JOURNAL_PREFIX}{os.getpid()}.cafe{atomic.JOURNAL_SUFFIX}"
+    mine.write_text("{}")  # a live process's journal is left alone
+    with OutputSet() as out:
+        out.add(tmp_path / "c", b"c")  # recovers the folder before writing
+        assert not journal.exists() and (tmp_path / "b").read_text() == "new"
+    assert leftovers(tmp_path) == [mine.name] and (tmp_path / "c").read_bytes() == b"c"

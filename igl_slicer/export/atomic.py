@@ -29,14 +29,17 @@ temporary file is removed.
 
 Commit protocol of an :class:`OutputSet`
 -----------------------------------------
+The files of one set live in one folder (after resolving symlinks), with their temporary files and
+the journal. That keeps recovery local: :func:`recover` on the folder sees every journal that
+names a temporary file there, so it never deletes a temporary file a journal still needs.
 Renaming is atomic for one file, not for several, so a set is committed in four steps:
 
 1. **Prepare.** Each output is written to ``.<name>.<pid>.<random>.igl-tmp`` next to its (resolved)
    target and fsynced, when it is added. Nothing visible has changed yet.
 2. **Journal.** A journal ``.igl_slicer-commit.<pid>.<random>.journal`` listing every
    ``temporary -> target`` pair (JSON, format ``igl_slicer.commit/1``) is written atomically to the
-   folder that contains all targets (their common parent) and the folder is fsynced. This is the
-   commit point: from here the new set *will* be installed.
+   set's folder and the folder is fsynced. This is the commit point: from here the new set *will*
+   be installed.
 3. **Rename** each temporary file over its target; fsync the folders.
 4. **Remove** the journal; fsync its folder.
 
@@ -45,8 +48,8 @@ during step 3 leaves a journal, which :func:`recover` *rolls forward*: it rename
 that still exist over their targets (a missing one was renamed already) and removes the journal.
 Recovery runs automatically
 
-* when an :class:`OutputSet` is entered (for the folder given as ``folder=``) and, before the first
-  output in each folder is written, for that folder;
+* when an :class:`OutputSet` is entered (for the folder given as ``folder=``) and before its first
+  output is written (for the set's folder);
 * when :func:`recover` is called; the CLI should call ``recover(output_path)`` (a file or a folder)
   before it reads or writes outputs, e.g. before ``evaluate`` reads a slices file.
 
@@ -60,7 +63,8 @@ While an :class:`OutputSet` is open in the main thread, ``SIGTERM`` is converted
 and the temporary files are removed; the previous handlers are restored when the set closes. Steps
 2 to 4 and the cleanup are a critical section: a signal that arrives there is recorded, not raised,
 so it cannot split the renames, and it is raised again (``signal.raise_signal``) after the set
-closed, for the restored handler. Only ``SIGKILL`` (or a power cut) can stop a commit midway; then :func:`recover` completes it.
+closed, for the restored handler. Only ``SIGKILL`` (or a power cut) can stop a commit midway; then
+:func:`recover` completes it.
 """
 
 from __future__ import annotations
@@ -507,6 +511,12 @@ class OutputSet:
         if str(path) == STDOUT:
             raise OutputPathError("an output set cannot write to standard output (-); give file paths")
         target = resolve_target(path)
+        folders = {t.parent for t in self._pending}
+        if folders and target.parent not in folders:
+            raise OutputPathError(
+                f"{path}: an output set writes into one folder, {folders.pop()}, but this file is in "
+                f"{target.parent}; write the files of one set side by side (or use one set per folder)"
+            )
         if target in self._pending:
             raise OutputPathError(f"{path}: added twice to the same output set (as {target}); give each output its own path")
         self._recover_once(target.parent)
@@ -543,7 +553,7 @@ class OutputSet:
             return []
         critical, self._critical = self._critical, True
         try:
-            home = Path(os.path.commonpath([str(t.parent) for _, t in moves]))
+            home = moves[0][1].parent  # all targets share it (add() checks)
             journal = home / f"{JOURNAL_PREFIX}{os.getpid()}.{secrets.token_hex(4)}{JOURNAL_SUFFIX}"
             doc = {"format": JOURNAL_FORMAT, "pid": os.getpid(), "moves": [[str(a), str(b)] for a, b in moves]}
             jtmp = _write_temp(journal, json.dumps(doc).encode(), self._pending[moves[0][1]][1])
