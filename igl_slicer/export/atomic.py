@@ -573,7 +573,7 @@ class OutputSet:
                     raise OSError(
                         err.errno,
                         f"cannot install {user}: {err.strerror or err}; the journal {journal} lists the "
-                        "remaining files: fix the cause, then run igl_slicer.export.recover on its folder",
+                        "remaining files: fix the cause, then run igl_slicer.export.atomic.recover on its folder",
                         str(user),
                     ) from None
                 self._pending[target] = (None, user)
