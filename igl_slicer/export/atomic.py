@@ -94,6 +94,7 @@ STDOUT = "-"
 #: errno values that mean "this path cannot be written", reported as OutputPathError.
 _PATH_ERRNOS = {errno.EACCES, errno.EPERM, errno.EROFS, errno.ENOTDIR, errno.EISDIR, errno.ELOOP, errno.ENAMETOOLONG}
 
+#: A writer callback: called with a binary file object, writes the content to it.
 Writer = Callable[[BinaryIO], object]
 
 
@@ -196,7 +197,7 @@ def _create_temp(target: Path, user) -> tuple[int, Path]:
     return fd, Path(tmp)
 
 
-def _fill_temp(fd: int, tmp: Path, target: Path, data, user) -> Path:
+def _fill_temp(fd: int, tmp: Path, target: Path, data: bytes | Writer, user) -> Path:
     """Write ``data`` (bytes or a writer callback) through ``fd`` and fsync; on failure remove ``tmp``."""
     try:
         os.fchmod(fd, _new_mode(target))  # mkstemp makes 0600
@@ -215,7 +216,7 @@ def _fill_temp(fd: int, tmp: Path, target: Path, data, user) -> Path:
     return tmp
 
 
-def _write_temp(target: Path, data, user) -> Path:
+def _write_temp(target: Path, data: bytes | Writer, user) -> Path:
     """Write ``data`` to a fsynced temp file next to ``target``; return its path."""
     fd, tmp = _create_temp(target, user)
     return _fill_temp(fd, tmp, target, data, user)
@@ -229,7 +230,7 @@ def _unlink(path: Path) -> None:
 
 
 # ====================================================================== single files
-def atomic_write_bytes(path, data) -> Path | str:
+def atomic_write_bytes(path, data: bytes | Writer) -> Path | str:
     """Write ``data`` to ``path`` atomically (temp file in the same folder, fsync, rename).
 
     Parameters
@@ -270,7 +271,7 @@ def atomic_write_text(path, text: str) -> Path | str:
     return atomic_write_bytes(path, text.encode("utf-8"))
 
 
-def _write_stdout(data) -> str:
+def _write_stdout(data: bytes | Writer) -> str:
     out = getattr(sys.stdout, "buffer", None)
     try:
         if out is None:  # a text-only stream (e.g. replaced in tests)
@@ -484,7 +485,7 @@ class OutputSet:
             self._recovered.add(folder)
             recover(folder)
 
-    def add(self, path, data) -> Path:
+    def add(self, path, data: bytes | Writer) -> Path:
         """Write one output of the set to a temporary file next to its target.
 
         Parameters
