@@ -28,7 +28,6 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from test_intake import (
     cut_seam,
-    cylinder,
     fan,
     moebius,
     ply_header,
@@ -55,6 +54,7 @@ from igl_slicer.errors import (
     NonTriangleFaceError,
     SlicerInputError,
 )
+from igl_slicer.examples import cylinder
 from igl_slicer.intake import REPAIR_KEYS, load_mesh
 
 TIME_LIMIT_S = 10  # per corpus case; a 48-face tube loads in milliseconds
@@ -80,7 +80,13 @@ def hard_timeout(seconds: float):
 
 
 # ---------------------------------------------------------------- shapes (the tube: 32 vertices, 48 faces)
-V0, F0 = cylinder()
+def float32_tube():
+    """The tests' 8 x 4 tube (as tests/conftest.py's ``float32_tube``), float32-exact for binary STL."""
+    V, F, _, _ = cylinder(8, 4, height=1.0)
+    return V.astype(np.float32).astype(np.float64), F
+
+
+V0, F0 = float32_tube()
 
 
 def with_vertex(V, i, xyz):
