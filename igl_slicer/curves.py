@@ -72,7 +72,7 @@ from scipy.spatial import cKDTree
 from .config import CurvesConfig
 from .errors import FieldError, MeshFormatError, NonOrientableError, first_indices
 from .mesh import Mesh
-from .model import Curve
+from .model import Curve, closest_on_polylines, polyline_length
 
 log = logging.getLogger(__name__)
 
@@ -83,8 +83,6 @@ K_THETA = 0.1
 #: Near-tie tolerance of the surface projection, relative to the mesh's bounding-box diagonal:
 #: candidate faces this close to the smallest distance are ranked by geometry, not by index.
 TIE_TOL = 1e-10
-#: Point-piece pairs per block in brute-force point-to-polyline queries (bounds the memory).
-_CHUNK = 1 << 18
 
 
 # ==================================================================================== data types
@@ -181,7 +179,7 @@ class Polyline:
 
     @property
     def length(self) -> float:
-        return _polyline_length(self.points)
+        return polyline_length(self.points)
 
 
 @dataclass(frozen=True, eq=False)
@@ -835,25 +833,6 @@ def _closest_on_triangles(P: np.ndarray, A: np.ndarray, B: np.ndarray, C: np.nda
     return Q
 
 
-def _closest_on_polyline(X: np.ndarray, P: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Closest points of ``X`` (q, 3) on the polyline ``P`` (n, 3) and the piece index of each."""
-    A, D = P[:-1], np.diff(P, axis=0)
-    dd = np.einsum("ij,ij->i", D, D)
-    dd = np.where(dd > 0, dd, 1.0)
-    Q = np.zeros_like(X)
-    piece = np.zeros(X.shape[0], dtype=np.int64)
-    step = max(1, _CHUNK // max(1, A.shape[0]))
-    for i in range(0, X.shape[0], step):
-        x = X[i : i + step]
-        t = np.clip(np.einsum("qij,ij->qi", x[:, None, :] - A[None], D) / dd, 0.0, 1.0)
-        C = A[None] + t[..., None] * D[None]
-        d2 = np.einsum("qij,qij->qi", C - x[:, None, :], C - x[:, None, :])
-        j = np.argmin(d2, axis=1)
-        piece[i : i + step] = j
-        Q[i : i + step] = C[np.arange(x.shape[0]), j]
-    return Q, piece
-
-
 # ==================================================================================== one level
 def finish_polyline(mesh: Mesh, poly: Polyline, config: CurvesConfig, projector: SurfaceProjector) -> Curve:
     """Phases 5-6 for one assembled polyline (see :func:`finish_polylines`)."""
@@ -960,7 +939,7 @@ def _project_guarded(S: np.ndarray, polys, allowed: _AllowedFaces, projector: Su
         rows = np.nonzero(inner)
         for j in np.unique(curve[bad]):
             sel = bad & (curve == j)
-            Qr, piece = _closest_on_polyline(S[j, rows[1][sel]], polys[j].points)
+            _, _, Qr, piece = closest_on_polylines(S[j, rows[1][sel]], [polys[j].points])
             Qi[sel], fi[sel] = Qr, polys[j].faces[piece]
     Q = S.copy()
     Q[inner], faces[inner] = Qi, fi
@@ -1080,10 +1059,6 @@ def length_weighted_gradient(segments: Segments, face_gradient_norm) -> float:
 
 
 # ==================================================================================== helpers
-def _polyline_length(P: np.ndarray) -> float:
-    return float(np.linalg.norm(np.diff(P, axis=0), axis=1).sum()) if P.shape[0] > 1 else 0.0
-
-
 def _as_field(mesh: Mesh, f) -> np.ndarray:
     f = np.ascontiguousarray(f, dtype=np.float64)
     if f.shape != (mesh.n_vertices,):

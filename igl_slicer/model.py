@@ -70,7 +70,9 @@ def tangents(P: np.ndarray, closed: bool) -> np.ndarray:
     return unit_rows(T)
 
 
-def closest_on_polylines(X: np.ndarray, polylines: Sequence[np.ndarray]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def closest_on_polylines(
+    X: np.ndarray, polylines: Sequence[np.ndarray]
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Exact closest points of ``X`` (q, 3) on a set of polylines.
 
     Parameters
@@ -86,19 +88,24 @@ def closest_on_polylines(X: np.ndarray, polylines: Sequence[np.ndarray]) -> tupl
     which : (q,) int64
         Index of the polyline holding the closest point (-1 without segments).
     closest : (q, 3) float64
+    segment : (q,) int64
+        Index of the segment (from point i to i + 1) of that polyline holding the closest point.
     """
     X = np.ascontiguousarray(X, dtype=np.float64).reshape(-1, 3)
     polylines = [np.asarray(p, dtype=np.float64).reshape(-1, 3) for p in polylines]
     counts = np.array([max(len(p) - 1, 0) for p in polylines], dtype=np.int64)
     if counts.sum() == 0 or len(X) == 0:
-        return np.full(len(X), np.inf), np.full(len(X), -1, np.int64), np.full((len(X), 3), np.nan)
+        none = np.full(len(X), -1, np.int64)
+        return np.full(len(X), np.inf), none, np.full((len(X), 3), np.nan), none.copy()
     V = np.ascontiguousarray(np.concatenate(polylines))
     starts = np.cumsum([0] + [len(p) for p in polylines])[:-1]
     a = np.concatenate([s + np.arange(c) for s, c in zip(starts, counts)]).astype(np.int64)
     E = np.ascontiguousarray(np.stack([a, a + 1], axis=1))
     sqrD, seg, C = igl.point_mesh_squared_distance(X, V, E)  # edges as elements: exact, AABB-accelerated
+    seg = np.asarray(seg, dtype=np.int64)
     owner = np.repeat(np.arange(len(polylines)), counts)
-    return np.sqrt(np.maximum(sqrD, 0.0)), owner[np.asarray(seg, dtype=np.int64)], np.asarray(C)
+    first = np.cumsum(counts) - counts  # global index of each polyline's first segment
+    return np.sqrt(np.maximum(sqrD, 0.0)), owner[seg], np.asarray(C), seg - first[owner[seg]]
 
 
 # ==================================================================================== model
