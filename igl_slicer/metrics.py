@@ -429,6 +429,18 @@ class Evaluation:
     closed: tuple
     partial: tuple = ()
 
+    def __repr__(self) -> str:
+        s = self.summary()
+        return (
+            f"Evaluation(layers={s['layers']}, partial_layers={s['partial_layers']}, curves={s['curves']}, "
+            f"conformance={_f(s['conformance'])}, h_eff/h median={_f(s['h_eff_rel_median'])}, "
+            f"in [{H_BAND[0]}h, {H_BAND[1]}h]={_f(s['h_eff_rel_in_band'])}, "
+            f"coverage max={_f(s['coverage_max_mm'])} mm, h={_f(self.layer_height_mm)} mm)"
+        )
+
+    def __str__(self) -> str:
+        return format_table(self.summary())
+
     @property
     def n_layers(self) -> int:
         """Full layers (the controller's levels)."""

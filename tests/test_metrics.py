@@ -327,3 +327,10 @@ def test_cli_evaluate(tmp_path, capsys):
     bad = tmp_path / "bad.json"
     bad.write_text("{")
     assert main(["evaluate", str(bad), str(mesh_path)]) == 2
+
+
+def test_evaluation_prints_as_a_table_and_a_short_repr():
+    mesh, _ = tube_mesh()
+    ev = evaluate(tube_layers(z_first=1.0), mesh, H, lower=LOWER, upper=UPPER)
+    assert str(ev) == format_table(ev.summary())
+    assert repr(ev).startswith("Evaluation(layers=13,") and "conformance=1" in repr(ev) and len(repr(ev)) < 300
