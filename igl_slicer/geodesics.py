@@ -25,14 +25,21 @@ Backends
     on average on a Delaunay mesh, more on sliver-rich ones. ``min_only=True`` gives a multi-source
     query in one sweep; a batch of singleton sets is one call with ``min_only=False``.
 ``heat``
-    The heat method (Crane et al.) with the factorisation computed once and reused by every query:
-    libigl's ``heat_geodesics_precompute`` / ``heat_geodesics_solve`` on the intrinsic Delaunay
-    triangulation (``use_intrinsic_delaunay=True``) with time step ``t = t_coef * h^2``
-    (h = libigl's mean edge length). libigl shifts its output so that the *mean* over the sources
-    is 0; we then clamp negatives and set the sources to exactly 0. Option
-    ``library="potpourri3d"`` selects :class:`potpourri3d.MeshHeatMethodDistanceSolver`
-    (intrinsic Delaunay plus mollification) instead. Neither library solves several source sets
-    in one call and neither releases the GIL, so a batch is a loop of single queries.
+    The heat method (Crane et al.) on the intrinsic Delaunay triangulation
+    (``intrinsic_delaunay=True``) with time step ``t = t_coef * h^2`` (h = mean edge length),
+    everything that does not depend on the sources built once per connected component and reused
+    by every query. ``library="scipy"``: our own implementation on libigl's operators with both
+    linear systems factored by SuperLU in nested-dissection order (:func:`nested_dissection`), or
+    the Poisson step by AMG-preconditioned CG (``linear_solver="amg"``, pyamg, relative residual
+    ``tol``); natural (Neumann) boundary conditions. ``library="igl"``: libigl's
+    ``heat_geodesics_precompute`` / ``heat_geodesics_solve`` (on meshes with boundary it averages
+    the Neumann and Dirichlet solutions). ``library="potpourri3d"``:
+    :class:`potpourri3d.MeshHeatMethodDistanceSolver` (intrinsic Delaunay plus mollification).
+    The default ``"auto"`` takes libigl below ``auto_vertices`` vertices per part and scipy from
+    there on. Every library's output is shifted so that the *mean* over the sources is 0, then
+    negatives are clamped and the sources set to exactly 0. A batch is a loop of single queries.
+    Setup stages are logged at INFO with their elapsed time, and reported to an optional
+    ``progress(stage, fraction)`` callback.
 ``exact``
     Exact polyhedral (MMP, Kirsanov's implementation) distances from
     :class:`pygeodesic.geodesic.PyGeodesicAlgorithmExact`, built once per connected component.
@@ -46,7 +53,7 @@ Backends
     for vertices the propagation never reached its wrapper converts an uninitialised source index
     and may raise ``OverflowError``; its stop points only stop propagation once ``max_distance``
     is also reached.) The sub-mesh is used when it keeps at most ``truncate_fraction`` (0.8) of
-    the part's faces: building it costs about as much as propagating over 5-10 % of the part.
+    the part's faces.
     Batches run in a pool of ``workers`` (default 2) forked processes that inherit the built
     algorithm objects, longest task first (untruncated, then by decreasing radius) so that a
     short task ends the batch; a source set that occurs twice in a batch is computed once, to
@@ -54,103 +61,15 @@ Backends
     to round-off, 1e-16 relative). Small batches (fewer than 2 distinct sets or fewer than
     ``min_parallel_work`` vertex-queries) and platforms without ``fork`` run serially. Results
     do not depend on the pool: every row goes back to its place and every query is
-    deterministic. MMP can leave a reachable vertex without a distance (pygeodesic did for 1 of
-    the 80,089 vertices of the irregular benchmark cylinder); :func:`fill_unreached` gives it the
-    edge-path bound from its neighbours and logs a warning.
+    deterministic. MMP can leave a reachable vertex without a distance; :func:`fill_unreached`
+    gives it the edge-path bound from its neighbours and logs a warning.
 
-Measurements (this 2-core machine)
-----------------------------------
-``benchmarks/geodesics.py`` measures every backend against analytic distances at 5k-300k
-vertices, and their effect on slicing; its tables and figures are in
-``benchmarks/results/geodesics/`` and its conclusions in ``benchmarks/results/README.md``
-("Geodesic backends"). In short: heat (libigl) stays the default, its layers lie 0.07-0.08 layer
-heights from the exact backend's on average; exact is affordable up to ~20-40k vertices (its
-share of a 21k-vertex slicing run is ~10 s on two free cores, 17 s serially). The tables below
-are the measurements that chose the libraries and options.
-
-Open cylinders of radius 1 (mesh units), rings spaced like the columns (h = 0.045 at 20k,
-0.023 at 80k). "regular": aligned rings, one diagonal per quad (every quad a planar rectangle, so
-the polyhedral truth is known exactly). "irregular": every vertex jittered along the surface by up
-to 25 % of the spacing (boundary rings stay at z = 0 and z = H), diagonals flipped at random.
-Queries: "ring" = all bottom-ring vertices (truth: z); "single" = one vertex at mid-height (truth:
-the unrolled distance sqrt((r dtheta)^2 + dz^2)). Relative error, sources excluded, mean / max.
-Times are CPU seconds per query (best of 5; exact: one run); the machine was shared (load
-average 3.2-3.7 on 2 cores), so wall times ran up to 2x longer. "r = 0.1 H" is a single query with
-``max_distance = 0.1 H`` (2.5 % of the vertices within reach).
-
-======================  =======  ==========================  ==========================  =========
-mesh / backend          setup    ring: time, mean / max       single: time, mean / max     r = 0.1 H
-======================  =======  ==========================  ==========================  =========
-20k regular  dijkstra   0.003 s  1.6 ms    0 / 0              2.6 ms  16.5 % / 41.4 %      0.2 ms
-20k regular  heat igl   0.59 s   8.8 ms    0 / 0              8.4 ms  1.36 % / 15.8 %      9.3 ms
-20k regular  heat pp3d  0.34 s   10.2 ms   0.055 % / 0.07 %   9.5 ms  1.29 % / 15.6 %      9.6 ms
-20k regular  exact      0.045 s  0.080 s   0 / 0              0.89 s  0.004 % / 0.01 %     13 ms
-20k irreg.   dijkstra   0.003 s  3.6 ms    1.98 % / 14.1 %    3.4 ms  5.97 % / 47.2 %      0.2 ms
-20k irreg.   heat igl   0.42 s   7.2 ms    0.32 % / 10.8 %    7.1 ms  0.85 % / 11.9 %      7.2 ms
-20k irreg.   heat pp3d  0.26 s   9.7 ms    0.43 % / 11.2 %    9.6 ms  0.77 % / 11.8 %      9.7 ms
-20k irreg.   exact      0.045 s  4.9 s     0.029 % / 14.1 %   3.1 s   0.004 % / 0.01 %     20 ms
-80k regular  dijkstra   0.013 s  7.2 ms    0 / 0              15 ms   16.5 % / 41.4 %      0.8 ms
-80k regular  heat igl   5.8 s    51 ms     0 / 0              53 ms   1.23 % / 12.2 %      53 ms
-80k regular  heat pp3d  2.7 s    46 ms     0.22 % / 0.29 %    47 ms   1.30 % / 15.6 %      47 ms
-80k regular  exact      0.19 s   0.39 s    0 / 0              10.9 s  0.001 % / <0.005 %   52 ms
-80k irreg.   dijkstra   0.029 s  15 ms     1.92 % / 17.6 %    16 ms   5.49 % / 32.7 %      0.7 ms
-80k irreg.   heat igl   3.7 s    45 ms     0.31 % / 14.5 %    44 ms   0.82 % / 13.3 %      43 ms
-80k irreg.   heat pp3d  2.6 s    45 ms     0.58 % / 17.0 %    47 ms   0.82 % / 13.8 %      46 ms
-80k irreg.   exact      0.19 s   80-106 s  0.015 % / 17.6 %   48-72 s 0.001 % / 0.26 %     0.10 s
-======================  =======  ==========================  ==========================  =========
-
-The irregular ring maxima (14-18 %, exact included) are the reference's, not the solvers': next
-to the jittered bottom ring a vertex's distance to the nearest ring *vertex* exceeds its height z.
-Dijkstra's 16.5 % / 41 % on the regular mesh is lattice anisotropy (one diagonal direction: paths
-along the other diagonal are staircases, up to sqrt(2) too long). The heat maxima sit a few edges
-from the source. Truncated values agreed with the full query to 2e-16. Under heavier load CPU
-times grow too (shared caches): the two ranges for exact at 80k are runs at load 3.5 and 5.3.
-
-Batches (20k, same load): one Dijkstra call for 64 singleton sets on the irregular cylinder took
-0.35-0.40 s against 0.43-0.46 s for the loop (the per-call overhead is small next to the sweep). The exact pool
-needs free cores: 4 single-source queries on the regular 20k cylinder took 6.4 s pooled against
-10.8 s serially at load 2.0, 2.5 s against 4.3 s and 5.1 s against 6.4 s in two runs at load 3.5
-(1.25-1.7x), and in one run at load 3.5 the pool was slower (7.0 s against 5.3 s); the workers' CPU
-time per query equals the parent's, so the spread is the other jobs on the machine.
-
-Choice of the heat default: libigl. Both take the same time per query; potpourri3d's setup is
-faster (0.26-0.34 s vs 0.42-0.59 s CPU at 20k, 2.6-2.7 s vs 3.7-5.8 s at 80k). On single sources
-on the cylinders they are within 0.1 percentage point of each other (either way round); libigl
-is better on the multi-source ring of the irregular cylinders (0.31 % vs 0.43-0.58 %) and on
-every real part below, most clearly for single sources, which decides it. Relative error against pygeodesic (exact) on the
-meshes in ``shared/data`` (mean over the lower loop as source / mean of four single sources):
-
-=============  ======  ===================  ===================  ===================
-mesh           t_coef  heat libigl          heat potpourri3d     dijkstra
-=============  ======  ===================  ===================  ===================
-y_shape (2k)   1       0.49 % / 1.27 %      0.55 % / 1.46 %      1.88 % / 8.92 %
-y_shape        4       0.96 % / 2.66 %      0.98 % / 3.61 %
-vase (1.8k)    1       0.69 % / 1.25 %      0.76 % / 2.44 %      0.07 % / 12.7 %
-vase           4       1.00 % / 1.88 %      1.00 % / 4.19 %
-simple_vase    1       0.13 % / 1.16 %      0.19 % / 1.27 %      0.46 % / 7.37 %
-simple_vase    4       0.05 % / 0.93 %      0.08 % / 2.49 %
-=============  ======  ===================  ===================  ===================
-
-A larger time step helps on finely tessellated smooth surfaces (irregular 20k cylinder, single
-source: 0.85 % at t = h^2, 0.41 % at 4 h^2; 40k icosphere: 0.49 % vs 0.29 %) but hurts on the
-real, coarser parts (y_shape single sources 1.27 % -> 2.66 %), so the default stays
-``t_coef = 1`` (t = h^2, the heat method's own recommendation). The intrinsic Delaunay flag costs
-nothing per query and halves the error on non-Delaunay meshes (irregular 20k cylinder, single
-source, t = h^2: 0.85 % vs 1.53 %). The largest heat errors lie a few edges from the sources.
-
-Choice of the exact library: pygeodesic. One full single-source query on the irregular cylinder
-took 10.9 s CPU with ``igl.exact_geodesic`` (all vertices as targets) against 3.1 s with pygeodesic
-at 20k vertices (3.5x), and 0.61 s against 0.23 s at 5k; the distances agreed to 6e-9. Building
-pygeodesic's mesh costs 0.05 s at 20k and 0.2 s at 80k. On the 21k-vertex truss of the benchmark
-one query took 1.23 s CPU with pygeodesic, 1.27 s with tvb-gdist 2.9.2 (the same MMP code; its
-wheel works with numpy 2, but it rebuilds the mesh per call) and 5.64 s with ``igl.exact_geodesic``;
-tvb-gdist's working ``max_distance`` stops at the geodesic radius, which beat our sub-mesh by
-only ~10 % (1.20 s against 1.34 s CPU with 92 % of the vertices within the radius). No faster
-exact implementation installs here (the Chen-Han packages on PyPI do not build).
-
-Choice of ``truncate_fraction``: the field's saddle queries on that truss (radius 2 R_k) kept
-37-100 % of the faces; the sub-mesh took 0.34 s against 1.30 s for the full query at 37 %, 0.75 s
-against 1.23 s at 67 %, and the same time at 91 % (1.11 s), so the sub-mesh pays up to about 85 %.
+Measurements
+------------
+Accuracy, cost and the choice of libraries and defaults are measured by ``benchmarks/geodesics.py``
+and recorded in ``benchmarks/results/geodesics_notes.md`` (library choices, truncation),
+``benchmarks/results/heat_solver.md`` (the heat method's linear solvers) and
+``benchmarks/results/geodesics/``.
 """
 
 from __future__ import annotations
@@ -179,6 +98,7 @@ __all__ = [
     "HeatSolver",
     "ExactSolver",
     "make_solver",
+    "nested_dissection",
     "BACKENDS",
 ]
 
@@ -480,6 +400,159 @@ class DijkstraSolver(_SolverBase):
 
 
 # --------------------------------------------------------------------------- heat
+def nested_dissection(A: sp.spmatrix, X: np.ndarray, leaf: int = 64) -> np.ndarray:
+    """Fill-reducing order of a symmetric matrix on a mesh, by geometric nested dissection.
+
+    The vertex set is split at the median of its longest coordinate extent; the vertices of the
+    lower half that have a neighbour (a nonzero of ``A``) in the upper half form the separator.
+    Both halves are ordered the same way, recursively, down to ``leaf`` vertices, and every
+    separator comes after its two halves, so eliminating in this order keeps the fill of a
+    surface mesh near ``n log n`` (SuperLU's own orderings give 2-5x more fill on meshes).
+
+    Parameters
+    ----------
+    A : (n, n) sparse
+        Symmetric sparsity pattern (the Laplacian's).
+    X : (n, d) float64
+        Vertex coordinates.
+    leaf : int
+        Blocks of at most this many vertices are not split further.
+
+    Returns
+    -------
+    perm : (n,) int64
+        A permutation of ``range(n)``: ``A[perm][:, perm]`` is the matrix to factor.
+    """
+    A = sp.csr_matrix(A)
+    n = A.shape[0]
+    indptr, indices = A.indptr, A.indices
+    side = np.zeros(n, np.int8)
+    out: list[np.ndarray] = []
+    # explicit stack of (block, separator-or-None): a block is split into [lower, upper, separator]
+    stack: list[tuple[np.ndarray | None, np.ndarray | None]] = [(np.arange(n), None)]
+    while stack:
+        idx, sep = stack.pop()
+        if idx is None:  # both halves of this separator are done
+            out.append(sep)
+            continue
+        if idx.size <= leaf:
+            out.append(idx)
+            continue
+        P = X[idx]
+        ax = int(np.argmax(P.max(axis=0) - P.min(axis=0)))
+        low = P[:, ax] <= np.median(P[:, ax])
+        if low.all() or not low.any():
+            out.append(idx)
+            continue
+        side[idx] = np.where(low, 1, 2)
+        li = idx[low]
+        starts, counts = indptr[li], indptr[li + 1] - indptr[li]
+        flat = np.arange(int(counts.sum())) + np.repeat(starts - np.cumsum(counts) + counts, counts)
+        touches = np.zeros(li.size, bool)
+        np.logical_or.at(touches, np.repeat(np.arange(li.size), counts), side[indices[flat]] == 2)
+        side[idx] = 0
+        # pushed in reverse: lower half first, then upper, then the separator
+        stack.append((None, li[touches]))
+        stack.append((idx[~low], None))
+        stack.append((li[~touches], None))
+    return np.concatenate(out)
+
+
+class _DirectSPD:
+    """Sparse LU (SuperLU, no pivoting) of an SPD matrix in nested-dissection order; ``solve(b)``."""
+
+    def __init__(self, A: sp.spmatrix, X: np.ndarray, pin_last: bool = False):
+        from scipy.sparse.linalg import splu
+
+        perm = nested_dissection(A, X)
+        if pin_last:  # a singular Laplacian: fix the last vertex in the order to 0
+            perm = perm[:-1]
+        self.perm = perm
+        self.n = A.shape[0]
+        Ap = sp.csr_matrix(A)[perm][:, perm].tocsc()
+        self._lu = splu(Ap, permc_spec="NATURAL", diag_pivot_thresh=0.0, options={"SymmetricMode": True})
+        self.nnz = int(self._lu.L.nnz + self._lu.U.nnz)
+
+    def solve(self, b: np.ndarray) -> np.ndarray:
+        x = np.zeros(self.n)
+        x[self.perm] = self._lu.solve(b[self.perm])
+        return x
+
+
+class _AMGPoisson:
+    """Smoothed-aggregation AMG (pyamg) as CG preconditioner for the singular Laplacian."""
+
+    def __init__(self, K: sp.spmatrix, tol: float):
+        import pyamg
+
+        self._ml = pyamg.smoothed_aggregation_solver(sp.csr_matrix(K), symmetry="hermitian", max_coarse=500)
+        self.tol = tol
+        self.nnz = int(sum(level.A.nnz for level in self._ml.levels))
+        self.iterations: list[int] = []
+
+    def solve(self, b: np.ndarray) -> np.ndarray:
+        res: list[float] = []
+        x = self._ml.solve(b - b.mean(), tol=self.tol, accel="cg", maxiter=500, residuals=res)
+        self.iterations.append(len(res))
+        return x
+
+
+class _ScipyHeat:
+    """The heat method of Crane et al. on one connected mesh, with scipy's sparse solvers.
+
+    Built once: the intrinsic Delaunay cotangent Laplacian ``L`` (``igl.intrinsic_delaunay_cotmatrix``,
+    or ``igl.cotmatrix``), the intrinsic Voronoi mass matrix ``M``, a flat layout of every intrinsic
+    triangle (for gradients without the embedding), the factorisation of ``M - t L`` and a solver
+    for the Poisson system ``-L phi = b``. A query: heat step ``(M - t L) u = delta_sources``
+    (natural, i.e. Neumann, boundary conditions), ``X = -grad u / |grad u|`` per face, the
+    integrated divergence ``b = G^T A X``, then ``-L phi = b`` and the shift that makes the mean
+    over the sources 0.
+    """
+
+    def __init__(self, V, F, t_coef, intrinsic_delaunay, linear_solver, tol, stage):
+        if intrinsic_delaunay:
+            L, lengths, Fi = igl.intrinsic_delaunay_cotmatrix(V, F)
+        else:
+            L, lengths, Fi = igl.cotmatrix(V, F), igl.edge_lengths(V, F), F
+        M = igl.massmatrix_intrinsic(lengths, Fi)
+        h = float(igl.avg_edge_length(V, F))
+        self.t = t_coef * h * h
+        # flat layout: corner 0 at (0, 0), corner 1 at (l2, 0), corner 2 at (x, y), y >= 0;
+        # lengths[:, k] is the edge opposite corner k
+        l0, l1, l2 = lengths[:, 0], lengths[:, 1], lengths[:, 2]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            x = (l1 * l1 + l2 * l2 - l0 * l0) / (2.0 * l2)
+        y = np.sqrt(np.maximum(l1 * l1 - x * x, 0.0))
+        P = np.zeros((len(Fi), 3, 2))
+        P[:, 1, 0] = l2
+        P[:, 2, 0] = x
+        P[:, 2, 1] = y
+        E = np.stack([P[:, 2] - P[:, 1], P[:, 0] - P[:, 2], P[:, 1] - P[:, 0]], axis=1)  # opposite corner k
+        self.R = np.stack([-E[..., 1], E[..., 0]], axis=-1)  # rotated a quarter turn: inward normals * length
+        self.dA = l2 * y  # twice the area
+        self.F = np.ascontiguousarray(Fi)
+        self.n = len(V)
+        stage("operators")
+        K = (-L).tocsr()
+        self._heat = _DirectSPD(M + self.t * K, V)
+        stage("heat factorisation")
+        self._poisson = _DirectSPD(K, V, pin_last=True) if linear_solver == "direct" else _AMGPoisson(K, tol)
+        stage("poisson " + ("factorisation" if linear_solver == "direct" else "AMG hierarchy"))
+
+    def query(self, src: np.ndarray) -> np.ndarray:
+        delta = np.zeros(self.n)
+        delta[src] = 1.0
+        u = self._heat.solve(delta)
+        g = np.einsum("fk,fkd->fd", u[self.F], self.R)  # 2A grad u, per face, in its layout
+        norm = np.linalg.norm(g, axis=1)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            X = -g / norm[:, None]
+        X[~(norm > 0)] = 0.0
+        b = np.bincount(self.F.reshape(-1), 0.5 * np.einsum("fkd,fd->fk", self.R, X).reshape(-1), minlength=self.n)
+        phi = self._poisson.solve(b)
+        return phi - phi[src].mean()
+
+
 class HeatSolver(_PartwiseSolver):
     """Heat-method distances, factored once per connected component.
 
@@ -488,46 +561,108 @@ class HeatSolver(_PartwiseSolver):
     mesh : Mesh
         The mesh.
     t_coef : float
-        Time step ``t = t_coef * h^2`` with h the mean edge length (default 1, see module notes).
-    library : {"igl", "potpourri3d"}
-        ``"igl"`` (default): libigl's heat geodesics; ``"potpourri3d"``: geometry-central's.
+        Time step ``t = t_coef * h^2`` with h the mean edge length (default 1).
+    library : {"auto", "scipy", "igl", "potpourri3d"}
+        ``"scipy"``: our own heat method on libigl's operators and scipy's sparse solvers (the
+        factorisations in nested-dissection order, see :func:`nested_dissection`);
+        ``"igl"``: libigl's ``heat_geodesics_precompute`` / ``heat_geodesics_solve``;
+        ``"potpourri3d"``: geometry-central's. ``"auto"`` (default): ``"igl"`` for parts with
+        fewer than ``auto_vertices`` vertices, ``"scipy"`` from there on.
     intrinsic_delaunay : bool
         Work on the intrinsic Delaunay triangulation (libigl ``use_intrinsic_delaunay``;
         potpourri3d ``use_robust``, which also mollifies). Default True.
+    linear_solver : {"direct", "amg"}
+        ``"scipy"`` only: how the Poisson step is solved. ``"direct"`` (default) factors it once;
+        ``"amg"`` builds a smoothed-aggregation hierarchy (pyamg) once and runs preconditioned
+        CG per query to the relative residual ``tol`` (less memory, slower queries). The heat
+        step is always factored: its solution spans hundreds of orders of magnitude and an
+        iterative solve loses the small values far from the sources.
+    tol : float
+        Relative residual of the AMG-CG Poisson solve (default 1e-6).
+    auto_vertices : int
+        Where ``library="auto"`` switches from libigl to scipy (default 30,000 vertices).
+    progress : callable, optional
+        ``progress(stage, fraction)`` after each setup stage, ``fraction`` in (0, 1] of the
+        whole setup (estimated by vertex counts over the parts). Stages are also logged at
+        INFO with their elapsed time.
+
+    Distances follow the module contract; on every library the raw output is shifted so that
+    its mean over the sources is 0, then negatives are clamped to 0 and the sources set to 0.
     """
 
     name = "heat"
 
-    def __init__(self, mesh: Mesh, t_coef: float = 1.0, library: str = "igl", intrinsic_delaunay: bool = True):
+    def __init__(self, mesh: Mesh, t_coef: float = 1.0, library: str = "auto", intrinsic_delaunay: bool = True,
+                 linear_solver: str = "direct", tol: float = 1e-6, auto_vertices: int = 30_000, progress=None):
         super().__init__(mesh)
         if not (isinstance(t_coef, (int, float)) and np.isfinite(t_coef) and t_coef > 0):
             raise ConfigError(f"heat t_coef must be a finite number > 0, got {t_coef!r}")
-        if library not in ("igl", "potpourri3d"):
-            raise ConfigError(f"heat library must be 'igl' or 'potpourri3d', got {library!r}")
+        if library not in ("auto", "scipy", "igl", "potpourri3d"):
+            raise ConfigError(f"heat library must be 'auto', 'scipy', 'igl' or 'potpourri3d', got {library!r}")
+        if linear_solver not in ("direct", "amg"):
+            raise ConfigError(f"heat linear_solver must be 'direct' or 'amg', got {linear_solver!r}")
+        if not (isinstance(tol, (int, float)) and 0 < tol < 1):
+            raise ConfigError(f"heat tol must be a number in (0, 1), got {tol!r}")
+        if not (isinstance(auto_vertices, (int, np.integer)) and auto_vertices >= 0):
+            raise ConfigError(f"heat auto_vertices must be an integer >= 0, got {auto_vertices!r}")
+        if progress is not None and not callable(progress):
+            raise ConfigError(f"heat progress must be callable or None, got {type(progress).__name__}")
         self.t_coef = float(t_coef)
         self.library = library
         self.intrinsic_delaunay = bool(intrinsic_delaunay)
+        self.linear_solver = linear_solver
+        self.tol = float(tol)
+        self.auto_vertices = int(auto_vertices)
+        self._progress = progress
         t = time.perf_counter()
-        for part in self._parts:
-            part.solver = self._factor(part)
+        total = max(sum(len(p.V) for p in self._parts), 1)
+        done = 0
+        for i, part in enumerate(self._parts):
+            part.solver = self._factor(part, i, done / total, len(part.V) / total, t)
+            done += len(part.V)
         self.setup_seconds = time.perf_counter() - t
-        log.debug("heat (%s) factored %d part(s) in %.3f s", library, len(self._parts), self.setup_seconds)
+        log.info("heat: %d part(s), %d vertices, set up in %.2f s", len(self._parts), total, self.setup_seconds)
 
-    def _factor(self, part: _Part):
-        if self.library == "potpourri3d":
+    def part_library(self, part: _Part) -> str:
+        """The library that serves ``part`` (resolves ``"auto"`` by its vertex count)."""
+        if self.library != "auto":
+            return self.library
+        return "scipy" if len(part.V) >= self.auto_vertices else "igl"
+
+    def _factor(self, part: _Part, index: int, before: float, share: float, t0: float):
+        library = self.part_library(part)
+        weights = {"operators": 0.2, "heat factorisation": 0.6}  # of a part's setup, roughly as measured
+
+        def stage(what: str, end: float | None = None):
+            frac = before + share * (end if end is not None else weights.get(what, 1.0))
+            elapsed = time.perf_counter() - t0
+            log.info("heat setup (%s), part %d (%d vertices): %s done, %.2f s elapsed",
+                     library, index, len(part.V), what, elapsed)
+            if self._progress is not None:
+                self._progress(what, min(frac, 1.0))
+
+        if library == "scipy":
+            return _ScipyHeat(part.V, part.F, self.t_coef, self.intrinsic_delaunay, self.linear_solver,
+                              self.tol, lambda what: stage(what, weights.get(what, 1.0)))
+        if library == "potpourri3d":
             import potpourri3d as pp3d
 
-            return pp3d.MeshHeatMethodDistanceSolver(
+            solver = pp3d.MeshHeatMethodDistanceSolver(
                 part.V, part.F, t_coef=self.t_coef, use_robust=self.intrinsic_delaunay
             )
-        data = igl.HeatGeodesicsData()
-        data.use_intrinsic_delaunay = self.intrinsic_delaunay
-        h = igl.avg_edge_length(part.V, part.F)
-        igl.heat_geodesics_precompute(part.V, part.F, self.t_coef * h * h, data)
-        return data
+        else:
+            solver = igl.HeatGeodesicsData()
+            solver.use_intrinsic_delaunay = self.intrinsic_delaunay
+            h = igl.avg_edge_length(part.V, part.F)
+            igl.heat_geodesics_precompute(part.V, part.F, self.t_coef * h * h, solver)
+        stage("factorisation", 1.0)
+        return solver
 
     def _part_query(self, part, src, limit):
-        if self.library == "potpourri3d":
+        library = self.part_library(part)
+        if library == "scipy":
+            d = part.solver.query(src)
+        elif library == "potpourri3d":
             s = part.solver
             d = s.compute_distance(int(src[0])) if src.size == 1 else s.compute_distance_multisource(src)
             d = np.array(d, dtype=np.float64)
@@ -628,7 +763,7 @@ class ExactSolver(_PartwiseSolver):
         Processes for batched queries (default 2: both cores of the target machine).
     min_parallel_work : int
         Batches with fewer ``k * n`` vertex-queries than this run serially (starting the pool
-        took 20-45 ms; a full exact query takes 0.9-3 s at 20k vertices).
+        costs tens of milliseconds).
     truncate_fraction : float
         A truncated query uses the sub-mesh only if it keeps at most this fraction of the part's
         faces (default 0.8); otherwise it runs on the whole part and masks.
@@ -733,7 +868,7 @@ BACKENDS: dict[str, type[_SolverBase]] = {
 
 _OPTIONS = {
     "dijkstra": (),
-    "heat": ("t_coef", "library", "intrinsic_delaunay"),
+    "heat": ("t_coef", "library", "intrinsic_delaunay", "linear_solver", "tol", "auto_vertices", "progress"),
     "exact": ("workers", "min_parallel_work", "truncate_fraction"),
 }
 
@@ -748,7 +883,8 @@ def make_solver(mesh: Mesh, name: str | GeodesicBackend = "heat", **options) -> 
     name : {"heat", "dijkstra", "exact"} or GeodesicBackend
         The backend (see the module notes for accuracy and cost).
     **options
-        Backend options: heat ``t_coef``, ``library``, ``intrinsic_delaunay``; exact ``workers``,
+        Backend options: heat ``t_coef``, ``library``, ``intrinsic_delaunay``, ``linear_solver``,
+        ``tol``, ``auto_vertices``, ``progress``; exact ``workers``,
         ``min_parallel_work``, ``truncate_fraction``; dijkstra none.
 
     Returns
