@@ -461,17 +461,16 @@ def nested_dissection(A: sp.spmatrix, X: np.ndarray, leaf: int = 64) -> np.ndarr
 class _DirectSPD:
     """Sparse LU (SuperLU, no pivoting) of an SPD matrix in nested-dissection order; ``solve(b)``."""
 
-    def __init__(self, A: sp.spmatrix, X: np.ndarray, pin_last: bool = False):
+    def __init__(self, A: sp.spmatrix, perm: np.ndarray, pin_last: bool = False):
         from scipy.sparse.linalg import splu
 
-        perm = nested_dissection(A, X)
         if pin_last:  # a singular Laplacian: fix the last vertex in the order to 0
             perm = perm[:-1]
         self.perm = perm
         self.n = A.shape[0]
         Ap = sp.csr_matrix(A)[perm][:, perm].tocsc()
         self._lu = splu(Ap, permc_spec="NATURAL", diag_pivot_thresh=0.0, options={"SymmetricMode": True})
-        self.nnz = int(self._lu.L.nnz + self._lu.U.nnz)
+        self.nnz = int(self._lu.nnz)  # (not lu.L / lu.U: those build CSC copies of the factors)
 
     def solve(self, b: np.ndarray) -> np.ndarray:
         x = np.zeros(self.n)
@@ -534,17 +533,26 @@ class _ScipyHeat:
         self.n = len(V)
         stage("operators")
         K = (-L).tocsr()
-        self._heat = _DirectSPD(M + self.t * K, V)
+        perm = nested_dissection(K, V)  # one order for both systems: M is diagonal, the pattern is K's
+        self._heat = _DirectSPD(M + self.t * K, perm)
         stage("heat factorisation")
-        self._poisson = _DirectSPD(K, V, pin_last=True) if linear_solver == "direct" else _AMGPoisson(K, tol)
+        self._poisson = _DirectSPD(K, perm, pin_last=True) if linear_solver == "direct" else _AMGPoisson(K, tol)
         stage("poisson " + ("factorisation" if linear_solver == "direct" else "AMG hierarchy"))
 
     def query(self, src: np.ndarray) -> np.ndarray:
         delta = np.zeros(self.n)
         delta[src] = 1.0
         u = self._heat.solve(delta)
+        if not u.all():
+            log.warning(
+                "heat method: the heat step underflowed to 0 on %d of %d vertices (too many edges from "
+                "the sources for t = %.3g); their distances are unreliable: raise t_coef",
+                int((u == 0).sum()), u.size, self.t,
+            )
         g = np.einsum("fk,fkd->fd", u[self.F], self.R)  # 2A grad u, per face, in its layout
-        norm = np.linalg.norm(g, axis=1)
+        # hypot, not sqrt(x^2 + y^2): far from the sources u falls below 1e-154 and its square
+        # underflows (u spans ~200 orders of magnitude across a 300k-vertex cylinder)
+        norm = np.hypot(g[:, 0], g[:, 1])
         with np.errstate(divide="ignore", invalid="ignore"):
             X = -g / norm[:, None]
         X[~(norm > 0)] = 0.0
