@@ -403,3 +403,93 @@ def test_exact_solver_fills_vertices_the_propagation_missed(irregular, monkeypat
     assert true[1234] <= d[1234] <= true[1234] + mesh.edge_lengths.max()
     cut = s.distance([700], max_distance=0.5)  # the sub-mesh path fills too
     assert not np.isnan(cut).any() and cut[700] == 0
+
+
+# --------------------------------------------------------------------------- heat: our scipy implementation
+HEAT_SCIPY = [dict(library="scipy", linear_solver="direct"), dict(library="scipy", linear_solver="amg", tol=1e-7)]
+
+
+@pytest.mark.parametrize("options", HEAT_SCIPY, ids=["direct", "amg"])
+def test_scipy_heat_cylinder_ring_is_height(regular, irregular, options):
+    for mesh, z, _ in (regular, irregular):
+        ring = np.flatnonzero(z == 0)
+        d = make_solver(mesh, "heat", **options).distance(ring)
+        assert np.all(d[ring] == 0.0)
+        err = rel_err(d, z, ring)
+        assert err.mean() < 0.01  # the benchmark's accuracy target
+    # the regular prism: d = z to round-off (Neumann heat step on a developable strip)
+    mesh, z, _ = regular
+    ring = np.flatnonzero(z == 0)
+    assert rel_err(make_solver(mesh, "heat", **options).distance(ring), z, ring).max() < 1e-6
+
+
+@pytest.mark.parametrize("options", HEAT_SCIPY, ids=["direct", "amg"])
+def test_scipy_heat_agrees_with_libigl(irregular, options):
+    # the same discretisation (intrinsic Delaunay cotangent Laplacian, t = h^2). From the ring (a
+    # boundary loop) both give the same field; from interior vertices libigl averages its Neumann
+    # heat step with a Dirichlet one and ours is Neumann only: close, and ours no less accurate
+    mesh, z, theta = irregular
+    ref = make_solver(mesh, "heat", library="igl")
+    ours = make_solver(mesh, "heat", **options)
+    ring = np.flatnonzero(z == 0)
+    a, b = ref.distance(ring), ours.distance(ring)
+    assert np.abs(a - b).max() < (1e-6 if options["linear_solver"] == "direct" else 1e-4) * a.max()
+    for height in (0.3, z.max() / 2):
+        src = int(np.argmin(np.abs(z - height) + np.abs(theta - 1.0)))
+        a, b = ref.distance([src]), ours.distance([src])
+        assert np.abs(a - b).mean() < 0.02 * a.max()
+        truth = np.hypot(np.angle(np.exp(1j * (theta - theta[src]))), z - z[src])
+        assert rel_err(b, truth, [src]).mean() <= rel_err(a, truth, [src]).mean() + 1e-3
+
+
+def test_scipy_heat_sphere_and_batches():
+    V, F = icosphere(4)
+    mesh = Mesh(V, F)
+    solver = make_solver(mesh, "heat", library="scipy")
+    ref = np.arccos(np.clip(V @ V[7], -1.0, 1.0))
+    err = rel_err(solver.distance([7]), ref, [7]).mean()
+    assert err < MEAN_TOL["heat"]
+    assert err <= rel_err(make_solver(mesh, "heat", library="igl").distance([7]), ref, [7]).mean() + 1e-6
+    D = solver.distances([[7], [7, 100]], max_distance=[None, 0.5])
+    np.testing.assert_array_equal(D[0], solver.distance([7]))
+    assert D[1][7] == 0.0 and D[1][100] == 0.0 and np.isinf(D[1]).any()
+    assert np.all(D[1][np.isfinite(D[1])] <= 0.5)
+
+
+def test_scipy_heat_unreachable_is_inf_and_auto_switches(regular):
+    mesh, z, _ = regular
+    shifted = mesh.V + np.array([5.0, 0.0, 0.0])
+    two = Mesh(np.vstack([mesh.V, shifted, [[0.0, 0.0, 50.0]]]),
+               np.vstack([mesh.F, mesh.F + mesh.n_vertices]))  # two cylinders and an unreferenced vertex
+    solver = make_solver(two, "heat", library="auto", auto_vertices=mesh.n_vertices)  # both parts on scipy
+    assert all(solver.part_library(p) == "scipy" for p in solver._parts)
+    d = solver.distance(np.flatnonzero(z == 0))
+    n = mesh.n_vertices
+    assert np.isfinite(d[:n]).all() and np.isinf(d[n:]).all()
+    small = make_solver(mesh, "heat", auto_vertices=mesh.n_vertices + 1)
+    assert small.part_library(small._parts[0]) == "igl"
+
+
+def test_scipy_heat_options_and_progress(regular):
+    mesh = regular[0]
+    seen = []
+    make_solver(mesh, "heat", library="scipy", progress=lambda stage, fraction: seen.append((stage, fraction)))
+    assert [s for s, _ in seen] == ["operators", "heat factorisation", "poisson factorisation"]
+    fractions = [f for _, f in seen]
+    assert fractions == sorted(fractions) and fractions[-1] == 1.0
+    with pytest.raises(ConfigError, match="linear_solver"):
+        make_solver(mesh, "heat", linear_solver="cg")
+    with pytest.raises(ConfigError, match="library"):
+        make_solver(mesh, "heat", library="cholmod")
+    with pytest.raises(ConfigError, match="tol"):
+        make_solver(mesh, "heat", library="scipy", linear_solver="amg", tol=0.0)
+    with pytest.raises(ConfigError, match="progress"):
+        make_solver(mesh, "heat", progress="yes")
+
+
+def test_nested_dissection_is_a_permutation(irregular):
+    from igl_slicer.geodesics import nested_dissection
+
+    mesh = irregular[0]
+    perm = nested_dissection(mesh.edge_graph, mesh.V, leaf=16)
+    np.testing.assert_array_equal(np.sort(perm), np.arange(mesh.n_vertices))
