@@ -23,7 +23,8 @@ Backends
     :func:`scipy.sparse.csgraph.dijkstra` on :attr:`Mesh.edge_graph` (what the paper and the
     authors' code use). Shortest *edge* paths over-estimate surface distances (zig-zag), by 4-5 %
     on average on a Delaunay mesh, more on sliver-rich ones. ``min_only=True`` gives a multi-source
-    query in one sweep; a batch of singleton sets is one call with ``min_only=False``.
+    query in one sweep; a batch of untruncated singleton sets is one call with ``min_only=False``,
+    truncated sets stop at their own radius.
 ``heat``
     The heat method (Crane et al.) on the intrinsic Delaunay triangulation
     (``intrinsic_delaunay=True``) with time step ``t = t_coef * h^2`` (h = mean edge length),
@@ -386,14 +387,15 @@ class DijkstraSolver(_SolverBase):
 
     def _query_many(self, sets, limits):
         D = np.empty((len(sets), self.n_vertices))
-        single = np.array([s.size == 1 for s in sets])
-        if single.any():
-            # one sweep for every singleton set, to the largest radius (each row is masked to its own)
+        # untruncated singleton sets: one sweep (min_only=False); a truncated set stops at its own
+        # radius, which beats one sweep to the largest radius when the radii differ (saddles)
+        single = np.array([s.size == 1 and limits[i] is None for i, s in enumerate(sets)])
+        if single.sum() > 1:
             rows = np.flatnonzero(single)
-            lims = [limits[i] for i in rows]
-            lim = np.inf if any(x is None for x in lims) else max(lims)
             idx = np.array([sets[i][0] for i in rows], dtype=np.int64)
-            D[rows] = csgraph.dijkstra(self._graph, directed=True, indices=idx, min_only=False, limit=lim)
+            D[rows] = csgraph.dijkstra(self._graph, directed=True, indices=idx, min_only=False)
+        else:
+            single[:] = False
         for i in np.flatnonzero(~single):
             D[i] = self._query(sets[i], limits[i])
         return D
