@@ -137,7 +137,8 @@ def load_case(name: str, size: int | None = None):
             path = Path(tmp) / "truss.npz"
             np.savez(path, V=shape.V, F=shape.F)
             return load_mesh(path, units="mm"), TRUSS_LAYER_HEIGHT_MM
-    return load_mesh(DATA / name, units="mm"), DATA_LAYER_HEIGHT_MM[name]
+    # facade_infill has several components: slice the largest, as the comparative study does
+    return load_mesh(DATA / name, units="mm", keep_largest=True), DATA_LAYER_HEIGHT_MM[name]
 
 
 def ours_child(name: str, size: int, out: Path) -> None:
