@@ -55,6 +55,8 @@ OUT = Path(__file__).resolve().parent / "results" / "geodesics"
 BACKENDS: dict[str, tuple[str, dict]] = {
     "dijkstra": ("dijkstra", {}),
     "heat": ("heat", {}),
+    "heat-igl": ("heat", {"library": "igl"}),
+    "heat-scipy": ("heat", {"library": "scipy"}),
     "heat-pp3d": ("heat", {"library": "potpourri3d"}),
     "exact": ("exact", {}),
 }
@@ -62,7 +64,8 @@ BACKENDS: dict[str, tuple[str, dict]] = {
 KINDS = ("cylinder-regular", "cylinder-irregular", "sphere-regular", "sphere-irregular")
 #: honest upper bounds of the mean relative error per backend on these meshes from ~1k vertices
 #: on (dijkstra: lattice anisotropy on the icosahedral sphere, about 8.5 %)
-MEAN_TOLERANCE = {"dijkstra": 0.10, "heat": 0.02, "heat-pp3d": 0.02, "exact": 0.002}
+MEAN_TOLERANCE = {"dijkstra": 0.10, "heat": 0.02, "heat-igl": 0.02, "heat-scipy": 0.02, "heat-pp3d": 0.02,
+                  "exact": 0.002}
 #: time of one query grows about like n^SCALING (exact; the others grow slower)
 SCALING = 1.5
 
@@ -777,7 +780,9 @@ def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--quick", action="store_true", help="small sizes and one small truss (about a minute)")
     p.add_argument("--sizes", type=int, nargs="+", help="vertex counts of the accuracy meshes")
-    p.add_argument("--backends", nargs="+", choices=list(BACKENDS), default=list(BACKENDS))
+    p.add_argument("--backends", nargs="+", choices=list(BACKENDS),
+                   default=[b for b in BACKENDS if b not in ("heat-igl", "heat-scipy")],
+                   help="heat = the default (library 'auto'); heat-igl / heat-scipy force a library")
     p.add_argument("--kinds", nargs="+", choices=KINDS, default=list(KINDS))
     p.add_argument("--trusses", nargs="*", help="truss cases NAME:VERTICES for the slicing part (none: skip it)")
     p.add_argument("--share-size", type=int, help="truss size of the exact-share part (0: skip it)")

@@ -530,7 +530,6 @@ class _ScipyHeat:
         P[:, 2, 1] = y
         E = np.stack([P[:, 2] - P[:, 1], P[:, 0] - P[:, 2], P[:, 1] - P[:, 0]], axis=1)  # opposite corner k
         self.R = np.stack([-E[..., 1], E[..., 0]], axis=-1)  # rotated a quarter turn: inward normals * length
-        self.dA = l2 * y  # twice the area
         self.F = np.ascontiguousarray(Fi)
         self.n = len(V)
         stage("operators")
