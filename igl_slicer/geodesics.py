@@ -484,7 +484,12 @@ class _AMGPoisson:
     """Smoothed-aggregation AMG (pyamg) as CG preconditioner for the singular Laplacian."""
 
     def __init__(self, K: sp.spmatrix, tol: float):
-        import pyamg
+        try:
+            import pyamg
+        except ImportError as err:
+            raise ConfigError(
+                "heat linear_solver='amg' needs pyamg (pip install pyamg); or use linear_solver='direct'"
+            ) from err
 
         self._ml = pyamg.smoothed_aggregation_solver(sp.csr_matrix(K), symmetry="hermitian", max_coarse=500)
         self.tol = tol
