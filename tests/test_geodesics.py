@@ -411,16 +411,14 @@ HEAT_SCIPY = [dict(library="scipy", linear_solver="direct"), dict(library="scipy
 
 @pytest.mark.parametrize("options", HEAT_SCIPY, ids=["direct", "amg"])
 def test_scipy_heat_cylinder_ring_is_height(regular, irregular, options):
-    for mesh, z, _ in (regular, irregular):
+    for which, (mesh, z, _) in (("regular", regular), ("irregular", irregular)):
         ring = np.flatnonzero(z == 0)
         d = make_solver(mesh, "heat", **options).distance(ring)
         assert np.all(d[ring] == 0.0)
         err = rel_err(d, z, ring)
         assert err.mean() < 0.01  # the benchmark's accuracy target
-    # the regular prism: d = z to round-off (Neumann heat step on a developable strip)
-    mesh, z, _ = regular
-    ring = np.flatnonzero(z == 0)
-    assert rel_err(make_solver(mesh, "heat", **options).distance(ring), z, ring).max() < 1e-6
+        if which == "regular":  # the prism: d = z to round-off (Neumann heat step on a developable strip)
+            assert err.max() < 1e-6
 
 
 @pytest.mark.parametrize("options", HEAT_SCIPY, ids=["direct", "amg"])
