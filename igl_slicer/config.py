@@ -105,8 +105,17 @@ class MiddleRule(str, Enum):
 class HeatLibrary(str, Enum):
     """Implementation of the heat method."""
 
+    AUTO = "auto"  #: libigl below ``auto_vertices`` vertices per part, scipy from there on
+    SCIPY = "scipy"  #: ours on libigl's intrinsic operators, factored once with SuperLU
     IGL = "igl"  #: libigl's heat_geodesics
     POTPOURRI3D = "potpourri3d"  #: geometry-central's, through potpourri3d
+
+
+class LinearSolver(str, Enum):
+    """How the scipy heat method solves its Poisson step."""
+
+    DIRECT = "direct"  #: factored once (fast queries)
+    AMG = "amg"  #: AMG-preconditioned CG per query (less memory, slower queries)
 
 
 # ============================================================================ metadata
@@ -416,8 +425,12 @@ class HeatOptions(_Section):
 
     _key: ClassVar[str] = "geodesic.heat"
     t_coef: float = setting(1.0, "heat time step", unit="mean squared edge lengths", lo=0.0, lo_open=True)
-    library: HeatLibrary = setting(HeatLibrary.IGL, "implementation of the heat method")
+    library: HeatLibrary = setting(HeatLibrary.AUTO, "implementation of the heat method")
     intrinsic_delaunay: bool = setting(True, "factor the intrinsic Delaunay Laplacian (robust on poor triangles)")
+    linear_solver: LinearSolver = setting(LinearSolver.DIRECT, "scipy heat method: how the Poisson step is solved")
+    tol: float = setting(1e-6, "scipy heat method with amg: relative residual of CG", lo=0.0, hi=1.0,
+                         lo_open=True, hi_open=True)
+    auto_vertices: int = setting(30_000, "library auto: vertices per part from which scipy is used", lo=0)
 
 
 @dataclass(frozen=True)

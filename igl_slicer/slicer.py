@@ -167,11 +167,15 @@ class Slicer:
         The default configuration of :meth:`slice`.
     solver : GeodesicSolver, optional
         A solver already built for ``mesh`` with the config's backend (e.g. shared by benchmarks).
+    on_setup : callable, optional
+        ``on_setup(stage, fraction)`` while a geodesic solver factors (the heat method's setup
+        takes tens of seconds on 300k vertices); the CLI draws it.
     """
 
-    def __init__(self, mesh: Mesh, config: SliceConfig | None = None, *, solver=None):
+    def __init__(self, mesh: Mesh, config: SliceConfig | None = None, *, solver=None, on_setup=None):
         self.mesh = mesh
         self.config = config if config is not None else SliceConfig()
+        self.on_setup = on_setup
         self._solvers: dict[str, _MemoSolver] = {}
         if solver is not None:
             self._solvers[_geodesic_key(self.config)] = _MemoSolver(solver)
@@ -184,7 +188,7 @@ class Slicer:
         key = _geodesic_key(config)
         if key not in self._solvers:
             g = config.geodesic
-            self._solvers[key] = _MemoSolver(make_solver(self.mesh, g.backend, **g.options()))
+            self._solvers[key] = _MemoSolver(make_solver(self.mesh, g.backend, progress=self.on_setup, **g.options()))
         return self._solvers[key]
 
     def features(self, config: SliceConfig | None = None) -> tuple[Boundaries, CriticalPoints]:

@@ -261,7 +261,8 @@ def test_geodesic_as_string_and_as_table(tmp_path):
     c = SliceConfig().replace(**{"geodesic.heat.t_coef": 3.0}).replace(geodesic="exact")
     assert c.geodesic.backend is GeodesicBackend.EXACT and c.geodesic.heat.t_coef == 3.0
     c = c.replace(**{"geodesic.backend": "heat"})
-    assert c.geodesic.options() == {"t_coef": 3.0, "library": "igl", "intrinsic_delaunay": True}
+    assert c.geodesic.options() == {"t_coef": 3.0, "library": "auto", "intrinsic_delaunay": True,
+                                    "linear_solver": "direct", "tol": 1e-6, "auto_vertices": 30000}
 
 
 def test_replace_accepts_sections_tables_and_dotted_keys():
@@ -301,7 +302,7 @@ def test_options_reach_make_solver(monkeypatch):
     class Stop(Exception):
         pass
 
-    def fake(mesh, backend, **options):
+    def fake(mesh, backend, *, progress=None, **options):
         seen.update(backend=backend, options=options)
         raise Stop
 
@@ -322,7 +323,7 @@ def test_make_solver_checks_options_against_the_dataclass():
     mesh = Mesh(s.V, s.F)
     cfg = SliceConfig().replace(**{"geodesic.heat.t_coef": 2, "geodesic.heat.intrinsic_delaunay": False})
     solver = geodesics.make_solver(mesh, cfg.geodesic.backend, **cfg.geodesic.options())
-    assert solver.t_coef == 2.0 and solver.intrinsic_delaunay is False and solver.library == "igl"
+    assert solver.t_coef == 2.0 and solver.intrinsic_delaunay is False and solver.library == "auto"
     exact = geodesics.make_solver(mesh, "exact", **SliceConfig(geodesic="exact").geodesic.options())
     assert exact.workers == 2 and exact.truncate_fraction == 0.8
     with pytest.raises(ConfigError, match="unknown option"):
