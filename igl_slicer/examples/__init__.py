@@ -3,7 +3,8 @@
 Generators
 ----------
 :func:`tube` (analytic open cylinder), :func:`branch` (a Y), :func:`ladder` (two tubes and
-inclined rungs) and :func:`truss_segment` (a cut of a planar truss beam) return a :class:`Shape`
+inclined rungs) and :func:`truss_segment` (a cut of a planar truss beam), and the parts with a loop at mid-height
+:func:`t_pipe`, :func:`flanged_tube` and :func:`drooping_branch` (:mod:`.fittings`) return a :class:`Shape`
 ``(V, F, genus, n_lower, n_upper)``: an open, consistently oriented, edge- and vertex-manifold
 triangle surface in millimetres, one connected component, normals pointing out of the material
 (away from each member's axis), build axis +z, whose boundary loops lie exactly (1e-9 mm) on their
@@ -38,6 +39,7 @@ import numpy as np
 
 from ..mesh import Mesh
 from ._checks import Shape, check_shape, enclosed_volume
+from .fittings import drooping_branch, flanged_tube, t_pipe
 from .trusses import ladder, truss_segment
 from .tubes import Cylinder, branch, cylinder, tube
 
@@ -47,10 +49,13 @@ __all__ = [
     "branch",
     "check_shape",
     "cylinder",
+    "drooping_branch",
     "enclosed_volume",
     "example_path",
+    "flanged_tube",
     "ladder",
     "load_example",
+    "t_pipe",
     "truss_segment",
     "tube",
 ]
