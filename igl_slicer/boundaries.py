@@ -1,42 +1,104 @@
 """Boundary loops as lower and upper interfaces (paper sec. 2.1.2-2.1.3, eq. 11-14).
 
 Every loop's mean position along the build axis (eq. 12) is compared with the range of loop means:
-a loop within ``delta`` of the highest mean is an upper interface (eq. 13), within ``delta`` of the
-lowest a lower interface (eq. 14). A loop in the middle range is assigned to the side of the
-geodesically nearest classified loop (the paper's rule for intermediate openings).
+a loop within ``delta`` of the highest mean is an upper interface (eq. 13, rule ``top``), within
+``delta`` of the lowest a lower interface (eq. 14, rule ``bottom``). A loop in the middle range is
+decided by the ``middle`` rule:
+
+``printable`` (default)
+    A lower interface is a loop a print can *start* on: the surface leaves it upwards, within
+    ``max_rise_deg`` (45) of +axis, and nothing of the part lies directly below it. The *rise* of
+    a loop is the length-weighted mean, over its edges, of the angle between +axis and the inward
+    conormal (the direction in the surface, perpendicular to the edge, into the surface): 0 for
+    the bottom cut of a vertical tube, 90 for a flange rim or a side outlet, 180 for a top cut.
+    *Below* is measured by casting a ray from every loop vertex along -axis against the mesh
+    (``mesh.aabb``); hits within two rings of the loop or closer than two mean edge lengths are
+    the loop's own neighbourhood and ignored. The loop is lower iff ``rise < max_rise_deg`` and
+    at most ``max_below_fraction`` (5 %) of its rays hit the part: a staggered bottom cut of a
+    chord (it rests on the segment below) is lower; a flange rim, a sideways outlet, a drooping
+    arm's rim and a staggered top cut are upper. ``margin`` is ``|rise - max_rise_deg|`` in
+    degrees, or the fraction of rays that hit when the part below decided it.
+``material``
+    The side the surface leaves the loop towards: down (mean height of the interior neighbours
+    below the loop's) is upper, otherwise lower. ``margin``: the mean height step to the interior
+    neighbours over their mean distance (a slope in [0, 1]).
+``geodesic``
+    The paper's: the side of the geodesically nearest classified loop. ``margin``:
+    ``|d_up - d_lo| / (d_up + d_lo)``.
+
+For eq. 13-14 ``margin`` is the distance of the loop's mean height inside its band, over the
+spread of loop means. Loops get stable ``id`` s: their position in a geometric order (mean height,
+then centroid x, y, z, quantised at 1e-6 of the bounding-box diagonal), not libigl's order, which
+depends on the vertex numbering; :attr:`Boundaries.loops` is in id order.
+
+Overrides: ``lower=[ids]``, ``upper=[ids]`` and compas_slicer boundary files
+``boundary_files=(LOW.json, HIGH.json)`` (each a JSON list of vertex indices). Every vertex of a
+file must lie on a boundary loop; a loop is named by a file when any of its vertices is listed
+(a loop is one interface and is never split; a partly listed loop is logged with its coverage).
+Loops no override names keep the automatic side. A loop id that does not exist, a loop named both
+lower and upper, or an assignment that leaves no lower or no upper loop is a :class:`BoundaryError`.
+
+A lower interface a print cannot start on (not rule ``bottom``, and rising steeper than
+``max_rise_deg`` or with part of the surface below it) gets a ``logging.warning`` naming its id;
+the messages are also kept in :attr:`Boundaries.warnings`.
 """
 
 from __future__ import annotations
 
+import json
 import logging
+import math
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
+import scipy.sparse as sp
 
-from .errors import BoundaryError
+from .errors import BoundaryError, first_indices
 from .mesh import Mesh, axis_vector
 
 log = logging.getLogger(__name__)
 
 LOWER, UPPER = "lower", "upper"
+#: which rule decided a loop's side
+BOTTOM, TOP, PRINTABLE, MATERIAL, GEODESIC, OVERRIDE = "bottom", "top", "printable", "material", "geodesic", "override"
+MIDDLE_RULES = (PRINTABLE, MATERIAL, GEODESIC)
 
 
 @dataclass(frozen=True)
 class BoundaryLoop:
-    """One boundary loop: ordered vertex indices, its side and its mean height (mesh units)."""
+    """One boundary loop: ordered vertex indices, its side and its mean height (mesh units).
+
+    ``id`` is the loop's position in the geometric order (module docstring); ``rule`` says what
+    decided ``side`` (``bottom``/``top`` for eq. 14/13, ``printable``, ``material``, ``geodesic``
+    or ``override``), ``margin`` how clearly (NaN for an override); ``rise_deg`` is the angle
+    between +axis and the direction the surface leaves the loop, ``below_fraction`` the fraction of
+    its vertices with part of the surface directly below them (``below``: more than the rule's
+    tolerance), ``printable`` whether a print can start on it (rule ``bottom``, or rising within
+    the angle with nothing below).
+    """
 
     vertices: np.ndarray
     side: str
     mean_height: float
     middle_range: bool = False  #: in the middle range of eq. 13-14: side set by the middle rule
+    id: int = -1
+    rule: str = ""
+    margin: float = float("nan")
+    rise_deg: float = float("nan")
+    below_fraction: float = 0.0
+    below: bool = False
+    printable: bool = False
+    centroid: tuple = ()
 
 
 @dataclass(frozen=True)
 class Boundaries:
-    """All boundary loops of a mesh, classified. ``axis`` is the unit build axis."""
+    """All boundary loops of a mesh, classified, in id order. ``axis`` is the unit build axis."""
 
     loops: tuple[BoundaryLoop, ...]
     axis: np.ndarray
+    warnings: tuple[str, ...] = ()
 
     def side_vertices(self, side: str) -> np.ndarray:
         """Sorted vertex indices of every loop on ``side`` (``"lower"`` or ``"upper"``)."""
@@ -54,15 +116,37 @@ class Boundaries:
     def loops_on(self, side: str) -> list[BoundaryLoop]:
         return [loop for loop in self.loops if loop.side == side]
 
+    def loop(self, loop_id: int) -> BoundaryLoop:
+        """The loop with id ``loop_id``."""
+        return self.loops[int(loop_id)]
+
     def to_dict(self) -> list[dict]:
+        def num(x):
+            return None if not math.isfinite(x) else round(float(x), 6)
+
         return [
-            {"side": loop.side, "mean_height": float(loop.mean_height), "n_vertices": int(loop.vertices.size),
-             "middle_range": bool(loop.middle_range)}
+            {"id": int(loop.id), "side": loop.side, "rule": loop.rule, "margin": num(loop.margin),
+             "mean_height": float(loop.mean_height), "n_vertices": int(loop.vertices.size),
+             "middle_range": bool(loop.middle_range), "rise_deg": num(loop.rise_deg),
+             "below": bool(loop.below), "below_fraction": num(loop.below_fraction),
+             "printable": bool(loop.printable), "centroid": [float(c) for c in loop.centroid]}
             for loop in self.loops
         ]
 
 
-def classify_boundaries(mesh: Mesh, axis="z", delta: float = 0.05, solver=None, middle: str = "material") -> Boundaries:
+def classify_boundaries(
+    mesh: Mesh,
+    axis="z",
+    delta: float = 0.05,
+    solver=None,
+    middle: str = PRINTABLE,
+    *,
+    lower=(),
+    upper=(),
+    boundary_files=(),
+    max_rise_deg: float = 45.0,
+    max_below_fraction: float = 0.05,
+) -> Boundaries:
     """Find and classify the boundary loops of ``mesh``.
 
     Parameters
@@ -74,27 +158,37 @@ def classify_boundaries(mesh: Mesh, axis="z", delta: float = 0.05, solver=None, 
         Tolerance of eq. 13-14, a fraction of the spread of loop means, in (0, 0.5).
     solver : GeodesicSolver, optional
         Used only by the ``"geodesic"`` rule for middle-range loops; graph Dijkstra otherwise.
-    middle : {"material", "geodesic"}
+    middle : {"printable", "material", "geodesic"}
         Rule for loops in the middle range (see the module docstring).
+    lower, upper : sequence of int
+        Loop ids forced to either side (overrides).
+    boundary_files : (str, str), optional
+        compas_slicer ``(LOW.json, HIGH.json)`` vertex lists; either may be ``""`` / ``None``.
+    max_rise_deg, max_below_fraction : float
+        Parameters of the printable rule.
 
     Returns
     -------
     Boundaries
-        Loops in libigl's order, each with side and mean height.
+        Loops in id (geometric) order, each with side, rule, margin and the printability facts.
 
     Raises
     ------
     BoundaryError
-        Fewer than two loops, or no loop at one end of the build axis.
+        Fewer than two loops, no loop at one end of the build axis, or a bad override.
     """
     a = axis_vector(axis)
-    loops = mesh.boundary_loops
-    if len(loops) < 2:
+    middle = getattr(middle, "value", middle)
+    if middle not in MIDDLE_RULES:
+        raise BoundaryError(f"middle rule {middle!r} is not one of: {', '.join(MIDDLE_RULES)}")
+    raw_loops = mesh.boundary_loops
+    if len(raw_loops) < 2:
         raise BoundaryError(
-            f"{mesh.name}: {len(loops)} boundary loop(s); the method needs a lower and an upper "
+            f"{mesh.name}: {len(raw_loops)} boundary loop(s); the method needs a lower and an upper "
             "interface loop: cut the part open at both ends of the build axis"
         )
     heights = mesh.V @ a
+    loops = _geometric_order(mesh, raw_loops, heights)
     mu = np.array([heights[loop].mean() for loop in loops])  # eq. 12
     lo, hi = mu.min(), mu.max()
     spread = hi - lo
@@ -103,29 +197,198 @@ def classify_boundaries(mesh: Mesh, axis="z", delta: float = 0.05, solver=None, 
             f"{mesh.name}: all {len(loops)} boundary loops have the same mean height along the build axis "
             f"{np.round(a, 6).tolist()}; choose the axis along which the part is printed (--axis)"
         )
-    upper = mu > hi - delta * spread  # eq. 13
-    lower = mu < lo + delta * spread  # eq. 14
-    side = np.where(upper, UPPER, np.where(lower, LOWER, ""))
-    rule = middle
+    n = len(loops)
+    upper_band = mu > hi - delta * spread  # eq. 13
+    lower_band = mu < lo + delta * spread  # eq. 14
+    side = np.where(upper_band, UPPER, np.where(lower_band, LOWER, "")).astype(object)
+    rule = np.where(upper_band, TOP, np.where(lower_band, BOTTOM, middle)).astype(object)
+    margin = np.where(upper_band, (mu - (hi - delta * spread)) / spread, (lo + delta * spread - mu) / spread)
+    corners = _face_corners(mesh)
+    rise = np.array([_rise_deg(mesh, loop, a, corners) for loop in loops])
+    below_fraction = _below_fractions(mesh, loops, a)
+    blocked = below_fraction > max_below_fraction
+    can_start = (rise < max_rise_deg) & ~blocked
     middle_loops = np.flatnonzero(side == "")
-    in_middle = np.zeros(len(loops), dtype=bool)
+    in_middle = np.zeros(n, dtype=bool)
+    in_middle[middle_loops] = True
     if middle_loops.size:
-        if rule == "geodesic":
-            side = _assign_by_distance(mesh, loops, side, middle_loops, solver)
+        if middle == GEODESIC:
+            side, m = _assign_by_distance(mesh, loops, side, middle_loops, solver)
+        elif middle == MATERIAL:
+            side, m = _assign_by_material(mesh, loops, side, middle_loops, heights)
         else:
-            side = _assign_by_material(mesh, loops, side, middle_loops, heights)
-        in_middle[middle_loops] = True
-        log.info("%d middle-range loop(s) assigned by the %s rule", middle_loops.size, rule)
+            side = side.copy()
+            side[middle_loops] = np.where(can_start[middle_loops], LOWER, UPPER)
+            m = np.where(blocked[middle_loops] & (rise[middle_loops] < max_rise_deg), below_fraction[middle_loops],
+                         np.abs(rise[middle_loops] - max_rise_deg))
+        margin[middle_loops] = m
+        log.info("%d middle-range loop(s) assigned by the %s rule", middle_loops.size, middle)
+    forced = _overrides(mesh, loops, lower, upper, boundary_files)
+    for j, s in forced.items():
+        side[j], rule[j], margin[j] = s, OVERRIDE, np.nan
+    n_lo, n_up = int(np.sum(side == LOWER)), int(np.sum(side == UPPER))
+    if n_lo == 0 or n_up == 0:
+        missing = LOWER if n_lo == 0 else UPPER
+        raise BoundaryError(
+            f"{mesh.name}: the overrides leave no {missing} loop ({n_lo} lower, {n_up} upper of {n} loops, "
+            f"overridden ids {sorted(forced)}); name at least one loop {missing} "
+            f"(--{missing} ID, or boundaries.{missing}_ids)"
+        )
+    printable = (rule == BOTTOM) | can_start
+    warnings = []
+    for j in range(n):
+        if side[j] == LOWER and not printable[j]:
+            why = []
+            if rise[j] >= max_rise_deg:
+                why.append(f"the surface leaves it at {rise[j]:.0f} deg from the build axis (more than {max_rise_deg:g})")
+            if blocked[j]:
+                why.append(f"part of the surface lies directly below {below_fraction[j]:.0%} of its points")
+            msg = (f"loop {j} is a lower interface (rule {rule[j]}) but a print cannot start on it: "
+                   f"{' and '.join(why)}; at mean height {mu[j]:.4g} {mesh.units} it has nothing below it at the start "
+                   f"of the print (make it upper: --upper {j} / boundaries.upper_ids, or print it on a support)")
+            warnings.append(msg)
+            log.warning(msg)
     out = tuple(
-        BoundaryLoop(np.asarray(loop, dtype=np.int64), str(side[j]), float(mu[j]), bool(in_middle[j]))
+        BoundaryLoop(
+            np.asarray(loop, dtype=np.int64), str(side[j]), float(mu[j]), bool(in_middle[j]), j, str(rule[j]),
+            float(margin[j]), float(rise[j]), float(below_fraction[j]), bool(blocked[j]), bool(printable[j]),
+            tuple(float(c) for c in mesh.V[loop].mean(axis=0)),
+        )
         for j, loop in enumerate(loops)
     )
-    return Boundaries(out, a)
+    return Boundaries(out, a, tuple(warnings))
+
+
+def _geometric_order(mesh, loops, heights):
+    """Loops sorted by mean height, then centroid x, y, z (quantised: independent of numbering)."""
+    q = 1e-6 * max(mesh.bbox_diagonal, 1e-300)
+    keys = np.array([[heights[lp].mean(), *mesh.V[lp].mean(axis=0)] for lp in loops])
+    k = np.rint(keys / q)
+    order = np.lexsort((k[:, 3], k[:, 2], k[:, 1], k[:, 0]))
+    return [np.asarray(loops[i], dtype=np.int64) for i in order]
+
+
+def _face_corners(mesh):
+    """Undirected edge keys of every face corner's opposite edge, sorted, and the corner vertex."""
+    F, n = mesh.F, mesh.n_vertices
+    u, w, o = F.ravel(), np.roll(F, -1, axis=1).ravel(), np.roll(F, -2, axis=1).ravel()
+    key = np.minimum(u, w).astype(np.int64) * n + np.maximum(u, w)
+    srt = np.argsort(key, kind="stable")
+    return key[srt], o[srt]
+
+
+def _rise_deg(mesh, loop, a, corners) -> float:
+    """Length-weighted mean angle (degrees) between +axis and the inward conormal along ``loop``."""
+    V = mesh.V
+    nxt = np.roll(loop, -1)
+    keys, opposite = corners
+    want = np.minimum(loop, nxt).astype(np.int64) * mesh.n_vertices + np.maximum(loop, nxt)
+    pos = np.minimum(np.searchsorted(keys, want), keys.size - 1)
+    third = np.where(keys[pos] == want, opposite[pos], -1)  # a boundary edge has one face
+    ok = third >= 0
+    if not ok.any():
+        return float("nan")
+    p, q, r = V[loop[ok]], V[nxt[ok]], V[third[ok]]
+    e = q - p
+    length = np.linalg.norm(e, axis=1)
+    t = e / np.maximum(length, 1e-300)[:, None]
+    c = r - p
+    c -= (c * t).sum(axis=1, keepdims=True) * t
+    c /= np.maximum(np.linalg.norm(c, axis=1), 1e-300)[:, None]
+    ang = np.degrees(np.arccos(np.clip(c @ a, -1.0, 1.0)))
+    return float(np.sum(ang * length) / max(np.sum(length), 1e-300))
+
+
+def _below_fractions(mesh, loops, a) -> np.ndarray:
+    """Per loop: fraction of its vertices whose ray along -axis hits the part away from the loop."""
+    V, F = mesh.V, mesh.F
+    A = sp.csr_matrix((np.ones(2 * len(mesh.edges)), (mesh.edges.ravel(), mesh.edges[:, ::-1].ravel())),
+                      shape=(mesh.n_vertices, mesh.n_vertices))
+    reach = 2.0 * mesh.mean_edge_length
+    tree = mesh.aabb
+    out = np.zeros(len(loops))
+    for j, loop in enumerate(loops):
+        near = np.zeros(mesh.n_vertices, dtype=bool)
+        near[loop] = True
+        for _ in range(2):
+            near = near | (A @ near.astype(np.float64) > 0)
+        near_face = near[F].any(axis=1)
+        orig = np.ascontiguousarray(V[loop])
+        dirs = np.ascontiguousarray(np.broadcast_to(-a, orig.shape))
+        hits = tree.intersect_ray(V, F, orig, dirs)
+        blocked = np.array([any(t > reach and not near_face[f] for f, t, *_ in h) for h in hits], dtype=bool)
+        out[j] = float(blocked.mean()) if blocked.size else 0.0
+    return out
+
+
+def _overrides(mesh, loops, lower, upper, boundary_files) -> dict:
+    """``{loop id: side}`` from the id lists and the compas_slicer vertex files."""
+    n = len(loops)
+    named: dict[str, set] = {LOWER: set(), UPPER: set()}
+    for s, ids in ((LOWER, lower), (UPPER, upper)):
+        ids = [] if ids is None else list(ids)
+        bad = [i for i in ids if isinstance(i, bool) or not float(i).is_integer() or not 0 <= int(i) < n]
+        if bad:
+            raise BoundaryError(
+                f"{mesh.name}: {s} loop id(s) {bad} do not exist: the mesh has {n} boundary loops with ids 0-{n - 1} "
+                "(see `igl-slicer info`)"
+            )
+        named[s].update(int(i) for i in ids)
+    files = [f for f in (boundary_files or ())]
+    if files:
+        if len(files) != 2:
+            raise BoundaryError(f"boundary_files must be (LOW.json, HIGH.json), got {len(files)} file(s)")
+        owner = np.full(mesh.n_vertices, -1, dtype=np.int64)
+        for j, loop in enumerate(loops):
+            owner[loop] = j
+        for s, path in zip((LOWER, UPPER), files):
+            if not path:
+                continue
+            idx = _read_vertex_list(path)
+            out_of_range = (idx < 0) | (idx >= mesh.n_vertices)
+            if out_of_range.any():
+                raise BoundaryError(
+                    f"{path}: {int(out_of_range.sum())} vertex index(es) outside 0-{mesh.n_vertices - 1} "
+                    f"(first {first_indices(idx[out_of_range])}); the file belongs to another mesh or numbering"
+                )
+            on = owner[idx]
+            if (on < 0).any():
+                raise BoundaryError(
+                    f"{path}: {int((on < 0).sum())} of {idx.size} vertices lie on no boundary loop "
+                    f"(first {first_indices(idx[on < 0])}); a boundary file lists vertices of the mesh's boundary loops"
+                )
+            for j in np.unique(on):
+                cover = np.unique(idx[on == j]).size / loops[j].size
+                if cover < 1.0:
+                    log.warning("%s lists %.0f%% of loop %d's vertices; the whole loop is taken as %s", path,
+                                100 * cover, j, s)
+                named[s].add(int(j))
+    both = sorted(named[LOWER] & named[UPPER])
+    if both:
+        raise BoundaryError(
+            f"{mesh.name}: loop id(s) {both} are named both lower and upper; name each loop on one side only"
+        )
+    return {**{j: LOWER for j in named[LOWER]}, **{j: UPPER for j in named[UPPER]}}
+
+
+def _read_vertex_list(path) -> np.ndarray:
+    try:
+        data = json.loads(Path(path).read_text())
+    except FileNotFoundError:
+        raise BoundaryError(f"boundary file {str(path)!r} does not exist") from None
+    except (OSError, ValueError) as err:
+        raise BoundaryError(f"boundary file {str(path)!r} is not readable JSON: {err}") from None
+    if not isinstance(data, list) or not all(isinstance(v, int) and not isinstance(v, bool) for v in data):
+        raise BoundaryError(f"boundary file {str(path)!r} must be a JSON list of vertex indices (integers)")
+    if not data:
+        raise BoundaryError(f"boundary file {str(path)!r} lists no vertices")
+    return np.asarray(data, dtype=np.int64)
 
 
 def _assign_by_material(mesh, loops, side, middle, heights):
     """Upper where the surface leaves the loop downwards along the axis, lower otherwise."""
     side = side.copy()
+    margins = []
     E = mesh.edges
     on_boundary = mesh.boundary_vertices
     for j in middle:
@@ -135,13 +398,17 @@ def _assign_by_material(mesh, loops, side, middle, heights):
         out = (on_loop[a] & ~on_boundary[b]) | (on_loop[b] & ~on_boundary[a])
         inner = np.where(on_loop[E[out, 0]], E[out, 1], E[out, 0])
         rim = np.where(on_loop[E[out, 0]], E[out, 0], E[out, 1])
-        side[j] = UPPER if np.mean(heights[inner] - heights[rim]) < 0 else LOWER
-    return side
+        step = heights[inner] - heights[rim]
+        side[j] = UPPER if np.mean(step) < 0 else LOWER
+        dist = np.linalg.norm(mesh.V[inner] - mesh.V[rim], axis=1)
+        margins.append(abs(float(np.mean(step))) / max(float(np.mean(dist)), 1e-300))
+    return side, np.asarray(margins)
 
 
 def _assign_by_distance(mesh, loops, side, middle, solver):
     """Give each middle loop the side of the geodesically nearest classified loop."""
     side = side.copy()
+    margins = []
     dist = {}
     for s in (LOWER, UPPER):
         src = np.concatenate([loops[j] for j in np.flatnonzero(side == s)])
@@ -150,7 +417,8 @@ def _assign_by_distance(mesh, loops, side, middle, solver):
         d_lo = dist[LOWER][loops[j]].min()
         d_up = dist[UPPER][loops[j]].min()
         side[j] = LOWER if d_lo <= d_up else UPPER
-    return side
+        margins.append(abs(d_up - d_lo) / max(d_up + d_lo, 1e-300))
+    return side, np.asarray(margins)
 
 
 def _distance(mesh, sources, solver):

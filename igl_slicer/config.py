@@ -53,16 +53,49 @@ class BoundaryReading(str, Enum):
     LOOPS = "loops"
 
 
+class MiddleRule(str, Enum):
+    """Rule for boundary loops in the middle range of eq. 13-14 (see :mod:`igl_slicer.boundaries`)."""
+
+    PRINTABLE = "printable"  #: lower only where a print can start: surface leaves upwards, nothing below (default)
+    MATERIAL = "material"  #: the side the surface leaves the loop towards (down: upper)
+    GEODESIC = "geodesic"  #: the paper's: the side of the geodesically nearest classified loop
+
+
 @dataclass(frozen=True)
 class BoundaryConfig:
     delta: float = 0.05  #: classification tolerance of eq. 13-14, in (0, 0.5)
-    #: rule for loops in the middle range: "material" (the side the surface leaves the loop towards)
-    #: or "geodesic" (the paper's: the side of the geodesically nearest classified loop)
-    middle: str = "material"
+    #: rule for loops in the middle range (:class:`MiddleRule`)
+    middle: MiddleRule = MiddleRule.PRINTABLE
+    #: printable rule: the surface must leave a loop within this angle of +axis (degrees, (0, 90))
+    max_rise_deg: float = 45.0
+    #: printable rule: largest fraction of a loop's points with surface directly below, in [0, 1)
+    max_below_fraction: float = 0.05
+    lower_ids: tuple = ()  #: loop ids forced to be lower interfaces (ids as ``igl-slicer info`` shows them)
+    upper_ids: tuple = ()  #: loop ids forced to be upper interfaces
+    #: compas_slicer boundary files ``(LOW.json, HIGH.json)``: JSON lists of vertex indices ("" = none)
+    boundary_files: tuple = ()
+
+    def __post_init__(self):
+        object.__setattr__(self, "middle", _enum(MiddleRule, self.middle, "boundaries.middle"))
+        for key in ("lower_ids", "upper_ids"):
+            ids = getattr(self, key)
+            ids = (ids,) if isinstance(ids, (int, str)) else ids
+            try:
+                ok = all(not isinstance(i, bool) and float(i).is_integer() for i in ids)
+            except (TypeError, ValueError):
+                ok = False
+            _check(ok, f"boundaries.{key} must be a list of loop ids (whole numbers), got {getattr(self, key)!r}")
+            object.__setattr__(self, key, tuple(int(i) for i in ids))
+        files = self.boundary_files
+        _check(isinstance(files, (list, tuple)) and len(files) in (0, 2) and all(isinstance(f, str) for f in files),
+               f"boundaries.boundary_files must be two paths [LOW.json, HIGH.json], got {files!r}")
+        object.__setattr__(self, "boundary_files", tuple(str(f) for f in files))
 
     def validate(self) -> None:
         _check(0.0 < self.delta < 0.5, f"boundaries.delta must lie in (0, 0.5), got {self.delta}")
-        _check(self.middle in ("material", "geodesic"), f"boundaries.middle must be material or geodesic, got {self.middle!r}")
+        _check(0.0 < self.max_rise_deg < 90.0, f"boundaries.max_rise_deg must lie in (0, 90), got {self.max_rise_deg}")
+        _check(0.0 <= self.max_below_fraction < 1.0,
+               f"boundaries.max_below_fraction must lie in [0, 1), got {self.max_below_fraction}")
 
 
 @dataclass(frozen=True)
@@ -186,7 +219,7 @@ _SECTIONS = {
     "levels": LevelsConfig,
     "curves": CurvesConfig,
 }
-_ENUMS = {"method": FieldMethod, "reading": BoundaryReading, "geodesic": GeodesicBackend}
+_ENUMS = {"method": FieldMethod, "reading": BoundaryReading, "geodesic": GeodesicBackend, "middle": MiddleRule}
 
 
 def _check(ok: bool, message: str) -> None:

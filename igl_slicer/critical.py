@@ -46,6 +46,23 @@ edges and no chord, so that each fan has an interior neighbour between its two e
 the raw interior points. The x^2 - y^2 field on a disk is an example where it fails: the rim is
 no level set, its two lowest points are boundary minima (``boundary_index = 2``).
 
+Loops in the middle range
+-------------------------
+A loop the field *leaves* breaks ``boundary_index == 0``: the rim of a horizontal side outlet or
+of a flange at mid-height is no level set at an extreme, and the height function restricted to it
+has boundary minima, maxima and saddles (on a T pipe the saddle under the outlet slides along the
+outlet's horizontal bottom line onto the rim: 0 interior saddles, ``boundary_index = -1``,
+``chi = -1``). Counting interior points only then misses the topology silently. Two remedies,
+both kept: the boundary points are counted (:attr:`CriticalPoints.boundary_terms`, per loop
+:meth:`CriticalPoints.loop_term`, and :attr:`CriticalPoints.balance` = interior + boundary, which
+is always chi); and, as the slicer does, the classified interfaces are passed in
+(``interfaces``): every lower loop is pushed before and every upper loop after all other
+vertices, which is the orientation of the slicing field (0 on the lower loops, 1 on the upper
+ones). Then the field enters the surface from every loop, ``refined_boundary_index == 0`` and
+``euler_balance == chi`` (T pipe: one saddle, at the crotch above the outlet; a drooping arm's rim
+as an upper loop: a minimum and a saddle next to it, where the height falls towards a loop the
+slicing field rises to).
+
 The paper's classification with ``|d_i| <= eps_v`` filtered out (eq. 4-5) is reported as well
 (:attr:`CriticalPoints.paper`); it is not guaranteed to balance (filtered differences can hide
 sign changes), which is why the refined set is built from the symbolic detector.
@@ -189,6 +206,9 @@ class CriticalPoints:
         Their persistence (field units).
     field : (n,) float64
         The field used.
+    boundary_terms : (n,) int64
+        Lower-link index of every boundary vertex under the refined detector (0 inside); a loop's
+        sum is its contribution to the balance (:meth:`loop_term`).
     """
 
     saddles: np.ndarray
@@ -210,6 +230,23 @@ class CriticalPoints:
     cancelled: np.ndarray
     persistence: np.ndarray
     field: np.ndarray
+    boundary_terms: np.ndarray | None = None
+
+    @property
+    def balance(self) -> int:
+        """``euler_balance + refined_boundary_index``: interior and boundary critical points; always chi."""
+        return int(self.euler_balance + self.refined_boundary_index)
+
+    @property
+    def balanced(self) -> bool:
+        """Whether the interior critical points alone account for the topology (``euler_balance == chi``)."""
+        return int(self.euler_balance) == int(self.euler_characteristic)
+
+    def loop_term(self, vertices) -> int:
+        """The boundary critical points of one loop: the sum of its vertices' lower-link indices."""
+        if self.boundary_terms is None:
+            return 0
+        return int(self.boundary_terms[np.asarray(vertices, dtype=np.int64)].sum())
 
     def to_dict(self, mesh) -> dict:
         """JSON-ready summary for ``info --json``.
@@ -223,7 +260,9 @@ class CriticalPoints:
         -------
         dict
             ``{"saddles": [{"vertex", "position", "multiplicity", "confidence"}], "maxima": [...],
-            "minima": [...], "euler_balance": int}`` with plain Python types.
+            "minima": [...], "euler_balance": int, "boundary_balance": int, "balance": int,
+            "euler_characteristic": int}`` with plain Python types: ``euler_balance`` counts the
+            interior points, ``boundary_balance`` the boundary ones, ``balance`` their sum.
         """
         V = np.asarray(mesh.V)
 
@@ -238,6 +277,9 @@ class CriticalPoints:
             "maxima": [point(v) for v in self.maxima],
             "minima": [point(v) for v in self.minima],
             "euler_balance": int(self.euler_balance),
+            "boundary_balance": int(self.refined_boundary_index),
+            "balance": self.balance,
+            "euler_characteristic": int(self.euler_characteristic),
         }
 
 
@@ -429,6 +471,7 @@ class _Morse(NamedTuple):
     saddles: np.ndarray
     multiplicity: np.ndarray
     boundary_index: int  # sum over open fans of 1 - #lower runs
+    boundary_terms: np.ndarray | None = None  # (n,) 1 - #lower runs on open fans, 0 on closed rings
 
 
 def _detect(rings, rank: np.ndarray) -> _Morse:
@@ -443,7 +486,8 @@ def _detect(rings, rank: np.ndarray) -> _Morse:
     minima = np.flatnonzero(closed & (C == 0) & (n_lower == 0))
     saddles = np.flatnonzero(closed & (C >= 4))
     runs = _lower_runs(owner, lower, n)
-    return _Morse(C, maxima, minima, saddles, C[saddles] // 2 - 1, int((1 - runs[~closed]).sum()))
+    terms = np.where(closed, 0, 1 - runs).astype(np.int64)
+    return _Morse(C, maxima, minima, saddles, C[saddles] // 2 - 1, int((1 - runs[~closed]).sum()), terms)
 
 
 def interface_sides(mesh, f: np.ndarray, tol: float) -> np.ndarray:
@@ -654,7 +698,9 @@ def _cluster(mesh, saddles, tau, solver):
 
 
 # --------------------------------------------------------------------------------------- main
-def find_critical_points(mesh, field=None, *, axis="z", config: CriticalConfig = CriticalConfig(), solver=None) -> CriticalPoints:
+def find_critical_points(
+    mesh, field=None, *, axis="z", config: CriticalConfig = CriticalConfig(), solver=None, interfaces=None
+) -> CriticalPoints:
     """Saddles, maxima and minima of a vertex field (paper sec. 2.1.1).
 
     Parameters
@@ -671,6 +717,14 @@ def find_critical_points(mesh, field=None, *, axis="z", config: CriticalConfig =
     solver : GeodesicSolver, optional
         Geodesic distances for clustering (``solver.distances(source_sets, max_distance=tau)``);
         graph Dijkstra on mesh edges if omitted.
+    interfaces : (n,) int, optional
+        The classified interface loops: -1 on the vertices of lower loops, +1 on upper ones, 0
+        elsewhere (the slicer passes its :class:`~igl_slicer.boundaries.Boundaries`). The refined
+        detector pushes those loops beyond the field's extremes, as the slicing field does (0 on
+        every lower loop, 1 on every upper one), so a loop the height field *leaves* (an upper
+        loop at mid-height: a side outlet, a flange rim) is counted like a top cut and its
+        boundary critical points become interior ones: ``euler_balance == chi`` (see "Loops in
+        the middle range" in the module docstring). Without it, :func:`interface_sides` decides.
 
     Returns
     -------
@@ -718,6 +772,11 @@ def find_critical_points(mesh, field=None, *, axis="z", config: CriticalConfig =
     # ---- refined detection: interface loops pushed beyond the field's extremes
     threshold = config.persistence * frange
     iface = interface_sides(mesh, f, threshold)
+    if interfaces is not None:
+        given = np.asarray(interfaces)
+        if given.shape != (n,):
+            raise FieldError(f"interfaces must have one entry per vertex (n = {n}), got shape {given.shape}")
+        iface = np.where(given != 0, np.sign(given), iface).astype(np.int8)
     rank_rel = rank if not iface.any() else symbolic_rank(f, side, iface)
     rel = raw if rank_rel is rank else _detect(rings, rank_rel)
 
@@ -778,6 +837,13 @@ def find_critical_points(mesh, field=None, *, axis="z", config: CriticalConfig =
     vertex_cluster[live] = label_to_out[labels]
     cluster_id = vertex_cluster[raw.saddles]
     euler_balance = int(maxima.size + minima.size - multiplicity.sum())
+    if euler_balance != chi:
+        loops_off = [j for j, lp in enumerate(mesh.boundary_loops) if rel.boundary_terms[lp].sum() != 0]
+        log.info(
+            "critical points: interior balance %d != chi %d; boundary critical points %+d on %d loop(s) the "
+            "field leaves (pass the classified interfaces to count them as the slicing field does)",
+            euler_balance, chi, rel.boundary_index, len(loops_off),
+        )
 
     log.info(
         "critical points: raw %d max, %d min, %d saddles (balance %d + boundary %d = chi %d); refined %d max, "
@@ -785,7 +851,7 @@ def find_critical_points(mesh, field=None, *, axis="z", config: CriticalConfig =
         raw.maxima.size, raw.minima.size, raw.saddles.size, raw_balance, raw.boundary_index, chi, maxima.size,
         minima.size, saddles.size, c_ext.size, n_clusters, euler_balance,
     )
-    for a in (saddles, multiplicity, confidence, maxima, minima, eps, cluster_id, f):
+    for a in (saddles, multiplicity, confidence, maxima, minima, eps, cluster_id, f, rel.boundary_terms):
         a.setflags(write=False)
     return CriticalPoints(
         saddles=saddles,
@@ -807,4 +873,5 @@ def find_critical_points(mesh, field=None, *, axis="z", config: CriticalConfig =
         cancelled=np.stack([c_ext, c_sad], axis=1).astype(np.int64).reshape(-1, 2),
         persistence=c_pers,
         field=f,
+        boundary_terms=rel.boundary_terms,
     )

@@ -197,9 +197,15 @@ class Slicer:
         key = repr((d["axis"], d["boundaries"], d["critical"], _geodesic_key(config)))
         if key not in self._features:
             solver = self.solver(config)
-            b = classify_boundaries(self.mesh, config.axis, config.boundaries.delta, solver=solver,
-                                    middle=config.boundaries.middle)
-            c = find_critical_points(self.mesh, axis=config.axis, config=config.critical, solver=solver)
+            bc = config.boundaries
+            b = classify_boundaries(self.mesh, config.axis, bc.delta, solver=solver, middle=bc.middle,
+                                    lower=getattr(bc, "lower_ids", ()), upper=getattr(bc, "upper_ids", ()),
+                                    boundary_files=getattr(bc, "boundary_files", ()),
+                                    max_rise_deg=getattr(bc, "max_rise_deg", 45.0),
+                                    max_below_fraction=getattr(bc, "max_below_fraction", 0.05))
+            c = find_critical_points(self.mesh, axis=config.axis, config=config.critical, solver=solver,
+                                     interfaces=interface_vertices(self.mesh, b))
+            _warn_balance(self.mesh, c)
             self._features[key] = (b, c)
         return self._features[key]
 
@@ -334,7 +340,7 @@ def describe_mesh(mesh: Mesh, boundaries: Boundaries | None = None, critical: Cr
     if boundaries is None:
         boundaries = classify_boundaries(mesh)
     if critical is None:
-        critical = find_critical_points(mesh, axis=boundaries.axis)
+        critical = find_critical_points(mesh, axis=boundaries.axis, interfaces=interface_vertices(mesh, boundaries))
     lo, hi = mesh.bbox
     return {
         "name": mesh.name,
@@ -350,9 +356,32 @@ def describe_mesh(mesh: Mesh, boundaries: Boundaries | None = None, critical: Cr
         "bbox": {"min": lo.tolist(), "max": hi.tolist(), "units": mesh.units},
         "mean_edge_length": mesh.mean_edge_length,
         "fingerprint": mesh.fingerprint,
-        "loops": boundaries.to_dict(),
+        "loops": [{**d, "boundary_term": critical.loop_term(loop.vertices)}
+                  for d, loop in zip(boundaries.to_dict(), boundaries.loops)],
+        "warnings": [*boundaries.warnings, *_balance_warnings(mesh, critical)],
         "critical_points": critical.to_dict(mesh),
         "repairs": {k: int(mesh.report.get(k, 0)) for k in REPAIR_KEYS},
         "self_intersecting_faces": int(mesh.report.get("self_intersecting_faces", 0)),
         "intake": mesh.report,
     }
+
+
+def interface_vertices(mesh: Mesh, boundaries: Boundaries) -> np.ndarray:
+    """(n,) int8: -1 on the vertices of lower loops, +1 on upper ones (``find_critical_points(interfaces=)``)."""
+    out = np.zeros(mesh.n_vertices, dtype=np.int8)
+    out[boundaries.lower] = -1
+    out[boundaries.upper] = 1
+    return out
+
+
+def _balance_warnings(mesh: Mesh, critical: CriticalPoints) -> list[str]:
+    if critical.balanced:
+        return []
+    return [f"{mesh.name}: the critical points do not account for the topology: Euler balance "
+            f"{critical.euler_balance} (interior) vs Euler characteristic {critical.euler_characteristic}; "
+            f"boundary critical points {critical.refined_boundary_index:+d}"]
+
+
+def _warn_balance(mesh: Mesh, critical: CriticalPoints) -> None:
+    for msg in _balance_warnings(mesh, critical):
+        log.warning(msg)

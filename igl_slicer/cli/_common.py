@@ -30,6 +30,34 @@ def add_mesh_arguments(q: argparse.ArgumentParser, axis_default: str | None) -> 
     q.add_argument("--keep-largest", action="store_true", help="keep the largest connected component")
 
 
+def add_boundary_arguments(q: argparse.ArgumentParser) -> None:
+    """Overrides of the interface loops (ids as ``igl-slicer info`` shows them)."""
+    q.add_argument("--lower", metavar="IDS", help="comma-separated loop ids to make lower interfaces")
+    q.add_argument("--upper", metavar="IDS", help="comma-separated loop ids to make upper interfaces")
+    q.add_argument("--boundaries", nargs=2, metavar=("LOW.json", "HIGH.json"),
+                   help="compas_slicer boundary files: JSON lists of the lower / upper loops' vertex indices")
+
+
+def parse_ids(text: str, flag: str) -> tuple[int, ...]:
+    """``"0,3"`` -> ``(0, 3)``."""
+    try:
+        return tuple(int(x) for x in text.split(",") if x.strip())
+    except ValueError:
+        raise ConfigError(f"{flag} {text!r}: give loop ids separated by commas, such as 0,3") from None
+
+
+def boundary_changes(args) -> dict:
+    """``SliceConfig.replace`` keys for the boundary options given on the command line."""
+    changes = {}
+    if getattr(args, "lower", None) is not None:
+        changes["boundaries.lower_ids"] = parse_ids(args.lower, "--lower")
+    if getattr(args, "upper", None) is not None:
+        changes["boundaries.upper_ids"] = parse_ids(args.upper, "--upper")
+    if getattr(args, "boundaries", None):
+        changes["boundaries.boundary_files"] = tuple(args.boundaries)
+    return changes
+
+
 def load(args) -> Mesh:
     source = args.mesh if args.mesh is not None else example_path()
     return load_mesh(source, units=args.units, keep_largest=args.keep_largest)
@@ -61,6 +89,7 @@ def config_from(args) -> SliceConfig:
         changes["levels.alpha"] = args.alpha
     if args.samples is not None:
         changes["curves.samples"] = args.samples
+    changes.update(boundary_changes(args))
     return cfg.replace(**changes) if changes else cfg
 
 

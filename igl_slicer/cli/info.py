@@ -8,19 +8,21 @@ import numpy as np
 
 from ..config import SliceConfig
 from ..slicer import Slicer
-from ._common import add_mesh_arguments, jsonable, load, parse_axis
+from ._common import add_boundary_arguments, add_mesh_arguments, boundary_changes, jsonable, load, parse_axis
 
 
 def add_parser(sub):
     q = sub.add_parser("info", help="describe a mesh: topology, boundary loops, critical points")
     add_mesh_arguments(q, "z")
+    add_boundary_arguments(q)
     q.add_argument("--json", action="store_true", help="one JSON object on stdout")
     return q
 
 
 def run(args) -> int:
     mesh = load(args)
-    info = Slicer(mesh, SliceConfig().replace(axis=parse_axis(args.axis))).describe()
+    cfg = SliceConfig().replace(axis=parse_axis(args.axis), **boundary_changes(args))
+    info = Slicer(mesh, cfg).describe()
     if args.json:
         print(json.dumps(info, default=jsonable))
     else:
@@ -37,9 +39,14 @@ def print_info(info: dict) -> None:
     print(f"  bounding box {lo.tolist()} .. {hi.tolist()} {u}; mean edge {info['mean_edge_length']:.4g} {u}")
     print(f"  {len(info['loops'])} boundary loops:")
     for loop in info["loops"]:
-        print(f"    {loop['side']:5s} mean height {loop['mean_height']:10.3f} {u}, {loop['n_vertices']} vertices")
+        margin = "-" if loop["margin"] is None else f"{loop['margin']:.3g}"
+        print(f"    id {loop['id']:<3d} {loop['side']:5s} rule {loop['rule']:9s} margin {margin:>7s}  "
+              f"mean height {loop['mean_height']:10.3f} {u}, {loop['n_vertices']} vertices, "
+              f"rises {loop['rise_deg']:.0f} deg, {'surface below' if loop['below'] else 'nothing below'}")
     cp = info["critical_points"]
     print(f"  critical points: {len(cp['saddles'])} saddles (multiplicity {sum(s['multiplicity'] for s in cp['saddles'])}), "
-          f"{len(cp['maxima'])} maxima, {len(cp['minima'])} minima; Euler balance {cp['euler_balance']}")
+          f"{len(cp['maxima'])} maxima, {len(cp['minima'])} minima; Euler balance {cp['euler_balance']}"
+          + (f" + boundary {cp['boundary_balance']:+d}" if cp.get("boundary_balance") else "")
+          + f" (Euler characteristic {info['euler_characteristic']})")
     repairs = {k: v for k, v in info["repairs"].items() if v}
     print(f"  repairs: {repairs if repairs else 'none'}; self-intersecting faces: {info['self_intersecting_faces']}")
