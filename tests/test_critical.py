@@ -619,8 +619,10 @@ def test_result_types_and_to_dict():
         cp.saddles[0] = 1  # read-only
     d = cp.to_dict(m)
     json.dumps(d)
-    assert set(d) == {"saddles", "maxima", "minima", "euler_balance"}
-    assert d["euler_balance"] == -2 and len(d["saddles"]) == 2
+    assert set(d) == {"saddles", "maxima", "minima", "euler_balance", "boundary_balance", "balance",
+                      "euler_characteristic"}
+    assert d["euler_balance"] == d["balance"] == d["euler_characteristic"] == -2 and len(d["saddles"]) == 2
+    assert d["boundary_balance"] == 0
     s0 = d["saddles"][0]
     assert set(s0) == {"vertex", "position", "multiplicity", "confidence"}
     assert s0["position"] == V[s0["vertex"]].tolist() and type(s0["vertex"]) is int
