@@ -746,3 +746,90 @@ def test_ladder_saddles_lie_on_the_rungs():
     assert np.all(np.abs(P[:, 0]) < spacing / 2 - 0.5 * radius)
     # one saddle at each end of every rung: consecutive pairs by height sit at opposite posts
     assert np.all(np.sign(P[0::2, 0]) == -np.sign(P[1::2, 0]))
+
+
+# ------------------------------------------------------------------------ loops at mid-height (issue 12)
+from igl_slicer.boundaries import classify_boundaries  # noqa: E402
+from igl_slicer.slicer import interface_vertices  # noqa: E402
+
+
+@functools.lru_cache(maxsize=None)
+def _part(name):
+    return {
+        "t_pipe": examples.t_pipe,
+        "flanged_tube": examples.flanged_tube,
+        "drooping_branch": examples.drooping_branch,
+        "branch": lambda: examples.branch(target_vertices=3000),
+        "ladder": lambda: examples.ladder(k_rungs=2, target_vertices=2500),
+        "truss_tilted_staggered": lambda: examples.truss_segment(
+            genus=3, target_vertices=6000, tilt_lower_deg=10.0, tilt_upper_deg=-8.0, stagger=80.0),
+        "truss_staggered_300": lambda: examples.truss_segment(genus=2, target_vertices=5000, stagger=300.0),
+        "tube_tilted": lambda: examples.tube(n_around=32, height=200.0, tilt_lower_deg=25.0, tilt_upper_deg=-20.0),
+    }[name]()
+
+
+PARTS = ["t_pipe", "flanged_tube", "drooping_branch", "branch", "ladder", "truss_tilted_staggered",
+         "truss_staggered_300", "tube_tilted"]
+
+
+@pytest.mark.parametrize("name", PARTS)
+def test_balance_equals_chi_with_the_classified_interfaces(name):
+    s = _part(name)
+    m = Mesh(s.V, s.F)
+    b = classify_boundaries(m)
+    cp = find_critical_points(m, interfaces=interface_vertices(m, b))
+    chi = m.euler_characteristic
+    assert cp.euler_balance == cp.balance == chi and cp.refined_boundary_index == 0 and cp.balanced
+    assert all(cp.loop_term(loop.vertices) == 0 for loop in b.loops)
+    # without them the boundary critical points are counted, so the total still balances
+    plain = find_critical_points(m)
+    assert plain.balance == chi
+    assert plain.euler_balance + sum(plain.loop_term(lp) for lp in m.boundary_loops) == chi
+
+
+def test_t_pipe_outlet_rim_carries_the_missing_saddle():
+    # the saddle under a horizontal outlet slides along its flat bottom line onto the rim: a boundary
+    # saddle, so the interior count alone misses the topology (the issue's "balance breaks silently")
+    s = _part("t_pipe")
+    m = Mesh(s.V, s.F)
+    b = classify_boundaries(m)
+    plain = find_critical_points(m)
+    assert plain.euler_balance == 0 != m.euler_characteristic == -1 and not plain.balanced
+    assert plain.loop_term(b.loop(1).vertices) == -1  # the outlet rim
+    assert plain.loop_term(b.loop(0).vertices) == plain.loop_term(b.loop(2).vertices) == 0
+    # oriented like the slicing field (the outlet rim is an upper loop) one interior saddle remains,
+    # where the two sides of the outlet meet above it
+    cp = find_critical_points(m, interfaces=interface_vertices(m, b))
+    assert cp.saddles.size == 1 and cp.multiplicity.tolist() == [1]
+    x, _, z = m.V[cp.saddles[0]]
+    assert z > 200.0 and x > 30.0  # above the outlet axis (z = 200), out on the outlet
+
+
+def test_flanged_tube_genus_one_three_loops():
+    s = _part("flanged_tube")
+    m = Mesh(s.V, s.F)
+    assert m.euler_characteristic == -3 and m.genus == 1
+    cp = find_critical_points(m, interfaces=interface_vertices(m, classify_boundaries(m)))
+    assert cp.euler_balance == -3 and int(cp.multiplicity.sum()) - cp.maxima.size - cp.minima.size == 3
+
+
+def test_interfaces_argument_is_checked():
+    s = _part("t_pipe")
+    m = Mesh(s.V, s.F)
+    with pytest.raises(FieldError, match="one entry per vertex"):
+        find_critical_points(m, interfaces=np.zeros(3))
+
+
+def test_describe_mesh_reports_balance_and_loop_terms():
+    from igl_slicer.slicer import describe_mesh
+
+    s = _part("t_pipe")
+    m = Mesh(s.V, s.F)
+    info = describe_mesh(m)
+    cp = info["critical_points"]
+    assert cp["euler_balance"] == cp["balance"] == cp["euler_characteristic"] == -1 and cp["boundary_balance"] == 0
+    assert [loop["boundary_term"] for loop in info["loops"]] == [0, 0, 0] and info["warnings"] == []
+    # given critical points computed without the interfaces, both numbers are reported
+    plain = describe_mesh(m, classify_boundaries(m), find_critical_points(m))
+    assert [loop["boundary_term"] for loop in plain["loops"]] == [0, -1, 0]
+    assert len(plain["warnings"]) == 1 and "Euler balance 0 (interior) vs Euler characteristic -1" in plain["warnings"][0]

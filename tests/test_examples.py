@@ -505,3 +505,58 @@ def test_load_example_is_the_shipped_truss():
         genus, loops = int(d["genus"]), int(d["n_lower"]) + int(d["n_upper"])
     assert mesh.units == "mm" and mesh.F.dtype == np.int64 and genus == 6
     assert igl.euler_characteristic(mesh.F) == 2 - 2 * genus - loops
+
+
+# ------------------------------------------------------------------------------------------------
+# parts with a loop at mid-height (issue 12)
+
+NEW_SHAPES = {
+    "t_pipe": (examples.t_pipe, 0),
+    "flanged_tube": (examples.flanged_tube, 1),
+    "drooping_branch": (examples.drooping_branch, 0),
+}
+
+
+@pytest.mark.parametrize("name", sorted(NEW_SHAPES))
+def test_mid_height_shapes_topology_and_size(name):
+    fn, genus = NEW_SHAPES[name]
+    s = fn()
+    assert_clean(s)
+    examples.check_shape(s)
+    assert (s.genus, s.n_lower, s.n_upper) == (genus, 1, 2)
+    assert 2000 <= len(s.V) <= 5000
+    loops = boundary_loops(s.F)
+    z = sorted(float(s.V[lp, 2].mean()) for lp in loops)
+    assert z[0] == pytest.approx(0.0, abs=1e-9)
+    assert 0.2 * z[2] < z[1] < 0.8 * z[2]  # one loop in the middle of the build range
+    assert np.all(s.V[np.concatenate(loops), 2] >= -1e-9)
+    np.testing.assert_array_equal(fn().V, s.V)  # deterministic
+
+
+def test_mid_height_shapes_cut_planes():
+    s = examples.t_pipe(height=400.0, outlet_length=200.0)
+    rim = [lp for lp in boundary_loops(s.F) if np.ptp(s.V[lp, 2]) > 1.0]
+    assert len(rim) == 1 and np.abs(s.V[rim[0], 0] - 200.0).max() < 1e-9  # the vertical cut x = 200
+    d = examples.drooping_branch(droop_deg=30.0, arm_length=260.0)
+    n = np.array([-math.cos(math.radians(30.0)), 0.0, -math.sin(math.radians(30.0))])
+    c = np.array([0.0, 0.0, 0.55 * 600.0]) + 260.0 * n
+    dist = [plane_distance(d.V[lp], c, n).max() for lp in boundary_loops(d.F)]
+    assert min(dist) < 1e-9  # the drooping rim lies on its perpendicular cut
+
+
+@pytest.mark.parametrize(
+    "fn, kw",
+    [
+        (examples.t_pipe, dict(outlet_radius=50.0)),
+        (examples.t_pipe, dict(outlet_length=50.0)),
+        (examples.t_pipe, dict(outlet_height=20.0)),
+        (examples.flanged_tube, dict(height=100.0)),
+        (examples.flanged_tube, dict(flange_reach=100.0)),
+        (examples.drooping_branch, dict(droop_deg=60.0)),
+        (examples.drooping_branch, dict(droop_deg=40.0, arm_length=900.0)),
+        (examples.drooping_branch, dict(target_vertices=100)),
+    ],
+)
+def test_mid_height_shapes_bad_parameters(fn, kw):
+    with pytest.raises(ConfigError):
+        fn(**kw)
