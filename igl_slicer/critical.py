@@ -59,7 +59,7 @@ is always chi); and, as the slicer does, the classified interfaces are passed in
 (``interfaces``): every lower loop is pushed before and every upper loop after all other
 vertices, which is the orientation of the slicing field (0 on the lower loops, 1 on the upper
 ones). Then the field enters the surface from every loop, ``refined_boundary_index == 0`` and
-``euler_balance == chi`` (T pipe: one saddle, at the crotch above the outlet; a drooping arm's rim
+``euler_balance == chi`` (T pipe: one saddle, on the outlet's flat top line, where its two sides meet; a drooping arm's rim
 as an upper loop: a minimum and a saddle next to it, where the height falls towards a loop the
 slicing field rises to).
 
