@@ -302,7 +302,8 @@ def _rise_deg(mesh, loop, a, corners) -> float:
 def _below_fractions(mesh, loops, a) -> np.ndarray:
     """Per loop: fraction of its vertices whose ray along -axis hits the part away from the loop."""
     V, F = mesh.V, mesh.F
-    A = sp.csr_matrix((np.ones(2 * len(mesh.edges)), (mesh.edges.ravel(), mesh.edges[:, ::-1].ravel())),
+    E = mesh.edges
+    A = sp.csr_matrix((np.ones(2 * len(E)), (np.concatenate([E[:, 0], E[:, 1]]), np.concatenate([E[:, 1], E[:, 0]]))),
                       shape=(mesh.n_vertices, mesh.n_vertices))
     reach = 2.0 * mesh.mean_edge_length
     tree = mesh.aabb

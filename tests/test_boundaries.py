@@ -348,3 +348,29 @@ def test_y_shape_rules_and_its_files_as_overrides():
     assert [loop.side for loop in forced.loops] == [loop.side for loop in auto.loops]
     np.testing.assert_array_equal(forced.lower, auto.lower)
     np.testing.assert_array_equal(forced.upper, auto.upper)
+
+
+def test_a_loop_with_the_part_below_it_is_upper():
+    # tube B (z 300..500) stands right above a horizontal tube A (axis z = 100, x -150..150); tube C
+    # spans the whole range beside them. B's bottom cut rises straight up, but A lies below it.
+    a = tube(radius=40.0, height=300.0, n_around=24)
+    rot = np.array([[0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]])  # z -> x
+    parts = [(a.V @ rot.T + [-150.0, 0.0, 100.0], a.F),
+             (tube(radius=40.0, height=200.0, n_around=24).V + [0.0, 0.0, 300.0], tube(n_around=24, height=200.0, radius=40.0).F),
+             (tube(radius=40.0, height=500.0, n_around=24).V + [400.0, 0.0, 0.0], tube(radius=40.0, height=500.0, n_around=24).F)]
+    V, F, off = [], [], 0
+    for P, T in parts:
+        V.append(P)
+        F.append(T + off)
+        off += len(P)
+    m = Mesh(np.vstack(V), np.vstack(F))
+    b = classify_boundaries(m)
+    b_bottom = [loop for loop in b.loops if round(loop.mean_height) == 300]
+    assert len(b_bottom) == 1
+    b_bottom = b_bottom[0]
+    assert b_bottom.middle_range and b_bottom.rise_deg < 1.0 and b_bottom.below and b_bottom.below_fraction == 1.0
+    assert (b_bottom.side, b_bottom.rule, b_bottom.margin) == ("upper", "printable", 1.0)
+    ends_of_a = [loop for loop in b.loops if round(loop.mean_height) == 100]
+    assert len(ends_of_a) == 2 and all(loop.side == "upper" and loop.rise_deg > 80 for loop in ends_of_a)
+    forced = classify_boundaries(m, lower=[b_bottom.id])
+    assert len(forced.warnings) == 1 and "part of the surface lies directly below 100% of its points" in forced.warnings[0]
