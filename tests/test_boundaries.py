@@ -1,15 +1,19 @@
 """Interface loops: lower / upper classification (paper 2.1.2-2.1.3)."""
 
+import functools
 import json
+import logging
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 from igl_slicer.boundaries import classify_boundaries
-from igl_slicer.errors import BoundaryError
-from igl_slicer.examples import branch, truss_segment, tube
+from igl_slicer.config import BoundaryConfig, MiddleRule, SliceConfig
+from igl_slicer.errors import BoundaryError, ConfigError
+from igl_slicer.examples import branch, drooping_branch, flanged_tube, ladder, t_pipe, truss_segment, tube
 from igl_slicer.mesh import Mesh
+from igl_slicer.slicer import Slicer
 
 
 def mesh_of(shape, units="mm"):
@@ -106,13 +110,6 @@ def test_y_shape_finds_the_loops_a_user_picks_by_hand():
 
 # ---------------------------------------------------------------------------------------- issue 12
 # the printable rule, stable ids, overrides and warnings
-
-import functools  # noqa: E402
-import logging  # noqa: E402
-
-from igl_slicer.config import BoundaryConfig, MiddleRule, SliceConfig  # noqa: E402
-from igl_slicer.examples import drooping_branch, flanged_tube, ladder, t_pipe  # noqa: E402
-from igl_slicer.slicer import Slicer  # noqa: E402
 
 
 @functools.lru_cache(maxsize=None)
@@ -297,8 +294,6 @@ def test_config_keys_and_slicer_pass_the_overrides(tmp_path):
     b, c = Slicer(mesh_of(shape("drooping_branch")), cfg).features()
     assert loop_table(b)[1] == (1, "lower", "override") and len(b.warnings) == 1
     assert c.euler_balance == c.euler_characteristic
-    from igl_slicer.errors import ConfigError
-
     for bad in ({"lower_ids": ["x"]}, {"upper_ids": [1.5]}, {"boundary_files": ["only-one.json"]},
                 {"middle": "nearest"}, {"max_rise_deg": 95.0}, {"max_below_fraction": 1.0}):
         with pytest.raises(ConfigError, match="boundaries"):

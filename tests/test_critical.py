@@ -13,6 +13,7 @@ from hypothesis import strategies as st
 from scipy.sparse import csgraph
 
 from igl_slicer import examples
+from igl_slicer.boundaries import classify_boundaries
 from igl_slicer.config import CriticalConfig
 from igl_slicer.critical import (
     CriticalPoints,
@@ -22,6 +23,7 @@ from igl_slicer.critical import (
 )
 from igl_slicer.errors import ConfigError, FieldError
 from igl_slicer.mesh import Mesh
+from igl_slicer.slicer import interface_vertices
 
 # ------------------------------------------------------------------------------------ geometry
 
@@ -749,8 +751,6 @@ def test_ladder_saddles_lie_on_the_rungs():
 
 
 # ------------------------------------------------------------------------ loops at mid-height (issue 12)
-from igl_slicer.boundaries import classify_boundaries  # noqa: E402
-from igl_slicer.slicer import interface_vertices  # noqa: E402
 
 
 @functools.lru_cache(maxsize=None)
