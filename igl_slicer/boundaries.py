@@ -13,7 +13,8 @@ decided by the ``middle`` rule:
     the bottom cut of a vertical tube, 90 for a flange rim or a side outlet, 180 for a top cut.
     *Below* is measured by casting a ray from every loop vertex along -axis against the mesh
     (``mesh.aabb``); hits within two rings of the loop or closer than two mean edge lengths are
-    the loop's own neighbourhood and ignored. The loop is lower iff ``rise < max_rise_deg`` and
+    the loop's own neighbourhood and ignored (a ray that grazes a wall lying exactly below the
+    loop's own wall, i.e. in the plane of its facets, may miss it). The loop is lower iff ``rise < max_rise_deg`` and
     at most ``max_below_fraction`` (5 %) of its rays hit the part: a staggered bottom cut of a
     chord (it rests on the segment below) is lower; a flange rim, a sideways outlet, a drooping
     arm's rim and a staggered top cut are upper. ``margin`` is ``|rise - max_rise_deg|`` in
@@ -90,6 +91,7 @@ class BoundaryLoop:
     below: bool = False
     printable: bool = False
     centroid: tuple = ()
+    margin_unit: str = ""  #: "spread" (eq. 13/14), "deg" or "fraction" (printable), "slope", "relative"
 
 
 @dataclass(frozen=True)
@@ -129,7 +131,8 @@ class Boundaries:
              "mean_height": float(loop.mean_height), "n_vertices": int(loop.vertices.size),
              "middle_range": bool(loop.middle_range), "rise_deg": num(loop.rise_deg),
              "below": bool(loop.below), "below_fraction": num(loop.below_fraction),
-             "printable": bool(loop.printable), "centroid": [float(c) for c in loop.centroid]}
+             "printable": bool(loop.printable), "centroid": [float(c) for c in loop.centroid],
+             "margin_unit": loop.margin_unit}
             for loop in self.loops
         ]
 
@@ -223,9 +226,12 @@ def classify_boundaries(
                          np.abs(rise[middle_loops] - max_rise_deg))
         margin[middle_loops] = m
         log.info("%d middle-range loop(s) assigned by the %s rule", middle_loops.size, middle)
+    unit = np.where(in_middle, {PRINTABLE: "deg", MATERIAL: "slope", GEODESIC: "relative"}[middle], "spread").astype(object)
+    if middle == PRINTABLE:
+        unit[in_middle & blocked & (rise < max_rise_deg)] = "fraction"
     forced = _overrides(mesh, loops, lower, upper, boundary_files)
     for j, s in forced.items():
-        side[j], rule[j], margin[j] = s, OVERRIDE, np.nan
+        side[j], rule[j], margin[j], unit[j] = s, OVERRIDE, np.nan, ""
     n_lo, n_up = int(np.sum(side == LOWER)), int(np.sum(side == UPPER))
     if n_lo == 0 or n_up == 0:
         missing = LOWER if n_lo == 0 else UPPER
@@ -252,7 +258,7 @@ def classify_boundaries(
         BoundaryLoop(
             np.asarray(loop, dtype=np.int64), str(side[j]), float(mu[j]), bool(in_middle[j]), j, str(rule[j]),
             float(margin[j]), float(rise[j]), float(below_fraction[j]), bool(blocked[j]), bool(printable[j]),
-            tuple(float(c) for c in mesh.V[loop].mean(axis=0)),
+            tuple(float(c) for c in mesh.V[loop].mean(axis=0)), str(unit[j]),
         )
         for j, loop in enumerate(loops)
     )

@@ -142,6 +142,7 @@ def test_printable_rule_on_loops_at_mid_height(name, caplog):
     assert mid.middle_range and not mid.printable and not mid.below
     assert mid.rise_deg == pytest.approx(RISE[name], abs=3.0)
     assert mid.margin == pytest.approx(RISE[name] - 45.0, abs=3.0)
+    assert (mid.margin_unit, b.loop(0).margin_unit, b.loop(2).margin_unit) == ("deg", "spread", "spread")
     assert b.loop(0).printable and b.loop(0).rise_deg < 5.0 and b.loop(0).margin == pytest.approx(0.05)
     assert b.warnings == () and not caplog.records
     # the paper's rule sends all three to the side of the nearest loop: the bottom (wrong)
@@ -364,7 +365,7 @@ def test_a_loop_with_the_part_below_it_is_upper():
     assert len(b_bottom) == 1
     b_bottom = b_bottom[0]
     assert b_bottom.middle_range and b_bottom.rise_deg < 1.0 and b_bottom.below and b_bottom.below_fraction == 1.0
-    assert (b_bottom.side, b_bottom.rule, b_bottom.margin) == ("upper", "printable", 1.0)
+    assert (b_bottom.side, b_bottom.rule, b_bottom.margin, b_bottom.margin_unit) == ("upper", "printable", 1.0, "fraction")
     ends_of_a = [loop for loop in b.loops if round(loop.mean_height) == 100]
     assert len(ends_of_a) == 2 and all(loop.side == "upper" and loop.rise_deg > 80 for loop in ends_of_a)
     forced = classify_boundaries(m, lower=[b_bottom.id])

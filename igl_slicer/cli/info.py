@@ -39,8 +39,8 @@ def print_info(info: dict) -> None:
     print(f"  bounding box {lo.tolist()} .. {hi.tolist()} {u}; mean edge {info['mean_edge_length']:.4g} {u}")
     print(f"  {len(info['loops'])} boundary loops:")
     for loop in info["loops"]:
-        margin = "-" if loop["margin"] is None else f"{loop['margin']:.3g}"
-        print(f"    id {loop['id']:<3d} {loop['side']:5s} rule {loop['rule']:9s} margin {margin:>7s}  "
+        margin = "-" if loop["margin"] is None else f"{loop['margin']:.3g} {loop.get('margin_unit', '')}".rstrip()
+        print(f"    id {loop['id']:<3d} {loop['side']:5s} rule {loop['rule']:9s} margin {margin:>14s}  "
               f"mean height {loop['mean_height']:10.3f} {u}, {loop['n_vertices']} vertices, "
               f"rises {loop['rise_deg']:.0f} deg, {'surface below' if loop['below'] else 'nothing below'}")
     cp = info["critical_points"]

@@ -44,7 +44,7 @@ def run(args) -> int:
     for loop in result.boundaries.loops:
         if loop.middle_range and loop.rule != "override":
             print(f"igl-slicer: warning: loop {loop.id} lies in the middle of the build range; the {loop.rule} rule made "
-                  f"it {loop.side} (margin {loop.margin:.3g}); check it with `igl-slicer info` or set it with "
+                  f"it {loop.side} (margin {loop.margin:.3g} {loop.margin_unit}); check it with `igl-slicer info` or set it with "
                   f"--lower/--upper {loop.id}", file=sys.stderr)
     s = result.summary()
     print(f"{mesh.name}: {s['layers']} layers, {s['curves']} curves "
