@@ -29,8 +29,8 @@ decided by the ``middle`` rule:
 
 For eq. 13-14 ``margin`` is the distance of the loop's mean height inside its band, over the
 spread of loop means. Loops get stable ``id`` s: their position in a geometric order (mean height,
-then centroid x, y, z, quantised at 1e-6 of the bounding-box diagonal), not libigl's order, which
-depends on the vertex numbering; :attr:`Boundaries.loops` is in id order.
+then the loop's first vertex in :attr:`Mesh.vertex_rank`), not libigl's order, which depends on
+the vertex numbering; :attr:`Boundaries.loops` is in id order.
 
 Overrides: ``lower=[ids]``, ``upper=[ids]`` and compas_slicer boundary files
 ``boundary_files=(LOW.json, HIGH.json)`` (each a JSON list of vertex indices). Every vertex of a
@@ -55,8 +55,10 @@ from pathlib import Path
 import numpy as np
 import scipy.sparse as sp
 
+from .config import MiddleRule, as_enum
 from .errors import BoundaryError, first_indices
 from .mesh import Mesh, axis_vector
+from .tolerances import TOL
 
 log = logging.getLogger(__name__)
 
@@ -142,7 +144,7 @@ def classify_boundaries(
     axis="z",
     delta: float = 0.05,
     solver=None,
-    middle: str = PRINTABLE,
+    middle: MiddleRule | str = MiddleRule.PRINTABLE,
     *,
     lower=(),
     upper=(),
@@ -161,7 +163,7 @@ def classify_boundaries(
         Tolerance of eq. 13-14, a fraction of the spread of loop means, in (0, 0.5).
     solver : GeodesicSolver, optional
         Used only by the ``"geodesic"`` rule for middle-range loops; graph Dijkstra otherwise.
-    middle : {"printable", "material", "geodesic"}
+    middle : MiddleRule or {"printable", "material", "geodesic"}
         Rule for loops in the middle range (see the module docstring).
     lower, upper : sequence of int
         Loop ids forced to either side (overrides).
@@ -173,7 +175,9 @@ def classify_boundaries(
     Returns
     -------
     Boundaries
-        Loops in id (geometric) order, each with side, rule, margin and the printability facts.
+        Loops in id order: a geometric order (by mean height, then by their lexicographically
+        smallest vertex, where each loop starts; direction as libigl gives it), each with side,
+        rule, margin and the printability facts.
 
     Raises
     ------
@@ -181,21 +185,24 @@ def classify_boundaries(
         Fewer than two loops, no loop at one end of the build axis, or a bad override.
     """
     a = axis_vector(axis)
-    middle = getattr(middle, "value", middle)
-    if middle not in MIDDLE_RULES:
-        raise BoundaryError(f"middle rule {middle!r} is not one of: {', '.join(MIDDLE_RULES)}")
-    raw_loops = mesh.boundary_loops
-    if len(raw_loops) < 2:
+    middle = as_enum(MiddleRule, middle, "boundaries.middle").value
+    # numbering-independent order: each loop starts at its first vertex in the geometric order
+    # (Mesh.vertex_rank); loops are sorted by mean height (eq. 12, to 1e-9 of the diagonal), then
+    # by that vertex. A loop's id is its position in this order.
+    rk = mesh.vertex_rank
+    loops = [np.roll(loop, -int(np.argmin(rk[loop]))) for loop in mesh.boundary_loops]
+    quantum = 1e-9 * max(mesh.bbox_diagonal, 1e-300)
+    loops.sort(key=lambda loop: (round(float((mesh.V[loop] @ a).mean()) / quantum), int(rk[loop[0]])))
+    if len(loops) < 2:
         raise BoundaryError(
-            f"{mesh.name}: {len(raw_loops)} boundary loop(s); the method needs a lower and an upper "
+            f"{mesh.name}: {len(loops)} boundary loop(s); the method needs a lower and an upper "
             "interface loop: cut the part open at both ends of the build axis"
         )
     heights = mesh.V @ a
-    loops = _geometric_order(mesh, raw_loops, heights)
     mu = np.array([heights[loop].mean() for loop in loops])  # eq. 12
     lo, hi = mu.min(), mu.max()
     spread = hi - lo
-    if spread <= 1e-9 * max(mesh.bbox_diagonal, 1e-300):
+    if spread <= TOL.flat_spread * max(mesh.bbox_diagonal, TOL.tiny):
         raise BoundaryError(
             f"{mesh.name}: all {len(loops)} boundary loops have the same mean height along the build axis "
             f"{np.round(a, 6).tolist()}; choose the axis along which the part is printed (--axis)"
@@ -263,15 +270,6 @@ def classify_boundaries(
         for j, loop in enumerate(loops)
     )
     return Boundaries(out, a, tuple(warnings))
-
-
-def _geometric_order(mesh, loops, heights):
-    """Loops sorted by mean height, then centroid x, y, z (quantised: independent of numbering)."""
-    q = 1e-6 * max(mesh.bbox_diagonal, 1e-300)
-    keys = np.array([[heights[lp].mean(), *mesh.V[lp].mean(axis=0)] for lp in loops])
-    k = np.rint(keys / q)
-    order = np.lexsort((k[:, 3], k[:, 2], k[:, 1], k[:, 0]))
-    return [np.asarray(loops[i], dtype=np.int64) for i in order]
 
 
 def _face_corners(mesh):
