@@ -98,7 +98,8 @@ class BoundaryReading(str, Enum):
 class MiddleRule(str, Enum):
     """Side of a boundary loop in the middle range of eq. 13-14."""
 
-    MATERIAL = "material"  #: the side the surface leaves the loop towards (our default)
+    PRINTABLE = "printable"  #: lower only where a print can start: leaves upwards, nothing below (our default)
+    MATERIAL = "material"  #: the side the surface leaves the loop towards
     GEODESIC = "geodesic"  #: the paper's: the side of the geodesically nearest classified loop
 
 
@@ -343,6 +344,24 @@ class _Section:
         return cls(**data)
 
 
+def _loop_ids(value: Any, key: str) -> tuple[int, ...]:
+    items = [value] if _is_real(value) else value
+    try:
+        ok = isinstance(items, (list, tuple)) and all(_is_real(v) and float(v).is_integer() for v in items)
+    except (OverflowError, ValueError):
+        ok = False
+    if not ok:
+        raise ConfigError(f"{key} must be a list of loop ids (whole numbers), got {value!r}")
+    return tuple(int(v) for v in items)
+
+
+def _file_pair(value: Any, key: str) -> tuple[str, ...]:
+    items = list(value) if isinstance(value, (list, tuple)) else None
+    if items is None or len(items) not in (0, 2) or not all(isinstance(v, (str, Path)) or v is None for v in items):
+        raise ConfigError(f"{key} must be two paths [LOW.json, HIGH.json], got {value!r}")
+    return tuple("" if v is None else str(v) for v in items)
+
+
 @dataclass(frozen=True)
 class BoundaryConfig(_Section):
     """Classification of the boundary loops (paper eq. 12-14)."""
@@ -350,9 +369,20 @@ class BoundaryConfig(_Section):
     _key: ClassVar[str] = "boundaries"
     delta: float = setting(0.05, "classification tolerance of eq. 13-14, a fraction of the spread of loop heights",
                            lo=0.0, hi=0.5, lo_open=True, hi_open=True)
-    middle: MiddleRule = setting(MiddleRule.MATERIAL, "rule for loops in the middle range: material (the side the "
-                                 "surface leaves the loop towards) or geodesic (the paper's: nearest classified loop)",
-                                 flag="--middle")
+    middle: MiddleRule = setting(MiddleRule.PRINTABLE, "rule for loops in the middle range: printable (lower only "
+                                 "where a print can start: the surface leaves it upwards and nothing lies below it), "
+                                 "material (the side the surface leaves the loop towards) or geodesic (the paper's: "
+                                 "nearest classified loop)", flag="--middle")
+    max_rise_deg: float = setting(45.0, "printable rule: the surface must leave a lower loop within this angle of "
+                                  "+axis", unit="deg", lo=0.0, hi=90.0, lo_open=True, hi_open=True)
+    max_below_fraction: float = setting(0.05, "printable rule: largest fraction of a lower loop's points with part "
+                                        "of the surface directly below them", lo=0.0, hi=1.0, hi_open=True)
+    lower_ids: tuple = setting((), "loop ids forced to be lower interfaces (as igl-slicer info shows them)",
+                               convert=_loop_ids)
+    upper_ids: tuple = setting((), "loop ids forced to be upper interfaces", convert=_loop_ids)
+    boundary_files: tuple = setting((), "compas_slicer boundary files [LOW.json, HIGH.json]: JSON lists of vertex "
+                                    "indices (\"\" for none; relative to the working directory)",
+                                    convert=_file_pair)
 
 
 @dataclass(frozen=True)

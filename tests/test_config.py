@@ -127,7 +127,7 @@ def test_direct_construction_converts():
         (lambda: FieldConfig(reading=3), r"field\.reading"),
         (lambda: SliceConfig(field=FieldConfig(method="x")), r"field\.method"),
         (lambda: SliceConfig(geodesic="magic"), r"geodesic\.backend = 'magic' is not one of: heat, dijkstra, exact"),
-        (lambda: BoundaryConfig(middle="nearest"), r"boundaries\.middle .* material, geodesic"),
+        (lambda: BoundaryConfig(middle="nearest"), r"boundaries\.middle .* printable, material, geodesic"),
         (lambda: HeatOptions(library="cgal"), r"geodesic\.heat\.library .* igl, potpourri3d"),
         (lambda: SliceConfig(axis="q"), r"axis must be x, y or z"),
         (lambda: SliceConfig(axis="zz"), "axis"),
@@ -354,7 +354,7 @@ def test_settings_metadata_and_cli_options():
     assert set(opts) >= {"--layer-height", "--method", "--geodesic", "--alpha", "--samples", "--middle"}
     assert opts["--method"].choices == tuple(m.value for m in FieldMethod)
     assert opts["--geodesic"].key == "geodesic.backend" and opts["--geodesic"].default == "heat"
-    assert opts["--middle"].choices == ("material", "geodesic")
+    assert opts["--middle"].choices == ("printable", "material", "geodesic")
     assert opts["--layer-height"].type is float and opts["--samples"].type is int
     assert "default 15.0 mm" in opts["--layer-height"].help
     assert opts["--alpha"].default == LevelsConfig().alpha
