@@ -61,10 +61,7 @@ def _timed(fn):
 
 
 def _truss_mesh(n: int):
-    try:
-        from igl_slicer.examples import truss_segment
-    except ImportError:  # before shapes.py moved
-        from igl_slicer.shapes import truss_segment
+    from igl_slicer.examples import truss_segment
     import tempfile
 
     from igl_slicer.intake import load_mesh

@@ -128,10 +128,7 @@ def load_case(name: str, size: int | None = None):
     from igl_slicer.intake import load_mesh
 
     if name in TRUSSES:
-        try:
-            from igl_slicer.examples import truss_segment
-        except ImportError:  # before shapes.py moved to igl_slicer.examples
-            from igl_slicer.shapes import truss_segment
+        from igl_slicer.examples import truss_segment
         shape = truss_segment(target_vertices=size, **TRUSSES[name])
         with tempfile.TemporaryDirectory() as tmp:
             path = Path(tmp) / "truss.npz"
