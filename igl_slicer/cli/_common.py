@@ -9,8 +9,9 @@ import numpy as np
 from ..config import SliceConfig
 from ..errors import ConfigError
 from ..examples import example_path
+from ..export import ToolpathOptions, export
 from ..intake import load_mesh
-from ..mesh import Mesh
+from ..mesh import Mesh, mm_per_unit
 
 
 def parse_axis(text: str):
@@ -71,3 +72,48 @@ def jsonable(x):
     if isinstance(x, np.ndarray):
         return x.tolist()
     raise TypeError(f"not JSON serialisable: {type(x).__name__}")
+
+
+def add_export_arguments(q: argparse.ArgumentParser) -> None:
+    """Toolpath outputs and organisation options (``slice`` and ``export``)."""
+    g = q.add_argument_group("toolpath exports (docs/toolpath_formats.md)")
+    g.add_argument("--printpoints", metavar="P.json", help="compas_slicer print points JSON")
+    g.add_argument("--nested", action="store_true", help="print points in compas_slicer's layer_i/path_j form")
+    g.add_argument("--gcode", metavar="P.gcode", help="non-planar Marlin G-code (mm)")
+    g.add_argument("--robot-csv", metavar="P.csv", help="robot targets CSV (frames, quaternions, KUKA ABC)")
+    g.add_argument("--out-units", default="mm", help="length unit of the robot CSV (default mm)")
+    g.add_argument("--printer", metavar="profile.toml", help="printer profile for the G-code (default: 0.4 mm nozzle)")
+    g.add_argument("--spacing", type=float, metavar="MM", help="print point spacing in mm (default: the layer height)")
+    g.add_argument("--order", choices=["layers", "branches"], help="print layer by layer (default) or branch-wise")
+    g.add_argument("--direction", choices=["ccw", "cw"], help="curve direction (default ccw: g x n)")
+    g.add_argument("--seam-angle", type=float, metavar="DEG", help="side of the seams across the axis (default 180)")
+    g.add_argument("--clearance-height", type=float, metavar="MM", help="branch-wise: height a branch may rise (50)")
+    g.add_argument("--clearance-radius", type=float, metavar="MM", help="travels clear printed points within it")
+    g.add_argument("--lift", type=float, metavar="MM", help="travel height above printed points (default 2 h)")
+    g.add_argument("--speed", type=float, metavar="MM_S", help="reference print speed at the target layer height (30)")
+    g.add_argument("--speed-mode", choices=["section", "flow"], help="constant bead section (default) or constant speed")
+    g.add_argument("--max-tilt", type=float, metavar="DEG", help="largest tool-axis tilt from the build axis (45)")
+
+
+#: export option -> ToolpathOptions field
+_EXPORT_OPTIONS = {
+    "spacing": "spacing_mm", "order": "order", "direction": "direction", "seam_angle": "seam_angle_deg",
+    "clearance_height": "clearance_height_mm", "clearance_radius": "clearance_radius_mm", "lift": "lift_mm",
+    "speed": "speed_mm_s", "speed_mode": "speed_mode", "max_tilt": "max_tilt_deg",
+}
+
+
+def wants_export(args) -> bool:
+    return bool(args.printpoints or args.gcode or args.robot_csv)
+
+
+def write_exports(slices, mesh, args) -> list:
+    """Write the toolpath files the arguments ask for; returns the paths written (maybe none)."""
+    if not wants_export(args):
+        return []
+    opts = {field: getattr(args, name) for name, field in _EXPORT_OPTIONS.items() if getattr(args, name) is not None}
+    mm_per_unit(args.out_units)  # validates the unit before any work
+    _, written = export(slices, mesh, printpoints=args.printpoints, gcode=args.gcode, robot=args.robot_csv,
+                        options=ToolpathOptions(**opts), printer=args.printer, nested=args.nested,
+                        out_units=args.out_units)
+    return written

@@ -1,4 +1,4 @@
-"""``igl-slicer slice``: slice a mesh into non-planar layers (slices JSON, optional toolpath)."""
+"""``igl-slicer slice``: slice a mesh into non-planar layers (slices JSON, optional toolpath exports)."""
 
 from __future__ import annotations
 
@@ -7,9 +7,8 @@ from pathlib import Path
 
 from tqdm import tqdm
 
-from ..export.toolpath import write_printpoints_csv
 from ..slicer import Slicer
-from ._common import add_mesh_arguments, add_slice_arguments, config_from, load
+from ._common import add_export_arguments, add_mesh_arguments, add_slice_arguments, config_from, load, write_exports
 
 
 def add_parser(sub):
@@ -17,8 +16,8 @@ def add_parser(sub):
     add_mesh_arguments(q, None)
     add_slice_arguments(q)
     q.add_argument("--out", help="output slices JSON (default <mesh>_slices.json)")
-    q.add_argument("--printpoints", help="also write the seam-aligned toolpath as CSV (one row per print point)")
     q.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
+    add_export_arguments(q)
     return q
 
 
@@ -39,12 +38,11 @@ def run(args) -> int:
     finally:
         bar.close()
     result.save(out)
-    if args.printpoints:
-        write_printpoints_csv(result.slices, args.printpoints)
+    written = write_exports(result.slices, mesh, args)
     s = result.summary()
     print(f"{mesh.name}: {s['layers']} layers, {s['curves']} curves "
           f"({s['closed_fraction']:.1%} closed, {s['open_curves']} open), {s['saddles']} saddles, "
           f"path {s['path_length']:.1f} {mesh.units}")
     print("time per stage: " + ", ".join(f"{k} {v:.2f} s" for k, v in s["timings_s"].items()))
-    print(f"wrote {out}" + (f" and {args.printpoints}" if args.printpoints else ""))
+    print(f"wrote {out}" + "".join(f", {p}" for p in written))
     return 0

@@ -1,0 +1,30 @@
+"""``igl-slicer export``: toolpath files from a slices file, without slicing again."""
+
+from __future__ import annotations
+
+from ..errors import ConfigError
+from ..intake import load_mesh
+from ..slices import read_slices
+from ._common import add_export_arguments, wants_export, write_exports
+
+
+def add_parser(sub):
+    q = sub.add_parser("export", help="write print points JSON, G-code or robot CSV from a slices file")
+    q.add_argument("slices", help="slices JSON (igl-slicer slice)")
+    q.add_argument("mesh", nargs="?", help="the sliced mesh (needed when curves carry no normals)")
+    q.add_argument("--units", default=None, help="units of the mesh (default: the slices file's units)")
+    add_export_arguments(q)
+    return q
+
+
+def run(args) -> int:
+    if not wants_export(args):
+        raise ConfigError("nothing to export: give --printpoints P.json, --gcode P.gcode and/or --robot-csv P.csv")
+    slices = read_slices(args.slices)
+    units = args.units if args.units is not None else slices.units
+    if units != slices.units:
+        raise ConfigError(f"{args.slices!r} is in {slices.units!r} but --units says {units!r}; omit --units")
+    mesh = load_mesh(args.mesh, units=units) if args.mesh else None
+    for path in write_exports(slices, mesh, args):
+        print(f"wrote {path}")
+    return 0

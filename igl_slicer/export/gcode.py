@@ -1,0 +1,134 @@
+"""Non-planar G-code (Marlin dialect, millimetres) from a :class:`~.organize.Toolpath`.
+
+Absolute positions (G90) and relative extrusion (M83). Every motion is ``G1`` with X, Y and Z (Z
+changes along a non-planar layer). An extrusion move to point i extrudes
+``E = h_i * w * ds / (pi d^2 / 4) * flow`` mm of filament: h_i the layer height at the move's end,
+w the bead width, ds the move's length, d the filament diameter and flow the profile's extrusion
+multiplier; its feed is the toolpath's speed at point i (times the profile's first-layer factor on
+the first layer). Between paths: retract (when the straight travel is at least
+``retraction.min_travel_mm``), lift to the travel's safe height, travel, descend, unretract.
+
+Machine coordinates: mesh units are converted to mm; the build axis becomes +Z (a rotation when it
+is not z); the toolpath's bed plane (:attr:`Toolpath.bed_height`) becomes Z = 0, plus the profile's
+``z_offset_mm``; the centre of the print points' bounding box across the axis goes to
+``bed_center_mm``. :func:`machine_transform` gives that map, so tests and tools can compare G-code
+positions with print points.
+"""
+
+from __future__ import annotations
+
+import logging
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from ..files import atomic_write_text
+from .organize import Toolpath
+from .printer import PrinterProfile, load_printer
+
+log = logging.getLogger(__name__)
+
+__all__ = ["gcode_text", "machine_transform", "to_machine", "write_gcode"]
+
+FORMAT = "igl_slicer.gcode/1"
+
+
+def machine_transform(tp: Toolpath, profile: PrinterProfile) -> tuple[np.ndarray, np.ndarray]:
+    """(R, t) with machine = R @ (p * mm_per_unit) + t for a toolpath point p (mesh units)."""
+    a = np.asarray(tp.axis, dtype=np.float64)
+    z = np.array([0.0, 0.0, 1.0])
+    if np.allclose(a, z):
+        R = np.eye(3)
+    elif np.allclose(a, -z):
+        R = Rotation.from_rotvec([np.pi, 0.0, 0.0]).as_matrix()
+    else:
+        R = Rotation.align_vectors([z], [a])[0].as_matrix()
+    u = tp.mm_per_unit
+    Q = tp.points * u @ R.T
+    lo, hi = Q.min(axis=0), Q.max(axis=0)
+    centre = (lo + hi) / 2
+    t = np.array([profile.bed_center_mm[0] - centre[0], profile.bed_center_mm[1] - centre[1],
+                  -tp.bed_height * u + profile.z_offset_mm])
+    return R, t
+
+
+def to_machine(tp: Toolpath, profile: PrinterProfile, X: np.ndarray) -> np.ndarray:
+    R, t = machine_transform(tp, profile)
+    return np.asarray(X, dtype=np.float64) * tp.mm_per_unit @ R.T + t
+
+
+def _xyz(q) -> str:
+    return f"X{q[0]:.3f} Y{q[1]:.3f} Z{q[2]:.3f}"
+
+
+def gcode_text(tp: Toolpath, profile: PrinterProfile | None = None) -> str:
+    """The whole G-code program as text."""
+    pr = profile or load_printer()
+    u = tp.mm_per_unit
+    M = to_machine(tp, pr, tp.points)
+    H = tp.layer_height * u
+    e_per_mm = pr.bead_width_mm / pr.filament_area_mm2 * pr.flow
+    over = int((tp.overhang_deg > pr.max_overhang_deg).sum())
+    if over:
+        log.warning("%d of %d print points overhang more than the printer's max_overhang_deg = %g",
+                    over, tp.n_points, pr.max_overhang_deg)
+    layer_rank = {}
+    for k in tp.path_layer.tolist():
+        layer_rank.setdefault(k, len(layer_rank))
+    first_layer = int(tp.path_layer[0])
+    src = tp.source or {}
+    out = [
+        ";FLAVOR:Marlin",
+        f"; {FORMAT} written by igl_slicer: non-planar toolpath",
+        "; units mm, absolute XYZ (G90), relative E (M83)",
+        f"; printer {pr.name}; bead width {pr.bead_width_mm} mm, filament {pr.filament_diameter_mm} mm, flow {pr.flow}",
+        f"; source mesh {src.get('name', '?')} fingerprint {src.get('fingerprint', '?')}; units {tp.units}",
+        f"; {tp.n_points} print points, {tp.n_paths} paths; order {tp.options.order}",
+        f"; points beyond max overhang {pr.max_overhang_deg} deg: {over}",
+    ]
+    fmt = {"bed_c": f"{pr.bed_c:g}", "nozzle_c": f"{pr.nozzle_c:g}",
+           "wait_bed": f"M190 S{pr.bed_c:g}" if pr.wait else "", "wait_nozzle": f"M109 S{pr.nozzle_c:g}" if pr.wait else ""}
+    out += [line for line in pr.start.format(**fmt).strip().splitlines() if line.strip()]
+    out.append("M107")
+    travel_f = pr.travel_mm_s * 60
+    z_f = pr.z_mm_s * 60
+    retract_f = pr.retract_mm_s * 60
+    fan_on = False
+    for j, sl in enumerate(tp.paths()):
+        k = int(tp.path_layer[j])
+        rank = layer_rank[k]
+        out.append(f";PATH:{j} LAYER:{k} CURVE:{int(tp.path_curve[j])}")
+        if not fan_on and rank >= pr.fan_from_layer and pr.fan_percent > 0:
+            out.append(f"M106 S{round(255 * min(pr.fan_percent, 100) / 100)}")
+            fan_on = True
+        W = to_machine(tp, pr, tp.travels[j])
+        if j == 0:
+            out.append(f"G1 {_xyz(W[0])} F{travel_f:.0f}")
+            out.append(f"G1 {_xyz(W[1])} F{z_f:.0f}")
+        else:
+            retract = pr.retract_mm > 0 and np.linalg.norm(W[-1] - W[0]) >= pr.retract_min_travel_mm
+            if retract:
+                out.append(f"G1 {_xyz(W[0])} E{-pr.retract_mm:.5f} F{retract_f:.0f}")
+            out.append(f"G1 {_xyz(W[1])} F{z_f:.0f}")
+            out.append(f"G1 {_xyz(W[2])} F{travel_f:.0f}")
+            out.append(f"G1 {_xyz(W[3])} F{z_f:.0f}")
+            if retract:
+                out.append(f"G1 {_xyz(W[3])} E{pr.retract_mm:.5f} F{retract_f:.0f}")
+        Q = M[sl]
+        ds = np.linalg.norm(np.diff(Q, axis=0), axis=1)
+        E = H[sl][1:] * ds * e_per_mm
+        F = tp.speed[sl][1:] * 60 * (pr.first_layer_factor if k == first_layer else 1.0)
+        out += [f"G1 X{q[0]:.3f} Y{q[1]:.3f} Z{q[2]:.3f} E{e:.5f} F{f:.0f}" for q, e, f in zip(Q[1:], E, F)]
+    last = M[-1]
+    if pr.retract_mm > 0:
+        out.append(f"G1 {_xyz(last)} E{-pr.retract_mm:.5f} F{retract_f:.0f}")
+    top = last.copy()
+    top[2] = float(M[:, 2].max()) + tp.lift * u
+    out.append(f"G1 {_xyz(top)} F{z_f:.0f}")
+    out += [line for line in pr.end.format(**fmt).strip().splitlines() if line.strip()]
+    return "\n".join(out) + "\n"
+
+
+def write_gcode(tp: Toolpath, path, profile: PrinterProfile | None = None):
+    """Write the G-code atomically; returns the path."""
+    return atomic_write_text(path, gcode_text(tp, profile))

@@ -1,0 +1,718 @@
+"""Print organisation: a layer set becomes a toolpath a printer or a robot can run.
+
+:func:`organize` reads the one layer model (:class:`~igl_slicer.model.Slices`, and the
+:class:`~igl_slicer.mesh.Mesh` only when curves carry no normals) and returns a :class:`Toolpath`:
+ordered paths with per-point arrays and lifted travel moves. Every writer of this package
+(:mod:`.printpoints`, :mod:`.gcode`, :mod:`.robot`) reads a Toolpath and nothing else.
+
+Rules (docs/toolpath_formats.md has the same text for users)
+-----------------------------------------------------------
+Up direction g
+    The field is not in a slices file, so the direction in which layers grow is measured from the
+    layers themselves: at a point p of layer k, g is the chord to the closest point of layer k+1
+    (q - p) and from the closest point of layer k-1 (p - q), both normalised and summed (layers in
+    print order, which is the field's order). A layer without neighbours uses the build axis.
+Direction
+    With n the surface normal (the mesh's orientation; the examples' normals point out of the
+    material) and t the unit tangent, the curve runs so that ``(g x n) . t > 0`` on average (arc
+    length weighted): the direction g x n, counter-clockwise seen from +axis on a vertical tube
+    with outward normals (``direction="ccw"``, the default; ``"cw"`` reverses it). It is intrinsic
+    (normal and layer-to-layer direction only), so it holds on tilted, horizontal and branched
+    parts alike. (The iso-curve direction n x grad F is the opposite, clockwise, one.)
+Spacing
+    Each curve is resampled uniformly in arc length, ``ceil(L / spacing)`` segments (at least 3 on
+    a closed curve, 1 on an open one), from its seam. Normals are interpolated and renormalised.
+Seams
+    A closed curve starts at the point (anywhere on the polyline, not only at a sample) nearest,
+    across the build axis, to the nearest seam of the last layer that had closed curves, when that
+    seam is within ``seam_follow_mm``; otherwise (first layer, new branches far from any seam) at
+    its extreme point in the seam direction across the axis (``seam_angle_deg`` from the first
+    in-plane axis, 180 = towards -x for a z axis, which gives the previous "lowest x" seam).
+Order
+    ``"layers"``: layer by layer in print order (partial layers where the layer order puts them),
+    inside a layer greedily the curve whose start is nearest to the nozzle. ``"branches"``: curves
+    of consecutive layers are linked when some point of the upper one is within ``link_distance_mm``
+    of the lower one (the lower layer is the previous layer, and through partial layers back to the
+    last full one); a curve is printable when all the curves it rests on are printed. The nozzle
+    stays on its branch (the single child of the curve it just printed, if that child rests on
+    nothing else) while the child's top is at most ``clearance_height_mm`` above the bottom of
+    every other printable curve; otherwise it goes to the lowest printable curve (earliest layer,
+    then nearest).
+Travels
+    From the end of a path e to the start of the next s: up to the safe height, across, down. The
+    safe height is ``lift_mm`` above the highest point among e, s and every point already printed
+    within ``clearance_radius_mm`` (across the axis) of the segment e-s (a cKDTree over the printed
+    points), so the horizontal move clears everything printed near it by at least ``lift_mm``.
+    The first path is approached from above its start.
+Per point
+    Surface normal n; up vector u = unit(n x t) oriented along g (the in-surface direction across
+    the bead towards the next layer); tool axis z = u turned towards the build axis by
+    ``tool_blend`` (0: u, 1: the axis) and then to at most ``max_tilt_deg`` from the axis; frame
+    x = t projected orthogonal to z, y = z x x (orthonormal to 1e-12); overhang = angle(u, axis).
+    Layer height: the effective layer height of :func:`igl_slicer.metrics.effective_layer_height`;
+    where it finds no crossing, the distance to the supporting point. Supporting point: the closest
+    point on the layer below (the previous layer, and through partial layers back to the last full
+    one). First layer (and points more than ``3 h`` from anything below): the bed is the plane
+    across the axis ``first_layer_height_mm`` (default: the target h) below the lowest first-layer
+    point; a curve whose lowest point is within h of the lowest first-layer point rests on the bed
+    (supporting point: the foot of p on the bed plane, layer height: the distance along -axis to
+    it); a curve higher up rests on a previous segment, modelled as the loop itself moved down by
+    ``first_layer_height_mm`` (supporting point p - h a, layer height h).
+    Speed: ``"section"`` keeps the bead's cross-section for a constant volume flow: v = v_ref h_ref /
+    h clamped to [v_min, v_max], flow = v h / (v_ref h_ref) (1 unless clamped); ``"flow"`` keeps
+    v = v_ref and scales the flow h / h_ref. h_ref is the target layer height. Extruder: on for the
+    move from a point to the next, off on the last point of every path (compas_slicer's toggle).
+    Wait time: ``wait_time_s`` on the first point of every layer's first path. Blend radius:
+    ``blend_radius_mm`` (default spacing / 2) inside paths, 0 on their first and last points.
+All lengths of a Toolpath are in the mesh's units (``units``); speeds in mm/s.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections.abc import Iterator
+from dataclasses import asdict, dataclass, field, fields, replace
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from ..errors import ConfigError
+from ..mesh import Mesh, axis_vector, mm_per_unit
+from ..metrics import effective_layer_height, with_surface_normals
+from ..model import Curve, Layer, Slices, closest_on_polylines, unit_rows
+
+log = logging.getLogger(__name__)
+
+__all__ = ["Toolpath", "ToolpathOptions", "organize", "plane_basis"]
+
+ORDERS = ("layers", "branches")
+DIRECTIONS = ("ccw", "cw")
+SPEED_MODES = ("section", "flow")
+
+
+def _positive_or_none(name, value):
+    if value is not None and not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+        raise ConfigError(f"toolpath.{name} = {value!r} must be a positive number of mm (or unset)")
+
+
+@dataclass(frozen=True)
+class ToolpathOptions:
+    """How :func:`organize` orders and annotates a layer set (lengths in mm, speeds in mm/s).
+
+    ``None`` lengths derive from the slices' target layer height h: spacing h, seam_follow 4 h,
+    link_distance 2 h, lift 2 h, clearance_radius 3 spacing, first_layer_height h, blend radius
+    spacing / 2.
+    """
+
+    spacing_mm: float | None = None
+    direction: str = "ccw"
+    seam_angle_deg: float = 180.0
+    seam_follow_mm: float | None = None
+    order: str = "layers"
+    clearance_height_mm: float = 50.0
+    link_distance_mm: float | None = None
+    clearance_radius_mm: float | None = None
+    lift_mm: float | None = None
+    tool_blend: float = 0.0
+    max_tilt_deg: float = 45.0
+    speed_mode: str = "section"
+    speed_mm_s: float = 30.0
+    speed_min_mm_s: float = 5.0
+    speed_max_mm_s: float = 120.0
+    travel_speed_mm_s: float = 100.0
+    wait_time_s: float = 0.0
+    blend_radius_mm: float | None = None
+    first_layer_height_mm: float | None = None
+    max_overhang_deg: float = 60.0
+
+    def __post_init__(self):
+        if self.direction not in DIRECTIONS:
+            raise ConfigError(f"toolpath.direction = {self.direction!r}: use one of {', '.join(DIRECTIONS)}")
+        if self.order not in ORDERS:
+            raise ConfigError(f"toolpath.order = {self.order!r}: use one of {', '.join(ORDERS)}")
+        if self.speed_mode not in SPEED_MODES:
+            raise ConfigError(f"toolpath.speed_mode = {self.speed_mode!r}: use one of {', '.join(SPEED_MODES)}")
+        for name in ("spacing_mm", "seam_follow_mm", "link_distance_mm", "clearance_radius_mm", "lift_mm",
+                     "first_layer_height_mm"):
+            _positive_or_none(name, getattr(self, name))
+        for name in ("clearance_height_mm", "speed_mm_s", "speed_min_mm_s", "speed_max_mm_s", "travel_speed_mm_s"):
+            _positive_or_none(name, getattr(self, name))
+        if self.blend_radius_mm is not None and not (math.isfinite(self.blend_radius_mm) and self.blend_radius_mm >= 0):
+            raise ConfigError(f"toolpath.blend_radius_mm = {self.blend_radius_mm!r} must be >= 0")
+        if not (math.isfinite(self.wait_time_s) and self.wait_time_s >= 0):
+            raise ConfigError(f"toolpath.wait_time_s = {self.wait_time_s!r} must be >= 0 seconds")
+        if not 0.0 <= self.tool_blend <= 1.0:
+            raise ConfigError(f"toolpath.tool_blend = {self.tool_blend!r} must be in [0, 1]")
+        if not 0.0 <= self.max_tilt_deg <= 180.0:
+            raise ConfigError(f"toolpath.max_tilt_deg = {self.max_tilt_deg!r} must be in [0, 180] degrees")
+        if not 0.0 < self.max_overhang_deg <= 180.0:
+            raise ConfigError(f"toolpath.max_overhang_deg = {self.max_overhang_deg!r} must be in (0, 180] degrees")
+        if not math.isfinite(self.seam_angle_deg):
+            raise ConfigError(f"toolpath.seam_angle_deg = {self.seam_angle_deg!r} must be a finite angle")
+        if self.speed_min_mm_s > self.speed_max_mm_s:
+            raise ConfigError(f"toolpath.speed_min_mm_s = {self.speed_min_mm_s} exceeds speed_max_mm_s = "
+                              f"{self.speed_max_mm_s}")
+
+    def replace(self, **changes) -> ToolpathOptions:
+        return replace(self, **changes)
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: dict) -> ToolpathOptions:
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(data) - known)
+        if unknown:
+            raise ConfigError(f"unknown toolpath option(s) {', '.join(unknown)}; known: {', '.join(sorted(known))}")
+        return cls(**data)
+
+
+@dataclass(frozen=True, eq=False)
+class Toolpath:
+    """Ordered paths with per-point arrays and the travel moves between them.
+
+    Per point (n rows, print order; a closed path repeats its first point at its end):
+    ``points``, ``normals`` (surface), ``up`` (in-surface up vector u), ``zaxis`` (tool axis),
+    ``xaxis``, ``yaxis`` (frame), ``tangents``, ``layer_height``, ``support`` (supporting point),
+    ``support_distance``, ``overhang_deg``, ``speed`` (mm/s), ``flow`` (relative volume flow),
+    ``extrude`` (on for the move to the next point), ``wait_time`` (s), ``blend_radius``,
+    ``layer`` (position of the point's layer in ``Slices.layers``), ``path`` (path index).
+    Per path (m): ``path_start`` (m + 1 offsets into the point arrays), ``path_layer``,
+    ``path_curve`` (index in its layer), ``path_closed``, ``path_partial``, ``path_branch``
+    (branch id: chains of curves each resting on the one below alone, numbered in layer order).
+    ``travels[j]`` (k, 3) waypoints leading into path j (from the end of path j - 1; for j = 0 from
+    above its start), ``travel_height[j]`` the safe height along the axis. Lengths in ``units``.
+    """
+
+    points: np.ndarray
+    normals: np.ndarray
+    up: np.ndarray
+    zaxis: np.ndarray
+    xaxis: np.ndarray
+    yaxis: np.ndarray
+    tangents: np.ndarray
+    layer_height: np.ndarray
+    support: np.ndarray
+    support_distance: np.ndarray
+    overhang_deg: np.ndarray
+    speed: np.ndarray
+    flow: np.ndarray
+    extrude: np.ndarray
+    wait_time: np.ndarray
+    blend_radius: np.ndarray
+    layer: np.ndarray
+    path: np.ndarray
+    path_start: np.ndarray
+    path_layer: np.ndarray
+    path_curve: np.ndarray
+    path_closed: np.ndarray
+    path_partial: np.ndarray
+    path_branch: np.ndarray
+    travels: tuple
+    travel_height: np.ndarray
+    units: str = "mm"
+    axis: tuple = (0.0, 0.0, 1.0)
+    layer_height_target: float = 15.0
+    bed_height: float = 0.0
+    clearance_radius: float = 1.0
+    lift: float = 1.0
+    options: ToolpathOptions = field(default_factory=ToolpathOptions)
+    source: dict | None = None
+    config: dict | None = None
+
+    @property
+    def n_points(self) -> int:
+        return int(self.points.shape[0])
+
+    @property
+    def n_paths(self) -> int:
+        return int(self.path_start.shape[0] - 1)
+
+    @property
+    def mm_per_unit(self) -> float:
+        return mm_per_unit(self.units)
+
+    @property
+    def travel(self) -> np.ndarray:
+        """(n,) bool: True on the first point of every path (reached by a travel move)."""
+        t = np.zeros(self.n_points, dtype=bool)
+        t[self.path_start[:-1]] = True
+        return t
+
+    @property
+    def seams(self) -> np.ndarray:
+        """Indices of the first points of the closed paths (the seams)."""
+        return self.path_start[:-1][self.path_closed]
+
+    def path_slice(self, j: int) -> slice:
+        return slice(int(self.path_start[j]), int(self.path_start[j + 1]))
+
+    def paths(self) -> Iterator[slice]:
+        """Slices of the per-point arrays, one per path, in print order."""
+        for j in range(self.n_paths):
+            yield self.path_slice(j)
+
+    @property
+    def travel_straight(self) -> np.ndarray:
+        """(m - 1,) straight distance from the end of each path to the start of the next."""
+        ends = self.points[self.path_start[1:-1] - 1]
+        starts = self.points[self.path_start[1:-1]]
+        return np.linalg.norm(starts - ends, axis=1)
+
+    @property
+    def travel_lengths(self) -> np.ndarray:
+        """(m - 1,) length of the lifted travel moves between consecutive paths."""
+        return np.array([float(np.linalg.norm(np.diff(w, axis=0), axis=1).sum()) for w in self.travels[1:]])
+
+    @property
+    def print_length(self) -> float:
+        seg = np.linalg.norm(np.diff(self.points, axis=0), axis=1)
+        return float(seg[self.extrude[:-1]].sum())
+
+    def summary(self) -> dict:
+        """Counts and lengths in mm (for tables and benchmarks)."""
+        u = self.mm_per_unit
+        straight = self.travel_straight * u
+        lifted = self.travel_lengths * u
+        return {
+            "points": self.n_points,
+            "paths": self.n_paths,
+            "layers": int(len(np.unique(self.path_layer))),
+            "travels": int(max(self.n_paths - 1, 0)),
+            "print_length_mm": self.print_length * u,
+            "travel_median_mm": float(np.median(straight)) if straight.size else 0.0,
+            "travel_total_mm": float(straight.sum()),
+            "travel_lifted_total_mm": float(lifted.sum()),
+            "layer_height_min_mm": float(self.layer_height.min() * u) if self.n_points else 0.0,
+            "layer_height_max_mm": float(self.layer_height.max() * u) if self.n_points else 0.0,
+            "overhang_max_deg": float(self.overhang_deg.max()) if self.n_points else 0.0,
+        }
+
+
+# ============================================================================ geometry helpers
+def plane_basis(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Two unit vectors (e1, e2) across the axis ``a`` with e1 x e2 = a; e1 is the projection of
+    x (of y when ``a`` is nearly x), so for a = +z they are x and y."""
+    a = np.asarray(a, dtype=np.float64)
+    ref = np.array([1.0, 0.0, 0.0]) if abs(a[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    e1 = ref - (ref @ a) * a
+    e1 /= np.linalg.norm(e1)
+    return e1, np.cross(a, e1)
+
+
+def _cum(P: np.ndarray) -> np.ndarray:
+    return np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(P, axis=0), axis=1))])
+
+
+def _interp_rows(s: np.ndarray, cum: np.ndarray, X: np.ndarray) -> np.ndarray:
+    return np.stack([np.interp(s, cum, X[:, k]) for k in range(X.shape[1])], axis=1)
+
+
+def _closest_param(P: np.ndarray, target: np.ndarray, across: np.ndarray) -> float:
+    """Arc-length parameter (on the 3-D polyline P) of its point nearest ``target`` across the axis."""
+    A = P[:-1] @ across
+    D = P[1:] @ across - A
+    dd = np.einsum("ij,ij->i", D, D)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        lam = np.clip(np.where(dd > 0, np.einsum("ij,ij->i", target @ across - A, D) / dd, 0.0), 0.0, 1.0)
+    dist = np.linalg.norm(A + lam[:, None] * D - target @ across, axis=1)
+    j = int(np.argmin(dist))
+    seg = np.linalg.norm(P[j + 1] - P[j])
+    return float(_cum(P)[j] + lam[j] * seg)
+
+
+def _resample(c: Curve, spacing: float, start: float) -> tuple[np.ndarray, np.ndarray]:
+    """Points and unit normals of ``c`` resampled uniformly in arc length from parameter ``start``."""
+    P, N = c.points, c.normals
+    cum = _cum(P)
+    L = cum[-1]
+    if L <= 0:
+        return P[:1].repeat(2, axis=0), N[:1].repeat(2, axis=0)
+    if c.closed:
+        n = max(3, int(math.ceil(L / spacing - 1e-9)))
+        s = (start + L * np.arange(n + 1) / n) % L
+        s[-1] = s[0]
+    else:
+        n = max(1, int(math.ceil(L / spacing - 1e-9)))
+        s = L * np.arange(n + 1) / n
+    Q = _interp_rows(s, cum, P)
+    M = unit_rows(_interp_rows(s, cum, N))
+    if c.closed:
+        Q[-1], M[-1] = Q[0], M[0]
+    return Q, M
+
+
+def _reverse(c: Curve) -> Curve:
+    faces = None if c.faces is None else c.faces[::-1]
+    return c.replace(points=c.points[::-1], normals=c.normals[::-1], faces=faces)
+
+
+def _lengths_weights(P: np.ndarray) -> np.ndarray:
+    """Per point the half length of its adjacent segments (arc-length weights)."""
+    seg = np.linalg.norm(np.diff(P, axis=0), axis=1)
+    w = np.zeros(len(P))
+    w[:-1] += seg / 2
+    w[1:] += seg / 2
+    return w
+
+
+def _below_sets(layers) -> list[list[int]]:
+    """For each layer position, the positions of the layers it rests on: the previous one and, while
+    that is partial, further back to the last full layer."""
+    out = []
+    for k in range(len(layers)):
+        below = []
+        j = k - 1
+        while j >= 0:
+            below.append(j)
+            if not layers[j].partial:
+                break
+            j -= 1
+        out.append(below)
+    return out
+
+
+# ============================================================================ the steps
+def _orient(layers: list[list[Curve]], a: np.ndarray, ccw: bool) -> list[list[Curve]]:
+    """Every curve running the same way round (module docstring, "Direction")."""
+    out = []
+    for k, curves in enumerate(layers):
+        polys_up = [c.points for c in layers[k + 1]] if k + 1 < len(layers) else []
+        polys_dn = [c.points for c in layers[k - 1]] if k > 0 else []
+        if not curves:
+            out.append([])
+            continue
+        sizes = [c.n_points for c in curves]
+        P = np.concatenate([c.points for c in curves])
+        G = np.zeros_like(P)
+        if polys_up:
+            _, _, Q = closest_on_polylines(P, polys_up)
+            G += unit_rows(Q - P)
+        if polys_dn:
+            _, _, Q = closest_on_polylines(P, polys_dn)
+            G += unit_rows(P - Q)
+        oriented = []
+        for c, g in zip(curves, np.split(G, np.cumsum(sizes)[:-1])):
+            B = np.cross(c.normals, c.tangents)
+            w = _lengths_weights(c.points)
+            s = float(np.sum(w * np.einsum("ij,ij->i", g, B)))
+            if abs(s) <= 1e-9 * max(c.length, 1e-300):  # no neighbour layers: the build axis
+                s = float(np.sum(w * (B @ a)))
+            if (s < 0) == ccw:
+                c = _reverse(c)
+            oriented.append(c)
+        out.append(oriented)
+    return out
+
+
+def _place_seams_and_resample(layers, a, spacing, seam_dir, follow) -> list[list[Curve]]:
+    across = np.eye(3) - np.outer(a, a)
+    prev_seams = np.zeros((0, 3))
+    out = []
+    for curves in layers:
+        new, seams = [], []
+        for c in curves:
+            start = 0.0
+            if c.closed:
+                P = c.points
+                target = None
+                if prev_seams.shape[0]:
+                    flat = P[:-1] @ across
+                    d, _ = cKDTree(flat).query(prev_seams @ across)
+                    # distance from each previous seam to the curve (to its samples; refined below)
+                    i = int(np.argmin(d))
+                    if d[i] <= follow + spacing:
+                        target = prev_seams[i]
+                if target is None:
+                    score = P[:-1] @ seam_dir
+                    target = P[int(np.argmax(score))]
+                start = _closest_param(P, target, across)
+            Q, M = _resample(c, spacing, start)
+            new.append(Curve(Q, M, c.closed, None, c.component))
+            if c.closed:
+                seams.append(Q[0])
+        out.append(new)
+        if seams:
+            prev_seams = np.array(seams)
+    return out
+
+
+def _order_layers(layers) -> list[tuple[int, int]]:
+    order, nozzle = [], None
+    for k, curves in enumerate(layers):
+        todo = list(range(len(curves)))
+        while todo:
+            if nozzle is None:
+                pick = 0
+            else:
+                starts = np.array([curves[i].points[0] for i in todo])
+                pick = int(np.argmin(np.linalg.norm(starts - nozzle, axis=1)))
+            i = todo.pop(pick)
+            order.append((k, i))
+            nozzle = curves[i].points[-1]
+    return order
+
+
+def _link(layers, below, link) -> tuple[dict, dict]:
+    """Parents (the curves a curve rests on) and children of every curve ``(layer, index)``."""
+    nodes = [(k, i) for k, curves in enumerate(layers) for i in range(len(curves))]
+    parents: dict = {n: [] for n in nodes}
+    children: dict = {n: [] for n in nodes}
+    for k, curves in enumerate(layers):
+        lower = [(j, i) for j in below[k] for i in range(len(layers[j]))]
+        if not lower or not curves:
+            continue
+        polys = [layers[j][i].points for j, i in lower]
+        for i, c in enumerate(curves):
+            d, which, _ = closest_on_polylines(c.points, polys)
+            for w in np.unique(which[d <= link]):
+                parents[(k, i)].append(lower[int(w)])
+                children[lower[int(w)]].append((k, i))
+    return parents, children
+
+
+def _continuation(n, parents, children):
+    """The curve that continues ``n``'s branch: its only child, when that rests on ``n`` alone."""
+    if len(children[n]) == 1:
+        ch = children[n][0]
+        if parents[ch] == [n]:
+            return ch
+    return None
+
+
+def _branches(parents, children) -> dict:
+    """Branch id of every curve: chains of continuations, numbered in layer order."""
+    branch, next_id = {}, 0
+    for n in sorted(parents):
+        if n in branch:
+            continue
+        m = n
+        while m is not None and m not in branch:
+            branch[m] = next_id
+            m = _continuation(m, parents, children)
+        next_id += 1
+    return branch
+
+
+def _order_branches(layers, parents, children, a, clearance) -> list[tuple[int, int]]:
+    nodes = list(parents)
+    bottom = {n: float((layers[n[0]][n[1]].points @ a).min()) for n in nodes}
+    top = {n: float((layers[n[0]][n[1]].points @ a).max()) for n in nodes}
+    waiting = {n: len(parents[n]) for n in nodes}
+    frontier = {n for n in nodes if waiting[n] == 0}
+    order, current, nozzle = [], None, None
+    while frontier:
+        cont = None if current is None else _continuation(current, parents, children)
+        if cont is not None and cont not in frontier:
+            cont = None
+        others = [bottom[f] for f in frontier if f != cont]
+        if cont is not None and (not others or top[cont] - min(others) <= clearance):
+            pick = cont
+        else:
+            def key(n):
+                dist = 0.0 if nozzle is None else float(np.linalg.norm(layers[n[0]][n[1]].points[0] - nozzle))
+                return (n[0], dist, n[1])
+            pick = min(frontier, key=key)
+        frontier.remove(pick)
+        order.append(pick)
+        current = pick
+        nozzle = layers[pick[0]][pick[1]].points[-1]
+        for ch in children[pick]:
+            waiting[ch] -= 1
+            if waiting[ch] == 0:
+                frontier.add(ch)
+    return order
+
+
+def _supports(layers, below, a, h, h_first) -> tuple[list, list, float]:
+    """Per layer, per curve: supporting points (s, 3) and distances (s,) (module docstring)."""
+    first = [c.points for c in layers[0]] if layers else []
+    z0 = min(float((P @ a).min()) for P in first) if first else 0.0
+    bed = z0 - h_first
+    sup, dist = [], []
+    for k, curves in enumerate(layers):
+        polys = [c.points for j in below[k] for c in layers[j]]
+        S_l, D_l = [], []
+        for c in curves:
+            P = c.points
+            if polys:
+                D, _, S = closest_on_polylines(P, polys)
+            else:
+                D, S = np.full(len(P), np.inf), np.full_like(P, np.nan)
+            far = ~(D <= 3.0 * h)
+            if far.any():
+                z = P @ a
+                if float(z.min()) <= z0 + h:  # rests on the bed
+                    Sb = P - (z - bed)[:, None] * a
+                    Db = z - bed
+                else:  # rests on a previous segment
+                    Sb = P - h_first * a
+                    Db = np.full(len(P), h_first)
+                S = np.where(far[:, None], Sb, S)
+                D = np.where(far, Db, D)
+            S_l.append(S)
+            D_l.append(D)
+        sup.append(S_l)
+        dist.append(D_l)
+    return sup, dist, bed
+
+
+def _travels(P, a, starts, r, lift) -> tuple[tuple, np.ndarray]:
+    e1, e2 = plane_basis(a)
+    flat = np.stack([P @ e1, P @ e2], axis=1)
+    height = P @ a
+    tree = cKDTree(flat)
+    moves, safe = [], []
+    m = len(starts) - 1
+    for j in range(m):
+        s = P[starts[j]]
+        if j == 0:
+            zs = float(height[starts[0]]) + lift
+            moves.append(np.stack([s + (zs - s @ a) * a, s]))
+            safe.append(zs)
+            continue
+        e = P[starts[j] - 1]
+        fe, fs = flat[starts[j] - 1], flat[starts[j]]
+        n = max(2, int(math.ceil(np.linalg.norm(fs - fe) / (r / 2))) + 1)
+        samples = fe + np.linspace(0.0, 1.0, n)[:, None] * (fs - fe)
+        hits = tree.query_ball_point(samples, r, return_sorted=False)
+        idx = np.unique(np.concatenate([np.asarray(x, dtype=np.int64) for x in hits]))
+        idx = idx[idx < starts[j]]  # printed already
+        top = max(float(e @ a), float(s @ a), float(height[idx].max()) if idx.size else -np.inf)
+        zs = top + lift
+        moves.append(np.stack([e, e + (zs - e @ a) * a, s + (zs - s @ a) * a, s]))
+        safe.append(zs)
+    return tuple(moves), np.array(safe)
+
+
+def _tool_axis(U, a, blend, max_tilt) -> np.ndarray:
+    cos_t = np.clip(U @ a, -1.0, 1.0)
+    theta = np.arccos(cos_t)
+    target = np.minimum((1.0 - blend) * theta, np.radians(max_tilt))
+    W = U - cos_t[:, None] * a
+    wn = np.linalg.norm(W, axis=1)
+    W = np.where(wn[:, None] > 1e-12, W / np.maximum(wn, 1e-300)[:, None], 0.0)
+    Z = np.cos(target)[:, None] * a + np.sin(target)[:, None] * W
+    return unit_rows(Z)
+
+
+def _frames(T, Z, N) -> tuple[np.ndarray, np.ndarray]:
+    X = T - np.einsum("ij,ij->i", T, Z)[:, None] * Z
+    bad = np.linalg.norm(X, axis=1) < 1e-9
+    if bad.any():  # travel direction along the tool axis: use the normal
+        Y = N[bad] - np.einsum("ij,ij->i", N[bad], Z[bad])[:, None] * Z[bad]
+        X[bad] = Y
+    X = unit_rows(X)
+    Y = np.cross(Z, X)
+    return X, unit_rows(Y)
+
+
+# ============================================================================ the front
+def organize(slices: Slices, mesh: Mesh | None = None, options: ToolpathOptions | None = None) -> Toolpath:
+    """Order, resample and annotate a layer set into a :class:`Toolpath` (module docstring).
+
+    Parameters
+    ----------
+    slices : Slices
+        In print order (the pipeline's result or :func:`igl_slicer.slices.read_slices`).
+    mesh : Mesh, optional
+        Needed only when some curves carry no normals (they are taken from the mesh).
+    options : ToolpathOptions, optional
+    """
+    opt = options or ToolpathOptions()
+    if not slices.layers or not any(len(layer) for layer in slices.layers):
+        raise ConfigError("the slices have no curves to organise into a toolpath")
+    u = mm_per_unit(slices.units)
+    a = axis_vector(slices.axis)
+    h = slices.layer_height_mm / u
+    spacing = (opt.spacing_mm if opt.spacing_mm is not None else slices.layer_height_mm) / u
+    follow = (opt.seam_follow_mm / u) if opt.seam_follow_mm is not None else 4.0 * h
+    link = (opt.link_distance_mm / u) if opt.link_distance_mm is not None else 2.0 * h
+    radius = (opt.clearance_radius_mm / u) if opt.clearance_radius_mm is not None else 3.0 * spacing
+    lift = (opt.lift_mm / u) if opt.lift_mm is not None else 2.0 * h
+    h_first = (opt.first_layer_height_mm / u) if opt.first_layer_height_mm is not None else h
+    blend = (opt.blend_radius_mm / u) if opt.blend_radius_mm is not None else spacing / 2
+
+    layers: tuple[Layer, ...] = slices.layers
+    if any(not np.any(c.normals) for layer in layers for c in layer):
+        if mesh is None:
+            raise ConfigError("some curves carry no surface normals; pass the mesh so they can be taken from it")
+        layers = with_surface_normals(layers, mesh)
+    curves = [list(layer.curves) for layer in layers]
+    curves = _orient(curves, a, opt.direction == "ccw")
+    e1, e2 = plane_basis(a)
+    ang = math.radians(opt.seam_angle_deg)
+    seam_dir = math.cos(ang) * e1 + math.sin(ang) * e2
+    curves = _place_seams_and_resample(curves, a, spacing, seam_dir, follow)
+    below = _below_sets(layers)
+
+    parents, children = _link(curves, below, link)
+    branch = _branches(parents, children)
+    if opt.order == "layers":
+        order = _order_layers(curves)
+    else:
+        order = _order_branches(curves, parents, children, a, opt.clearance_height_mm / u)
+
+    # per-point quantities on the resampled layers (in layer order), gathered in print order
+    heff = effective_layer_height([Layer(k, lay.level, tuple(cs), lay.partial) for k, (lay, cs) in
+                                   enumerate(zip(layers, curves))], h)
+    sup, sdist, bed = _supports(curves, below, a, h, h_first)
+
+    sizes = [curves[k][i].n_points for k, i in order]
+    start = np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64)
+    P = np.concatenate([curves[k][i].points for k, i in order])
+    N = np.concatenate([curves[k][i].normals for k, i in order])
+    T = np.concatenate([curves[k][i].tangents for k, i in order])
+    H = np.concatenate([heff[k][i] for k, i in order])
+    S = np.concatenate([sup[k][i] for k, i in order])
+    D = np.concatenate([sdist[k][i] for k, i in order])
+    H = np.where(np.isfinite(H) & (H > 0), H, D)
+    H = np.where(np.isfinite(H) & (H > 0), H, h)
+    layer_of = np.repeat([k for k, _ in order], sizes).astype(np.int64)
+    path_of = np.repeat(np.arange(len(order)), sizes).astype(np.int64)
+
+    sign = 1.0 if opt.direction == "ccw" else -1.0
+    U = unit_rows(sign * np.cross(N, T))
+    none = np.linalg.norm(U, axis=1) < 0.5
+    if none.any():
+        U[none] = a
+    overhang = np.degrees(np.arccos(np.clip(U @ a, -1.0, 1.0)))
+    Z = _tool_axis(U, a, opt.tool_blend, opt.max_tilt_deg)
+    X, Y = _frames(T, Z, N)
+
+    h_ref_mm = slices.layer_height_mm
+    H_mm = H * u
+    if opt.speed_mode == "section":
+        V = np.clip(opt.speed_mm_s * h_ref_mm / H_mm, opt.speed_min_mm_s, opt.speed_max_mm_s)
+        flow = V * H_mm / (opt.speed_mm_s * h_ref_mm)
+    else:
+        V = np.full(len(P), float(opt.speed_mm_s))
+        flow = H_mm / h_ref_mm
+    extrude = np.ones(len(P), dtype=bool)
+    extrude[start[1:] - 1] = False
+    wait = np.zeros(len(P))
+    first_of_layer = [j for j in range(len(order)) if j == 0 or order[j][0] != order[j - 1][0]]
+    wait[start[first_of_layer]] = opt.wait_time_s
+    br = np.full(len(P), blend)
+    br[start[:-1]] = 0.0
+    br[start[1:] - 1] = 0.0
+
+    travels, safe = _travels(P, a, start, radius, lift)
+    arrays = dict(points=P, normals=N, up=U, zaxis=Z, xaxis=X, yaxis=Y, tangents=T, layer_height=H, support=S,
+                  support_distance=D, overhang_deg=overhang, speed=V, flow=flow, extrude=extrude, wait_time=wait,
+                  blend_radius=br, layer=layer_of, path=path_of, path_start=start,
+                  path_layer=np.array([k for k, _ in order], dtype=np.int64),
+                  path_curve=np.array([i for _, i in order], dtype=np.int64),
+                  path_closed=np.array([curves[k][i].closed for k, i in order], dtype=bool),
+                  path_partial=np.array([layers[k].partial for k, _ in order], dtype=bool),
+                  path_branch=np.array([branch[n] for n in order], dtype=np.int64),
+                  travel_height=safe)
+    for v in arrays.values():
+        v.setflags(write=False)
+    tp = Toolpath(**arrays, travels=travels, units=slices.units, axis=tuple(float(x) for x in a),
+                  layer_height_target=h, bed_height=bed, clearance_radius=radius, lift=lift, options=opt,
+                  source=slices.mesh, config=slices.config)
+    log.info("toolpath: %d points, %d paths, %d travels", tp.n_points, tp.n_paths, max(tp.n_paths - 1, 0))
+    return tp
