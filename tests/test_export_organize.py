@@ -1,0 +1,121 @@
+"""The organisation rules checked exactly on hand-made rings: direction, seams, spacing, travels, lifts."""
+
+import numpy as np
+import pytest
+
+from igl_slicer.errors import ConfigError
+from igl_slicer.export.organize import ToolpathOptions, organize, plane_basis
+from igl_slicer.model import Curve, Layer, Slices, closest_on_polylines
+
+R, H, N_AROUND = 20.0, 2.0, 64
+
+
+def ring(z, phase=0.0, cw=False, centre=(0.0, 0.0), radius=R, n=N_AROUND):
+    t = phase + 2 * np.pi * np.arange(n) / n
+    if cw:
+        t = t[::-1]
+    P = np.stack([centre[0] + radius * np.cos(t), centre[1] + radius * np.sin(t), np.full(n, z)], axis=1)
+    Nrm = np.stack([np.cos(t), np.sin(t), np.zeros(n)], axis=1)
+    return Curve.from_points(P, Nrm, closed=True)
+
+
+def slices_of(layers):
+    return Slices(tuple(Layer(k, k / 3, cs) for k, cs in enumerate(layers)), units="mm", layer_height_mm=H)
+
+
+@pytest.fixture(scope="module")
+def four_input():
+    return [ring(0.0).replace(), ring(H, cw=True, phase=2.0), ring(2 * H, phase=np.pi / N_AROUND, cw=True),
+            ring(3 * H, phase=-1.0)]
+
+
+@pytest.fixture(scope="module")
+def four():
+    # mixed directions and seams; layer 2 half a sample out of phase
+    layers = [[ring(0.0)], [ring(H, cw=True, phase=2.0)], [ring(2 * H, phase=np.pi / N_AROUND, cw=True)],
+              [ring(3 * H, phase=-1.0)]]
+    opt = ToolpathOptions(spacing_mm=1.5, clearance_radius_mm=4.0, lift_mm=1.0, speed_mm_s=20.0)
+    return organize(slices_of(layers), options=opt)
+
+
+def test_four_ring_tube_direction_seam_spacing(four, four_input):
+    tp = four
+    assert tp.n_paths == 4 and tp.path_layer.tolist() == [0, 1, 2, 3]
+    for j, sl in enumerate(tp.paths()):
+        P = tp.points[sl]
+        assert np.sum(P[:-1, 0] * P[1:, 1] - P[1:, 0] * P[:-1, 1]) > 0  # counter-clockwise from +z
+        assert np.allclose(P[:, 2], j * H)
+        # seam: first layer at its extreme point towards -x (seam angle 180); then at the point of the
+        # ring nearest (across the axis) to the seam below
+        if j == 0:
+            np.testing.assert_allclose(P[0], [-R, 0.0, 0.0], atol=1e-12)
+        else:
+            below = tp.points[tp.path_start[j - 1]]
+            ring_pts = four_input[j].points
+            _, _, q = closest_on_polylines(below[None] + [0, 0, j * H - below[2]], [ring_pts])
+            np.testing.assert_allclose(P[0], q[0], atol=1e-9)
+            assert np.linalg.norm(P[0, :2] - below[:2]) < 0.05  # stacked within a fraction of a sample
+        ds = np.linalg.norm(np.diff(P, axis=0), axis=1)
+        n = int(np.ceil(ds.sum() / 1.5 - 1e-9))
+        assert len(ds) == n and np.allclose(ds, ds.sum() / n, rtol=1e-3)  # uniform in arc length
+    # vertical wall: up = tool axis = +z, x = direction of travel, h = H everywhere (first layer: bed H below)
+    np.testing.assert_allclose(tp.zaxis, np.tile([0.0, 0.0, 1.0], (tp.n_points, 1)), atol=1e-12)
+    np.testing.assert_allclose(np.einsum("ij,ij->i", tp.xaxis, tp.tangents), 1.0, atol=1e-2)
+    np.testing.assert_allclose(tp.layer_height, H, rtol=2e-4)  # rings out of phase: chords differ by 1e-4
+    np.testing.assert_allclose(tp.speed, 20.0, rtol=2e-4)  # h = h_ref: the reference speed
+    assert tp.bed_height == pytest.approx(-H)
+    first = tp.path_slice(0)
+    np.testing.assert_allclose(tp.support[first][:, 2], -H)
+    assert tp.extrude.sum() == tp.n_points - 4 and not tp.extrude[tp.path_start[1:] - 1].any()
+
+
+def test_four_ring_tube_travels_and_lift(four):
+    tp = four
+    assert len(tp.travels) == 4
+    np.testing.assert_allclose(tp.travels[0], [tp.points[0] + [0, 0, 1.0], tp.points[0]])
+    for j in range(1, 4):
+        e, s = tp.points[tp.path_start[j] - 1], tp.points[tp.path_start[j]]
+        top = j * H + 1.0  # the next ring's start is the highest thing near the move, then the lift
+        assert tp.travel_height[j] == pytest.approx(top)
+        np.testing.assert_allclose(tp.travels[j], [e, [e[0], e[1], top], [s[0], s[1], top], s], atol=1e-12)
+    assert np.median(tp.travel_straight) < 2 * H  # seams stacked: each travel is one layer step
+
+
+def test_direction_cw_and_seam_angle():
+    layers = [[ring(0.0)], [ring(H)]]
+    tp = organize(slices_of(layers), options=ToolpathOptions(direction="cw", seam_angle_deg=90.0, spacing_mm=2.0))
+    for sl in tp.paths():
+        P = tp.points[sl]
+        assert np.sum(P[:-1, 0] * P[1:, 1] - P[1:, 0] * P[:-1, 1]) < 0
+        assert P[0, 1] == pytest.approx(R) and P[0, 0] == pytest.approx(0.0, abs=1e-9)  # +y side
+    e1, e2 = plane_basis(np.array([0.0, 0.0, 1.0]))
+    assert np.allclose(e1, [1, 0, 0]) and np.allclose(e2, [0, 1, 0])
+
+
+def test_branch_order_respects_clearance_and_lifts_over_the_taller_tube():
+    far = (100.0, 0.0)
+    layers = [[ring(k * H), ring(k * H, centre=far)] for k in range(4)]
+    opt = ToolpathOptions(order="branches", clearance_height_mm=2.5 * H, spacing_mm=2.0, clearance_radius_mm=5.0,
+                          lift_mm=1.0)
+    tp = organize(slices_of(layers), options=opt)
+    # tube A (curve 0) three layers (its top stays within 2.5 H of B's bottom), then B to the top, then A
+    assert list(zip(tp.path_layer.tolist(), tp.path_curve.tolist())) == [
+        (0, 0), (1, 0), (2, 0), (0, 1), (1, 1), (2, 1), (3, 1), (3, 0)]
+    assert len(set(tp.path_branch.tolist())) == 2
+    # from the top of B (3 H) back to A's layer 3: over A's printed rings (2 H) and B's (3 H)
+    assert tp.travel_height[7] == pytest.approx(3 * H + 1.0)
+    assert tp.travel_height[3] == pytest.approx(2 * H + 1.0)  # A's layer 2 is the highest near the move A -> B
+    with pytest.raises(ConfigError, match="toolpath.order"):
+        ToolpathOptions(order="zigzag")
+
+
+def test_open_curves_and_partial_layers_keep_their_place():
+    arc = Curve.from_points(ring(1.0).points[:20], ring(1.0).normals[:20], closed=False)
+    layers = (Layer(0, 0.0, (ring(0.0),)), Layer(1, 0.2, (arc,), partial=True), Layer(2, 0.4, (ring(H),)))
+    tp = organize(Slices(layers, layer_height_mm=H), options=ToolpathOptions(spacing_mm=1.0))
+    assert tp.path_layer.tolist() == [0, 1, 2] and tp.path_partial.tolist() == [False, True, False]
+    assert tp.path_closed.tolist() == [True, False, True]
+    sl = tp.path_slice(1)
+    P = tp.points[sl]
+    assert np.sum(P[:-1, 0] * P[1:, 1] - P[1:, 0] * P[:-1, 1]) > 0  # the open arc runs ccw too
+    np.testing.assert_allclose(tp.support_distance[sl], 1.0, atol=1e-3)  # rests on ring 0, 1 mm below (chords)
