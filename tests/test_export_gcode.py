@@ -1,0 +1,106 @@
+"""Non-planar G-code parsed back: moves on the print points, Z everywhere, E by volume, safe travels."""
+
+import math
+import re
+
+import numpy as np
+import pytest
+from scipy.spatial import cKDTree
+
+from igl_slicer.errors import ConfigError
+from igl_slicer.examples import branch
+from igl_slicer.export import gcode_text, load_printer, organize
+from igl_slicer.export.gcode import to_machine
+from igl_slicer.export.organize import ToolpathOptions
+from igl_slicer.export.printer import default_profile_path
+from igl_slicer.mesh import Mesh
+from igl_slicer.slicer import slice_mesh
+
+WORD = re.compile(r"([XYZEF])(-?\d+(?:\.\d*)?)")
+
+
+@pytest.fixture(scope="module")
+def small_branch():
+    s = branch(radius=6.0, height=60.0, target_vertices=2000)
+    r = slice_mesh(Mesh(s.V, s.F), layer_height_mm=0.3)
+    return organize(r.slices, options=ToolpathOptions(spacing_mm=0.6, order="branches", clearance_height_mm=10.0))
+
+
+def parse(text):
+    """Moves (start, end, E, F) of every G1, and the G1 lines lacking Z."""
+    pos, moves, missing_z = None, [], []
+    for line in text.splitlines():
+        code = line.split(";")[0].strip()
+        if not code.startswith("G1 "):
+            continue
+        w = dict((k, float(v)) for k, v in WORD.findall(code))
+        if "Z" not in w:
+            missing_z.append(line)
+        new = np.array([w.get("X", np.nan if pos is None else pos[0]), w.get("Y", np.nan if pos is None else pos[1]),
+                        w.get("Z", np.nan if pos is None else pos[2])])
+        if pos is not None:
+            moves.append((pos, new, w.get("E", 0.0), w.get("F")))
+        pos = new
+    return moves, missing_z
+
+
+def test_gcode_parses_back_onto_the_toolpath(small_branch):
+    tp = small_branch
+    profile = load_printer()
+    text = gcode_text(tp, profile)
+    assert "G90" in text and "M83" in text and "M104 S210" in text and "M140 S60" in text
+    moves, missing_z = parse(text)
+    assert not missing_z  # every G1 carries Z
+    M = to_machine(tp, profile, tp.points)
+    tree = cKDTree(M)
+    prints = [(a, b, e) for a, b, e, _ in moves if e > 0 and np.linalg.norm(b - a) > 0]
+    assert len(prints) == tp.n_points - tp.n_paths
+    ends = np.array([b for _, b, _ in prints])
+    d, idx = tree.query(ends)
+    assert d.max() < 1e-3  # every extrusion move ends on a print point
+    starts = np.array([a for a, _, _ in prints])
+    d0, idx0 = tree.query(starts)
+    assert d0.max() < 1e-3
+    E = np.array([e for _, _, e in prints])
+    assert (E > 0).all()
+    u = tp.mm_per_unit
+    ds_exact = np.linalg.norm(M[idx] - M[idx0], axis=1)
+    h = tp.layer_height[idx] * u
+    ratio = E / (ds_exact * h)
+    expected = profile.bead_width_mm / (math.pi * profile.filament_diameter_mm ** 2 / 4) * profile.flow
+    np.testing.assert_allclose(ratio, expected, rtol=2e-3)  # E proportional to length x layer height
+    ds_parsed = np.linalg.norm(ends - starts, axis=1)
+    np.testing.assert_allclose(E / (ds_parsed * h), expected, rtol=0.02)
+    # no travel passes within the clearance radius of a point printed higher than itself minus the lift
+    r, lift = tp.clearance_radius * u, tp.lift * u
+    printed = []
+    checked = 0
+    for a, b, e, _ in moves:
+        if e > 0 and np.linalg.norm(b - a) > 0:
+            printed.append(b)
+            continue
+        if e != 0 or np.linalg.norm((b - a)[:2]) == 0 or not printed:
+            continue
+        assert a[2] == pytest.approx(b[2])  # travels are horizontal at their safe height
+        P = np.array(printed)
+        D = b[:2] - a[:2]
+        lam = np.clip(((P[:, :2] - a[:2]) @ D) / (D @ D), 0, 1)
+        near = np.linalg.norm(P[:, :2] - (a[:2] + lam[:, None] * D), axis=1) <= r
+        assert (P[near, 2] <= a[2] - lift + 2e-3).all()
+        checked += 1
+    across = [np.round(to_machine(tp, profile, w), 3) for w in tp.travels[1:]]
+    assert checked == sum(bool(np.any(w[2, :2] != w[1, :2])) for w in across) > tp.n_paths // 2
+
+
+def test_profile_keys_override_and_are_checked(tmp_path):
+    p = tmp_path / "p.toml"
+    p.write_text("[printer]\nbead_width_mm = 0.6\n[temperature]\nnozzle_c = 240\n")
+    pr = load_printer(p)
+    assert pr.bead_width_mm == 0.6 and pr.nozzle_c == 240 and pr.filament_diameter_mm == 1.75
+    p.write_text("[printer]\nbead_width = 0.6\n")
+    with pytest.raises(ConfigError, match="unknown key printer.bead_width"):
+        load_printer(p)
+    p.write_text("[printer]\nfilament_diameter_mm = -1\n")
+    with pytest.raises(ConfigError, match="filament_diameter_mm"):
+        load_printer(p)
+    assert default_profile_path().is_file()
