@@ -51,9 +51,9 @@ def robot_rows(tp: Toolpath, units: str = "mm") -> np.ndarray:
         prev = pts[sl.start - 1] if j > 0 else first
         n_way = len(W) - 1  # the last waypoint is the path's first point
         way = np.repeat(first[None], n_way, axis=0)
-        if j > 0:
-            way[: n_way // 2] = prev  # leaving: the frame of the point left
-            way[: n_way // 2, 0:2] = first[0:2]
+        if j > 0:  # waypoints e, e lifted, s lifted: leaving ones keep the frame of the point left
+            way[:2] = prev
+            way[:2, 0:2] = first[0:2]
         way[:, 5:8] = W[:-1] * s
         way[:, 2] = -1
         way[:, 3] = 1
