@@ -104,3 +104,25 @@ def test_profile_keys_override_and_are_checked(tmp_path):
     with pytest.raises(ConfigError, match="filament_diameter_mm"):
         load_printer(p)
     assert default_profile_path().is_file()
+
+
+def test_mesh_units_become_millimetres_and_the_axis_becomes_z():
+    from igl_slicer.model import Curve, Layer, Slices
+
+    t = 2 * np.pi * np.arange(32) / 32
+    rings = []
+    for k in range(3):  # rings across the x axis, in cm, printed along +x
+        P = np.stack([np.full(32, 0.2 * k), 2.0 * np.cos(t), 2.0 * np.sin(t)], axis=1)
+        N = np.stack([np.zeros(32), np.cos(t), np.sin(t)], axis=1)
+        rings.append(Layer(k, k / 2, (Curve.from_points(P, N, closed=True),)))
+    tp = organize(Slices(tuple(rings), units="cm", layer_height_mm=2.0, axis=(1.0, 0.0, 0.0)),
+                  options=ToolpathOptions(spacing_mm=2.0))
+    profile = load_printer()
+    moves, missing = parse(gcode_text(tp, profile))
+    assert not missing
+    Z = np.array([b[2] for a, b, e, _ in moves if e > 0 and np.linalg.norm(b - a) > 0])
+    layers = np.unique(np.round(Z, 3))
+    np.testing.assert_allclose(layers, [2.0, 4.0, 6.0], atol=2e-3)  # bed at Z = 0, 2 mm layers, in mm
+    M = to_machine(tp, profile, tp.points)
+    np.testing.assert_allclose(np.ptp(M[:, 0]), 40.0, atol=0.1)  # the 2 cm radius is 20 mm
+    np.testing.assert_allclose(tp.layer_height * tp.mm_per_unit, 2.0, rtol=1e-6)

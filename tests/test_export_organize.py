@@ -119,3 +119,50 @@ def test_open_curves_and_partial_layers_keep_their_place():
     P = tp.points[sl]
     assert np.sum(P[:-1, 0] * P[1:, 1] - P[1:, 0] * P[:-1, 1]) > 0  # the open arc runs ccw too
     np.testing.assert_allclose(tp.support_distance[sl], 1.0, atol=1e-3)  # rests on ring 0, 1 mm below (chords)
+
+
+def cone_layers(tilt_deg=40.0, n_layers=4):
+    """Rings of a cone leaning inwards by ``tilt_deg`` (an overhang), outward normals."""
+    t = np.radians(tilt_deg)
+    out = []
+    for k in range(n_layers):
+        c = ring(k * H, radius=R - k * H * np.tan(t), n=256)
+        nrm = c.normals * np.cos(t) + [0.0, 0.0, 1.0] * np.array([[np.sin(t)]])  # tilted up
+        out.append([Curve.from_points(c.points, nrm, closed=True)])
+    return out
+
+
+def test_tool_axis_tilt_limit_and_speed_modes_on_an_overhang():
+    t = np.radians(40.0)
+    sl = slices_of(cone_layers())
+    free = organize(sl, options=ToolpathOptions(spacing_mm=1.0, max_tilt_deg=90.0))
+    np.testing.assert_allclose(free.overhang_deg, 40.0, atol=0.05)  # the in-surface up vector leans 40 deg
+    np.testing.assert_allclose(np.einsum("ij,ij->i", free.zaxis, free.up), 1.0, atol=1e-12)
+    limited = organize(sl, options=ToolpathOptions(spacing_mm=1.0, max_tilt_deg=20.0))
+    np.testing.assert_allclose(np.degrees(np.arccos(limited.zaxis[:, 2])), 20.0, atol=1e-6)
+    R3 = np.stack([limited.xaxis, limited.yaxis, limited.zaxis], axis=2)
+    assert np.abs(np.einsum("nji,njk->nik", R3, R3) - np.eye(3)).max() < 1e-12
+    axis = organize(sl, options=ToolpathOptions(spacing_mm=1.0, tool_blend=1.0))
+    np.testing.assert_allclose(axis.zaxis[:, 2], 1.0, atol=1e-12)
+    # layers H apart along the axis are H / cos(40) apart along the wall: slower for the same section
+    rest = axis.layer > 0
+    np.testing.assert_allclose(axis.layer_height[rest], H / np.cos(t), rtol=2e-3)
+    np.testing.assert_allclose(axis.speed[rest], 30.0 * np.cos(t), rtol=2e-3)
+    np.testing.assert_allclose(axis.flow[rest], 1.0, rtol=1e-9)
+    flow = organize(sl, options=ToolpathOptions(spacing_mm=1.0, speed_mode="flow"))
+    np.testing.assert_allclose(flow.speed, 30.0)
+    np.testing.assert_allclose(flow.flow[rest], 1 / np.cos(t), rtol=2e-3)
+
+
+def test_shipped_example_exports_to_every_format(tmp_path):
+    from igl_slicer.examples import load_example
+    from igl_slicer.export import export
+    from igl_slicer.slicer import slice_mesh
+
+    mesh = load_example()
+    slices = slice_mesh(mesh).slices
+    tp, written = export(slices, mesh, printpoints=tmp_path / "p.json", gcode=tmp_path / "p.gcode",
+                         robot=tmp_path / "p.csv")
+    assert [p.name for p in written] == ["p.json", "p.gcode", "p.csv"]
+    assert tp.n_paths == len(slices.curves) and all(p.stat().st_size > 0 for p in written)
+    assert (tmp_path / "p.gcode").read_text().count("\nG1 ") > tp.n_points
