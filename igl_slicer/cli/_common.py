@@ -91,7 +91,8 @@ def add_export_arguments(q: argparse.ArgumentParser) -> None:
     g.add_argument("--clearance-radius", type=float, metavar="MM", help="travels clear printed points within it")
     g.add_argument("--lift", type=float, metavar="MM", help="travel height above printed points (default 2 h)")
     g.add_argument("--speed", type=float, metavar="MM_S", help="reference print speed at the target layer height (30)")
-    g.add_argument("--speed-mode", choices=["section", "flow"], help="constant bead section (default) or constant speed")
+    g.add_argument("--speed-mode", choices=["section", "flow"],
+                   help="constant bead section (default) or constant speed")
     g.add_argument("--max-tilt", type=float, metavar="DEG", help="largest tool-axis tilt from the build axis (45)")
 
 

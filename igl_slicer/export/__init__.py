@@ -37,7 +37,8 @@ __all__ = [
 
 def export(slices: Slices, mesh: Mesh | None = None, *, printpoints=None, gcode=None, robot=None,
            options: ToolpathOptions | None = None, printer: PrinterProfile | str | Path | None = None,
-           nested: bool = False, out_units: str = "mm", toolpath: Toolpath | None = None) -> tuple[Toolpath, list[Path]]:
+           nested: bool = False, out_units: str = "mm",
+           toolpath: Toolpath | None = None) -> tuple[Toolpath, list[Path]]:
     """Organise ``slices`` once and write the requested files; returns the toolpath and the paths written.
 
     ``printpoints`` (compas_slicer JSON), ``gcode`` and ``robot`` (robot CSV) are output paths.

@@ -87,7 +87,8 @@ def gcode_text(tp: Toolpath, profile: PrinterProfile | None = None) -> str:
         f"; points beyond max overhang {pr.max_overhang_deg} deg: {over}",
     ]
     fmt = {"bed_c": f"{pr.bed_c:g}", "nozzle_c": f"{pr.nozzle_c:g}",
-           "wait_bed": f"M190 S{pr.bed_c:g}" if pr.wait else "", "wait_nozzle": f"M109 S{pr.nozzle_c:g}" if pr.wait else ""}
+           "wait_bed": f"M190 S{pr.bed_c:g}" if pr.wait else "",
+           "wait_nozzle": f"M109 S{pr.nozzle_c:g}" if pr.wait else ""}
     out += [line for line in pr.start.format(**fmt).strip().splitlines() if line.strip()]
     out.append("M107")
     travel_f = pr.travel_mm_s * 60

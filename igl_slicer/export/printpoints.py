@@ -96,6 +96,7 @@ def printpoints_json(tp: Toolpath, nested: bool = False, units: str | None = Non
     return json.dumps(printpoints_dict(tp, nested, units), indent=indent, separators=None if indent else (",", ":"))
 
 
-def write_printpoints_json(tp: Toolpath, path, nested: bool = False, units: str | None = None, indent: int | None = None):
+def write_printpoints_json(tp: Toolpath, path, nested: bool = False, units: str | None = None,
+                           indent: int | None = None):
     """Write the compas_slicer print points JSON atomically; returns the path."""
     return atomic_write_text(path, printpoints_json(tp, nested, units, indent) + "\n")
