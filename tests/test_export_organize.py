@@ -52,7 +52,7 @@ def test_four_ring_tube_direction_seam_spacing(four, four_input):
         else:
             below = tp.points[tp.path_start[j - 1]]
             ring_pts = four_input[j].points
-            _, _, q = closest_on_polylines(below[None] + [0, 0, j * H - below[2]], [ring_pts])
+            q = closest_on_polylines(below[None] + [0, 0, j * H - below[2]], [ring_pts])[2]
             np.testing.assert_allclose(P[0], q[0], atol=1e-9)
             assert np.linalg.norm(P[0, :2] - below[:2]) < 0.05  # stacked within a fraction of a sample
         ds = np.linalg.norm(np.diff(P, axis=0), axis=1)

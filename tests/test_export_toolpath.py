@@ -49,7 +49,7 @@ def test_resampled_points_lie_on_the_curves(tube_result, tube_path):
     tp = tube_path
     for j, sl in enumerate(tp.paths()):
         curve = tube_result.slices.layers[tp.path_layer[j]].curves[tp.path_curve[j]]
-        d, _, _ = closest_on_polylines(tp.points[sl], [curve.points])
+        d = closest_on_polylines(tp.points[sl], [curve.points])[0]
         assert d.max() < 1e-9
         ds = np.linalg.norm(np.diff(tp.points[sl], axis=0), axis=1)
         assert ds.max() <= 5.0 + 1e-9 and ds.max() / ds.min() < 1.5  # arc-length spacing, not a count

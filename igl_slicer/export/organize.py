@@ -388,10 +388,10 @@ def _orient(layers: list[list[Curve]], a: np.ndarray, ccw: bool) -> list[list[Cu
         P = np.concatenate([c.points for c in curves])
         G = np.zeros_like(P)
         if polys_up:
-            _, _, Q = closest_on_polylines(P, polys_up)
+            Q = closest_on_polylines(P, polys_up)[2]
             G += unit_rows(Q - P)
         if polys_dn:
-            _, _, Q = closest_on_polylines(P, polys_dn)
+            Q = closest_on_polylines(P, polys_dn)[2]
             G += unit_rows(P - Q)
         oriented = []
         for c, g in zip(curves, np.split(G, np.cumsum(sizes)[:-1])):
@@ -466,7 +466,7 @@ def _link(layers, below, link) -> tuple[dict, dict]:
             continue
         polys = [layers[j][i].points for j, i in lower]
         for i, c in enumerate(curves):
-            d, which, _ = closest_on_polylines(c.points, polys)
+            d, which = closest_on_polylines(c.points, polys)[:2]
             for w in np.unique(which[d <= link]):
                 parents[(k, i)].append(lower[int(w)])
                 children[lower[int(w)]].append((k, i))
@@ -538,7 +538,8 @@ def _supports(layers, below, a, h, h_first) -> tuple[list, list, float]:
         for c in curves:
             P = c.points
             if polys:
-                D, _, S = closest_on_polylines(P, polys)
+                found = closest_on_polylines(P, polys)
+                D, S = found[0], found[2]
             else:
                 D, S = np.full(len(P), np.inf), np.full_like(P, np.nan)
             far = ~(D <= 3.0 * h)
