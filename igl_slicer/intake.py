@@ -9,7 +9,8 @@ and non-manifold elements". :func:`load_mesh` turns a file or a ``(V, F)`` pair 
    Faces are read by our own vectorised parsers so that polygons are *rejected*, with the index of
    the first offending face, instead of being triangulated silently as the library readers do.
    STL triangle soups are welded at read time (exact duplicate corners); that is not a repair.
-2. **Raw checks**: some vertices and faces, finite coordinates, face indices in range.
+2. **Raw checks**: some vertices and faces, finite coordinates (within :data:`MAX_COORDINATE`),
+   face indices in range.
 3. **Cleanup** with pymeshlab, each repair counted in ``Mesh.report``: exact duplicate vertices,
    optional welding within ``weld_tolerance``, duplicate faces, zero-area (null) faces,
    unreferenced vertices. When nothing is repaired the input arrays are returned unchanged.
@@ -43,10 +44,12 @@ Report keys (all JSON-ready):
 
 from __future__ import annotations
 
+import errno
 import logging
 import math
 import os
 import re
+import stat
 import zipfile
 from pathlib import Path
 
@@ -58,6 +61,7 @@ from .errors import (
     BoundaryError,
     ComponentsError,
     ConfigError,
+    CoordinateRangeError,
     DegenerateMeshError,
     FaceIndexError,
     MeshFileError,
@@ -87,6 +91,10 @@ REPAIR_KEYS: tuple[str, ...] = (
     "reoriented_faces",
     "dropped_components",
 )
+
+#: Largest accepted coordinate magnitude, in mesh units. Beyond it squared lengths overflow (from
+#: about 1e154) or float64 spacing exceeds 0.1 (from about 1e15): no real part is that large.
+MAX_COORDINATE = 1e15
 
 #: How many offending indices a report list keeps.
 MAX_REPORTED_INDICES = 10
@@ -135,7 +143,8 @@ def load_mesh(source, units: str = "mm", *, keep_largest: bool = False, weld_tol
     MeshFormatError
         Arrays of the wrong shape or type.
     NonTriangleFaceError, NonFiniteVertexError, FaceIndexError, DegenerateMeshError
-        Polygons, NaN/inf coordinates, indices out of range, no faces left.
+        Polygons, NaN/inf coordinates (or beyond :data:`MAX_COORDINATE`: CoordinateRangeError, a
+        NonFiniteVertexError), indices out of range, no faces left.
     NonManifoldError, NonOrientableError, ComponentsError, BoundaryError
         The surface violates the method's assumptions.
     ConfigError
@@ -173,7 +182,7 @@ def load_mesh(source, units: str = "mm", *, keep_largest: bool = False, weld_tol
     V, F = _single_component(V, F, keep_largest, report, label)
     F = _orient(V, F, report, label)
     _check_orientable(F, V.shape[0], label)
-    report["boundary_loops"] = _check_boundary(F, label)
+    report["boundary_loops"] = _check_boundary(V, F, label)
     _report_self_intersections(V, F, report, label)
 
     repairs = {k: report[k] for k in REPAIR_KEYS if report[k]}
@@ -214,14 +223,7 @@ def read_mesh_file(path) -> tuple[np.ndarray, np.ndarray, dict]:
             f"{path}: unsupported file type {ext or '(no extension)'!r}; "
             f"save the mesh as one of {', '.join(SUPPORTED_EXTENSIONS)}"
         )
-    try:
-        data = path.read_bytes()
-    except FileNotFoundError:
-        raise MeshFileError(f"{path}: no such file; check the path") from None
-    except IsADirectoryError:
-        raise MeshFileError(f"{path}: is a directory, not a mesh file") from None
-    except OSError as err:
-        raise MeshFileError(f"{path}: cannot be read ({err.strerror or err}); check its permissions") from None
+    data = _read_regular_file(path)
     if data.startswith(b"\xef\xbb\xbf"):  # UTF-8 byte-order mark of some text exporters
         data = data[3:]
     if not data.strip():
@@ -240,12 +242,67 @@ def read_mesh_file(path) -> tuple[np.ndarray, np.ndarray, dict]:
         V, F, info = reader(data, path)
     except SlicerInputError:
         raise
-    except (ValueError, TypeError, IndexError, OverflowError, KeyError, EOFError, OSError, zipfile.BadZipFile) as err:
+    except (
+        ValueError, TypeError, IndexError, OverflowError, KeyError, EOFError, OSError, NotImplementedError,
+        zipfile.BadZipFile,
+    ) as err:  # NotImplementedError: zip compression methods or versions the zipfile module lacks
         raise MeshFileError(
             f"{path}: could not read it as {expected} ({type(err).__name__}: {err}); "
             "the file is probably truncated or corrupt: export it again"
         ) from None
     return V, F, info
+
+
+def _describe_mode(mode: int) -> str:
+    """What a non-regular file is, for messages."""
+    kinds = [
+        (stat.S_ISDIR, "a directory"),
+        (stat.S_ISFIFO, "a named pipe (FIFO)"),
+        (stat.S_ISSOCK, "a socket"),
+        (stat.S_ISCHR, "a character device"),
+        (stat.S_ISBLK, "a block device"),
+    ]
+    return next((what for test, what in kinds if test(mode)), "not a regular file")
+
+
+def _read_regular_file(path: Path) -> bytes:
+    """The bytes of ``path``, refusing anything but a regular file (symlinks to one are followed).
+
+    A FIFO would block the read forever and a device (``/dev/zero``) never ends, so the type is
+    checked with ``os.stat`` before opening and again with ``os.fstat`` on the descriptor, which is
+    opened non-blocking (so a FIFO swapped in between cannot block either).
+    """
+    def refuse(err: OSError):
+        if err.errno == errno.ENOENT:
+            return MeshFileError(f"{path}: no such file; check the path")
+        if err.errno == errno.ELOOP:
+            return MeshFileError(f"{path}: too many levels of symbolic links (a symlink loop?); point it at the mesh file")
+        if err.errno == errno.ENOTDIR:
+            return MeshFileError(f"{path}: a component of the path is not a folder; check the path")
+        return MeshFileError(f"{path}: cannot be read ({err.strerror or err}); check its permissions")
+
+    def check(mode: int) -> None:
+        if not stat.S_ISREG(mode):
+            raise MeshFileError(
+                f"{path}: is {_describe_mode(mode)}, not a regular mesh file; give the path of a mesh file "
+                "(to read from a pipe, save the mesh to a file first)"
+            )
+
+    try:
+        check(os.stat(path).st_mode)
+        fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_NOCTTY", 0))
+    except OSError as err:
+        raise refuse(err) from None
+    try:
+        check(os.fstat(fd).st_mode)
+        chunks = []
+        while chunk := os.read(fd, 1 << 24):
+            chunks.append(chunk)
+        return b"".join(chunks)
+    except OSError as err:
+        raise refuse(err) from None
+    finally:
+        os.close(fd)
 
 
 # ====================================================================== sniffing
@@ -267,9 +324,9 @@ def _sniff(data: bytes) -> str:
             return what
     if head.startswith(b"ply") and head[3:4] in (b"\n", b"\r"):
         return "PLY"
-    if _binary_stl_count(data) is not None:
-        return "STL (binary)"
     stripped = head.lstrip()
+    if _binary_stl_count(data) is not None and not (_is_text(head) and stripped[:5].lower() == b"solid"):
+        return "STL (binary)"
     if b"\x00" in head:
         return "binary data" if not stripped[:5].lower() == b"solid" else "STL (binary, wrong size)"
     if re.match(rb"(ST)?C?N?4?n?OFF\b", stripped):
@@ -279,6 +336,23 @@ def _sniff(data: bytes) -> str:
     if re.search(rb"(?m)^\s*[vf][ \t]", head):
         return "OBJ"
     return "text"
+
+
+_PRINTABLE = frozenset(range(32, 127)) | {9, 10, 12, 13}
+
+
+def _is_text(head: bytes) -> bool:
+    """Mostly printable ASCII (>= 95 % of the first bytes) and no NUL: a text file, not binary data."""
+    if not head or b"\x00" in head:
+        return False
+    printable = sum(b in _PRINTABLE for b in head[:4096])
+    return printable >= 0.95 * min(len(head), 4096)
+
+
+def _first_line(data: bytes, width: int = 40) -> str:
+    line = data.lstrip()[:200].splitlines()[0] if data.strip() else b""
+    text = line.decode("latin-1")
+    return repr(text[:width] + ("..." if len(text) > width else ""))
 
 
 def _article(kind: str) -> str:
@@ -318,7 +392,20 @@ def _to_int(tokens: list[str], path: Path, what: str) -> np.ndarray:
     try:
         return np.array(tokens, dtype=np.int64)
     except (ValueError, OverflowError):
-        raise MeshFileError(f"{path}: {what} contain non-integer indices; the file is corrupt: export it again") from None
+        raise MeshFileError(
+            f"{path}: {what} contain non-integer or out-of-range indices; the file is corrupt: export it again"
+        ) from None
+
+
+def _count(token: str, what: str, path: Path) -> int:
+    """A record count from a PLY/OFF header: a non-negative integer, or a named error."""
+    try:
+        n = int(token)
+    except ValueError:
+        raise MeshFileError(f"{path}: the header's {what} count {token!r} is not an integer; the file is corrupt: export it again") from None
+    if n < 0:
+        raise MeshFileError(f"{path}: the header declares {n} {what}, a negative count; the file is corrupt: export it again")
+    return n
 
 
 def _reject_polygons(arity: np.ndarray, path, fmt: str) -> None:
@@ -373,7 +460,7 @@ def _read_off(data: bytes, path: Path):
     body = lines[1:] if len(header) > 1 else lines[2:]
     if len(counts) < 2:
         raise MeshFileError(f"{path}: the OFF header has no 'vertices faces edges' counts; export it again")
-    nv, nf = int(counts[0]), int(counts[1])
+    nv, nf = _count(counts[0], "vertices", path), _count(counts[1], "faces", path)
     if len(body) < nv + nf:
         raise MeshFileError(
             f"{path}: the header declares {nv} vertices and {nf} faces but the file holds only "
@@ -399,17 +486,37 @@ _STL_RECORD = np.dtype([("normal", "<f4", (3,)), ("v", "<f4", (3, 3)), ("attr", 
 
 
 def _read_stl(data: bytes, path: Path):
+    """Binary STL when the size is exactly ``84 + 50 n`` (unless it is an ASCII STL), else ASCII.
+
+    A binary header may itself start with ``solid`` (some exporters write that), so the size decides
+    first; only a file that is text, starts with ``solid`` and has facets is ASCII regardless of size.
+    """
     n = _binary_stl_count(data)
     head = data[:4096]
-    if n is not None:
+    text = _is_text(head)
+    ascii_stl = text and head.lstrip()[:5].lower() == b"solid"
+    if n is not None and not (ascii_stl and b"facet" in head.lower()):
         corners = np.frombuffer(data, dtype=_STL_RECORD, count=n, offset=84)["v"].reshape(-1, 3)
         fmt = "stl-binary"
-    elif b"\x00" in head or head.lstrip()[:5].lower() != b"solid":
-        declared = int(np.frombuffer(data, dtype="<u4", count=1, offset=80)[0]) if len(data) >= 84 else 0
+    elif text and not ascii_stl:
         raise MeshFileError(
-            f"{path}: not a valid STL: a binary STL declaring {declared} triangles should have "
-            f"{84 + 50 * declared} bytes but the file has {len(data)}; it is truncated or not an STL, "
-            "export it again"
+            f"{path}: not a valid STL: the file is text (it starts with {_first_line(data)}) but an ASCII "
+            f"STL starts with 'solid', and at {len(data)} bytes it is not a binary STL (84 + 50 bytes per "
+            "triangle); it is not an STL mesh: export the mesh as STL again"
+        )
+    elif not ascii_stl:
+        declared = int(np.frombuffer(data, dtype="<u4", count=1, offset=80)[0]) if len(data) >= 84 else None
+        if declared is None:
+            size = f"it has {len(data)} bytes, fewer than the 84-byte header of a binary STL"
+        elif 84 + 50 * declared > len(data):
+            size = (f"its header declaring {declared} triangles needs {84 + 50 * declared} bytes but the file has "
+                    f"{len(data)} bytes: it is truncated")  # fmt: skip
+        else:
+            size = (f"its header declaring {declared} triangles needs {84 + 50 * declared} bytes but the file has "
+                    f"{len(data)} bytes: extra data follows, or it is not an STL")  # fmt: skip
+        raise MeshFileError(
+            f"{path}: not a valid STL: binary data that is not a binary STL ({size}; "
+            f"a binary STL has exactly 84 + 50 n bytes); export it again"
         )
     else:
         corners = _stl_ascii_corners(data, path)
@@ -465,14 +572,28 @@ def _ply_header(data: bytes, path: Path):
     if end is None:
         raise MeshFileError(f"{path}: the PLY header has no end_header line: the file is truncated or corrupt")
     fmt, elements = None, []
-    for line in data[: end.start()].decode("latin-1").splitlines():
+    for number, line in enumerate(data[: end.start()].decode("latin-1").splitlines(), start=1):
         t = line.split()
         if not t or t[0] in ("comment", "obj_info", "ply"):
             continue
+        need = {"format": 2, "element": 3, "property": 3}.get(t[0], 0)
+        if t[0] == "property" and len(t) > 1 and t[1] == "list":
+            need = 5
+        if len(t) < need:
+            raise MeshFileError(
+                f"{path}: PLY header line {number} ({line.strip()!r}) is incomplete; the file is corrupt: export it again"
+            )
+        types = t[2:4] if t[0] == "property" and t[1] == "list" else t[1:2] if t[0] == "property" else []
+        unknown = [x for x in types if x not in _PLY_TYPES]
+        if unknown:
+            raise MeshFileError(
+                f"{path}: PLY header line {number} ({line.strip()!r}) uses the unknown type {unknown[0]!r}; "
+                f"PLY types are {', '.join(sorted(set(_PLY_TYPES)))}: export the file again"
+            )
         if t[0] == "format":
             fmt = t[1]
         elif t[0] == "element":
-            elements.append({"name": t[1], "count": int(t[2]), "props": []})
+            elements.append({"name": t[1], "count": _count(t[2], f"{t[1]} records", path), "props": []})
         elif t[0] == "property" and elements:
             if t[1] == "list":
                 elements[-1]["props"].append((t[4], "list", _PLY_TYPES[t[2]], _PLY_TYPES[t[3]]))
@@ -606,21 +727,28 @@ def _read_npz(data: bytes, path: Path):
 def _check_tolerance(tol):
     if tol is None:
         return 0.0
+    if isinstance(tol, bool):
+        raise ConfigError(f"weld_tolerance must be a distance in mesh units, got {tol!r} (CLI: --weld-tolerance)")
     try:
         tol = float(tol)
     except (TypeError, ValueError):
-        raise ConfigError(f"weld_tolerance must be a number, got {tol!r}") from None
+        raise ConfigError(f"weld_tolerance must be a number, got {tol!r} (CLI: --weld-tolerance)") from None
     if not math.isfinite(tol) or tol < 0:
-        raise ConfigError(f"weld_tolerance must be a finite distance >= 0 in mesh units, got {tol}")
+        raise ConfigError(
+            f"weld_tolerance must be a finite distance >= 0 in mesh units, got {tol} (CLI: --weld-tolerance)"
+        )
     return tol
 
 
 def _coerce_arrays(V, F, label: str) -> tuple[np.ndarray, np.ndarray]:
     """``V`` as (n, 3) float64 and ``F`` as (m, 3) int64, or a named error."""
     try:
-        V = np.ascontiguousarray(V, dtype=np.float64)
+        Va = np.asarray(V)
+        if Va.dtype.kind not in "fiu":  # complex, bool, strings, objects: not coordinates
+            raise TypeError(Va.dtype)
+        V = np.ascontiguousarray(Va, dtype=np.float64)
     except (TypeError, ValueError):
-        raise MeshFormatError(f"{label}: V must be an (n, 3) array of numbers") from None
+        raise MeshFormatError(f"{label}: V must be an (n, 3) array of real numbers") from None
     try:
         Fa = np.asarray(F)
     except ValueError:  # ragged rows: polygons of different sizes
@@ -641,6 +769,15 @@ def _coerce_arrays(V, F, label: str) -> tuple[np.ndarray, np.ndarray]:
             raise MeshFormatError(f"{label}: F holds non-integer values; pass integer vertex indices")
     elif Fa.dtype.kind not in "iu":
         raise MeshFormatError(f"{label}: F must hold integer indices, got dtype {Fa.dtype}")
+    lim = np.iinfo(np.int64)
+    if Fa.size and Fa.dtype.kind in "uf":  # values past int64 would wrap around when cast
+        huge = (Fa > lim.max) | (Fa < lim.min) if Fa.dtype.kind == "f" else Fa > lim.max
+        if huge.any():
+            big = huge.any(axis=1)
+            raise FaceIndexError(
+                f"{label}: {int(big.sum())} faces index vertices far outside 0..{V.shape[0] - 1} (first faces "
+                f"{first_indices(big)}, e.g. index {Fa[huge][0]:.6g}); the file is corrupt: export it again"
+            )
     return V, np.ascontiguousarray(Fa.reshape(-1, 3), dtype=np.int64)
 
 
@@ -655,6 +792,13 @@ def _check_raw(V: np.ndarray, F: np.ndarray, label: str) -> None:
         raise NonFiniteVertexError(
             f"{label}: {int(bad_v.sum())} vertices have NaN or infinite coordinates "
             f"(first vertices {first_indices(bad_v)}); fix or delete them and export again"
+        )
+    huge = (np.abs(V) > MAX_COORDINATE).any(axis=1)
+    if huge.any():
+        raise CoordinateRangeError(
+            f"{label}: {int(huge.sum())} vertices have coordinates beyond {MAX_COORDINATE:.0e} mesh units "
+            f"(first vertices {first_indices(huge)}, e.g. {V[huge][0].tolist()}); lengths would overflow: "
+            "the file is corrupt, or the units are wrong: fix or delete them and export again"
         )
     bad_f = ((F < 0) | (F >= n)).any(axis=1)
     if bad_f.any():
@@ -817,7 +961,7 @@ def _check_orientable(F: np.ndarray, n: int, label: str) -> None:
         )
 
 
-def _check_boundary(F: np.ndarray, label: str) -> int:
+def _check_boundary(V: np.ndarray, F: np.ndarray, label: str) -> int:
     loops = igl.boundary_loop_all(F)
     if len(loops) == 0:
         raise BoundaryError(
@@ -825,14 +969,62 @@ def _check_boundary(F: np.ndarray, label: str) -> int:
             "open surfaces: cut the part's interfaces open (delete the faces of the bottom and top "
             "caps where the part meets its neighbours or the print bed) and export again"
         )
+    seam = _unwelded_seam(V, F, loops)
     if len(loops) == 1:
         loop = np.asarray(loops[0], dtype=np.int64)
+        if seam is not None:
+            raise BoundaryError(
+                f"{label}: the surface has only one boundary loop ({loop.size} vertices, first vertices "
+                f"{first_indices(loop)}), and {seam[0]} of its vertices lie within {seam[1]:.3g} of another "
+                f"boundary vertex (first vertices {first_indices(seam[2])}): an unwelded seam, whose two sides "
+                f"were exported as separate vertices; weld it: load with weld_tolerance={seam[3]:g} "
+                f"(CLI: --weld-tolerance {seam[3]:g}, in mesh units) or merge close vertices in a modeller"
+            )
         raise BoundaryError(
             f"{label}: the surface has only one boundary loop ({loop.size} vertices, first vertices "
-            f"{first_indices(loop)}); the method needs at least two, a lower and an upper interface: "
-            "cut the part open at both ends (a disk-like patch cannot be sliced this way)"
+            f"{first_indices(loop)}); the method needs at least two, a lower and an upper interface. "
+            "A disk-like patch cannot be sliced this way: model the part as a tube open at both ends. "
+            "If the part is a tube whose seam was exported unwelded, weld it with weld_tolerance "
+            "(CLI: --weld-tolerance, in mesh units)"
         )
+    if seam is not None:
+        log.warning(
+            "%s: %d boundary vertices lie within %.3g of another boundary vertex (first vertices %s): an "
+            "unwelded seam adds boundary loops; weld it with weld_tolerance=%g (CLI: --weld-tolerance)",
+            label, seam[0], seam[1], first_indices(seam[2]), seam[3],
+        )  # fmt: skip
     return len(loops)
+
+
+def _unwelded_seam(V: np.ndarray, F: np.ndarray, loops) -> tuple | None:
+    """Boundary vertices closer to another boundary vertex than 1 % of the median edge length.
+
+    Returns ``(count, largest gap, vertex indices, suggested weld_tolerance)`` or ``None``. Such
+    pairs are the two sides of a seam that was exported without welding (cleanup already merged
+    bit-identical ones); the suggestion is the largest gap doubled, rounded up to one digit.
+    """
+    from scipy.spatial import cKDTree
+
+    if not loops:
+        return None
+    b = np.unique(np.concatenate([np.asarray(lp, dtype=np.int64) for lp in loops]))
+    E = F[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)
+    with np.errstate(over="ignore", invalid="ignore"):  # coordinates near 1e308 overflow squared
+        scale = float(np.median(np.linalg.norm(V[E[:, 0]] - V[E[:, 1]], axis=1)))
+        if b.size < 2 or not (math.isfinite(scale) and scale > 0):
+            return None
+        try:
+            pairs = cKDTree(V[b]).query_pairs(0.01 * scale, output_type="ndarray")
+        except ValueError:  # scipy refuses distances that overflow; such a mesh has no welding hint
+            return None
+        if pairs.size == 0:
+            return None
+        gap = float(np.linalg.norm(V[b[pairs[:, 0]]] - V[b[pairs[:, 1]]], axis=1).max())
+    close = np.unique(b[pairs.reshape(-1)])
+    want = max(2 * gap, np.finfo(float).tiny)
+    digits = math.floor(math.log10(want))
+    suggest = math.ceil(want / 10**digits) * 10**digits
+    return int(close.size), gap, close, float(f"{suggest:.1g}")
 
 
 def _report_self_intersections(V, F, report: dict, label: str) -> None:
