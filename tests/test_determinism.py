@@ -17,7 +17,7 @@ from igl_slicer.mesh import Mesh
 from igl_slicer.slicer import slice_mesh
 
 from igl_slicer.examples import branch, truss_segment, tube
-from igl_slicer.export.toolpath import plan_toolpath, printpoints_csv
+from igl_slicer.export import organize, robot_csv
 
 REL_TOL = 1e-9
 
@@ -96,7 +96,7 @@ def test_rerun_is_byte_identical(parts):
         for name in ("points", "normals", "faces"):
             assert getattr(ca, name).tobytes() == getattr(cb, name).tobytes()
     # and the exported toolpath text
-    assert printpoints_csv(plan_toolpath(a.layers), "mm", 15.0) == printpoints_csv(plan_toolpath(b.layers), "mm", 15.0)
+    assert robot_csv(organize(a.slices)) == robot_csv(organize(b.slices))
 
 
 def test_critical_ties_use_geometry_not_index():
