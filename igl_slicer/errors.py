@@ -85,3 +85,7 @@ def list_counts(label: str, counts: Sequence[int], k: int = 6) -> str:
 
 class GeodesicSourceError(SlicerInputError):
     """Geodesic source vertices are missing, out of range or not integer indices."""
+
+
+class MissingDependencyError(SlicerInputError):
+    """An optional dependency is not installed (the message says what to ``pip install``)."""
