@@ -8,6 +8,7 @@ from pathlib import Path
 from tqdm import tqdm
 
 from ..export.toolpath import write_printpoints_csv
+from ..report import require_matplotlib, require_plotly
 from ..slicer import Slicer
 from ._common import add_mesh_arguments, add_slice_arguments, config_from, load
 
@@ -18,12 +19,18 @@ def add_parser(sub):
     add_slice_arguments(q)
     q.add_argument("--out", help="output slices JSON (default <mesh>_slices.json)")
     q.add_argument("--printpoints", help="also write the seam-aligned toolpath as CSV (one row per print point)")
+    q.add_argument("--report", metavar="HTML", help="also write the self-contained HTML report (needs plotly)")
+    q.add_argument("--plot", metavar="PNG", help="also write a PNG picture of the layers (needs matplotlib)")
     q.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     return q
 
 
 def run(args) -> int:
     cfg = config_from(args)
+    if args.report:
+        require_plotly()  # fail before the slicing, not after it
+    if args.plot:
+        require_matplotlib()
     mesh = load(args)
     out = Path(args.out) if args.out else Path(f"{Path(mesh.name).stem}_slices.json")
     bar = tqdm(total=1.0, desc="layers", unit="field", file=sys.stderr, disable=args.quiet,
@@ -41,10 +48,17 @@ def run(args) -> int:
     result.save(out)
     if args.printpoints:
         write_printpoints_csv(result.slices, args.printpoints)
+    pictures = [p for p in (args.report, args.plot) if p]
+    if pictures:
+        evaluation = result.evaluate()
+        if args.report:
+            result.report(args.report, evaluation=evaluation)
+        if args.plot:
+            result.plot(args.plot, evaluation=evaluation)
     s = result.summary()
     print(f"{mesh.name}: {s['layers']} layers, {s['curves']} curves "
           f"({s['closed_fraction']:.1%} closed, {s['open_curves']} open), {s['saddles']} saddles, "
           f"path {s['path_length']:.1f} {mesh.units}")
     print("time per stage: " + ", ".join(f"{k} {v:.2f} s" for k, v in s["timings_s"].items()))
-    print(f"wrote {out}" + (f" and {args.printpoints}" if args.printpoints else ""))
+    print("wrote " + ", ".join(str(p) for p in (out, args.printpoints, *pictures) if p))
     return 0
