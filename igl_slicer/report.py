@@ -383,7 +383,7 @@ def _figure(go, scene: _Scene, mesh: Mesh, color_by: str, max_mesh_faces: int):
         }, line_traces]})
     a = scene.axis
     side = np.array([0.75, -1.0, 0.0]) if abs(a[2]) > 0.9 else np.cross(a, [0.0, 0.0, 1.0])
-    eye = 1.7 * side / np.linalg.norm(side) + 0.55 * a
+    eye = 1.3 * side / np.linalg.norm(side) + 0.45 * a
     span = np.ptp(V, axis=0)
     aspect = span / span.max() if span.max() > 0 else np.ones(3)
     fig.update_layout(
@@ -392,8 +392,8 @@ def _figure(go, scene: _Scene, mesh: Mesh, color_by: str, max_mesh_faces: int):
         scene={"aspectmode": "manual", "aspectratio": dict(zip("xyz", map(float, np.maximum(aspect, 0.02)))),
                "camera": {"up": dict(zip("xyz", map(float, a))),
                                                  "eye": dict(zip("xyz", map(float, eye)))},
-               "xaxis": {"title": {"text": f"x ({u})"}}, "yaxis": {"title": {"text": f"y ({u})"}},
-               "zaxis": {"title": {"text": f"z ({u})"}}},
+               "xaxis": {"title": {"text": f"x ({u})"}, "nticks": 5}, "yaxis": {"title": {"text": f"y ({u})"}, "nticks": 5},
+               "zaxis": {"title": {"text": f"z ({u})"}, "nticks": 6}},
         legend={"x": 0.0, "y": 0.92, "bgcolor": "rgba(255,255,255,0.7)"},
         updatemenus=[{"type": "buttons", "direction": "right", "x": 0.0, "y": 1.0, "xanchor": "left",
                       "yanchor": "top", "buttons": buttons, "active": 0 if color_by == "order" else 1,
@@ -433,9 +433,10 @@ def _histogram_figure(go, scene: _Scene):
     inside = float(np.mean((scene.rel_all[np.isfinite(scene.rel_all)] >= lo)
                            & (scene.rel_all[np.isfinite(scene.rel_all)] <= hi))) if n else float("nan")
     fig.update_layout(
-        template="plotly_white", height=420, margin={"l": 60, "r": 20, "t": 50, "b": 50}, bargap=0.0,
+        template="plotly_white", height=420, margin={"l": 60, "r": 20, "t": 70, "b": 50}, bargap=0.0,
         title={"text": f"h_eff / h at {n:,} points (layers 1..): {inside:.1%} in [{lo}, {hi}]"
-                       + (f", {above} at >= 2.5 drawn in the last bin" if above else ""), "font": {"size": 14}},
+                       + (f"<br><sup>{above} points at >= 2.5 drawn in the last bin</sup>" if above else ""),
+               "font": {"size": 14}, "x": 0.01},
         xaxis={"title": {"text": "effective layer height / target h"}, "range": [0, 2.5]},
         yaxis={"title": {"text": "points"}}, showlegend=False,
     )

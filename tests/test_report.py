@@ -120,15 +120,19 @@ def test_loops_as_vertex_lists_match_the_boundaries(part):
 # ============================================================================ headless Chromium
 _PROBE = """<script>
 window.__errors = [];
-window.addEventListener('error', function (e) { window.__errors.push('error: ' + (e.message || e)); });
-window.addEventListener('unhandledrejection', function (e) { window.__errors.push('rejection: ' + e.reason); });
+window.__restyled = undefined;
+function __fail(text) { window.__errors.push(text); if (window.__restyled !== undefined) __write(); }
+window.addEventListener('error', function (e) { __fail('error: ' + (e.message || e)); });
+window.addEventListener('unhandledrejection', function (e) { __fail('rejection: ' + e.reason); });
 (function () {
   var orig = console.error;
-  console.error = function () { window.__errors.push('console.error: ' + Array.prototype.join.call(arguments, ' '));
+  console.error = function () { __fail('console.error: ' + Array.prototype.join.call(arguments, ' '));
                                 return orig.apply(console, arguments); };
 })();
-function __done(restyled) {
-  var out = {divs: [], errors: window.__errors, restyled: restyled};
+// written a second after the plots and the restyles are done (and again on any later error)
+function __done(restyled) { setTimeout(function () { window.__restyled = restyled; __write(); }, 1000); }
+function __write() {
+  var out = {divs: [], errors: window.__errors, restyled: window.__restyled};
   document.querySelectorAll('.plotly-graph-div').forEach(function (d) {
     var sc = d._fullLayout && d._fullLayout.scene && d._fullLayout.scene._scene;
     out.divs.push({id: d.id, traces: d._fullData ? d._fullData.length : -1, webgl: !!(sc && sc.glplot)});
@@ -146,7 +150,7 @@ window.addEventListener('load', function () {
         var t = gd._fullData[b.args[1][0]]; seen.push([b.label, t.line.color.length, t.line.cmax]); });
     });
     return chain.then(function () { __done(seen); });
-  }).catch(function (e) { window.__errors.push('probe: ' + e); __done(null); });
+  }).catch(function (e) { __fail('probe: ' + e); __done(null); });
 });
 </script>"""
 
