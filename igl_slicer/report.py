@@ -605,7 +605,7 @@ def plot(
     span = np.ptp(np.concatenate([p for ps in scene.points for p in ps]) @ R.T, axis=0)
     across = float(np.hypot(span[0], span[1])) / max(float(span[2]), 1e-12)
     wf = float(np.clip(1.3 * across * h / w, 0.34, 0.55))
-    ax = fig.add_axes((0.0, 0.0, wf, 0.97), projection="3d", computed_zorder=False)
+    ax = fig.add_axes((0.0, 0.025, wf, 0.95), projection="3d", computed_zorder=False)
     cax = fig.add_axes((wf + 0.005, 0.2, 0.011, 0.6))
     hx = fig.add_axes((wf + 0.115, 0.14, 0.955 - wf - 0.115, 0.72))
 
@@ -637,12 +637,13 @@ def plot(
         P, _ = _polylines([p for k in partial for p in scene.points[k]])
         q = P.astype(np.float64) @ R.T
         ax.plot(q[:, 0], q[:, 1], q[:, 2], color=PARTIAL_COLOR, lw=1.4, ls="--", label="partial layers", zorder=2)
-    lo, hi = S.reshape(-1, 3).min(axis=0), S.reshape(-1, 3).max(axis=0)
+    every = np.concatenate([S.reshape(-1, 3)] + [P @ R.T for P in (*scene.lower, *scene.upper)])
+    lo, hi = every.min(axis=0), every.max(axis=0)
     mid, half = 0.5 * (lo + hi), 0.5 * (hi - lo) * 1.02
     ax.set_xlim(mid[0] - half[0], mid[0] + half[0])
     ax.set_ylim(mid[1] - half[1], mid[1] + half[1])
     ax.set_zlim(mid[2] - half[2], mid[2] + half[2])
-    ax.set_box_aspect(np.maximum(half, 1e-9 * half.max()), zoom=1.1)
+    ax.set_box_aspect(np.maximum(half, 1e-9 * half.max()), zoom=1.05)
     ax.view_init(elev=18, azim=-58)
     names = ("x", "y", "z") if np.allclose(R, np.eye(3)) else ("u", "v", "build axis")
     for setter, n in zip((ax.set_xlabel, ax.set_ylabel, ax.set_zlabel), names):
