@@ -415,7 +415,7 @@ def _histogram(scene: _Scene):
 def histogram_figure(slices, mesh: Mesh, *, evaluation: Evaluation | None = None, layer_height_mm=None):
     """The h_eff / h histogram with the [0.5, 1.5] band (a plotly ``Figure``, one trace)."""
     go = require_plotly()
-    scene = _scene(slices, mesh, (), None, evaluation, MAX_POINTS, layer_height_mm)
+    scene = _scene(slices, mesh, ((), ()), None, evaluation, MAX_POINTS, layer_height_mm)
     return _histogram_figure(go, scene)
 
 

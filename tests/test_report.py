@@ -115,6 +115,17 @@ def test_loops_as_vertex_lists_match_the_boundaries(part):
         assert by_object.data[k].name == by_lists.data[k].name and np.isfinite(A).sum() == np.isfinite(B).sum()
     with pytest.raises(SlicerInputError):
         report.figure(result.slices, result.mesh, boundaries=([10**9], []))
+    bare = report.figure(result.slices, result.mesh, boundaries=((), ()))
+    assert [t.name for t in bare.data] == ["mesh", "layers", "seams", "travels"]
+
+
+def test_histogram_counts_every_point_with_h_eff(part):
+    _, result, ev = part
+    fig = report.histogram_figure(result.slices, result.mesh, evaluation=ev)
+    assert len(fig.data) == 1
+    he = ev.h_eff_points()
+    assert int(np.sum(fig.data[0].y)) == int(np.isfinite(he).sum()) > 0
+    assert any(s.type == "rect" and (s.x0, s.x1) == (0.5, 1.5) for s in fig.layout.shapes)  # the band
 
 
 # ============================================================================ headless Chromium
