@@ -220,16 +220,45 @@ def _scene(slices, mesh: Mesh, boundaries, saddles, evaluation, max_points: int,
     )
 
 
+def _cluster(V: np.ndarray, F: np.ndarray, cell: float) -> tuple[np.ndarray, np.ndarray]:
+    """Vertex clustering: one vertex (the mean) per occupied grid cell of side ``cell``; faces that
+    collapse are dropped, duplicates kept once (first orientation)."""
+    key = np.floor((V - V.min(axis=0)) / cell).astype(np.int64)
+    _, inv = np.unique(key, axis=0, return_inverse=True)
+    inv = inv.reshape(-1)
+    n = int(inv.max()) + 1
+    count = np.bincount(inv, minlength=n).astype(np.float64)
+    C = np.stack([np.bincount(inv, weights=V[:, d], minlength=n) for d in range(3)], axis=1) / count[:, None]
+    G = inv[F]
+    G = G[(G[:, 0] != G[:, 1]) & (G[:, 1] != G[:, 2]) & (G[:, 2] != G[:, 0])]
+    _, first = np.unique(np.sort(G, axis=1), axis=0, return_index=True)
+    G = G[np.sort(first)]
+    used, G = np.unique(G, return_inverse=True)
+    return C[used], G.reshape(-1, 3)
+
+
 def _decimate(mesh: Mesh, max_faces: int) -> tuple[np.ndarray, np.ndarray]:
-    """The mesh's (V, F), decimated by quadric edge collapse to about ``max_faces`` faces if larger."""
+    """The mesh's (V, F) reduced to about ``max_faces`` faces for display (unchanged if smaller).
+
+    pymeshlab's quadric edge collapse does it; on a mesh with more than 3x the budget a vertex
+    clustering (:func:`_cluster`, numpy) first brings it to about 2x, since the collapse alone
+    takes ~30 s on 600k faces and the clustering + collapse ~5 s.
+    """
     if mesh.n_faces <= max_faces:
         return mesh.V, mesh.F
     import pymeshlab
 
+    V, F = mesh.V, mesh.F
+    if len(F) > 3 * max_faces:
+        cell = float(np.sqrt(2.0 * mesh.face_areas.sum() / (2 * max_faces)))
+        V, F = _cluster(V, F, cell)
+        if len(F) > 3 * max_faces:  # the estimate assumes about two faces per occupied cell
+            V, F = _cluster(V, F, cell * float(np.sqrt(len(F) / (2 * max_faces))))
     ms = pymeshlab.MeshSet()
-    ms.add_mesh(pymeshlab.Mesh(vertex_matrix=mesh.V, face_matrix=mesh.F.astype(np.int32)))
-    ms.meshing_decimation_quadric_edge_collapse(targetfacenum=int(max_faces), preserveboundary=True,
-                                                preservenormal=True, optimalplacement=True)
+    ms.add_mesh(pymeshlab.Mesh(vertex_matrix=np.ascontiguousarray(V), face_matrix=F.astype(np.int32)))
+    if ms.current_mesh().face_number() > max_faces:
+        ms.meshing_decimation_quadric_edge_collapse(targetfacenum=int(max_faces), preserveboundary=True,
+                                                    preservenormal=True, optimalplacement=True)
     m = ms.current_mesh()
     return np.asarray(m.vertex_matrix(), dtype=np.float64), np.asarray(m.face_matrix(), dtype=np.int64)
 
@@ -237,8 +266,8 @@ def _decimate(mesh: Mesh, max_faces: int) -> tuple[np.ndarray, np.ndarray]:
 def _display_note(scene: _Scene, mesh: Mesh, shown_faces: int) -> str:
     parts = []
     if shown_faces < mesh.n_faces:
-        parts.append(f"mesh decimated for display: {shown_faces:,} of {mesh.n_faces:,} faces shown "
-                     f"(quadric edge collapse)")
+        how = "vertex clustering, then quadric edge collapse" if mesh.n_faces > 3 * shown_faces else "quadric edge collapse"
+        parts.append(f"mesh decimated for display: {shown_faces:,} of {mesh.n_faces:,} faces shown ({how})")
     if scene.step > 1:
         parts.append(f"layers subsampled for display: {scene.n_shown:,} of {scene.n_points:,} points shown "
                      f"(every {scene.step}th point of each curve)")
