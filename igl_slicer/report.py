@@ -263,6 +263,11 @@ def _decimate(mesh: Mesh, max_faces: int) -> tuple[np.ndarray, np.ndarray]:
     return np.asarray(m.vertex_matrix(), dtype=np.float64), np.asarray(m.face_matrix(), dtype=np.int64)
 
 
+def _ordinal(k: int) -> str:
+    suffix = "th" if 10 <= k % 100 <= 20 else {1: "st", 2: "nd", 3: "rd"}.get(k % 10, "th")
+    return f"{k}{suffix}"
+
+
 def _display_note(scene: _Scene, mesh: Mesh, shown_faces: int) -> str:
     parts = []
     if shown_faces < mesh.n_faces:
@@ -270,7 +275,7 @@ def _display_note(scene: _Scene, mesh: Mesh, shown_faces: int) -> str:
         parts.append(f"mesh decimated for display: {shown_faces:,} of {mesh.n_faces:,} faces shown ({how})")
     if scene.step > 1:
         parts.append(f"layers subsampled for display: {scene.n_shown:,} of {scene.n_points:,} points shown "
-                     f"(every {scene.step}th point of each curve)")
+                     f"(every {_ordinal(scene.step)} point of each curve)")
     return "; ".join(parts)
 
 
