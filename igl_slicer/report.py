@@ -14,7 +14,8 @@ and interfaces beside the h_eff / h histogram) without touching pyplot's global 
 ``plt.show()``, no backend switch): the figure renders with Agg.
 
 Display budget. A big part is decimated for display and the page says so: the mesh above
-``max_mesh_faces`` faces by pymeshlab's quadric edge collapse, the layers above ``max_points``
+``max_mesh_faces`` faces by pymeshlab's quadric edge collapse (after a numpy vertex clustering
+when it has more than 3x the budget), the layers above ``max_points``
 points by keeping every k-th point of each curve (its first and last kept, so closed curves stay
 closed). Coordinates are stored as float32 (plotly's base64 typed arrays). The output is
 deterministic: fixed div ids, no random ids, no time stamps.
