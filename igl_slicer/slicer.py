@@ -37,7 +37,7 @@ from .mesh import Mesh
 from .metrics import Evaluation, evaluate
 from .model import Layer, Slices
 from .report import plot as _plot
-from .report import write_html_report
+from .report import require_matplotlib, require_plotly, write_html_report
 from .slices import write_slices
 
 log = logging.getLogger(__name__)
@@ -122,11 +122,13 @@ class SliceResult:
     def plot(self, path: str | Path | None = None, *, evaluation: Evaluation | None = None, **options):
         """A static picture of the layers, loops, saddles and the h_eff / h histogram
         (:func:`igl_slicer.report.plot`; needs matplotlib). Returns the matplotlib Figure."""
+        require_matplotlib()  # before the evaluation, not after it
         return _plot(self.slices, self.mesh, boundaries=self.boundaries, saddles=self.critical.saddles,
                      evaluation=evaluation if evaluation is not None else self.evaluate(), path=path, **options)
 
     def report(self, path: str | Path, *, evaluation: Evaluation | None = None, **options) -> Path:
         """Write the self-contained HTML report (:func:`igl_slicer.report.html_report`; needs plotly)."""
+        require_plotly()
         return write_html_report(self.slices, self.mesh, path, boundaries=self.boundaries,
                                  saddles=self.critical.saddles,
                                  evaluation=evaluation if evaluation is not None else self.evaluate(), **options)
