@@ -26,7 +26,7 @@ from .model import Curve, Layer, Slices
 
 FORMAT = "igl_slicer.slices/1"
 
-__all__ = ["FORMAT", "read_slices", "schema", "slices_from_dict", "slices_to_dict", "write_slices"]
+__all__ = ["FORMAT", "read_slices", "schema", "slices_from_dict", "slices_json", "slices_to_dict", "write_slices"]
 
 
 def schema() -> dict:
@@ -68,10 +68,14 @@ def slices_to_dict(slices: Slices) -> dict:
     return {k: v for k, v in out.items() if v is not None}
 
 
+def slices_json(slices: Slices) -> str:
+    """The text of the slices file of ``slices`` (what :func:`write_slices` writes)."""
+    return json.dumps(slices_to_dict(slices), separators=(",", ":"), allow_nan=False) + "\n"
+
+
 def write_slices(slices: Slices, path: str | Path) -> Path:
     """Write ``slices`` as a slices file, atomically. Same layers, same bytes."""
-    text = json.dumps(slices_to_dict(slices), separators=(",", ":"), allow_nan=False)
-    return atomic_write_text(path, text + "\n")
+    return atomic_write_text(path, slices_json(slices))
 
 
 def read_slices(path: str | Path) -> Slices:

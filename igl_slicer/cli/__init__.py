@@ -12,10 +12,10 @@ import logging
 import sys
 
 from ..errors import SlicerInputError
-from . import evaluate, info, slicing
+from . import batch, evaluate, info, slicing
 
 #: the commands, in the order ``--help`` lists them
-COMMANDS = (info, slicing, evaluate)
+COMMANDS = (info, slicing, evaluate, batch)
 
 
 def build_parser() -> argparse.ArgumentParser:
