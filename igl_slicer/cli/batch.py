@@ -16,6 +16,7 @@ import: the other commands work without dask installed.
 
 from __future__ import annotations
 
+import argparse
 import logging
 import sys
 from pathlib import Path
@@ -29,7 +30,7 @@ from ._common import add_slice_arguments, config_from
 EXTRA_HINT = "pip install 'igl_slicer[batch]'"
 
 
-def _list_of(kind, choices, flag):
+def _list_of(kind, choices):
     """An argparse type: a comma-separated list of ``kind`` values (each checked against ``choices``)."""
 
     def parse(text: str):
@@ -39,9 +40,9 @@ def _list_of(kind, choices, flag):
             try:
                 v = kind(item)
             except ValueError:
-                raise ConfigError(f"{flag} {text!r}: {item!r} is not a {kind.__name__}") from None
+                raise argparse.ArgumentTypeError(f"{item!r} is not a {kind.__name__}") from None
             if choices is not None and v not in choices:
-                raise ConfigError(f"{flag} {text!r}: {item!r} is not one of {', '.join(choices)}")
+                raise argparse.ArgumentTypeError(f"{item!r} is not one of {', '.join(choices)}")
             values.append(v)
         return values
 
@@ -58,7 +59,7 @@ class _Listing:
 
     def add_argument(self, *flags, **kw):
         if flags and flags[0] in self._flags:
-            kw["type"] = _list_of(kw.get("type") or str, kw.pop("choices", None), flags[0])
+            kw["type"] = _list_of(kw.get("type") or str, kw.pop("choices", None))
             kw["help"] = kw.get("help", "") + "; a comma-separated list sweeps the values"
         return self._parser.add_argument(*flags, **kw)
 

@@ -1,0 +1,283 @@
+"""igl_slicer.batch and ``igl-slicer batch``: many parts on a local cluster of worker processes.
+
+One LocalCluster (2 worker processes, 1 thread each, bound to 127.0.0.1) serves the whole module
+and is always shut down. Parts are small example tubes and a Y branch written to .npz/.obj, plus a
+garbage file; ``curves.samples`` is small to keep the slicing fast.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+distributed = pytest.importorskip("distributed")
+
+import igl_slicer  # noqa: E402
+from igl_slicer import batch  # noqa: E402
+from igl_slicer.cli import build_parser, main  # noqa: E402
+from igl_slicer.config import SliceConfig  # noqa: E402
+from igl_slicer.errors import ConfigError  # noqa: E402
+from igl_slicer.examples import branch, tube  # noqa: E402
+from igl_slicer.slices import read_slices  # noqa: E402
+
+CFG = SliceConfig().replace(**{"curves.samples": 40})
+GOOD = ("tube", "branch", "tilted")
+
+
+def _write_obj(path: Path, V, F) -> None:
+    lines = [f"v {x:.17g} {y:.17g} {z:.17g}" for x, y, z in V] + [f"f {a + 1} {b + 1} {c + 1}" for a, b, c in F]
+    path.write_text("\n".join(lines) + "\n")
+
+
+@pytest.fixture(scope="module")
+def client():
+    cluster = distributed.LocalCluster(n_workers=2, processes=True, threads_per_worker=1, host="127.0.0.1",
+                                       dashboard_address=None, silence_logs=40)
+    try:
+        c = distributed.Client(cluster, set_as_default=False)
+        try:
+            yield c
+        finally:
+            c.close()
+    finally:
+        cluster.close()
+
+
+@pytest.fixture(scope="module")
+def inputs(tmp_path_factory) -> dict[str, Path]:
+    d = tmp_path_factory.mktemp("parts")
+    t = tube(radius=40.0, height=200.0, n_around=32)
+    np.savez(d / "tube.npz", V=t.V, F=t.F)
+    b = branch(target_vertices=2000)
+    np.savez(d / "branch.npz", V=b.V, F=b.F)
+    s = tube(radius=30.0, height=150.0, n_around=28, tilt_lower_deg=10.0)
+    _write_obj(d / "tilted.obj", s.V, s.F)
+    (d / "garbage.obj").write_bytes(b"this is not a mesh\n\x00\x01")
+    return {p.stem: p for p in d.iterdir()}
+
+
+@pytest.fixture(scope="module")
+def first(client, inputs, tmp_path_factory):
+    out = tmp_path_factory.mktemp("batch") / "out"
+    seen = []
+    parts = [inputs["tube"], (inputs["branch"], "mm"), str(inputs["tilted"]), inputs["garbage"]]
+    summary = batch.slice_many(parts, out, config=CFG, scheduler=client,
+                               progress=lambda done, total, rec: seen.append((done, total, rec["part"])))
+    return summary, out, seen
+
+
+def _outputs(out: Path, name: str) -> list[Path]:
+    folder = out / name
+    return [folder / f"{name}.json", folder / f"{name}.printpoints.csv", folder / f"{name}.stamp.json"]
+
+
+def test_workers_import_this_checkout(client):
+    files = client.run(eval, "__import__('igl_slicer').__file__")
+    assert set(files.values()) == {igl_slicer.__file__}
+
+
+def test_summary_rows_statuses_and_errors(first):
+    summary, out, seen = first
+    rows = {r["part"]: r for r in summary.rows}
+    assert [r["part"] for r in summary.rows] == ["tube", "branch", "tilted", "garbage"]  # input order
+    assert all(rows[p]["status"] == "ok" and rows[p]["error"] == "" for p in GOOD)
+    bad = rows["garbage"]
+    assert bad["status"] == "failed" and bad["error_type"] == "MeshFileError"
+    assert "garbage.obj" in bad["error"] and "\n" not in bad["error"]
+    assert summary.failed == 1 and summary.exit_code == 1 and summary.reused == 0
+    assert rows["branch"]["genus"] == 0 and rows["branch"]["upper_loops"] == 2 and rows["branch"]["saddles"] >= 1
+    assert rows["tube"]["loops"] == 2 and rows["tube"]["layers"] > 5
+    for p in GOOD:
+        assert 0 < rows[p]["h_eff_rel_in_band"] <= 1 and rows[p]["conformance"] == 1.0
+        assert rows[p]["coverage_max_mm"] > 0 and rows[p]["coverage_max_rel"] == pytest.approx(
+            rows[p]["coverage_max_mm"] / 15.0)
+    assert sorted(d for d, _, _ in seen) == [1, 2, 3, 4] and {t for _, t, _ in seen} == {4}
+    # the tables on disk
+    doc = json.loads((out / "summary.json").read_text())
+    assert doc["failed"] == 1 and doc["ok"] == 3 and [r["part"] for r in doc["rows"]] == [r["part"] for r in summary.rows]
+    assert "interfaces" not in doc["rows"][0]
+    lines = (out / "summary.csv").read_text().splitlines()
+    assert lines[0].split(",") == list(batch.SUMMARY_COLUMNS) and len(lines) == 5
+    assert ",garbage,failed,MeshFileError," in lines[4]
+
+
+def test_good_parts_complete_despite_bad_part(first):
+    summary, out, _ = first
+    for p in GOOD:
+        json_path, csv_path, stamp = _outputs(out, p)
+        slices = read_slices(json_path)
+        assert len(slices.layers) == next(r["layers"] for r in summary.rows if r["part"] == p)
+        assert csv_path.read_text().count("\n") > 100
+        assert json.loads(stamp.read_text())["record"]["status"] == "ok"
+    assert not (out / "garbage").exists() or not any((out / "garbage").iterdir())
+    leftovers = [f for f in out.rglob(".*") if f.is_file()]
+    assert leftovers == []  # no temporary files or journals
+
+
+def test_batch_output_equals_slice_command(first, inputs, tmp_path):
+    _, out, _ = first
+    single, points = tmp_path / "tube.json", tmp_path / "tube.csv"
+    assert main(["slice", str(inputs["tube"]), "--samples", "40", "--out", str(single),
+                 "--printpoints", str(points), "-q"]) == 0
+    assert (out / "tube" / "tube.json").read_bytes() == single.read_bytes()
+    assert (out / "tube" / "tube.printpoints.csv").read_bytes() == points.read_bytes()
+
+
+def test_rerun_skips_finished_parts(client, first, inputs):
+    summary, out, _ = first
+    before = {p: [f.stat().st_mtime_ns for f in _outputs(out, p)] for p in GOOD}
+    again = batch.slice_many([inputs["tube"], inputs["branch"], inputs["tilted"], inputs["garbage"]], out,
+                             config=CFG, scheduler=client)
+    rows = {r["part"]: r for r in again.rows}
+    assert all(rows[p]["reused"] for p in GOOD) and again.reused == 3
+    assert not rows["garbage"]["reused"] and rows["garbage"]["status"] == "failed"  # failures are retried
+    assert {p: [f.stat().st_mtime_ns for f in _outputs(out, p)] for p in GOOD} == before
+    old = {r["part"]: r for r in summary.rows}
+    assert all(rows[p]["layers"] == old[p]["layers"] and rows[p]["time_s"] == old[p]["time_s"] for p in GOOD)
+
+
+def test_config_or_input_change_reruns(client, first, inputs, tmp_path):
+    _, out, _ = first
+    out2 = tmp_path / "out"
+    shutil.copytree(out, out2)
+    parts = [inputs["tube"], inputs["tilted"]]
+    st = inputs["tilted"].stat()
+    os.utime(inputs["tilted"], ns=(st.st_atime_ns, st.st_mtime_ns + 10**9))
+    try:
+        s = batch.slice_many(parts, out2, config=CFG, scheduler=client)
+    finally:
+        os.utime(inputs["tilted"], ns=(st.st_atime_ns, st.st_mtime_ns))
+    assert {r["part"]: r["reused"] for r in s.rows} == {"tube": True, "tilted": False}
+    s = batch.slice_many(parts[:1], out2, config=CFG.replace(**{"curves.samples": 48}), scheduler=client)
+    assert not s.rows[0]["reused"] and s.rows[0]["status"] == "ok"
+    assert read_slices(out2 / "tube" / "tube.json").config["curves"]["samples"] == 48
+
+
+def test_manifest_sweep_overrides_and_joints(client, tmp_path):
+    t = tube(radius=30.0, height=100.0, n_around=24)
+    np.savez(tmp_path / "s1.npz", V=t.V, F=t.F)
+    np.savez(tmp_path / "s2.npz", V=t.V + [0.0, 0.0, 100.0], F=t.F)  # stacked: the joint coincides
+    np.savez(tmp_path / "s3.npz", V=(t.V + [5.0, 0.0, 200.0]) / 10.0, F=t.F)  # in cm, moved 5 mm in x
+    (tmp_path / "beam.toml").write_text("""
+name = "beam"
+joint_tolerance_mm = 0.5
+[sweep]
+"levels.layer_height_mm" = [10, 20]
+[[segment]]
+path = "s1.npz"
+config = { curves = { samples = 24 }, levels = { layer_height_mm = 99 } }
+[[segment]]
+path = "s2.npz"
+name = "middle"
+[[segment]]
+path = "s3.npz"
+units = "cm"
+""")
+    m = batch.read_manifest(tmp_path / "beam.toml")
+    assert [p.name for p in m.parts] == ["s1", "middle", "s3"] and m.parts[2].units == "cm"
+    s = batch.slice_many(m, tmp_path / "out", config=CFG, scheduler=client)
+    assert s.variants == ["h10", "h20"] and s.failed == 0
+    for v, h in (("h10", 10.0), ("h20", 20.0)):
+        for name in ("s1", "middle", "s3"):
+            sl = read_slices(tmp_path / "out" / v / name / f"{name}.json")
+            assert sl.layer_height_mm == h  # the sweep wins over the segment's override
+        assert read_slices(tmp_path / "out" / v / "s1" / "s1.json").config["curves"]["samples"] == 24
+    joints = {(j["variant"], j["lower"], j["upper"]): j for j in s.joints}
+    assert len(joints) == 4
+    for v in ("h10", "h20"):
+        assert joints[(v, "s1", "middle")]["status"] == "ok"
+        assert joints[(v, "s1", "middle")]["max_distance_mm"] < 1e-6
+        bad = joints[(v, "middle", "s3")]
+        assert bad["status"] == "mismatch" and bad["max_distance_mm"] == pytest.approx(5.0, rel=1e-6)
+        assert "5 mm apart" in bad["message"]
+    assert s.bad_joints == 2 and s.exit_code == 2
+    assert json.loads((tmp_path / "out" / "summary.json").read_text())["joints"] == s.joints
+
+
+def test_cli_batch_on_a_scheduler(client, inputs, tmp_path, capsys):
+    address = client.scheduler.address
+    rc = main(["batch", str(inputs["tube"]), str(inputs["garbage"]), "--out", str(tmp_path / "o"), "--samples", "40",
+               "--layer-height", "15,20", "--scheduler", address, "-q"])
+    assert rc == 2  # the garbage part failed under both layer heights
+    err = capsys.readouterr().err
+    assert "h15/garbage failed" in err and "h20/garbage failed" in err
+    assert (tmp_path / "o" / "h20" / "tube" / "tube.json").is_file()
+    rows = json.loads((tmp_path / "o" / "summary.json").read_text())["rows"]
+    assert [(r["variant"], r["part"], r["status"]) for r in rows] == [
+        ("h15", "tube", "ok"), ("h15", "garbage", "failed"), ("h20", "tube", "ok"), ("h20", "garbage", "failed")]
+
+
+def test_cli_options_take_lists(capsys):
+    args = build_parser().parse_args(["batch", "a.obj", "--out", "d", "--layer-height", "10,15", "--method", "both,conformal"])
+    assert args.layer_height == [10.0, 15.0] and args.method == ["both", "conformal"]
+    with pytest.raises(SystemExit):
+        build_parser().parse_args(["batch", "a.obj", "--out", "d", "--method", "both,magic"])
+    assert "'magic' is not one of" in capsys.readouterr().err
+
+
+def test_cli_without_dask_is_one_clear_line(monkeypatch, tmp_path, capsys):
+    monkeypatch.setitem(sys.modules, "distributed", None)
+    monkeypatch.delitem(sys.modules, "igl_slicer.batch")
+    monkeypatch.delattr(igl_slicer, "batch", raising=False)
+    assert main(["batch", "a.obj", "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "igl_slicer[batch]" in err[0] and "distributed" in err[0]
+
+
+def test_other_exceptions_are_recorded_with_their_type(tmp_path):
+    t = tube(radius=20.0, height=60.0, n_around=16)
+    np.savez(tmp_path / "t.npz", V=t.V, F=t.F)
+
+    def boom(slices, mesh):
+        raise RuntimeError("writer broke\nsecond line")
+
+    task = batch._Task(batch.Part(tmp_path / "t.npz"), "", CFG, tmp_path / "out" / "t",
+                       batch._resolve_exports([("boom.txt", boom)]))
+    rec = batch.run_part(task)
+    assert rec["status"] == "failed" and rec["error_type"] == "RuntimeError"
+    assert rec["error"] == "RuntimeError: writer broke second line"
+    assert not (tmp_path / "out" / "t").exists() or not any((tmp_path / "out" / "t").iterdir())
+
+
+def test_parts_and_manifest_errors(tmp_path):
+    with pytest.raises(ConfigError, match="two parts are named"):
+        batch.as_parts(["a/x.obj", "b/x.obj"])
+    with pytest.raises(ConfigError, match="cannot name an output folder"):
+        batch.as_parts([batch.Part("a.obj", name="../up")])
+    (tmp_path / "m.toml").write_text('name = "b"\ncolour = 1\n')
+    with pytest.raises(ConfigError, match="unknown key"):
+        batch.read_manifest(tmp_path / "m.toml")
+    (tmp_path / "m.toml").write_text('name = "b"\n')
+    with pytest.raises(ConfigError, match="no segments"):
+        batch.read_manifest(tmp_path / "m.toml")
+    with pytest.raises(ConfigError, match="does not exist"):
+        batch.read_manifest(tmp_path / "missing.toml")
+    with pytest.raises(ConfigError, match="unknown export"):
+        batch._resolve_exports(["gcode-x"])
+
+
+def test_variant_labels():
+    assert batch.variant_label({"levels.layer_height_mm": 10.0, "field.method": "both"}) == "h10_both"
+    assert batch.variant_label({"levels.alpha": 0.25, "curves.samples": 400}) == "alpha0.25_samples400"
+    assert batch.variant_label({}) == ""
+
+
+def test_check_joints_pairs_loops():
+    a = np.linspace(0, 2 * np.pi, 40, endpoint=False)
+    ring = np.stack([np.cos(a), np.sin(a), np.zeros_like(a)], axis=1) * 50
+    left, right = (ring + [-100, 0, 0]).tolist(), (ring + [100, 0, 0]).tolist()
+    lo = {"part": "a", "status": "ok", "interfaces": {"lower": [], "upper": [left, right]}}
+    hi = {"part": "b", "status": "ok", "interfaces": {"lower": [right, (np.array(left) + [0, 0, 0.2]).tolist()],
+                                                       "upper": []}}
+    (j,) = batch.check_joints([lo, hi], 0.5)
+    assert j["status"] == "ok" and j["max_distance_mm"] == pytest.approx(0.2)
+    (j,) = batch.check_joints([lo, hi], 0.1)
+    assert j["status"] == "mismatch" and "0.2 mm apart" in j["message"]
+    (j,) = batch.check_joints([lo, dict(hi, status="failed")], 0.5)
+    assert j["status"] == "unchecked"
