@@ -127,7 +127,7 @@ class Part:
     Attributes
     ----------
     path : Path
-        The mesh file (OBJ/STL/PLY/OFF/NPZ); on a cluster, a path every worker can read.
+        The mesh file (OBJ/STL/PLY/OFF/NPZ), made absolute; on a cluster, a path every worker can read.
     units : str
         Units of its coordinates.
     name : str
@@ -146,7 +146,7 @@ class Part:
     keep_largest: bool = False
 
     def __post_init__(self):
-        object.__setattr__(self, "path", Path(self.path))
+        object.__setattr__(self, "path", Path(os.path.abspath(self.path)))  # workers have another cwd
         if not self.name:
             object.__setattr__(self, "name", self.path.stem)
         if not isinstance(self.units, str):
@@ -685,7 +685,7 @@ def slice_many(
     if joint_tolerance_mm is None and manifest is not None:
         joint_tolerance_mm = manifest.joint_tolerance_mm
     exp = _resolve_exports(exports)
-    out_dir = Path(out_dir)
+    out_dir = Path(os.path.abspath(out_dir))
     out_dir.mkdir(parents=True, exist_ok=True)
 
     variants = _variants(merged)

@@ -17,6 +17,8 @@ import numpy as np
 import pytest
 
 distributed = pytest.importorskip("distributed")
+import cloudpickle  # noqa: E402  (a dependency of distributed)
+import dask  # noqa: E402
 
 import igl_slicer  # noqa: E402
 from igl_slicer import batch  # noqa: E402
@@ -29,6 +31,9 @@ from igl_slicer.slices import read_slices  # noqa: E402
 CFG = SliceConfig().replace(**{"curves.samples": 40})
 GOOD = ("tube", "branch", "tilted")
 
+# the workers cannot import this module: its functions travel by value
+cloudpickle.register_pickle_by_value(sys.modules[__name__])
+
 
 def _write_obj(path: Path, V, F) -> None:
     lines = [f"v {x:.17g} {y:.17g} {z:.17g}" for x, y, z in V] + [f"f {a + 1} {b + 1} {c + 1}" for a, b, c in F]
@@ -37,8 +42,9 @@ def _write_obj(path: Path, V, F) -> None:
 
 @pytest.fixture(scope="module")
 def client():
-    cluster = distributed.LocalCluster(n_workers=2, processes=True, threads_per_worker=1, host="127.0.0.1",
-                                       dashboard_address=None, silence_logs=40)
+    with dask.config.set({"distributed.scheduler.allowed-failures": 0}):  # a dead worker fails its task at once
+        cluster = distributed.LocalCluster(n_workers=2, processes=True, threads_per_worker=1, host="127.0.0.1",
+                                           dashboard_address=None, silence_logs=40)
     try:
         c = distributed.Client(cluster, set_as_default=False)
         try:
@@ -243,6 +249,22 @@ def test_other_exceptions_are_recorded_with_their_type(tmp_path):
     assert rec["status"] == "failed" and rec["error_type"] == "RuntimeError"
     assert rec["error"] == "RuntimeError: writer broke second line"
     assert not (tmp_path / "out" / "t").exists() or not any((tmp_path / "out" / "t").iterdir())
+
+
+def _die_on_tilted(slices, mesh):
+    if "tilted" in mesh.name:
+        os._exit(3)  # the worker process dies mid-part
+    return b"fine\n"
+
+
+def test_lost_worker_fails_only_its_part(client, inputs, tmp_path):
+    s = batch.slice_many([inputs["tilted"], inputs["tube"]], tmp_path / "out", config=CFG, scheduler=client,
+                         exports=["printpoints", ("check.txt", _die_on_tilted)])
+    rows = {r["part"]: r for r in s.rows}
+    assert rows["tube"]["status"] == "ok" and (tmp_path / "out" / "tube" / "tube.check.txt").read_bytes() == b"fine\n"
+    assert rows["tilted"]["status"] == "failed" and rows["tilted"]["error_type"] == "KilledWorker"
+    assert not (tmp_path / "out" / "tilted").exists() or not any((tmp_path / "out" / "tilted").iterdir())
+    assert s.exit_code == 1
 
 
 def test_parts_and_manifest_errors(tmp_path):

@@ -59,14 +59,17 @@ class _Listing:
 
     def add_argument(self, *flags, **kw):
         if flags and flags[0] in self._flags:
-            kw["type"] = _list_of(kw.get("type") or str, kw.pop("choices", None))
+            choices = kw.pop("choices", None)
+            kw["type"] = _list_of(kw.get("type") or str, choices)
+            kw["metavar"] = "{" + ",".join(choices) + "}[,...]" if choices else "VALUE[,...]"
             kw["help"] = kw.get("help", "") + "; a comma-separated list sweeps the values"
         return self._parser.add_argument(*flags, **kw)
 
 
 def add_parser(sub):
     q = sub.add_parser("batch", help="slice many parts at once (a beam, a sweep), locally or on a Dask cluster",
-                       description=__doc__.split("\n\n")[0])
+                       description="Slice many parts (a beam's segments, a sweep) on this machine or a Dask cluster; "
+                       "the exit code is the number of failed parts plus joints out of tolerance (at most 100).")
     q.add_argument("parts", nargs="*", metavar="PART", help="mesh files (OBJ/STL/PLY/OFF/NPZ)")
     q.add_argument("--manifest", help="beam manifest (TOML): segments in order, units, overrides, sweep")
     q.add_argument("--out", required=True, metavar="DIR", help="output folder (summary.csv/json, one folder per part)")
