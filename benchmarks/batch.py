@@ -70,16 +70,19 @@ def make_parts(work: Path, quick: bool) -> list[Path]:
 def run(parts, out: Path, jobs: int) -> dict:
     if out.exists():
         shutil.rmtree(out)
+    load0 = os.getloadavg()[0]
     t = time.perf_counter()
     s = slice_many(parts, out, jobs=jobs,
                    progress=lambda d, n, r: print(f"  {jobs} worker(s): {d}/{n} {r['part']} {r['status']}",
                                                   file=sys.stderr))
     wall = time.perf_counter() - t
+    load1 = os.getloadavg()[0]
     tasks = sum(r["time_s"] for r in s.rows)
     t = time.perf_counter()
     again = slice_many(parts, out, jobs=jobs)
     rerun = time.perf_counter() - t
     return {"jobs": jobs, "wall_s": wall, "task_sum_s": tasks, "slice_sum_s": sum(r["slice_s"] or 0 for r in s.rows),
+            "cpu_sum_s": sum(r.get("cpu_s") or 0 for r in s.rows), "load": (load0, load1),
             "overhead_per_part_s": (wall - tasks / jobs) / len(s.rows), "failed": s.failed,
             "rerun_s": rerun, "rerun_reused": again.reused, "rows": s.rows}
 
@@ -104,24 +107,29 @@ def main(argv=None) -> int:
         "15 mm layers, 200 samples), slices JSON + print-point CSV + metrics per segment. Wall time includes "
         "starting the LocalCluster and the workers' imports.",
         "",
-        "| segment | vertices | genus | layers | task time (s) | of which slicing (s) |",
-        "|---|---:|---:|---:|---:|---:|",
+        "| segment | vertices | genus | layers | task time (s) | of which slicing (s) | task CPU (s) |",
+        "|---|---:|---:|---:|---:|---:|---:|",
     ]
     for r in rows:
         lines.append(f"| {r['part']} | {r['vertices']} | {r['genus']} | {r['layers']} | {r['time_s']:.1f} | "
-                     f"{r['slice_s']:.1f} |")
+                     f"{r['slice_s']:.1f} | {r['cpu_s']:.1f} |")
     lines += [
         "",
-        "| workers | wall (s) | sum of task times (s) | speed-up | overhead per part (s) | rerun, all reused (s) | failed |",
-        "|---:|---:|---:|---:|---:|---:|---:|",
+        "| workers | wall (s) | sum of task times (s) | sum of task CPU (s) | speed-up | overhead per part (s) | "
+        "rerun, all reused (s) | load avg before/after | failed |",
+        "|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
     for r in results:
-        lines.append(f"| {r['jobs']} | {r['wall_s']:.1f} | {r['task_sum_s']:.1f} | {one / r['wall_s']:.2f} | "
-                     f"{r['overhead_per_part_s']:.2f} | {r['rerun_s']:.2f} ({r['rerun_reused']} reused) | {r['failed']} |")
+        lines.append(f"| {r['jobs']} | {r['wall_s']:.1f} | {r['task_sum_s']:.1f} | {r['cpu_sum_s']:.1f} | "
+                     f"{one / r['wall_s']:.2f} | {r['overhead_per_part_s']:.2f} | {r['rerun_s']:.2f} ({r['rerun_reused']} reused) | "
+                     f"{r['load'][0]:.1f} / {r['load'][1]:.1f} | {r['failed']} |")
     lines += [
         "",
         "Overhead per part = (wall - sum of task times / workers) / parts: cluster start-up, worker imports, "
-        "scheduling, records and summary. The rerun finds every stamp up to date and starts no cluster.",
+        "scheduling, records and summary. The rerun finds every stamp up to date and starts no cluster. "
+        "Task CPU is the worker process's CPU time during the task: far below the task's wall time means the "
+        "machine was shared (see the load average; this VM has 2 CPUs), and the speed-up measures the share "
+        "of the machine the workers got, not the batch's scaling.",
         "",
     ]
     Path(args.out).write_text("\n".join(lines))

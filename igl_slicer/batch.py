@@ -115,7 +115,7 @@ SUMMARY_COLUMNS = (
     "vertices", "faces", "genus", "loops", "lower_loops", "upper_loops", "saddles",
     "layers", "partial_layers", "curves", "open_curves",
     "conformance", "h_eff_rel_in_band", "h_eff_rel_median", "coverage_max_mm", "coverage_max_rel",
-    "path_length_mm", "layer_height_mm", "method", "time_s", "slice_s", "worker",
+    "path_length_mm", "layer_height_mm", "method", "time_s", "slice_s", "cpu_s", "worker",
 )
 
 
@@ -394,7 +394,7 @@ def _interfaces_mm(result) -> dict:
 def run_part(task: _Task) -> dict:
     """Load, slice, evaluate and write one part; the small record of the summary (never raises
     for a problem of the part: the record says ``status = failed`` and why)."""
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     rec = _base_record(task)
     try:
         key = _stamp_key(task.part, task.config, task.exports)  # stat before reading: a later change re-runs
@@ -418,6 +418,7 @@ def run_part(task: _Task) -> dict:
             blobs[f"{name}.{suffix}"] = writer(result.slices, mesh)
         rec["status"], rec["error_type"], rec["error"] = "ok", "", ""
         rec["time_s"] = time.perf_counter() - t0
+        rec["cpu_s"] = time.process_time() - c0  # of the worker process: far below time_s on a busy machine
         rec["outputs"] = {n: len(b) for n, b in blobs.items()}
         stamp = {"format": STAMP_FORMAT, "key": key, "record": rec, "interfaces": _interfaces_mm(result)}
         # handle_signals=False: a worker's task thread is not the main thread anyway, and the
@@ -747,7 +748,7 @@ def slice_many(
     summary = BatchSummary(out_dir, rows, joints, time.perf_counter() - t_start, n_workers,
                            [variant_label(v) for v in variants])
     doc = summary.to_dict()
-    with OutputSet(out_dir, handle_signals=False) as out:
+    with OutputSet(out_dir) as out:
         summary.summary_csv = out.add_text(out_dir / "summary.csv", _csv_text(rows))
         summary.summary_json = out.add_text(out_dir / "summary.json",
                                             json.dumps(doc, indent=1, allow_nan=False, default=_json_default) + "\n")
