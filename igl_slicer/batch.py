@@ -603,6 +603,11 @@ def _resolve_exports(exports) -> tuple[tuple[str, ExportWriter], ...]:
     return tuple(out)
 
 
+#: the scheduler's HTTP server (health and metrics routes; it always starts one) on a free port of
+#: 127.0.0.1 instead of 8787, and no dashboard
+_NO_DASHBOARD = {"dashboard": False, "dashboard_address": "127.0.0.1:0"}
+
+
 def _connect(scheduler, jobs: int):
     """(client, cluster or None, close client?)"""
     if isinstance(scheduler, Client):
@@ -615,7 +620,7 @@ def _connect(scheduler, jobs: int):
     # worker processes are not daemons, so a part may use a process pool (the exact geodesic backend)
     with dask.config.set({"distributed.worker.daemon": False}):
         cluster = LocalCluster(n_workers=jobs, processes=True, threads_per_worker=1, host="127.0.0.1",
-                               dashboard_address=None, silence_logs=logging.ERROR)
+                               dashboard_address=None, silence_logs=logging.ERROR, scheduler_kwargs=_NO_DASHBOARD)
     try:
         client = Client(cluster, set_as_default=False)
     except BaseException:

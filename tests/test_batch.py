@@ -44,7 +44,8 @@ def _write_obj(path: Path, V, F) -> None:
 def client():
     with dask.config.set({"distributed.scheduler.allowed-failures": 0}):  # a dead worker fails its task at once
         cluster = distributed.LocalCluster(n_workers=2, processes=True, threads_per_worker=1, host="127.0.0.1",
-                                           dashboard_address=None, silence_logs=40)
+                                           dashboard_address=None, silence_logs=40,
+                                           scheduler_kwargs=batch._NO_DASHBOARD)
     try:
         c = distributed.Client(cluster, set_as_default=False)
         try:
@@ -86,6 +87,7 @@ def _outputs(out: Path, name: str) -> list[Path]:
 def test_workers_import_this_checkout(client):
     files = client.run(eval, "__import__('igl_slicer').__file__")
     assert set(files.values()) == {igl_slicer.__file__}
+    assert all(a.startswith("tcp://127.0.0.1:") for a in [client.scheduler.address, *files])  # localhost only
 
 
 def test_summary_rows_statuses_and_errors(first):
