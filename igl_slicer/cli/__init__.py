@@ -12,10 +12,10 @@ import logging
 import sys
 
 from ..errors import SlicerInputError
-from . import evaluate, export, info, report, slicing
+from . import batch, evaluate, export, info, report, slicing
 
 #: the commands, in the order ``--help`` lists them
-COMMANDS = (info, slicing, evaluate, export, report)
+COMMANDS = (info, slicing, evaluate, export, report, batch)
 
 
 def build_parser() -> argparse.ArgumentParser:
