@@ -118,6 +118,33 @@ class CurvesConfig:
 
 
 @dataclass(frozen=True)
+class PartialConfig:
+    """Partial layers between full layers where their gap is too wide (:mod:`igl_slicer.partial`).
+
+    Lengths are in units of the target layer height h (dimensionless).
+    """
+
+    enabled: bool = True  #: insert partial layers (False: the paper's layers only)
+    h_max: float = 1.5  #: a gap wider than h_max * h gets partial layers
+    end_spacing: float = 1.0  #: a partial piece runs on until the gap falls to end_spacing * h
+    min_length: float = 1.0  #: pieces shorter than min_length * h are dropped
+    max_per_gap: int = 8  #: most partial levels stacked in one gap
+    #: where the extra curves go: "distance" (iso-curves of d_lo / (d_lo + d_up) between the two
+    #: full layers: equal physical spacing) or "field" (iso-curves of F at equal field steps)
+    placement: str = "distance"
+
+    def validate(self) -> None:
+        _check(isinstance(self.enabled, bool), f"partial.enabled must be true or false, got {self.enabled!r}")
+        _check(self.h_max >= 1.0, f"partial.h_max must be >= 1 (in layer heights), got {self.h_max}")
+        _check(0.0 < self.end_spacing <= self.h_max,
+               f"partial.end_spacing must lie in (0, partial.h_max], got {self.end_spacing}")
+        _check(self.min_length >= 0, f"partial.min_length must be >= 0, got {self.min_length}")
+        _check(self.max_per_gap >= 1, f"partial.max_per_gap must be >= 1, got {self.max_per_gap}")
+        _check(self.placement in ("distance", "field"),
+               f"partial.placement must be distance or field, got {self.placement!r}")
+
+
+@dataclass(frozen=True)
 class SliceConfig:
     """The whole pipeline's configuration."""
 
@@ -128,11 +155,12 @@ class SliceConfig:
     field: FieldConfig = dataclasses.field(default_factory=FieldConfig)
     levels: LevelsConfig = dataclasses.field(default_factory=LevelsConfig)
     curves: CurvesConfig = dataclasses.field(default_factory=CurvesConfig)
+    partial: PartialConfig = dataclasses.field(default_factory=PartialConfig)
 
     def __post_init__(self):
         # accept plain strings for the enums (TOML, CLI)
         object.__setattr__(self, "geodesic", _enum(GeodesicBackend, self.geodesic, "geodesic"))
-        for part in (self.boundaries, self.critical, self.field, self.levels, self.curves):
+        for part in (self.boundaries, self.critical, self.field, self.levels, self.curves, self.partial):
             part.validate()
 
     def replace(self, **changes: Any) -> SliceConfig:
@@ -185,6 +213,7 @@ _SECTIONS = {
     "field": FieldConfig,
     "levels": LevelsConfig,
     "curves": CurvesConfig,
+    "partial": PartialConfig,
 }
 _ENUMS = {"method": FieldMethod, "reading": BoundaryReading, "geodesic": GeodesicBackend}
 

@@ -27,6 +27,16 @@ Effective layer height (sec. 3.4.1, eq. 43)
     the normal section; it equals the arc for developable walls cut straight and differs from it
     by a relative O((kappa h)^2 / 24) for normal curvature kappa. Points without a crossing within
     the radius get NaN and are counted (every point of the first layer, by definition).
+Support of a layer (what "the previous layer" is when there are partial layers)
+    The material a point rests on is the nearest layer printed before it that lies below it. A
+    partial layer covers only part of the gap between full layers k and k+1, so for a point of
+    layer k+1 above a partial piece the support is that piece, elsewhere full layer k. We take as
+    the candidate set of a layer every layer printed since the latest full layer before it, that
+    full layer included: for full layer k+1, full layer k and the partial layers of gap k; for a
+    partial layer of gap k, full layer k and the partial layers of gap k printed before it. Their
+    crossings are pooled and the side vote and the nearest crossing above decide, so the nearest
+    of them below the point is its support. Layers printed earlier lie below full layer k and are
+    farther. Without partial layers this is layer k-1, the paper's s_{k-1}.
 Gradient (eq. 44, 45)
     Per segment (p_i, p_{i+1}) of a curve's polyline (closed curves repeat their first point, so
     the segments already wrap around): ``|h_{i+1} - h_i| / |p_{i+1} - p_i|``, dimensionless.
@@ -116,6 +126,7 @@ def effective_layer_height(
     search_radius: float = 3.0,
     max_angle_deg: float = 60.0,
     chunk: int = 1024,
+    partial: Sequence[bool] | None = None,
 ) -> tuple[tuple[np.ndarray, ...], ...]:
     """Effective layer height h_eff at every point (paper sec. 3.4.1; see the module docstring).
 
@@ -131,6 +142,9 @@ def effective_layer_height(
         Largest angle between the chord q - p and the line of b for a crossing to count.
     chunk : int
         Points per batch of the candidate search (bounds memory).
+    partial : sequence of bool, optional
+        Partial flag per layer; default: each layer's ``partial`` attribute (False for plain
+        sequences of curves). It decides each layer's support (module docstring).
 
     Returns
     -------
@@ -146,10 +160,19 @@ def effective_layer_height(
         raise ConfigError(f"max_angle_deg={max_angle_deg!r} must be in (0, 90]")
     r = float(search_radius) * float(layer_height)
     cos_max = float(np.cos(np.radians(max_angle_deg)))
+    if partial is None:
+        partial = [bool(getattr(layer, "partial", False)) for layer in layers]
+    partial = [bool(p) for p in partial]
+    if len(partial) != len(layers):
+        raise ConfigError(f"{len(partial)} partial flags for {len(layers)} layers; give one per layer")
     out = []
+    last_full = -1  # print position of the latest full layer before k
     for k, curves in enumerate(layers):
         nan = tuple(np.full(len(c.points), np.nan) for c in curves)
-        A, C = _segments(layers[k - 1]) if k > 0 else (np.zeros((0, 3)), np.zeros((0, 3)))
+        support = [c for layer in layers[max(last_full, 0) : k] for c in layer] if last_full >= 0 else []
+        if not partial[k]:
+            last_full = k
+        A, C = _segments(support)
         if k == 0 or not curves or len(A) == 0:
             out.append(nan)
             continue
@@ -570,7 +593,8 @@ def evaluate(
     mpu = mesh.mm_per_unit
     h = mesh.to_units(h_mm)
     closed = tuple(tuple(c.closed for c in layer) for layer in layers)
-    h_eff = effective_layer_height(layers, h, search_radius=search_radius, max_angle_deg=max_angle_deg)
+    h_eff = effective_layer_height(layers, h, search_radius=search_radius, max_angle_deg=max_angle_deg,
+                                   partial=[layer.partial for layer in layers])
     h_eff_mm = tuple(tuple(a * mpu for a in arrs) for arrs in h_eff)
     grad, norm, means = layer_height_gradient(layers, h_eff_mm)
     score, open_ids = interface_conformance(full)

@@ -36,6 +36,7 @@ from .levels import LevelPlan, effective_gradient, face_gradient_norm, tagas_lev
 from .mesh import Mesh
 from .metrics import Evaluation, evaluate
 from .model import Layer, Slices
+from .partial import interleave, partial_layers
 from .slices import write_slices
 
 log = logging.getLogger(__name__)
@@ -266,6 +267,23 @@ class Slicer:
             layers.append(Layer(i, tau, tuple(curves[start : start + len(level_polys)])))
             start += len(level_polys)
         timings["levels_and_curves"] = time.perf_counter() - t
+
+        # partial layers where two full layers lie more than partial.h_max * h apart (issue 12)
+        t = time.perf_counter()
+
+        def extract(values, taus):
+            ex = extractor if values is fld.values or np.array_equal(values, fld.values) else SegmentExtractor(mesh, values)
+            per_level = [level_polylines(mesh, values, tau, config.curves, ex)[1] for tau in taus]
+            done = finish_polylines(mesh, [p for ps in per_level for p in ps], config.curves, self.projector)
+            out, i = [], 0
+            for ps in per_level:
+                out.append(tuple(done[i : i + len(ps)]))
+                i += len(ps)
+            return out
+
+        gaps = partial_layers(mesh, fld.values, layers, h, config.partial, extract)
+        layers = list(interleave(layers, gaps.layers))
+        timings["partial_layers"] = time.perf_counter() - t
         timings["total"] = sum(timings.values())
         log.info("sliced %s: %d layers, %d curves", mesh.name, len(layers), len(curves))
         return SliceResult(mesh, config, boundaries, critical, fld, plan, tuple(layers), grad, timings)

@@ -1,0 +1,415 @@
+"""Partial layers: extra curves where two consecutive full layers lie too far apart (issue 12).
+
+The TAGAS controller (:mod:`igl_slicer.levels`) takes one field step per level, so wherever the
+field is flatter than along the level's mean (horizontal struts, crotches near saddles) the
+physical gap between full layers k and k+1 exceeds the layer height h, up to 2.5-4.4 h. A bead of
+about h cannot bridge that. This stage fills such gaps with *partial layers*: pieces of
+iso-curves of the same field at intermediate levels, kept only where the gap is too wide.
+
+Gap measure
+    The local spacing at a point p lying between full layers k and k+1 is
+    ``s(p) = d_k(p) + d_{k+1}(p)``, the exact distances from p to the polylines of the two layers
+    (:func:`igl_slicer.model.closest_on_polylines`, the distance the coverage metric uses). It is
+    evaluated at the mesh vertices whose value lies in ``[tau_k, tau_{k+1}]`` to decide which gaps
+    need work, and then at every point of every candidate curve to decide where to keep it.
+    Measured between the curves (not from ``(tau_{k+1} - tau_k) / |grad F|``), it stays finite and
+    meaningful at saddles and flat spots, where the gradient vanishes.
+
+Placement
+    A gap is a candidate when its widest vertex spacing exceeds ``h_max * h`` minus one mean edge
+    length (vertices sample the gap only at the mesh resolution). Where the spacing is ``s``, the
+    number of extra levels needed is ``n(s) = ceil(s / h) - 1`` when ``s > h_max * h`` and 0
+    otherwise, so the sub-spacing ``s / (n + 1)`` lies in ``(n / (n + 1) h, h]``, within
+    ``[0.5 h, h]``. A gap whose widest spacing needs ``n_max`` levels gets the candidate levels
+    ``tau_k + phi (tau_{k+1} - tau_k)`` for every distinct fraction ``phi = j / (n + 1)``
+    (``1 <= j <= n <= n_max``, reduced, so 2/4 and 1/2 are one level), at most
+    ``max_per_gap`` levels deep; their curves come from the existing curve machinery (the caller
+    passes an ``extract(taus)`` callable; the stage does not import :mod:`igl_slicer.curves`).
+
+Clipping
+    A point p of the curve at fraction ``phi = a / b`` is *needed* when ``n(s(p)) >= 1`` and the
+    local subdivision ``n(s(p)) + 1`` is a multiple of ``b`` (the point lies where its level is one
+    of the ``j / (n + 1)``). A run of needed points is extended along the curve over the adjoining
+    points where no level is needed (``n = 0``) but the spacing is still at least
+    ``end_spacing * h``: the piece does not stop abruptly where the gap first drops below
+    ``h_max * h`` but runs on until the gap is back to about h, so the layer above passes from the
+    partial bead to the full layer below where both supports are within about 0.5-0.75 h of each
+    other. Each maximal run is cut out of the finished curve; its two ends are moved from the
+    last kept sample towards the first dropped one, to where ``s`` (interpolated linearly) reaches
+    the threshold that decided the cut. Pieces shorter than ``min_length * h`` are dropped (a bead
+    shorter than its height is a blob, and such spots are within reach of the neighbouring
+    beads). A closed curve needed all round stays a closed curve; every other piece is open.
+
+Print order
+    Full layer k, then the partial layers of gap k by increasing level, then full layer k+1.
+    :func:`interleave` numbers the layers by print position; full layers keep their curves
+    unchanged.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from fractions import Fraction
+
+import numpy as np
+
+from .config import PartialConfig
+from .mesh import Mesh
+from .model import Curve, Layer, closest_on_polylines
+
+log = logging.getLogger(__name__)
+
+__all__ = [
+    "GapPlan", "PartialPlan", "clip_curve", "gap_interpolant", "interleave", "partial_layers", "plan_gaps", "spacing_at",
+    "subdivisions",
+]
+
+
+@dataclass(frozen=True)
+class GapPlan:
+    """The candidate levels of one gap between full layers ``gap`` and ``gap + 1``.
+
+    Attributes
+    ----------
+    gap : int
+        Index of the lower full layer (position among the full layers).
+    max_spacing : float
+        Widest spacing ``d_k + d_{k+1}`` at the gap's vertices (mesh units).
+    n_max : int
+        Most extra levels needed anywhere in the gap.
+    fractions : tuple of Fraction
+        Distinct ``j / (n + 1)``, ascending.
+    levels : tuple of float
+        ``tau_k + phi (tau_{k+1} - tau_k)`` for each fraction.
+    """
+
+    gap: int
+    max_spacing: float
+    n_max: int
+    fractions: tuple[Fraction, ...]
+    levels: tuple[float, ...]
+
+
+@dataclass(frozen=True)
+class PartialPlan:
+    """What the stage decided: candidate gaps and the partial layers kept, per gap."""
+
+    gaps: tuple[GapPlan, ...]
+    layers: dict  #: gap index -> tuple of partial Layer (ascending level; index -1 until interleaved)
+
+    @property
+    def n_layers(self) -> int:
+        return sum(len(v) for v in self.layers.values())
+
+    def to_dict(self) -> dict:
+        return {
+            "candidate_gaps": [
+                {"gap": g.gap, "max_spacing": g.max_spacing, "n_max": g.n_max,
+                 "fractions": [str(f) for f in g.fractions], "levels": list(g.levels),
+                 "kept_layers": len(self.layers.get(g.gap, ()))}
+                for g in self.gaps
+            ],
+            "partial_layers": self.n_layers,
+        }
+
+
+def subdivisions(spacing, h: float, h_max: float) -> np.ndarray:
+    """Extra levels needed where the spacing is ``spacing``: ``ceil(s / h) - 1`` if ``s > h_max h``, else 0."""
+    s = np.asarray(spacing, dtype=np.float64)
+    n = np.ceil(s / h - 1e-12) - 1.0
+    n = np.where(np.isfinite(s) & (s > h_max * h), np.maximum(n, 1.0), 0.0)
+    return n.astype(np.int64)
+
+
+def spacing_at(X: np.ndarray, lower: Sequence[Curve], upper: Sequence[Curve]) -> np.ndarray:
+    """``d(X, lower) + d(X, upper)``: the local gap between two layers at points ``X`` (q, 3).
+
+    ``inf`` where either layer has no curve.
+    """
+    d_lo = closest_on_polylines(X, [c.points for c in lower])[0]
+    d_up = closest_on_polylines(X, [c.points for c in upper])[0]
+    return d_lo + d_up
+
+
+def plan_gaps(
+    mesh: Mesh, f: np.ndarray, full_layers: Sequence[Layer], h: float, config: PartialConfig
+) -> tuple[GapPlan, ...]:
+    """The gaps that may need partial layers and their candidate levels (see the module docstring).
+
+    Parameters
+    ----------
+    mesh : Mesh
+    f : (n,) float64
+        The field the full layers are iso-curves of.
+    full_layers : sequence of Layer
+        The TAGAS layers, ascending level.
+    h : float
+        Target layer height in mesh units.
+    config : PartialConfig
+    """
+    L = len(full_layers)
+    if L < 2:
+        return ()
+    taus = np.array([layer.level for layer in full_layers])
+    f = np.asarray(f, dtype=np.float64)
+    gap_of = np.clip(np.searchsorted(taus, f, side="right") - 1, 0, L - 2)
+    inside = (f >= taus[0]) & (f <= taus[-1])
+    # distances to each layer from the vertices of the gaps below and above it (each vertex is
+    # queried against its gap's two layers only: ~2 n point queries in all)
+    d_lo = np.full(mesh.n_vertices, np.inf)
+    d_up = np.full(mesh.n_vertices, np.inf)
+    order = np.argsort(gap_of, kind="stable")
+    bounds = np.searchsorted(gap_of[order], np.arange(L))
+    bounds = np.r_[bounds, mesh.n_vertices]
+    for k in range(L):
+        below = order[bounds[k - 1] : bounds[k]] if k >= 1 else np.zeros(0, np.int64)  # gap k-1: layer k is its upper
+        above = order[bounds[k] : bounds[k + 1]] if k <= L - 2 else np.zeros(0, np.int64)  # gap k: layer k is its lower
+        idx = np.concatenate([below, above])
+        idx = idx[inside[idx]]
+        if idx.size == 0:
+            continue
+        d = closest_on_polylines(mesh.V[idx], [c.points for c in full_layers[k]])[0]
+        is_up = np.isin(idx, below)
+        d_up[idx[is_up]] = d[is_up]
+        d_lo[idx[~is_up]] = d[~is_up]
+    s = d_lo + d_up
+    s[~inside] = 0.0
+    s[~np.isfinite(s)] = 0.0  # a gap with an empty layer has nothing to measure against
+    edge = mesh.mean_edge_length
+    widest = np.zeros(L - 1)
+    np.maximum.at(widest, gap_of, s)
+    plans = []
+    for k in np.flatnonzero(widest > config.h_max * h - edge):
+        n_max = int(min(max(subdivisions(widest[k] + edge, h, config.h_max), 1), config.max_per_gap))
+        fr = sorted({Fraction(j, n + 1) for n in range(1, n_max + 1) for j in range(1, n + 1)})
+        t0, t1 = float(taus[k]), float(taus[k + 1])
+        levels = tuple(t0 + float(p) * (t1 - t0) for p in fr)
+        plans.append(GapPlan(int(k), float(widest[k]), n_max, tuple(fr), levels))
+    return tuple(plans)
+
+
+def _thresholds(h: float, config: PartialConfig, s_max: float) -> np.ndarray:
+    top = int(np.ceil(max(s_max, 0.0) / h)) + 1
+    return np.unique(np.r_[config.end_spacing * h, config.h_max * h, np.arange(2, top + 1) * h])
+
+
+def clip_curve(
+    curve: Curve, spacing: np.ndarray, denominator: int, h: float, config: PartialConfig, min_length: float
+) -> list[Curve]:
+    """The pieces of ``curve`` (a level at ``a / denominator`` of its gap) where its level is needed.
+
+    Parameters
+    ----------
+    curve : Curve
+        A finished curve at the intermediate level.
+    spacing : (s,) float64
+        Local gap at each of its points (:func:`spacing_at`).
+    denominator : int
+        Denominator of its level's position in the gap (1: needed wherever the gap exceeds
+        ``h_max * h``).
+    h : float
+        Layer height, mesh units.
+    config : PartialConfig
+    min_length : float
+        Shortest piece kept, mesh units.
+
+    Returns
+    -------
+    list of Curve
+        Open pieces (a curve needed all round stays closed), in order along the curve.
+    """
+    P, N, Fc = curve.points, curve.normals, curve.faces
+    s = np.asarray(spacing, dtype=np.float64)
+    if curve.closed:  # work on the distinct points; the closing repeat is re-added for a full loop
+        P, N, s = P[:-1], N[:-1], s[:-1]
+        Fc = Fc[:-1] if Fc is not None else None
+    n = subdivisions(s, h, config.h_max)
+    core = (n >= 1) & ((n + 1) % int(denominator) == 0)
+    ext = (n == 0) & (s >= config.end_spacing * h)
+    cand = core | ext
+    if not core.any():
+        return []
+    m = len(P)
+    if curve.closed and cand.all():
+        return [curve] if curve.length >= min_length else []
+    # runs of candidates; on a closed curve start at a dropped point so no run wraps past the end
+    shift = int(np.flatnonzero(~cand)[0]) if curve.closed else 0
+    roll = (np.arange(m) + shift) % m
+    c = cand[roll]
+    edges = np.diff(np.r_[0, c.astype(np.int8), 0])
+    starts, stops = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)  # [start, stop)
+    th = _thresholds(h, config, float(np.nanmax(np.where(np.isfinite(s), s, 0.0))))
+    out = []
+    for a, b in zip(starts, stops):
+        run = roll[a:b]
+        if not core[run].any():
+            continue
+        idx = list(run)
+        pts = [P[i] for i in idx]
+        nrm = [N[i] for i in idx]
+        fcs = [Fc[i] for i in idx] if Fc is not None else None
+        # ends: move towards the first dropped neighbour, to where s crosses its threshold
+        for side in (0, 1):
+            inner = idx[0] if side == 0 else idx[-1]
+            pos = (a - 1) if side == 0 else b
+            if not curve.closed and (pos < 0 or pos >= m):
+                continue
+            outer = roll[pos % m]
+            t = _crossing(s[inner], s[outer], th)
+            q = P[inner] + t * (P[outer] - P[inner])
+            nq = N[inner] + t * (N[outer] - N[inner])
+            nq = nq / max(float(np.linalg.norm(nq)), 1e-300)
+            if side == 0:
+                pts.insert(0, q)
+                nrm.insert(0, nq)
+                if fcs is not None:
+                    fcs.insert(0, Fc[inner])
+            else:
+                pts.append(q)
+                nrm.append(nq)
+                if fcs is not None:
+                    fcs.append(Fc[inner])
+        Q = np.asarray(pts)
+        keep = np.r_[True, np.any(np.diff(Q, axis=0) != 0, axis=1)]  # a crossing at t = 0 repeats a point
+        Q = Q[keep]
+        if len(Q) < 2:
+            continue
+        piece = Curve(Q, np.asarray(nrm)[keep], False, None if fcs is None else np.asarray(fcs)[keep], curve.component)
+        if piece.length >= min_length:
+            out.append(piece)
+    return out
+
+
+def _crossing(s_in: float, s_out: float, thresholds: np.ndarray) -> float:
+    """Fraction of the way from a kept to a dropped sample where ``s`` meets a threshold."""
+    lo, hi = min(s_in, s_out), max(s_in, s_out)
+    if not (np.isfinite(lo) and np.isfinite(hi)) or hi - lo <= 0:
+        return 0.5
+    hit = thresholds[(thresholds >= lo) & (thresholds <= hi)]
+    if hit.size == 0:
+        return 0.5
+    c = hit[np.argmin(np.abs(hit - s_in))]
+    return float(np.clip((s_in - c) / (s_in - s_out), 0.0, 1.0))
+
+
+def gap_interpolant(mesh: Mesh, f: np.ndarray, lower: Layer, upper: Layer) -> np.ndarray:
+    """``u = d_lo / (d_lo + d_up)`` at the vertices of the gap between two full layers.
+
+    ``d_lo``, ``d_up``: exact distances to the two layers' polylines. Vertices of faces that touch
+    the band ``[tau_lo, tau_up]`` get it (extended as ``-d_lo / (d_lo + d_up)`` below the band and
+    ``1 + d_up / (d_lo + d_up)`` above, so that a face straddling a full layer interpolates across
+    it); every other vertex gets -1 below and 2 above. The iso-curve ``u = phi`` lies at the
+    fraction ``phi`` of the local distance from the lower layer to the upper one.
+    """
+    f = np.asarray(f, dtype=np.float64)
+    t0, t1 = lower.level, upper.level
+    band = (f >= t0) & (f <= t1)
+    near = np.zeros(mesh.n_vertices, dtype=bool)
+    near[mesh.F[band[mesh.F].any(axis=1)].reshape(-1)] = True
+    u = np.where(f < t0, -1.0, 2.0)
+    u[band] = 0.5
+    idx = np.flatnonzero(near)
+    if idx.size == 0:
+        return u
+    X = mesh.V[idx]
+    d_lo = closest_on_polylines(X, [c.points for c in lower])[0]
+    d_up = closest_on_polylines(X, [c.points for c in upper])[0]
+    tot = d_lo + d_up
+    ok = np.isfinite(tot) & (tot > 0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        r = np.where(ok, d_lo / np.where(ok, tot, 1.0), 0.5)
+        below = np.where(ok, -d_lo / np.where(ok, tot, 1.0), -1.0)
+        above = np.where(ok, 1.0 + d_up / np.where(ok, tot, 1.0), 2.0)
+    fi = f[idx]
+    u[idx] = np.where(fi < t0, below, np.where(fi > t1, above, r))
+    return u
+
+
+def partial_layers(
+    mesh: Mesh,
+    f: np.ndarray,
+    full_layers: Sequence[Layer],
+    h: float,
+    config: PartialConfig,
+    extract: Callable[[np.ndarray, Sequence[float]], Sequence[Sequence[Curve]]],
+) -> PartialPlan:
+    """The partial layers of every gap that needs them (see the module docstring).
+
+    Parameters
+    ----------
+    mesh : Mesh
+    f : (n,) float64
+        The field of the full layers.
+    full_layers : sequence of Layer
+        The TAGAS layers, ascending level (print order).
+    h : float
+        Target layer height, mesh units.
+    config : PartialConfig
+    extract : callable
+        ``extract(values, levels) -> per level, the finished curves``: iso-curves of the per-vertex
+        ``values`` (the slicer passes the curve stage). Called with ``f`` and the field levels of
+        every candidate gap at once (``placement = "field"``) or once per candidate gap with its
+        :func:`gap_interpolant` and the fractions (``placement = "distance"``).
+
+    Returns
+    -------
+    PartialPlan
+        ``layers[k]``: the partial layers of gap k, ascending level (``index`` -1; see
+        :func:`interleave`). A partial layer's ``level`` is ``tau_k + phi (tau_{k+1} - tau_k)``.
+    """
+    if not config.enabled:
+        return PartialPlan((), {})
+    plans = plan_gaps(mesh, f, full_layers, h, config)
+    if not plans:
+        return PartialPlan((), {})
+    min_length = config.min_length * h
+    if config.placement == "field":
+        curves = extract(np.asarray(f, dtype=np.float64), [t for g in plans for t in g.levels])
+        per_gap, i = [], 0
+        for g in plans:
+            per_gap.append(curves[i : i + len(g.levels)])
+            i += len(g.levels)
+    else:
+        per_gap = [extract(gap_interpolant(mesh, f, full_layers[g.gap], full_layers[g.gap + 1]),
+                           [float(p) for p in g.fractions]) for g in plans]
+    out: dict[int, tuple[Layer, ...]] = {}
+    for g, level_curves in zip(plans, per_gap):
+        lower, upper = full_layers[g.gap], full_layers[g.gap + 1]
+        kept = []
+        for phi, tau, cs in zip(g.fractions, g.levels, level_curves):
+            pieces = _clip_all(cs, lower, upper, phi.denominator, h, config, min_length)
+            if pieces:
+                kept.append(Layer(-1, tau, pieces, partial=True))
+        if kept:
+            out[g.gap] = tuple(kept)
+    plan = PartialPlan(plans, out)
+    log.info("partial layers: %d candidate gaps, %d partial layers", len(plans), plan.n_layers)
+    return plan
+
+
+def _clip_all(cs, lower, upper, denominator, h, config, min_length) -> tuple[Curve, ...]:
+    """Clip the curves ``cs`` of one level between the curve sets ``lower`` and ``upper``."""
+    if not cs:
+        return ()
+    sizes = [len(c.points) for c in cs]
+    S = np.split(spacing_at(np.concatenate([c.points for c in cs]), lower, upper), np.cumsum(sizes)[:-1])
+    pieces: list[Curve] = []
+    for c, sp in zip(cs, S):
+        pieces += clip_curve(c, sp, denominator, h, config, min_length)
+    return tuple(pieces)
+
+
+def interleave(full_layers: Sequence[Layer], partial: dict) -> tuple[Layer, ...]:
+    """Full and partial layers in print order, ``index`` = print position.
+
+    Full layer k, then ``partial[k]`` (ascending level), then full layer k+1. The full layers'
+    curves are kept as they are.
+    """
+    out: list[Layer] = []
+    for k, layer in enumerate(full_layers):
+        out.append(Layer(len(out), layer.level, layer.curves, layer.partial))
+        for p in partial.get(k, ()):
+            out.append(Layer(len(out), p.level, p.curves, True))
+    return tuple(out)
