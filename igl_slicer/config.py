@@ -126,9 +126,10 @@ class PartialConfig:
 
     enabled: bool = True  #: insert partial layers (False: the paper's layers only)
     h_max: float = 1.5  #: a gap wider than h_max * h gets partial layers
-    end_spacing: float = 1.0  #: a partial piece runs on until the gap falls to end_spacing * h
+    h_split: float = 1.25  #: a gap wider than 2^(d-1) h_split h (d >= 2) is halved d times
+    end_spacing: float = 1.2  #: a partial piece of depth d runs on until the gap falls to 2^(d-1) end_spacing h
     min_length: float = 1.0  #: pieces shorter than min_length * h are dropped
-    max_per_gap: int = 8  #: most partial levels stacked in one gap
+    max_depth: int = 3  #: most halvings of one gap (2^max_depth - 1 partial levels)
     #: where the extra curves go: "distance" (iso-curves of d_lo / (d_lo + d_up) between the two
     #: full layers: equal physical spacing) or "field" (iso-curves of F at equal field steps)
     placement: str = "distance"
@@ -136,10 +137,12 @@ class PartialConfig:
     def validate(self) -> None:
         _check(isinstance(self.enabled, bool), f"partial.enabled must be true or false, got {self.enabled!r}")
         _check(self.h_max >= 1.0, f"partial.h_max must be >= 1 (in layer heights), got {self.h_max}")
-        _check(0.0 < self.end_spacing <= self.h_max,
-               f"partial.end_spacing must lie in (0, partial.h_max], got {self.end_spacing}")
+        _check(self.h_max / 2 <= self.h_split <= self.h_max,
+               f"partial.h_split must lie in [h_max / 2, h_max], got {self.h_split}")
+        _check(0.0 < self.end_spacing <= self.h_split,
+               f"partial.end_spacing must lie in (0, partial.h_split], got {self.end_spacing}")
         _check(self.min_length >= 0, f"partial.min_length must be >= 0, got {self.min_length}")
-        _check(self.max_per_gap >= 1, f"partial.max_per_gap must be >= 1, got {self.max_per_gap}")
+        _check(1 <= self.max_depth <= 8, f"partial.max_depth must lie in [1, 8], got {self.max_depth}")
         _check(self.placement in ("distance", "field"),
                f"partial.placement must be distance or field, got {self.placement!r}")
 

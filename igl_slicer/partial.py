@@ -7,38 +7,48 @@ about h cannot bridge that. This stage fills such gaps with *partial layers*: pi
 iso-curves of the same field at intermediate levels, kept only where the gap is too wide.
 
 Gap measure
-    The local spacing at a point p lying between full layers k and k+1 is
+    The local spacing at a point p between full layers k and k+1 is
     ``s(p) = d_k(p) + d_{k+1}(p)``, the exact distances from p to the polylines of the two layers
-    (:func:`igl_slicer.model.closest_on_polylines`, the distance the coverage metric uses). It is
-    evaluated at the mesh vertices whose value lies in ``[tau_k, tau_{k+1}]`` to decide which gaps
-    need work, and then at every point of every candidate curve to decide where to keep it.
-    Measured between the curves (not from ``(tau_{k+1} - tau_k) / |grad F|``), it stays finite and
-    meaningful at saddles and flat spots, where the gradient vanishes.
+    (:func:`igl_slicer.model.closest_on_polylines`, the distance the coverage metric uses; the
+    nearest vertex-to-layer distance is at most ``s / 2``). It is evaluated at the mesh vertices
+    whose value lies in ``[tau_k, tau_{k+1}]`` to decide which gaps need work, and at every point of
+    every candidate curve to decide where to keep it. Measured between the curves rather than as
+    ``(tau_{k+1} - tau_k) / |grad F|``, it stays finite at saddles and flat spots, where the gradient
+    vanishes.
 
-Placement
+Placement (dyadic, so that finer levels nest in coarser ones)
     A gap is a candidate when its widest vertex spacing exceeds ``h_max * h`` minus one mean edge
     length (vertices sample the gap only at the mesh resolution). Where the spacing is ``s``, the
-    number of extra levels needed is ``n(s) = ceil(s / h) - 1`` when ``s > h_max * h`` and 0
-    otherwise, so the sub-spacing ``s / (n + 1)`` lies in ``(n / (n + 1) h, h]``, within
-    ``[0.5 h, h]``. A gap whose widest spacing needs ``n_max`` levels gets the candidate levels
-    ``tau_k + phi (tau_{k+1} - tau_k)`` for every distinct fraction ``phi = j / (n + 1)``
-    (``1 <= j <= n <= n_max``, reduced, so 2/4 and 1/2 are one level), at most
-    ``max_per_gap`` levels deep; their curves come from the existing curve machinery (the caller
-    passes an ``extract(taus)`` callable; the stage does not import :mod:`igl_slicer.curves`).
+    gap is halved ``depth(s) = ceil(log2(s / (h_max h)))`` times (0 where ``s <= h_max h``), so
+    every sub-gap ``s / 2^depth`` lies in ``(h_max / 2, h_max] h``. The levels of depth d are the
+    odd multiples of ``1 / 2^d`` (1/2; 1/4, 3/4; 1/8, ...), up to ``max_depth``. Halving nests:
+    the region that needs the depth-2 levels lies inside the one that needs 1/2, so the pieces
+    never fragment where the spacing changes (a ``j / (n + 1)`` subdivision, tried first, changes
+    its whole set of levels each time ``n`` does and broke into pieces too short to print at
+    crotches, where the gap widens fast). The curve at fraction ``phi`` is an iso-curve of
+    ``placement``:
+
+    * ``"distance"`` (default): the gap interpolant ``u = d_lo / (d_lo + d_up)``
+      (:func:`gap_interpolant`), so the curve lies at the fraction ``phi`` of the local distance
+      from the lower full layer to the upper one: equal physical sub-gaps even where the field is
+      far from linear across the gap (near saddles the field's level ``tau_k + phi Dtau`` can sit
+      at a quarter of the distance);
+    * ``"field"``: the field itself at ``tau_k + phi (tau_{k+1} - tau_k)``, the literal reading of
+      "intermediate levels"; measured worse (benchmarks/results/partial_layers.md).
+
+    The curves come from the existing curve machinery through an ``extract(values, levels)``
+    callable that the caller passes (the stage does not import :mod:`igl_slicer.curves`).
 
 Clipping
-    A point p of the curve at fraction ``phi = a / b`` is *needed* when ``n(s(p)) >= 1`` and the
-    local subdivision ``n(s(p)) + 1`` is a multiple of ``b`` (the point lies where its level is one
-    of the ``j / (n + 1)``). A run of needed points is extended along the curve over the adjoining
-    points where no level is needed (``n = 0``) but the spacing is still at least
-    ``end_spacing * h``: the piece does not stop abruptly where the gap first drops below
-    ``h_max * h`` but runs on until the gap is back to about h, so the layer above passes from the
-    partial bead to the full layer below where both supports are within about 0.5-0.75 h of each
-    other. Each maximal run is cut out of the finished curve; its two ends are moved from the
-    last kept sample towards the first dropped one, to where ``s`` (interpolated linearly) reaches
-    the threshold that decided the cut. Pieces shorter than ``min_length * h`` are dropped (a bead
-    shorter than its height is a blob, and such spots are within reach of the neighbouring
-    beads). A closed curve needed all round stays a closed curve; every other piece is open.
+    A curve of depth d is needed where ``s > 2^(d-1) h_max h`` and kept on the maximal runs of
+    points where ``s >= 2^(d-1) end_spacing h`` that contain a needed point: the piece does not
+    stop where the gap first drops below ``h_max * h`` but runs on until the gap is back to about
+    ``end_spacing * h`` (1.2 h by default; the sub-gaps there are 0.6 h), so the bead ends where the
+    layer above can pass from it to the full layer below within the band. Each run is cut out of
+    the finished curve; its ends move from the last kept sample towards the first dropped one, to
+    where ``s`` (interpolated linearly) reaches the threshold. Pieces shorter than
+    ``min_length * h`` are dropped. A closed curve needed all round stays closed; every other piece
+    is open.
 
 Print order
     Full layer k, then the partial layers of gap k by increasing level, then full layer k+1.
@@ -62,8 +72,8 @@ from .model import Curve, Layer, closest_on_polylines
 log = logging.getLogger(__name__)
 
 __all__ = [
-    "GapPlan", "PartialPlan", "clip_curve", "gap_interpolant", "interleave", "partial_layers", "plan_gaps", "spacing_at",
-    "subdivisions",
+    "GapPlan", "PartialPlan", "clip_curve", "depth_of", "gap_interpolant", "halvings", "interleave", "partial_layers",
+    "plan_gaps", "spacing_at", "threshold",
 ]
 
 
@@ -77,17 +87,17 @@ class GapPlan:
         Index of the lower full layer (position among the full layers).
     max_spacing : float
         Widest spacing ``d_k + d_{k+1}`` at the gap's vertices (mesh units).
-    n_max : int
-        Most extra levels needed anywhere in the gap.
+    depth : int
+        Most halvings needed anywhere in the gap (``max_depth`` at most).
     fractions : tuple of Fraction
-        Distinct ``j / (n + 1)``, ascending.
+        The odd multiples of ``1 / 2^d`` for ``d <= depth``, ascending.
     levels : tuple of float
         ``tau_k + phi (tau_{k+1} - tau_k)`` for each fraction.
     """
 
     gap: int
     max_spacing: float
-    n_max: int
+    depth: int
     fractions: tuple[Fraction, ...]
     levels: tuple[float, ...]
 
@@ -106,7 +116,7 @@ class PartialPlan:
     def to_dict(self) -> dict:
         return {
             "candidate_gaps": [
-                {"gap": g.gap, "max_spacing": g.max_spacing, "n_max": g.n_max,
+                {"gap": g.gap, "max_spacing": g.max_spacing, "depth": g.depth,
                  "fractions": [str(f) for f in g.fractions], "levels": list(g.levels),
                  "kept_layers": len(self.layers.get(g.gap, ()))}
                 for g in self.gaps
@@ -115,12 +125,24 @@ class PartialPlan:
         }
 
 
-def subdivisions(spacing, h: float, h_max: float) -> np.ndarray:
-    """Extra levels needed where the spacing is ``spacing``: ``ceil(s / h) - 1`` if ``s > h_max h``, else 0."""
+def halvings(spacing, h: float, h_max: float, h_split: float) -> np.ndarray:
+    """How often a gap ``s`` is halved: 0 where ``s <= h_max h``, else the largest d with
+    ``s > threshold(d)`` (:func:`threshold`)."""
     s = np.asarray(spacing, dtype=np.float64)
-    n = np.ceil(s / h - 1e-12) - 1.0
-    n = np.where(np.isfinite(s) & (s > h_max * h), np.maximum(n, 1.0), 0.0)
-    return n.astype(np.int64)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        d = np.ceil(np.log2(s / (h_split * h)) - 1e-12)
+    d = np.where(np.isfinite(s) & (s > h_max * h), np.maximum(d, 1.0), 0.0)
+    return d.astype(np.int64)
+
+
+def threshold(depth: int, h: float, h_max: float, h_split: float) -> float:
+    """The gap above which the levels of depth d are needed: ``h_max h`` for d = 1, ``2^(d-1) h_split h`` after."""
+    return h_max * h if depth <= 1 else 2.0 ** (depth - 1) * h_split * h
+
+
+def depth_of(fraction: Fraction) -> int:
+    """d of a dyadic fraction ``odd / 2^d``."""
+    return int(fraction.denominator).bit_length() - 1
 
 
 def spacing_at(X: np.ndarray, lower: Sequence[Curve], upper: Sequence[Curve]) -> np.ndarray:
@@ -182,23 +204,18 @@ def plan_gaps(
     np.maximum.at(widest, gap_of, s)
     plans = []
     for k in np.flatnonzero(widest > config.h_max * h - edge):
-        n_max = int(min(max(subdivisions(widest[k] + edge, h, config.h_max), 1), config.max_per_gap))
-        fr = sorted({Fraction(j, n + 1) for n in range(1, n_max + 1) for j in range(1, n + 1)})
+        depth = int(min(max(halvings(widest[k] + edge, h, config.h_max, config.h_split), 1), config.max_depth))
+        fr = sorted(Fraction(j, 2**d) for d in range(1, depth + 1) for j in range(1, 2**d, 2))
         t0, t1 = float(taus[k]), float(taus[k + 1])
         levels = tuple(t0 + float(p) * (t1 - t0) for p in fr)
-        plans.append(GapPlan(int(k), float(widest[k]), n_max, tuple(fr), levels))
+        plans.append(GapPlan(int(k), float(widest[k]), depth, tuple(fr), levels))
     return tuple(plans)
 
 
-def _thresholds(h: float, config: PartialConfig, s_max: float) -> np.ndarray:
-    top = int(np.ceil(max(s_max, 0.0) / h)) + 1
-    return np.unique(np.r_[config.end_spacing * h, config.h_max * h, np.arange(2, top + 1) * h])
-
-
 def clip_curve(
-    curve: Curve, spacing: np.ndarray, denominator: int, h: float, config: PartialConfig, min_length: float
+    curve: Curve, spacing: np.ndarray, depth: int, h: float, config: PartialConfig, min_length: float
 ) -> list[Curve]:
-    """The pieces of ``curve`` (a level at ``a / denominator`` of its gap) where its level is needed.
+    """The pieces of ``curve`` (a level of depth ``depth`` in its gap) where it is needed.
 
     Parameters
     ----------
@@ -206,9 +223,9 @@ def clip_curve(
         A finished curve at the intermediate level.
     spacing : (s,) float64
         Local gap at each of its points (:func:`spacing_at`).
-    denominator : int
-        Denominator of its level's position in the gap (1: needed wherever the gap exceeds
-        ``h_max * h``).
+    depth : int
+        d of its level ``odd / 2^d``: needed where ``s > threshold(d)``, kept down to
+        ``s >= 2^(d-1) end_spacing h``.
     h : float
         Layer height, mesh units.
     config : PartialConfig
@@ -225,10 +242,9 @@ def clip_curve(
     if curve.closed:  # work on the distinct points; the closing repeat is re-added for a full loop
         P, N, s = P[:-1], N[:-1], s[:-1]
         Fc = Fc[:-1] if Fc is not None else None
-    n = subdivisions(s, h, config.h_max)
-    core = (n >= 1) & ((n + 1) % int(denominator) == 0)
-    ext = (n == 0) & (s >= config.end_spacing * h)
-    cand = core | ext
+    core = np.isfinite(s) & (s > threshold(depth, h, config.h_max, config.h_split))
+    end = 2.0 ** (int(depth) - 1) * config.end_spacing * h
+    cand = np.isfinite(s) & (s >= end)
     if not core.any():
         return []
     m = len(P)
@@ -240,7 +256,6 @@ def clip_curve(
     c = cand[roll]
     edges = np.diff(np.r_[0, c.astype(np.int8), 0])
     starts, stops = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)  # [start, stop)
-    th = _thresholds(h, config, float(np.nanmax(np.where(np.isfinite(s), s, 0.0))))
     out = []
     for a, b in zip(starts, stops):
         run = roll[a:b]
@@ -257,7 +272,7 @@ def clip_curve(
             if not curve.closed and (pos < 0 or pos >= m):
                 continue
             outer = roll[pos % m]
-            t = _crossing(s[inner], s[outer], th)
+            t = _crossing(s[inner], s[outer], end)
             q = P[inner] + t * (P[outer] - P[inner])
             nq = N[inner] + t * (N[outer] - N[inner])
             nq = nq / max(float(np.linalg.norm(nq)), 1e-300)
@@ -282,16 +297,11 @@ def clip_curve(
     return out
 
 
-def _crossing(s_in: float, s_out: float, thresholds: np.ndarray) -> float:
-    """Fraction of the way from a kept to a dropped sample where ``s`` meets a threshold."""
-    lo, hi = min(s_in, s_out), max(s_in, s_out)
-    if not (np.isfinite(lo) and np.isfinite(hi)) or hi - lo <= 0:
-        return 0.5
-    hit = thresholds[(thresholds >= lo) & (thresholds <= hi)]
-    if hit.size == 0:
-        return 0.5
-    c = hit[np.argmin(np.abs(hit - s_in))]
-    return float(np.clip((s_in - c) / (s_in - s_out), 0.0, 1.0))
+def _crossing(s_in: float, s_out: float, end: float) -> float:
+    """Fraction of the way from a kept sample to a dropped one where ``s`` falls to ``end``."""
+    if not (np.isfinite(s_in) and np.isfinite(s_out)) or s_in <= s_out or s_in < end:
+        return 0.0 if np.isfinite(s_out) else 0.5
+    return float(np.clip((s_in - end) / (s_in - s_out), 0.0, 1.0))
 
 
 def gap_interpolant(mesh: Mesh, f: np.ndarray, lower: Layer, upper: Layer) -> np.ndarray:
@@ -379,7 +389,7 @@ def partial_layers(
         lower, upper = full_layers[g.gap], full_layers[g.gap + 1]
         kept = []
         for phi, tau, cs in zip(g.fractions, g.levels, level_curves):
-            pieces = _clip_all(cs, lower, upper, phi.denominator, h, config, min_length)
+            pieces = _clip_all(cs, lower, upper, depth_of(phi), h, config, min_length)
             if pieces:
                 kept.append(Layer(-1, tau, pieces, partial=True))
         if kept:
@@ -389,7 +399,7 @@ def partial_layers(
     return plan
 
 
-def _clip_all(cs, lower, upper, denominator, h, config, min_length) -> tuple[Curve, ...]:
+def _clip_all(cs, lower, upper, depth, h, config, min_length) -> tuple[Curve, ...]:
     """Clip the curves ``cs`` of one level between the curve sets ``lower`` and ``upper``."""
     if not cs:
         return ()
@@ -397,7 +407,7 @@ def _clip_all(cs, lower, upper, denominator, h, config, min_length) -> tuple[Cur
     S = np.split(spacing_at(np.concatenate([c.points for c in cs]), lower, upper), np.cumsum(sizes)[:-1])
     pieces: list[Curve] = []
     for c, sp in zip(cs, S):
-        pieces += clip_curve(c, sp, denominator, h, config, min_length)
+        pieces += clip_curve(c, sp, depth, h, config, min_length)
     return tuple(pieces)
 
 
