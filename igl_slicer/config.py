@@ -12,7 +12,9 @@ dimensionless.
     layer_height_mm = 15.0
     alpha = 0.5
     [field]
-    method = "conformal"
+    method = "both"
+    [partial]
+    enabled = true
 """
 
 from __future__ import annotations
@@ -30,9 +32,9 @@ from .errors import ConfigError
 class FieldMethod(str, Enum):
     """Scalar-field variants (paper sec. 2.2 and the comparison fields of sec. 3.2)."""
 
-    CONFORMAL = "conformal"  #: saddle-aware, unit-free, interface-exact (our default)
+    CONFORMAL = "conformal"  #: saddle-aware, unit-free, interface-exact
     PAPER = "paper"  #: the literal eq. 20-23 (stable evaluation), for comparison
-    BOTH = "both"  #: d_lo / (d_lo + d_up), no bias
+    BOTH = "both"  #: d_lo / (d_lo + d_up), no bias (the default: see benchmarks/results/README.md)
     UPPER = "upper"  #: distance from the upper loops only
     LOWER = "lower"  #: distance from the lower loops only
     PLANAR = "planar"  #: normalised height along the build axis
@@ -79,7 +81,7 @@ class CriticalConfig:
 
 @dataclass(frozen=True)
 class FieldConfig:
-    method: FieldMethod = FieldMethod.CONFORMAL
+    method: FieldMethod = FieldMethod.BOTH  #: ranked best by the comparative study (heat)
     n: float = 2.0  #: exponent of R_k in eq. 20
     reading: BoundaryReading = BoundaryReading.VERTICES
     memory_budget_mb: float = 256.0  #: cap for chunked (|V| x |N_b|) distance blocks

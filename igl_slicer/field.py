@@ -29,7 +29,7 @@ vanish), ``B[i,j,b] = sum_k W_ik D_sn[k,j,b]``, ``T = D_vn + B`` reduced by the 
 side. Because W is a partition of unity, B is non-zero everywhere, including on the loops: the loops
 leave their iso-levels (F != 0 on lower loops). Kept for comparison.
 
-``conformal`` (default) keeps the paper's idea (saddles bias the perceived distance to each side by
+``conformal`` keeps the paper's idea (saddles bias the perceived distance to each side by
 their own distance to that side, with a csch profile) and fixes its three defects:
 
 1. *Unit-free*: a saddle's reach is its influence radius ``R_k = min_b D_sn[k, b]`` (eq. 20's

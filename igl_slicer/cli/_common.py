@@ -42,6 +42,8 @@ def add_slice_arguments(q: argparse.ArgumentParser) -> None:
     q.add_argument("--geodesic", choices=["heat", "dijkstra", "exact"])
     q.add_argument("--alpha", type=float, help="controller blend in [0, 1] (default 0.5)")
     q.add_argument("--samples", type=int, help="points per curve (default 200)")
+    q.add_argument("--no-partial-layers", action="store_true",
+                   help="only the controller's full layers (the paper's), no partial layers in wide gaps")
     q.add_argument("--config", help="TOML configuration file")
 
 
@@ -61,6 +63,8 @@ def config_from(args) -> SliceConfig:
         changes["levels.alpha"] = args.alpha
     if args.samples is not None:
         changes["curves.samples"] = args.samples
+    if getattr(args, "no_partial_layers", False):
+        changes["partial.enabled"] = False
     return cfg.replace(**changes) if changes else cfg
 
 

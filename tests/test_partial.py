@@ -1,0 +1,183 @@
+"""Partial layers (igl_slicer.partial, issue 12): gaps filled, full layers untouched, print order, JSON."""
+
+from __future__ import annotations
+
+from fractions import Fraction
+
+import numpy as np
+import pytest
+
+from igl_slicer import examples
+from igl_slicer.cli import _common
+from igl_slicer.config import PartialConfig, SliceConfig
+from igl_slicer.errors import ConfigError
+from igl_slicer.mesh import Mesh
+from igl_slicer.metrics import effective_layer_height
+from igl_slicer.model import Curve, Layer
+from igl_slicer.partial import clip_curve, depth_of, halvings, interleave, threshold
+from igl_slicer.slicer import Slicer
+from igl_slicer.slices import read_slices
+
+H = 15.0
+
+
+@pytest.fixture(scope="module")
+def ladder_runs():
+    """The default ladder (inclined rungs, flat field on them), sliced with and without partial layers."""
+    s = examples.ladder()
+    slicer = Slicer(Mesh(s.V, s.F, units="mm"))
+    cfg = SliceConfig().replace(**{"field.method": "both"})
+    on = slicer.slice(cfg, layer_height_mm=H)
+    off = slicer.slice(cfg.replace(**{"partial.enabled": False}), layer_height_mm=H)
+    return on, off, on.evaluate().summary(), off.evaluate().summary()
+
+
+def test_partial_layers_close_the_gaps_that_full_layers_leave(ladder_runs):
+    on, off, s_on, s_off = ladder_runs
+    assert s_off["partial_layers"] == 0
+    assert s_off["coverage_max_rel"] > 1.0  # the gap is there without them
+    assert s_on["partial_layers"] > 0
+    assert s_on["coverage_max_rel"] <= 0.75
+    assert s_on["h_eff_rel_in_band"] >= 0.99
+    assert s_on["h_eff_rel_in_band"] > s_off["h_eff_rel_in_band"]
+    # closure and interface adherence are judged on the full layers and unchanged
+    assert s_on["conformance"] == 1.0 and s_on["layers"] == s_off["layers"]
+    assert s_on["lower_adherence_max_mm"] == s_off["lower_adherence_max_mm"]
+    assert s_on["upper_adherence_max_mm"] == s_off["upper_adherence_max_mm"]
+
+
+def test_full_layers_are_unchanged_by_partial_layers(ladder_runs):
+    on, off, _, _ = ladder_runs
+    full = [layer for layer in on.layers if not layer.partial]
+    assert len(full) == len(off.layers)
+    for a, b in zip(full, off.layers):
+        assert a.level == b.level and len(a.curves) == len(b.curves)
+        for ca, cb in zip(a.curves, b.curves):
+            assert np.array_equal(ca.points, cb.points) and ca.closed == cb.closed
+
+
+def test_partial_layers_sit_between_their_neighbours_in_print_order_and_field_value(ladder_runs):
+    on, _, _, _ = ladder_runs
+    layers = on.layers
+    assert [layer.index for layer in layers] == list(range(len(layers)))
+    assert not layers[0].partial and not layers[-1].partial
+    f, F = on.field.values, on.mesh.F
+    full_pos = [i for i, layer in enumerate(layers) if not layer.partial]
+    for a, b in zip(full_pos[:-1], full_pos[1:]):
+        lo, up = layers[a].level, layers[b].level
+        levels = [layers[i].level for i in range(a + 1, b)]
+        assert all(lo < t < up for t in levels)
+        assert levels == sorted(levels)  # bottom-up within a gap
+        for i in range(a + 1, b):
+            for c in layers[i].curves:
+                # the field at the curve's points (faces' mean value: within an edge of the point)
+                fv = f[F[c.faces]]
+                assert fv.max(axis=1).min() >= lo - 1e-9 and fv.min(axis=1).max() <= up + 1e-9
+
+
+def test_partial_flag_survives_the_json_round_trip(ladder_runs, tmp_path):
+    on, _, _, _ = ladder_runs
+    back = read_slices(on.save(tmp_path / "ladder.json"))
+    assert [layer.partial for layer in back.layers] == [layer.partial for layer in on.layers]
+    assert len(back.partial_layers) == on.slices.summary()["partial_layers"] > 0
+    assert [len(layer.curves) for layer in back.layers] == [len(layer.curves) for layer in on.layers]
+
+
+def test_no_partial_layer_on_a_uniform_tube():
+    s = examples.tube(radius=40.0, height=200.0)
+    r = Slicer(Mesh(s.V, s.F, units="mm")).slice(layer_height_mm=10.0)
+    assert not any(layer.partial for layer in r.layers)
+    assert r.evaluate().summary()["coverage_max_rel"] <= 0.75
+
+
+def test_halvings_and_thresholds():
+    h = 10.0
+    np.testing.assert_array_equal(halvings([5.0, 15.0, 15.1, 25.0, 25.1, 50.0, 50.1, np.inf], h, 1.5, 1.25),
+                                  [0, 0, 1, 1, 2, 2, 3, 0])
+    assert threshold(1, h, 1.5, 1.25) == 15.0 and threshold(2, h, 1.5, 1.25) == 25.0
+    assert [depth_of(Fraction(1, 2)), depth_of(Fraction(3, 4)), depth_of(Fraction(5, 8))] == [1, 2, 3]
+
+
+def _line(n=101, closed=False):
+    x = np.linspace(0.0, 100.0, n)
+    P = np.c_[x, np.zeros(n), np.zeros(n)]
+    if closed:
+        t = np.linspace(0.0, 2 * np.pi, n)
+        P = np.c_[50 * np.cos(t), 50 * np.sin(t), np.zeros(n)]
+        P[-1] = P[0]
+    return Curve(P, np.tile([0.0, 1.0, 0.0], (n, 1)), closed)
+
+
+def test_clip_keeps_the_wide_run_and_tapers_to_end_spacing():
+    h, cfg = 1.0, PartialConfig()
+    c = _line()
+    x = c.points[:, 0]
+    s = np.interp(x, [0, 30, 50, 70, 100], [0.5, 0.5, 2.0, 0.5, 0.5])  # a bump of the gap to 2 h
+    pieces = clip_curve(c, s, 1, h, cfg, min_length=1.0)
+    assert len(pieces) == 1 and not pieces[0].closed
+    ends = pieces[0].points[[0, -1], 0]
+    # s >= end_spacing (1.2) on x in [30 + 0.7/1.5 * 20, 70 - ...]: the ends sit there exactly
+    np.testing.assert_allclose(ends, [30 + 20 * 0.7 / 1.5, 70 - 20 * 0.7 / 1.5], atol=1e-9)
+    assert clip_curve(c, s, 2, h, cfg, min_length=1.0) == []  # 2 h < threshold of depth 2 (2.5 h)
+    assert clip_curve(c, s, 1, h, cfg, min_length=200.0) == []  # shorter than min_length
+    assert clip_curve(c, np.full(len(x), 1.4), 1, h, cfg, min_length=1.0) == []  # never above h_max
+
+
+def test_clip_of_a_closed_curve_wide_all_round_stays_closed_and_wraps_otherwise():
+    h, cfg = 1.0, PartialConfig()
+    c = _line(closed=True)
+    whole = clip_curve(c, np.full(c.n_points, 3.0), 1, h, cfg, min_length=1.0)
+    assert len(whole) == 1 and whole[0].closed and whole[0] is c
+    s = np.full(c.n_points, 0.5)
+    s[:10] = s[-10:] = 2.0  # wide across the seam: one open piece through it
+    pieces = clip_curve(c, s, 1, h, cfg, min_length=1.0)
+    assert len(pieces) == 1 and not pieces[0].closed
+    assert np.isclose(np.linalg.norm(pieces[0].points - c.points[0], axis=1), 0).any()
+
+
+def test_h_eff_support_is_the_nearest_layer_printed_since_the_last_full_one():
+    # a flat wall y = 0 (normals +y), horizontal lines: full z = 0, partial z = 0.5 h over x < 50, full z = h
+    def line(z, x0=0.0, x1=100.0, n=51):
+        x = np.linspace(x0, x1, n)
+        return Curve(np.c_[x, np.zeros(n), np.full(n, z)], np.tile([0.0, 1.0, 0.0], (n, 1)), False)
+
+    h = 10.0
+    layers = [Layer(0, 0.0, (line(0.0),)), Layer(1, 0.5, (line(5.0, 0.0, 50.0),), partial=True),
+              Layer(2, 1.0, (line(10.0),))]
+    he = effective_layer_height(layers, h)
+    x = layers[2].curves[0].points[:, 0]
+    top = he[2][0]
+    np.testing.assert_allclose(top[x < 49], 5.0)
+    np.testing.assert_allclose(top[x > 51], 10.0)
+    np.testing.assert_allclose(he[1][0], 5.0)
+    # without the flag the partial layer would be the only support of layer 2
+    plain = effective_layer_height(layers, h, partial=[False, False, False])
+    assert np.isnan(plain[2][0][x > 51]).all()
+
+
+def test_interleave_numbers_layers_by_print_position():
+    c = _line()
+    full = [Layer(0, 0.0, (c,)), Layer(1, 1.0, (c,))]
+    out = interleave(full, {0: (Layer(-1, 0.25, (c,), True), Layer(-1, 0.5, (c,), True))})
+    assert [(layer.index, layer.level, layer.partial) for layer in out] == [
+        (0, 0.0, False), (1, 0.25, True), (2, 0.5, True), (3, 1.0, False)]
+    assert out[3].curves[0] is c
+
+
+def test_config_section_validation_toml_and_cli(tmp_path):
+    assert SliceConfig().partial.enabled and SliceConfig().partial.h_max == 1.5
+    for bad in ({"h_max": 0.5}, {"end_spacing": 2.0}, {"min_length": -1}, {"max_depth": 0},
+                {"placement": "nowhere"}, {"enabled": "yes"}, {"h_split": 2.0}):
+        with pytest.raises(ConfigError, match="partial"):
+            SliceConfig.from_dict({"partial": bad})
+    p = tmp_path / "c.toml"
+    p.write_text("[partial]\nenabled = false\nh_max = 2.0\n")
+    cfg = SliceConfig.from_toml(p)
+    assert not cfg.partial.enabled and cfg.partial.h_max == 2.0
+    import argparse
+
+    q = argparse.ArgumentParser()
+    _common.add_mesh_arguments(q, None)
+    _common.add_slice_arguments(q)
+    assert not _common.config_from(q.parse_args(["--no-partial-layers"])).partial.enabled
+    assert _common.config_from(q.parse_args([])).partial.enabled
