@@ -135,6 +135,8 @@ class PartialConfig:
     #: where the extra curves go: "distance" (iso-curves of d_lo / (d_lo + d_up) between the two
     #: full layers: equal physical spacing) or "field" (iso-curves of F at equal field steps)
     placement: str = "distance"
+    cover_max: float = 0.7  #: hole filling: a vertex farther than cover_max * h from its gap's curves gets one
+    fill_passes: int = 4  #: hole-filling passes (one curve per candidate gap and pass); 0 disables it
 
     def validate(self) -> None:
         _check(isinstance(self.enabled, bool), f"partial.enabled must be true or false, got {self.enabled!r}")
@@ -145,6 +147,8 @@ class PartialConfig:
                f"partial.end_spacing must lie in (0, partial.h_split], got {self.end_spacing}")
         _check(self.min_length >= 0, f"partial.min_length must be >= 0, got {self.min_length}")
         _check(1 <= self.max_depth <= 8, f"partial.max_depth must lie in [1, 8], got {self.max_depth}")
+        _check(0.5 <= self.cover_max <= self.h_max, f"partial.cover_max must lie in [0.5, h_max], got {self.cover_max}")
+        _check(self.fill_passes >= 0, f"partial.fill_passes must be >= 0, got {self.fill_passes}")
         _check(self.placement in ("distance", "field"),
                f"partial.placement must be distance or field, got {self.placement!r}")
 

@@ -72,7 +72,7 @@ from .model import Curve, Layer, closest_on_polylines
 log = logging.getLogger(__name__)
 
 __all__ = [
-    "GapPlan", "PartialPlan", "clip_curve", "depth_of", "gap_interpolant", "halvings", "interleave", "partial_layers",
+    "GapPlan", "PartialPlan", "clip_curve", "clip_runs", "depth_of", "gap_interpolant", "halvings", "interleave", "partial_layers",
     "plan_gaps", "spacing_at", "threshold",
 ]
 
@@ -108,6 +108,7 @@ class PartialPlan:
 
     gaps: tuple[GapPlan, ...]
     layers: dict  #: gap index -> tuple of partial Layer (ascending level; index -1 until interleaved)
+    filled: int = 0  #: partial layers added by hole filling
 
     @property
     def n_layers(self) -> int:
@@ -122,6 +123,7 @@ class PartialPlan:
                 for g in self.gaps
             ],
             "partial_layers": self.n_layers,
+            "hole_fills": self.filled,
         }
 
 
@@ -237,14 +239,28 @@ def clip_curve(
     list of Curve
         Open pieces (a curve needed all round stays closed), in order along the curve.
     """
+    need = threshold(depth, h, config.h_max, config.h_split)
+    return clip_runs(curve, spacing, need, 2.0 ** (int(depth) - 1) * config.end_spacing * h, min_length)
+
+
+def clip_runs(curve: Curve, value: np.ndarray, need: float, end: float, min_length: float, core=None) -> list[Curve]:
+    """The maximal runs of ``curve`` where ``value >= end`` that hold a point with ``value > need``
+    (or, if ``core`` (s,) bool is given, a point where ``core`` is True).
+
+    Each run's ends move towards the first dropped neighbour, to where ``value`` (interpolated
+    linearly) reaches ``end``; runs shorter than ``min_length`` are dropped; a closed curve kept
+    all round is returned as it is.
+    """
     P, N, Fc = curve.points, curve.normals, curve.faces
-    s = np.asarray(spacing, dtype=np.float64)
+    s = np.asarray(value, dtype=np.float64)
     if curve.closed:  # work on the distinct points; the closing repeat is re-added for a full loop
         P, N, s = P[:-1], N[:-1], s[:-1]
         Fc = Fc[:-1] if Fc is not None else None
-    core = np.isfinite(s) & (s > threshold(depth, h, config.h_max, config.h_split))
-    end = 2.0 ** (int(depth) - 1) * config.end_spacing * h
     cand = np.isfinite(s) & (s >= end)
+    if core is None:
+        core = np.isfinite(s) & (s > need)
+    else:
+        core = np.asarray(core, dtype=bool)[: len(s)] & cand
     if not core.any():
         return []
     m = len(P)
@@ -384,19 +400,75 @@ def partial_layers(
     else:
         per_gap = [extract(gap_interpolant(mesh, f, full_layers[g.gap], full_layers[g.gap + 1]),
                            [float(p) for p in g.fractions]) for g in plans]
-    out: dict[int, tuple[Layer, ...]] = {}
+    stacks: dict[int, list[tuple[float, float, tuple[Curve, ...]]]] = {}  # gap -> (tau, phi, pieces)
     for g, level_curves in zip(plans, per_gap):
         lower, upper = full_layers[g.gap], full_layers[g.gap + 1]
-        kept = []
+        stacks[g.gap] = []
         for phi, tau, cs in zip(g.fractions, g.levels, level_curves):
             pieces = _clip_all(cs, lower, upper, depth_of(phi), h, config, min_length)
             if pieces:
-                kept.append(Layer(-1, tau, pieces, partial=True))
-        if kept:
-            out[g.gap] = tuple(kept)
-    plan = PartialPlan(plans, out)
+                stacks[g.gap].append((tau, float(phi), pieces))
+    n_fill = _fill_holes(mesh, f, full_layers, plans, stacks, h, config, extract, min_length)
+    out = {k: tuple(Layer(-1, tau, pieces, partial=True) for tau, _, pieces in sorted(st, key=lambda x: x[0]))
+           for k, st in sorted(stacks.items()) if st}
+    plan = PartialPlan(plans, out, n_fill)
     log.info("partial layers: %d candidate gaps, %d partial layers", len(plans), plan.n_layers)
     return plan
+
+
+def _fill_holes(mesh, f, full_layers, plans, stacks, h, config, extract, min_length) -> int:
+    """Hole filling: curves through the vertices still farther than ``cover_max * h`` from every curve of their gap.
+
+    Per pass and candidate gap, the worst such vertex v gets the field's iso-curve through it,
+    kept on the run of points at least ``0.5 h`` from every curve of the gap that holds the
+    curve's point nearest v (at least ``min(min_length, 0.25) h`` long: a hole can be small). The
+    dyadic levels miss such spots where the interpolant is flat or extremal (the far side of a
+    crotch, a local maximum of the distance to both layers). Returns the number of curves added.
+    """
+    added = 0
+    f = np.asarray(f, dtype=np.float64)
+    tried: set[int] = set()
+    for _ in range(config.fill_passes):
+        todo = []
+        for g in plans:
+            lower, upper = full_layers[g.gap], full_layers[g.gap + 1]
+            band = np.flatnonzero((f >= lower.level) & (f <= upper.level))
+            if band.size == 0:
+                continue
+            curves = [c.points for c in lower] + [c.points for c in upper]
+            curves += [c.points for _, _, pieces in stacks[g.gap] for c in pieces]
+            d = closest_on_polylines(mesh.V[band], curves)[0]
+            d[np.isin(band, list(tried))] = 0.0  # a vertex whose curve gave nothing is not retried
+            worst = int(np.argmax(d))
+            if d[worst] > config.cover_max * h:
+                todo.append((g, int(band[worst])))
+                tried.add(int(band[worst]))
+        if not todo:
+            break
+        fresh = 0
+        for g, v in todo:
+            lower, upper = full_layers[g.gap], full_layers[g.gap + 1]
+            dtau = upper.level - lower.level
+            # the field's level through v: v is often a local extremum of the interpolant (the
+            # point farthest from both layers), whose level set there shrinks to v itself
+            phi = float(np.clip((float(f[v]) - lower.level) / dtau, 1e-6, 1.0 - 1e-6))
+            cs = extract(f, [float(f[v])])[0]
+            existing = [c.points for c in lower] + [c.points for c in upper]
+            existing += [c.points for _, _, pieces in stacks[g.gap] for c in pieces]
+            pieces: list[Curve] = []
+            if cs:
+                near = [float(np.min(np.linalg.norm(c.points - mesh.V[v], axis=1))) for c in cs]
+                c = cs[int(np.argmin(near))]
+                d = closest_on_polylines(c.points, existing)[0]
+                core = np.zeros(len(c.points), dtype=bool)
+                core[int(np.argmin(np.linalg.norm(c.points - mesh.V[v], axis=1)))] = True
+                pieces = clip_runs(c, d, np.inf, 0.5 * h, min(min_length, 0.25 * h), core=core)
+            if pieces:
+                stacks[g.gap].append((lower.level + phi * dtau, phi, tuple(pieces)))
+                fresh += 1
+        added += fresh
+        log.debug("hole filling: %d of %d holes got a curve", fresh, len(todo))
+    return added
 
 
 def _clip_all(cs, lower, upper, depth, h, config, min_length) -> tuple[Curve, ...]:
