@@ -468,7 +468,9 @@ def compare_with_exact(mesh, result, reference) -> dict:
     """
     from igl_slicer.curves import SegmentExtractor, SurfaceProjector, curves_at_level
     h = mesh.to_units(result.config.levels.layer_height_mm)
-    mine, ref = result.layers, reference.layers
+    # the full layers (iso-levels of the field); partial layers are judged by benchmarks/partial_layers.py
+    mine = [layer for layer in result.layers if not layer.partial]
+    ref = [layer for layer in reference.layers if not layer.partial]
     out: dict = {"layers": len(mine), "exact_layers": len(ref)}
     if len(mine) == len(ref):
         out.update(_stats(layer_displacement(mine, ref) / h, "same_index"))
@@ -480,7 +482,7 @@ def compare_with_exact(mesh, result, reference) -> dict:
     extractor = SegmentExtractor(mesh, reference.field.values)
     at_tau = [curves_at_level(mesh, reference.field.values, layer.level, reference.config.curves,
                               projector=projector, extractor=extractor).curves
-              for layer in result.layers]
+              for layer in mine]
     out.update(_stats(layer_displacement(mine, at_tau) / h, "same_tau"))
     out["same_tau_curve_count_differs"] = sum(len(a) != len(b) for a, b in zip(mine, at_tau))
     return out

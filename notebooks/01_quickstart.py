@@ -19,7 +19,7 @@
 # that ships with the package:
 #
 # 1. load the mesh and look at what `igl-slicer info` reports about it,
-# 2. slice it with the default settings (15 mm layers, the `conformal` field, heat geodesics),
+# 2. slice it with the default settings (15 mm layers, the `both` field, heat geodesics),
 # 3. draw the layers in 3D,
 # 4. save them as a slices JSON file (into a temporary folder, so running this notebook leaves
 #    nothing behind).

@@ -85,11 +85,12 @@ def front_lines(ax, segments, colour="k", width=0.6):
 # ## 1. The default field and its layers
 #
 # `slice_mesh` runs the whole pipeline; its result keeps what every stage produced, so nothing
-# below is recomputed. The default field (`conformal`) is 0 on the lower cuts and 1 on the
-# upper ones; the layers (black) are its level sets at the levels the controller chose.
+# below is recomputed. The saddle-aware field (`conformal`; the default method is `both`, see
+# benchmarks/results/README.md) is 0 on the lower cuts and 1 on the upper ones; the layers (black)
+# are its level sets at the levels the controller chose, plus partial layers in wide gaps.
 
 # %%
-result = slice_mesh(mesh, config=SliceConfig().replace(**{"curves.samples": 100}))
+result = slice_mesh(mesh, config=SliceConfig().replace(**{"curves.samples": 100, "field.method": "conformal"}))
 field = result.field.values
 print(f"field '{result.field.method}': {len(result.layers)} layers, {len(result.critical.saddles)} saddles used")
 
@@ -99,7 +100,8 @@ show(ax, field, title="conformal field (colour) and its layers (black)")
 for curve in result.curves:
     keep = FRONT[curve.faces[:-1]]
     P = curve.points
-    ax.add_collection3d(Line3DCollection(np.stack([P[:-1], P[1:]], axis=1)[keep], colors="k", linewidths=0.5))
+    if keep.any():
+        ax.add_collection3d(Line3DCollection(np.stack([P[:-1], P[1:]], axis=1)[keep], colors="k", linewidths=0.5))
 _ = fig.colorbar(plt.cm.ScalarMappable(Normalize(0, 1), "viridis"), ax=ax, shrink=0.5, label="F")
 
 # %% [markdown]

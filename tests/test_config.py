@@ -12,7 +12,7 @@ def test_paper_defaults():
     assert (c.levels.step_min, c.levels.step_max) == (1e-4, 0.2)
     assert c.curves.samples == 200 and (c.curves.savgol_window, c.curves.savgol_order) == (7, 2)
     assert c.boundaries.delta == 0.05 and c.field.n == 2.0
-    assert c.field.method is FieldMethod.CONFORMAL and c.geodesic is GeodesicBackend.HEAT
+    assert c.field.method is FieldMethod.BOTH and c.geodesic is GeodesicBackend.HEAT  # both: the comparative study's pick
 
 
 def test_dict_round_trip_and_replace():

@@ -16,7 +16,8 @@ from igl_slicer.export.toolpath import plan_toolpath, printpoints_csv, write_pri
 @pytest.fixture(scope="module")
 def tube_result():
     s = tube(radius=40.0, height=150.0, n_around=40, tilt_upper_deg=15.0)
-    return slice_mesh(Mesh(s.V, s.F), config=SliceConfig().replace(**{"curves.samples": 120}))
+    # full layers only: the tilted top leaves a wide last gap that would get an (open) partial layer
+    return slice_mesh(Mesh(s.V, s.F), config=SliceConfig().replace(**{"curves.samples": 120, "partial.enabled": False}))
 
 
 def test_seams_stack_on_a_tube(tube_result):

@@ -65,7 +65,7 @@ def test_branch_one_curve_below_the_saddle_two_above():
 def test_every_curve_closed_on_tilted_staggered_parts(shape, method):
     s = shape()
     mesh, r = run(s, **{"field.method": method})
-    curves = r.curves
+    curves = [c for layer in r.slices.full_layers for c in layer]  # partial layers may be open pieces
     assert curves and all(c.closed for c in curves)
     # points stay on the surface after smoothing
     P = np.vstack([c.points for c in curves])
@@ -79,7 +79,7 @@ def test_every_curve_closed_on_tilted_staggered_parts(shape, method):
 def test_planar_on_a_tilted_truss_reports_open_curves():
     s = truss_segment(genus=3, target_vertices=6000, tilt_lower_deg=15.0, tilt_upper_deg=15.0)
     mesh, r = run(s, **{"field.method": "planar"})
-    open_curves = [c for c in r.curves if not c.closed]
+    open_curves = [c for layer in r.slices.full_layers for c in layer if not c.closed]
     assert open_curves  # planes cut the tilted interfaces: the curves end on the boundary
     boundary = mesh.boundary_vertices
     for c in open_curves:  # and they really end there, on boundary edges

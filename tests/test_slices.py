@@ -18,7 +18,9 @@ from igl_slicer.slicer import slice_mesh
 @pytest.fixture(scope="module")
 def result():
     s = tube(radius=30.0, height=90.0, n_around=24, tilt_upper_deg=10.0)
-    return slice_mesh(Mesh(s.V * 0.1, s.F, units="cm"), config=SliceConfig().replace(**{"curves.samples": 50}))
+    # the paper's layers of the conformal field (partial layers' round trip: tests/test_partial.py)
+    cfg = SliceConfig().replace(**{"curves.samples": 50, "field.method": "conformal", "partial.enabled": False})
+    return slice_mesh(Mesh(s.V * 0.1, s.F, units="cm"), config=cfg)
 
 
 def test_output_validates_against_the_shipped_schema(result, tmp_path):
