@@ -149,7 +149,7 @@ def main(argv=None) -> int:
     p.add_argument("--quick", action="store_true", help="smaller trusses, fewer samples, no real meshes")
     p.add_argument("--out", type=Path, default=RESULTS, help=f"output folder (default {RESULTS})")
     p.add_argument("--data", type=Path, default=DATA, help="folder of real meshes (skipped when absent)")
-    p.add_argument("--placement", choices=("distance", "field"), default=None,
+    p.add_argument("--placement", choices=("auto", "distance", "field"), default=None,
                    help="partial.placement (default: the config's)")
     p.add_argument("--only", nargs="+", default=None, help="run only these parts")
     p.add_argument("--name", default="partial_layers", help="output file stem")

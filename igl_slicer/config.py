@@ -131,10 +131,12 @@ class PartialConfig:
     h_split: float = 1.25  #: a gap wider than 2^(d-1) h_split h (d >= 2) is halved d times
     end_spacing: float = 1.2  #: a partial piece of depth d runs on until the gap falls to 2^(d-1) end_spacing h
     min_length: float = 1.0  #: pieces shorter than min_length * h are dropped
+    min_spacing: float = 0.5  #: points of a partial curve closer than min_spacing * h to a full layer are dropped
     max_depth: int = 3  #: most halvings of one gap (2^max_depth - 1 partial levels)
     #: where the extra curves go: "distance" (iso-curves of d_lo / (d_lo + d_up) between the two
-    #: full layers: equal physical spacing) or "field" (iso-curves of F at equal field steps)
-    placement: str = "distance"
+    #: full layers: equal physical spacing), "field" (iso-curves of F at equal field steps) or
+    #: "auto" (distance if the mean edge length is <= h, else field)
+    placement: str = "auto"
     cover_max: float = 0.7  #: hole filling: a vertex farther than cover_max * h from its gap's curves gets one
     fill_passes: int = 4  #: hole-filling passes (one curve per candidate gap and pass); 0 disables it
 
@@ -146,11 +148,13 @@ class PartialConfig:
         _check(0.0 < self.end_spacing <= self.h_split,
                f"partial.end_spacing must lie in (0, partial.h_split], got {self.end_spacing}")
         _check(self.min_length >= 0, f"partial.min_length must be >= 0, got {self.min_length}")
+        _check(0 <= self.min_spacing < self.end_spacing,
+               f"partial.min_spacing must lie in [0, end_spacing), got {self.min_spacing}")
         _check(1 <= self.max_depth <= 8, f"partial.max_depth must lie in [1, 8], got {self.max_depth}")
         _check(0.5 <= self.cover_max <= self.h_max, f"partial.cover_max must lie in [0.5, h_max], got {self.cover_max}")
         _check(self.fill_passes >= 0, f"partial.fill_passes must be >= 0, got {self.fill_passes}")
-        _check(self.placement in ("distance", "field"),
-               f"partial.placement must be distance or field, got {self.placement!r}")
+        _check(self.placement in ("auto", "distance", "field"),
+               f"partial.placement must be auto, distance or field, got {self.placement!r}")
 
 
 @dataclass(frozen=True)

@@ -28,13 +28,16 @@ Placement (dyadic, so that finer levels nest in coarser ones)
     crotches, where the gap widens fast). The curve at fraction ``phi`` is an iso-curve of
     ``placement``:
 
-    * ``"distance"`` (default): the gap interpolant ``u = d_lo / (d_lo + d_up)``
+    * ``"auto"`` (default): ``"distance"`` where the mesh resolves h (mean edge <= h), else
+      ``"field"`` (:func:`resolve_placement`);
+    * ``"distance"``: the gap interpolant ``u = d_lo / (d_lo + d_up)``
       (:func:`gap_interpolant`), so the curve lies at the fraction ``phi`` of the local distance
       from the lower full layer to the upper one: equal physical sub-gaps even where the field is
       far from linear across the gap (near saddles the field's level ``tau_k + phi Dtau`` can sit
       at a quarter of the distance);
     * ``"field"``: the field itself at ``tau_k + phi (tau_{k+1} - tau_k)``, the literal reading of
-      "intermediate levels"; measured worse (benchmarks/results/partial_layers.md).
+      "intermediate levels"; measured worse on the trusses, better on coarse meshes
+      (benchmarks/results/partial_layers.md).
 
     The curves come from the existing curve machinery through an ``extract(values, levels)``
     callable that the caller passes (the stage does not import :mod:`igl_slicer.curves`).
@@ -72,7 +75,7 @@ from .model import Curve, Layer, closest_on_polylines
 log = logging.getLogger(__name__)
 
 __all__ = [
-    "GapPlan", "PartialPlan", "clip_curve", "clip_runs", "depth_of", "gap_interpolant", "halvings", "interleave", "partial_layers",
+    "GapPlan", "PartialPlan", "clip_curve", "clip_runs", "depth_of", "gap_interpolant", "halvings", "interleave", "partial_layers", "resolve_placement",
     "plan_gaps", "spacing_at", "threshold",
 ]
 
@@ -320,6 +323,17 @@ def _crossing(s_in: float, s_out: float, end: float) -> float:
     return float(np.clip((s_in - end) / (s_in - s_out), 0.0, 1.0))
 
 
+def resolve_placement(mesh: Mesh, h: float, config: PartialConfig) -> str:
+    """``config.placement``, with ``"auto"`` read as ``"distance"`` if the mesh resolves the layer
+    height (mean edge length <= h) and ``"field"`` otherwise: the interpolant is linear over faces,
+    and on faces larger than h its iso-curves stray from the fraction they stand for, while the
+    field's iso-curves stay consistent with the full layers (measured on the vases of
+    ``../shared/data``, edges 2.5 h: h_eff band 0.96-0.99 with distance, 1.0 with field)."""
+    if config.placement != "auto":
+        return config.placement
+    return "distance" if mesh.mean_edge_length <= h else "field"
+
+
 def gap_interpolant(mesh: Mesh, f: np.ndarray, lower: Layer, upper: Layer) -> np.ndarray:
     """``u = d_lo / (d_lo + d_up)`` at the vertices of the gap between two full layers.
 
@@ -391,7 +405,8 @@ def partial_layers(
     if not plans:
         return PartialPlan((), {})
     min_length = config.min_length * h
-    if config.placement == "field":
+    placement = resolve_placement(mesh, h, config)
+    if placement == "field":
         curves = extract(np.asarray(f, dtype=np.float64), [t for g in plans for t in g.levels])
         per_gap, i = [], 0
         for g in plans:
@@ -476,7 +491,13 @@ def _clip_all(cs, lower, upper, depth, h, config, min_length) -> tuple[Curve, ..
     if not cs:
         return ()
     sizes = [len(c.points) for c in cs]
-    S = np.split(spacing_at(np.concatenate([c.points for c in cs]), lower, upper), np.cumsum(sizes)[:-1])
+    X = np.concatenate([c.points for c in cs])
+    d_lo = closest_on_polylines(X, [c.points for c in lower])[0]
+    d_up = closest_on_polylines(X, [c.points for c in upper])[0]
+    # a point closer than min_spacing * h to either full layer would be a squashed bead (the
+    # placement is off there, e.g. on faces much larger than h): it is dropped like a narrow gap
+    s = np.where(np.minimum(d_lo, d_up) >= config.min_spacing * h, d_lo + d_up, 0.0)
+    S = np.split(s, np.cumsum(sizes)[:-1])
     pieces: list[Curve] = []
     for c, sp in zip(cs, S):
         pieces += clip_curve(c, sp, depth, h, config, min_length)
