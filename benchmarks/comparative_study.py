@@ -68,13 +68,12 @@ SAMPLES = 600
 TARGET_VERTICES = 18_000
 QUICK_VERTICES = 5_000
 QUICK_SAMPLES = 300
-#: Geodesic backend: the faster one on this machine (2 cores). Slicing two 18k-vertex segments with
-#: all six methods took 9.8 s of CPU with dijkstra and 13.2 s with heat (which also factorises per
-#: mesh); every full run re-measures it in backend_check.md. Heat gives smoother fields, and so
-#: lower gradients: see benchmarks/results/README.md.
-BACKEND = "dijkstra"
+#: Geodesic backend: heat, the library's default. Dijkstra is a little faster here but its metric
+#: distortion on mesh edges makes the layers wavy and raises the gradient 2.6-4.6x
+#: (benchmarks/results/README.md), which swamps the differences between the fields.
+BACKEND = "heat"
 #: Second backend the beam segments are sliced with, to show how much the backend moves the numbers.
-CHECK_BACKEND = "heat"
+CHECK_BACKEND = "dijkstra"
 #: Most samples given to the kernel density estimate per method (a deterministic subsample).
 KDE_MAX_POINTS = 20_000
 
@@ -308,6 +307,7 @@ def run_part(
                 "levels.layer_height_mm": float(layer_height_mm),
                 "levels.alpha": float(alpha),
                 "curves.samples": int(samples),
+                "partial.enabled": False,  # the paper's layers: the fields are compared, not the gap filling
             }
         )
         t, c = time.perf_counter(), time.process_time()
@@ -771,7 +771,7 @@ def main(argv=None) -> int:
     p.add_argument("--segments", nargs="+", default=None, choices=[s.name for s in BEAM_SEGMENTS],
                    help="beam segments to run (default all)")
     p.add_argument("--backend", default=BACKEND, choices=("heat", "dijkstra", "exact"),
-                   help=f"geodesic backend (default {BACKEND}, the faster one here)")
+                   help=f"geodesic backend (default {BACKEND})")
     p.add_argument("--check-backend", default=CHECK_BACKEND, choices=("heat", "dijkstra", "exact", "none"),
                    help=f"re-slice the beam segments with this backend for comparison (default {CHECK_BACKEND}; none skips)")
     p.add_argument("--alpha", type=float, default=0.5)
