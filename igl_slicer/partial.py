@@ -39,7 +39,7 @@ Placement (dyadic, so that finer levels nest in coarser ones)
       "intermediate levels"; measured worse on the trusses, better on coarse meshes
       (benchmarks/results/partial_layers.md).
 
-    The curves come from the existing curve machinery through an ``extract(values, levels)``
+    The curves come from the existing curve machinery through an ``extract([(values, levels), ...])``
     callable that the caller passes (the stage does not import :mod:`igl_slicer.curves`).
 
 Clipping
@@ -373,7 +373,7 @@ def partial_layers(
     full_layers: Sequence[Layer],
     h: float,
     config: PartialConfig,
-    extract: Callable[[np.ndarray, Sequence[float]], Sequence[Sequence[Curve]]],
+    extract: Callable[[Sequence[tuple[np.ndarray, Sequence[float]]]], Sequence[Sequence[Sequence[Curve]]]],
 ) -> PartialPlan:
     """The partial layers of every gap that needs them (see the module docstring).
 
@@ -388,10 +388,11 @@ def partial_layers(
         Target layer height, mesh units.
     config : PartialConfig
     extract : callable
-        ``extract(values, levels) -> per level, the finished curves``: iso-curves of the per-vertex
-        ``values`` (the slicer passes the curve stage). Called with ``f`` and the field levels of
-        every candidate gap at once (``placement = "field"``) or once per candidate gap with its
-        :func:`gap_interpolant` and the fractions (``placement = "distance"``).
+        ``extract([(values, levels), ...]) -> per request, per level, the finished curves``:
+        iso-curves of per-vertex ``values`` (the slicer passes the curve stage and finishes every
+        polyline in one batch). The requests are, per candidate gap, ``f`` and the gap's field
+        levels (``placement = "field"``) or its :func:`gap_interpolant` and the fractions
+        (``"distance"``); hole filling asks for one field level at a time.
 
     Returns
     -------
@@ -407,14 +408,10 @@ def partial_layers(
     min_length = config.min_length * h
     placement = resolve_placement(mesh, h, config)
     if placement == "field":
-        curves = extract(np.asarray(f, dtype=np.float64), [t for g in plans for t in g.levels])
-        per_gap, i = [], 0
-        for g in plans:
-            per_gap.append(curves[i : i + len(g.levels)])
-            i += len(g.levels)
+        per_gap = extract([(f, list(g.levels)) for g in plans])
     else:
-        per_gap = [extract(gap_interpolant(mesh, f, full_layers[g.gap], full_layers[g.gap + 1]),
-                           [float(p) for p in g.fractions]) for g in plans]
+        per_gap = extract([(gap_interpolant(mesh, f, full_layers[g.gap], full_layers[g.gap + 1]),
+                            [float(p) for p in g.fractions]) for g in plans])
     stacks: dict[int, list[tuple[float, float, tuple[Curve, ...]]]] = {}  # gap -> (tau, phi, pieces)
     for g, level_curves in zip(plans, per_gap):
         lower, upper = full_layers[g.gap], full_layers[g.gap + 1]
@@ -461,13 +458,14 @@ def _fill_holes(mesh, f, full_layers, plans, stacks, h, config, extract, min_len
         if not todo:
             break
         fresh = 0
-        for g, v in todo:
+        # the field's level through v: v is often a local extremum of the interpolant (the point
+        # farthest from both layers), whose level set there shrinks to v itself
+        found = extract([(f, [float(f[v])]) for _, v in todo])
+        for (g, v), got in zip(todo, found):
             lower, upper = full_layers[g.gap], full_layers[g.gap + 1]
             dtau = upper.level - lower.level
-            # the field's level through v: v is often a local extremum of the interpolant (the
-            # point farthest from both layers), whose level set there shrinks to v itself
             phi = float(np.clip((float(f[v]) - lower.level) / dtau, 1e-6, 1.0 - 1e-6))
-            cs = extract(f, [float(f[v])])[0]
+            cs = got[0]
             existing = [c.points for c in lower] + [c.points for c in upper]
             existing += [c.points for _, _, pieces in stacks[g.gap] for c in pieces]
             pieces: list[Curve] = []

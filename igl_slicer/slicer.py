@@ -271,14 +271,20 @@ class Slicer:
         # partial layers where two full layers lie more than partial.h_max * h apart (issue 12)
         t = time.perf_counter()
 
-        def extract(values, taus):
-            ex = extractor if values is fld.values or np.array_equal(values, fld.values) else SegmentExtractor(mesh, values)
-            per_level = [level_polylines(mesh, values, tau, config.curves, ex)[1] for tau in taus]
-            done = finish_polylines(mesh, [p for ps in per_level for p in ps], config.curves, self.projector)
+        def extract(requests):
+            # requests: [(per-vertex values, levels)]; every polyline is finished in one batch
+            per_level = []
+            for values, taus in requests:
+                ex = extractor if values is fld.values else None  # a few levels of another field: no face sort
+                per_level.append([level_polylines(mesh, values, tau, config.curves, ex)[1] for tau in taus])
+            flat = [p for req in per_level for ps in req for p in ps]
+            done = finish_polylines(mesh, flat, config.curves, self.projector)
             out, i = [], 0
-            for ps in per_level:
-                out.append(tuple(done[i : i + len(ps)]))
-                i += len(ps)
+            for req in per_level:
+                out.append([])
+                for ps in req:
+                    out[-1].append(tuple(done[i : i + len(ps)]))
+                    i += len(ps)
             return out
 
         gaps = partial_layers(mesh, fld.values, layers, h, config.partial, extract)
