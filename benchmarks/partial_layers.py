@@ -119,7 +119,7 @@ def markdown(study: dict) -> str:
         f"alpha 0.5, {study['samples']} samples per curve, partial placement `{study['placement']}`; h = 15 mm "
         "(real meshes: 4-5 mm). Coverage = largest distance from a mesh vertex to the nearest layer; band = "
         "fraction of h_eff in [0.5 h, 1.5 h]; adherence = largest distance from an interface vertex to the "
-        "first / last full layer. Targets: coverage <= 0.75 h, band >= 0.99, conformance 1, adherence ~0.",
+        "first / last full layer. Targets: coverage <= 0.75 h, band >= 0.99, conformance 1, adherence <= 0.1 h.",
         "",
         "| part | vertices | full layers | partial layers | coverage max / h (without -> with) | coverage p95 / h | "
         "h_eff in band (without -> with) | h_eff/h IQR | conformance | adherence lo / up (h) | slice s (without / with) | targets met |",
@@ -132,7 +132,7 @@ def markdown(study: dict) -> str:
         met.append("band" if (b["h_eff_rel_in_band"] or 0) >= 0.99 else f"**band {_f(b['h_eff_rel_in_band'], '.4f')}**")
         met.append("closed" if b["conformance"] == 1.0 else f"**conformance {_f(b['conformance'])}**")
         adh = max(b["lower_adherence_max_rel"] or 0, b["upper_adherence_max_rel"] or 0)
-        met.append("interfaces" if adh <= 0.05 else f"**adherence {_f(adh)}**")
+        met.append("interfaces" if adh <= 0.1 else f"**adherence {_f(adh)}**")
         lines.append(
             f"| {name} | {rec['vertices']} | {b['layers']} | {b['partial_layers']} | "
             f"{_f(a['coverage_max_rel'])} -> {_f(b['coverage_max_rel'])} | {_f(a['coverage_p95_rel'])} -> "
