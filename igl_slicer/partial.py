@@ -19,9 +19,11 @@ Gap measure
 Placement (dyadic, so that finer levels nest in coarser ones)
     A gap is a candidate when its widest vertex spacing exceeds ``h_max * h`` minus one mean edge
     length (vertices sample the gap only at the mesh resolution). Where the spacing is ``s``, the
-    gap is halved ``depth(s) = ceil(log2(s / (h_max h)))`` times (0 where ``s <= h_max h``), so
-    every sub-gap ``s / 2^depth`` lies in ``(h_max / 2, h_max] h``. The levels of depth d are the
-    odd multiples of ``1 / 2^d`` (1/2; 1/4, 3/4; 1/8, ...), up to ``max_depth``. Halving nests:
+    gap is halved once if ``s > h_max h`` (default 1.5 h) and d times if ``s > 2^(d-1) h_split h``
+    (default 1.25 h; :func:`halvings`, :func:`threshold`), so every sub-gap lies in about
+    ``[0.6, 1.25] h``: the coverage target (every vertex within 0.75 h) keeps a margin. The levels
+    of depth d are the odd multiples of ``1 / 2^d`` (1/2; 1/4, 3/4; 1/8, ...), up to
+    ``max_depth``. Halving nests:
     the region that needs the depth-2 levels lies inside the one that needs 1/2, so the pieces
     never fragment where the spacing changes (a ``j / (n + 1)`` subdivision, tried first, changes
     its whole set of levels each time ``n`` does and broke into pieces too short to print at
@@ -43,15 +45,26 @@ Placement (dyadic, so that finer levels nest in coarser ones)
     callable that the caller passes (the stage does not import :mod:`igl_slicer.curves`).
 
 Clipping
-    A curve of depth d is needed where ``s > 2^(d-1) h_max h`` and kept on the maximal runs of
+    A curve of depth d is needed where ``s > threshold(d)`` and kept on the maximal runs of
     points where ``s >= 2^(d-1) end_spacing h`` that contain a needed point: the piece does not
     stop where the gap first drops below ``h_max * h`` but runs on until the gap is back to about
     ``end_spacing * h`` (1.2 h by default; the sub-gaps there are 0.6 h), so the bead ends where the
     layer above can pass from it to the full layer below within the band. Each run is cut out of
     the finished curve; its ends move from the last kept sample towards the first dropped one, to
-    where ``s`` (interpolated linearly) reaches the threshold. Pieces shorter than
+    where ``s`` (interpolated linearly) reaches the threshold. Points closer than
+    ``min_spacing * h`` (0.5 h) to either full layer are dropped too (the placement strays there,
+    e.g. on faces larger than h, and the bead would be squashed). Pieces shorter than
     ``min_length * h`` are dropped. A closed curve needed all round stays closed; every other piece
     is open.
+
+Hole filling
+    Dyadic levels of the interpolant miss a spot where the interpolant is flat or extremal (the far
+    side of a crotch, a local maximum of the distance to both layers). Up to ``fill_passes`` times,
+    the worst vertex of each candidate gap that is still farther than ``cover_max * h`` (0.7 h)
+    from every curve of the gap gets the *field's* iso-curve through it, kept on the run of points
+    at least 0.5 h from every curve of the gap that holds the curve's point nearest the vertex
+    (pieces down to ``min(min_length, 0.25) h``: holes can be small). Its level is the vertex's
+    field value and it is printed in level order with the gap's other partial layers.
 
 Print order
     Full layer k, then the partial layers of gap k by increasing level, then full layer k+1.
