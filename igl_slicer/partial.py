@@ -41,7 +41,7 @@ Placement (dyadic, so that finer levels nest in coarser ones)
       "intermediate levels"; measured worse on the trusses, better on coarse meshes
       (benchmarks/results/partial_layers.md).
 
-    The curves come from the existing curve machinery through an ``extract([(values, levels), ...])``
+    The curves come from the existing curve machinery through an ``extract([(values, levels, screen), ...])``
     callable that the caller passes (the stage does not import :mod:`igl_slicer.curves`).
 
 Clipping
@@ -386,7 +386,7 @@ def partial_layers(
     full_layers: Sequence[Layer],
     h: float,
     config: PartialConfig,
-    extract: Callable[[Sequence[tuple[np.ndarray, Sequence[float]]]], Sequence[Sequence[Sequence[Curve]]]],
+    extract: Callable[[Sequence[tuple]], Sequence[Sequence[Sequence[Curve]]]],
 ) -> PartialPlan:
     """The partial layers of every gap that needs them (see the module docstring).
 
@@ -401,11 +401,13 @@ def partial_layers(
         Target layer height, mesh units.
     config : PartialConfig
     extract : callable
-        ``extract([(values, levels), ...]) -> per request, per level, the finished curves``:
-        iso-curves of per-vertex ``values`` (the slicer passes the curve stage and finishes every
-        polyline in one batch). The requests are, per candidate gap, ``f`` and the gap's field
+        ``extract([(values, levels, screen), ...]) -> per request, per level, the finished
+        curves``: iso-curves of per-vertex ``values``, keeping only the raw polylines that
+        ``screen([points, ...]) -> [bool]`` accepts (None: all); the slicer passes the curve stage and finishes every
+        kept polyline in one batch. The requests are, per candidate gap, ``f`` and the gap's field
         levels (``placement = "field"``) or its :func:`gap_interpolant` and the fractions
-        (``"distance"``); hole filling asks for one field level at a time.
+        (``"distance"``), screened for a point where the gap exceeds 0.9 ``h_max h``; hole filling
+        asks for the field level of each hole, screened for polylines within 2 h of it.
 
     Returns
     -------
@@ -420,11 +422,14 @@ def partial_layers(
         return PartialPlan((), {})
     min_length = config.min_length * h
     placement = resolve_placement(mesh, h, config)
+    # raw polylines without a point where the gap needs any partial level are not finished
+    screens = [_screen(full_layers[g.gap], full_layers[g.gap + 1], 0.9 * threshold(1, h, config.h_max, config.h_split))
+               for g in plans]
     if placement == "field":
-        per_gap = extract([(f, list(g.levels)) for g in plans])
+        per_gap = extract([(f, list(g.levels), sc) for g, sc in zip(plans, screens)])
     else:
         per_gap = extract([(gap_interpolant(mesh, f, full_layers[g.gap], full_layers[g.gap + 1]),
-                            [float(p) for p in g.fractions]) for g in plans])
+                            [float(p) for p in g.fractions], sc) for g, sc in zip(plans, screens)])
     stacks: dict[int, list[tuple[float, float, tuple[Curve, ...]]]] = {}  # gap -> (tau, phi, pieces)
     for g, level_curves in zip(plans, per_gap):
         lower, upper = full_layers[g.gap], full_layers[g.gap + 1]
@@ -473,7 +478,7 @@ def _fill_holes(mesh, f, full_layers, plans, stacks, h, config, extract, min_len
         fresh = 0
         # the field's level through v: v is often a local extremum of the interpolant (the point
         # farthest from both layers), whose level set there shrinks to v itself
-        found = extract([(f, [float(f[v])]) for _, v in todo])
+        found = extract([(f, [float(f[v])], _near(mesh.V[v], 2.0 * h)) for _, v in todo])
         for (g, v), got in zip(todo, found):
             lower, upper = full_layers[g.gap], full_layers[g.gap + 1]
             dtau = upper.level - lower.level
@@ -495,6 +500,24 @@ def _fill_holes(mesh, f, full_layers, plans, stacks, h, config, extract, min_len
         added += fresh
         log.debug("hole filling: %d of %d holes got a curve", fresh, len(todo))
     return added
+
+
+def _screen(lower: Layer, upper: Layer, limit: float):
+    """``[points] -> [bool]``: which raw polylines have a point where the gap exceeds ``limit``?"""
+    lo, up = [c.points for c in lower], [c.points for c in upper]
+
+    def wide(polylines) -> list[bool]:
+        X = np.concatenate(polylines)
+        s = closest_on_polylines(X, lo)[0] + closest_on_polylines(X, up)[0]
+        hit = np.isfinite(s) & (s > limit)
+        return [bool(h.any()) for h in np.split(hit, np.cumsum([len(P) for P in polylines])[:-1])]
+
+    return wide
+
+
+def _near(x: np.ndarray, r: float):
+    """``[points] -> [bool]``: which raw polylines come within ``r`` of ``x``?"""
+    return lambda polylines: [bool(np.min(np.linalg.norm(P - x, axis=1)) <= r) for P in polylines]
 
 
 def _clip_all(cs, lower, upper, depth, h, config, min_length) -> tuple[Curve, ...]:

@@ -272,11 +272,16 @@ class Slicer:
         t = time.perf_counter()
 
         def extract(requests):
-            # requests: [(per-vertex values, levels)]; every polyline is finished in one batch
+            # requests: [(per-vertex values, levels, screen)]; the raw polylines that pass screen
+            # ([points] -> [bool] over all the request's polylines; None keeps all) are finished
+            # in one batch
             per_level = []
-            for values, taus in requests:
+            for values, taus, screen in requests:
                 ex = extractor if values is fld.values else None  # a few levels of another field: no face sort
-                per_level.append([level_polylines(mesh, values, tau, config.curves, ex)[1] for tau in taus])
+                polys = [level_polylines(mesh, values, tau, config.curves, ex)[1] for tau in taus]
+                flat = [p for ps in polys for p in ps]
+                ok = iter(screen([p.points for p in flat]) if screen is not None and flat else [True] * len(flat))
+                per_level.append([[p for p in ps if next(ok)] for ps in polys])
             flat = [p for req in per_level for ps in req for p in ps]
             done = finish_polylines(mesh, flat, config.curves, self.projector)
             out, i = [], 0
