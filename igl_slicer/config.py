@@ -19,7 +19,9 @@ dotted key (``levels.layer_height_mm``) and what is allowed.
     layer_height_mm = 15.0
     alpha = 0.5
     [field]
-    method = "conformal"
+    method = "both"
+    [partial]
+    enabled = true
     [geodesic.heat]
     t_coef = 1.0
 
@@ -110,6 +112,14 @@ class HeatLibrary(str, Enum):
     SCIPY = "scipy"  #: ours on libigl's intrinsic operators, factored once with SuperLU
     IGL = "igl"  #: libigl's heat_geodesics
     POTPOURRI3D = "potpourri3d"  #: geometry-central's, through potpourri3d
+
+
+class Placement(str, Enum):
+    """Where the curves of a partial layer go between two full layers."""
+
+    AUTO = "auto"  #: distance if the mean edge length is <= h, else field
+    DISTANCE = "distance"  #: iso-curves of d_lo / (d_lo + d_up) between the two layers: equal physical spacing
+    FIELD = "field"  #: iso-curves of F at equal field steps
 
 
 class LinearSolver(str, Enum):
@@ -401,7 +411,8 @@ class FieldConfig(_Section):
     """The scalar field (paper sec. 2.2)."""
 
     _key: ClassVar[str] = "field"
-    method: FieldMethod = setting(FieldMethod.CONFORMAL, "scalar-field variant", flag="--method")
+    #: both: ranked best by the comparative study with heat geodesics (benchmarks/results/README.md)
+    method: FieldMethod = setting(FieldMethod.BOTH, "scalar-field variant", flag="--method")
     n: float = setting(2.0, "exponent of R_k in eq. 20", lo=0.0)
     reading: BoundaryReading = setting(BoundaryReading.VERTICES, "what N_b indexes in eq. A1/A3")
     memory_budget_mb: float = setting(256.0, "cap for chunked (|V| x |N_b|) distance blocks", unit="MB",
@@ -444,6 +455,45 @@ class CurvesConfig(_Section):
         if not self.savgol_order < self.savgol_window:
             raise ConfigError(f"curves.savgol_order must be < curves.savgol_window ({self.savgol_window}), "
                               f"got {self.savgol_order}")
+
+
+@dataclass(frozen=True)
+class PartialConfig(_Section):
+    """Partial layers between full layers where their gap is too wide (:mod:`igl_slicer.partial`).
+
+    Lengths are in units of the target layer height h (dimensionless).
+    """
+
+    _key: ClassVar[str] = "partial"
+    enabled: bool = setting(True, "insert partial layers where a gap is too wide (false: the paper's layers)")
+    h_max: float = setting(1.5, "a gap wider than h_max * h gets partial layers", unit="h", lo=1.0)
+    h_split: float = setting(1.25, "a gap wider than 2^(d-1) h_split h (d >= 2) is halved d times", unit="h",
+                             lo=0.0, lo_open=True)
+    end_spacing: float = setting(1.2, "a partial piece of depth d runs on until the gap falls to "
+                                 "2^(d-1) end_spacing h", unit="h", lo=0.0, lo_open=True)
+    min_length: float = setting(1.0, "partial pieces shorter than this are dropped", unit="h", lo=0.0)
+    min_spacing: float = setting(0.5, "points of a partial curve closer than this to a full layer are dropped",
+                                 unit="h", lo=0.0)
+    max_depth: int = setting(3, "most halvings of one gap (2^max_depth - 1 partial levels)", lo=1, hi=8)
+    placement: Placement = setting(Placement.AUTO, "where the extra curves go between two full layers")
+    cover_max: float = setting(0.7, "hole filling: a vertex farther than this from its gap's curves gets one",
+                               unit="h", lo=0.5)
+    fill_passes: int = setting(4, "hole-filling passes (one curve per candidate gap and pass); 0 disables it",
+                               lo=0)
+
+    def _check(self) -> None:
+        if not self.h_max / 2 <= self.h_split <= self.h_max:
+            raise ConfigError(f"partial.h_split must lie in [partial.h_max / 2, partial.h_max] = "
+                              f"[{self.h_max / 2:g}, {self.h_max:g}], got {self.h_split}")
+        if not self.end_spacing <= self.h_split:
+            raise ConfigError(f"partial.end_spacing must lie in (0, partial.h_split = {self.h_split:g}], "
+                              f"got {self.end_spacing}")
+        if not self.min_spacing < self.end_spacing:
+            raise ConfigError(f"partial.min_spacing must be < partial.end_spacing ({self.end_spacing:g}), "
+                              f"got {self.min_spacing}")
+        if not self.cover_max <= self.h_max:
+            raise ConfigError(f"partial.cover_max must lie in [0.5, partial.h_max = {self.h_max:g}], "
+                              f"got {self.cover_max}")
 
 
 # --------------------------------------------------------------------------- geodesics
@@ -535,6 +585,7 @@ class SliceConfig(_Section):
     field: FieldConfig = section(FieldConfig, "scalar field")
     levels: LevelsConfig = section(LevelsConfig, "level controller")
     curves: CurvesConfig = section(CurvesConfig, "curves")
+    partial: PartialConfig = section(PartialConfig, "partial layers in wide gaps")
 
     @classmethod
     def from_toml(cls, path: str | Path) -> SliceConfig:

@@ -36,6 +36,7 @@ from .levels import LevelPlan, effective_gradient, face_gradient_norm, tagas_lev
 from .mesh import Mesh
 from .metrics import Evaluation, evaluate
 from .model import Layer, Slices
+from .partial import interleave, partial_layers
 from .report import plot as _plot
 from .report import require_matplotlib, require_plotly, write_html_report
 from .slices import write_slices
@@ -289,6 +290,34 @@ class Slicer:
             layers.append(Layer(i, tau, tuple(curves[start : start + len(level_polys)])))
             start += len(level_polys)
         timings["levels_and_curves"] = time.perf_counter() - t
+
+        # partial layers where two full layers lie more than partial.h_max * h apart (issue 12)
+        t = time.perf_counter()
+
+        def extract(requests):
+            # requests: [(per-vertex values, levels, screen)]; the raw polylines that pass screen
+            # ([points] -> [bool] over all the request's polylines; None keeps all) are finished
+            # in one batch
+            per_level = []
+            for values, taus, screen in requests:
+                ex = extractor if values is fld.values else None  # a few levels of another field: no face sort
+                polys = [level_polylines(mesh, values, tau, config.curves, ex)[1] for tau in taus]
+                flat = [p for ps in polys for p in ps]
+                ok = iter(screen([p.points for p in flat]) if screen is not None and flat else [True] * len(flat))
+                per_level.append([[p for p in ps if next(ok)] for ps in polys])
+            flat = [p for req in per_level for ps in req for p in ps]
+            done = finish_polylines(mesh, flat, config.curves, self.projector)
+            out, i = [], 0
+            for req in per_level:
+                out.append([])
+                for ps in req:
+                    out[-1].append(tuple(done[i : i + len(ps)]))
+                    i += len(ps)
+            return out
+
+        gaps = partial_layers(mesh, fld.values, layers, h, config.partial, extract)
+        layers = list(interleave(layers, gaps.layers))
+        timings["partial_layers"] = time.perf_counter() - t
         timings["total"] = sum(timings.values())
         log.info("sliced %s: %d layers, %d curves", mesh.name, len(layers), len(curves))
         return SliceResult(mesh, config, boundaries, critical, fld, plan, tuple(layers), grad, timings)

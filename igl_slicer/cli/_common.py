@@ -77,6 +77,8 @@ def add_slice_arguments(q: argparse.ArgumentParser) -> None:
     for opt in cli_options():
         q.add_argument(opt.flag, dest=_dest(opt.flag), type=opt.type, choices=opt.choices, default=None,
                        help=opt.help.replace("%", "%%") + f" [{opt.key}]")
+    q.add_argument("--no-partial-layers", action="store_true",
+                   help="only the controller's full layers (the paper's), no partial layers in wide gaps")
     q.add_argument("--config", help="TOML configuration file")
 
 
@@ -91,6 +93,8 @@ def config_from(args) -> SliceConfig:
         if value is not None:
             changes[opt.key] = value
     changes.update(boundary_changes(args))
+    if getattr(args, "no_partial_layers", False):
+        changes["partial.enabled"] = False
     return cfg.replace(**changes) if changes else cfg
 
 

@@ -1,0 +1,552 @@
+"""Partial layers: extra curves where two consecutive full layers lie too far apart (issue 12).
+
+The TAGAS controller (:mod:`igl_slicer.levels`) takes one field step per level, so wherever the
+field is flatter than along the level's mean (horizontal struts, crotches near saddles) the
+physical gap between full layers k and k+1 exceeds the layer height h, up to 2.5-4.4 h. A bead of
+about h cannot bridge that. This stage fills such gaps with *partial layers*: pieces of
+iso-curves of the same field at intermediate levels, kept only where the gap is too wide.
+
+Gap measure
+    The local spacing at a point p between full layers k and k+1 is
+    ``s(p) = d_k(p) + d_{k+1}(p)``, the exact distances from p to the polylines of the two layers
+    (:func:`igl_slicer.model.closest_on_polylines`, the distance the coverage metric uses; the
+    nearest vertex-to-layer distance is at most ``s / 2``). It is evaluated at the mesh vertices
+    whose value lies in ``[tau_k, tau_{k+1}]`` to decide which gaps need work, and at every point of
+    every candidate curve to decide where to keep it. Measured between the curves rather than as
+    ``(tau_{k+1} - tau_k) / |grad F|``, it stays finite at saddles and flat spots, where the gradient
+    vanishes.
+
+Placement (dyadic, so that finer levels nest in coarser ones)
+    A gap is a candidate when its widest vertex spacing exceeds ``h_max * h`` minus one mean edge
+    length (vertices sample the gap only at the mesh resolution). Where the spacing is ``s``, the
+    gap is halved once if ``s > h_max h`` (default 1.5 h) and d times if ``s > 2^(d-1) h_split h``
+    (default 1.25 h; :func:`halvings`, :func:`threshold`), so every sub-gap lies in about
+    ``[0.6, 1.25] h``: the coverage target (every vertex within 0.75 h) keeps a margin. The levels
+    of depth d are the odd multiples of ``1 / 2^d`` (1/2; 1/4, 3/4; 1/8, ...), up to
+    ``max_depth``. Halving nests:
+    the region that needs the depth-2 levels lies inside the one that needs 1/2, so the pieces
+    never fragment where the spacing changes (a ``j / (n + 1)`` subdivision, tried first, changes
+    its whole set of levels each time ``n`` does and broke into pieces too short to print at
+    crotches, where the gap widens fast). The curve at fraction ``phi`` is an iso-curve of
+    ``placement``:
+
+    * ``"auto"`` (default): ``"distance"`` where the mesh resolves h (mean edge <= h), else
+      ``"field"`` (:func:`resolve_placement`);
+    * ``"distance"``: the gap interpolant ``u = d_lo / (d_lo + d_up)``
+      (:func:`gap_interpolant`), so the curve lies at the fraction ``phi`` of the local distance
+      from the lower full layer to the upper one: equal physical sub-gaps even where the field is
+      far from linear across the gap (near saddles the field's level ``tau_k + phi Dtau`` can sit
+      at a quarter of the distance);
+    * ``"field"``: the field itself at ``tau_k + phi (tau_{k+1} - tau_k)``, the literal reading of
+      "intermediate levels"; measured worse on the trusses, better on coarse meshes
+      (benchmarks/results/partial_layers.md).
+
+    The curves come from the existing curve machinery through an ``extract([(values, levels, screen), ...])``
+    callable that the caller passes (the stage does not import :mod:`igl_slicer.curves`).
+
+Clipping
+    A curve of depth d is needed where ``s > threshold(d)`` and kept on the maximal runs of
+    points where ``s >= 2^(d-1) end_spacing h`` that contain a needed point: the piece does not
+    stop where the gap first drops below ``h_max * h`` but runs on until the gap is back to about
+    ``end_spacing * h`` (1.2 h by default; the sub-gaps there are 0.6 h), so the bead ends where the
+    layer above can pass from it to the full layer below within the band. Each run is cut out of
+    the finished curve; its ends move from the last kept sample towards the first dropped one, to
+    where ``s`` (interpolated linearly) reaches the threshold. Points closer than
+    ``min_spacing * h`` (0.5 h) to either full layer are dropped too (the placement strays there,
+    e.g. on faces larger than h, and the bead would be squashed). Pieces shorter than
+    ``min_length * h`` are dropped. A closed curve needed all round stays closed; every other piece
+    is open.
+
+Hole filling
+    Dyadic levels of the interpolant miss a spot where the interpolant is flat or extremal (the far
+    side of a crotch, a local maximum of the distance to both layers). Up to ``fill_passes`` times,
+    the worst vertex of each candidate gap that is still farther than ``cover_max * h`` (0.7 h)
+    from every curve of the gap gets the *field's* iso-curve through it, kept on the run of points
+    at least 0.5 h from every curve of the gap that holds the curve's point nearest the vertex
+    (pieces down to ``min(min_length, 0.25) h``: holes can be small). Its level is the vertex's
+    field value and it is printed in level order with the gap's other partial layers.
+
+Print order
+    Full layer k, then the partial layers of gap k by increasing level, then full layer k+1.
+    :func:`interleave` numbers the layers by print position; full layers keep their curves
+    unchanged.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from fractions import Fraction
+
+import numpy as np
+
+from .config import PartialConfig
+from .mesh import Mesh
+from .model import Curve, Layer, closest_on_polylines
+
+log = logging.getLogger(__name__)
+
+__all__ = [
+    "GapPlan", "PartialPlan", "clip_curve", "clip_runs", "depth_of", "gap_interpolant", "halvings", "interleave", "partial_layers", "resolve_placement",
+    "plan_gaps", "spacing_at", "threshold",
+]
+
+
+@dataclass(frozen=True)
+class GapPlan:
+    """The candidate levels of one gap between full layers ``gap`` and ``gap + 1``.
+
+    Attributes
+    ----------
+    gap : int
+        Index of the lower full layer (position among the full layers).
+    max_spacing : float
+        Widest spacing ``d_k + d_{k+1}`` at the gap's vertices (mesh units).
+    depth : int
+        Most halvings needed anywhere in the gap (``max_depth`` at most).
+    fractions : tuple of Fraction
+        The odd multiples of ``1 / 2^d`` for ``d <= depth``, ascending.
+    levels : tuple of float
+        ``tau_k + phi (tau_{k+1} - tau_k)`` for each fraction.
+    """
+
+    gap: int
+    max_spacing: float
+    depth: int
+    fractions: tuple[Fraction, ...]
+    levels: tuple[float, ...]
+
+
+@dataclass(frozen=True)
+class PartialPlan:
+    """What the stage decided: candidate gaps and the partial layers kept, per gap."""
+
+    gaps: tuple[GapPlan, ...]
+    layers: dict  #: gap index -> tuple of partial Layer (ascending level; index -1 until interleaved)
+    filled: int = 0  #: partial layers added by hole filling
+
+    @property
+    def n_layers(self) -> int:
+        return sum(len(v) for v in self.layers.values())
+
+    def to_dict(self) -> dict:
+        return {
+            "candidate_gaps": [
+                {"gap": g.gap, "max_spacing": g.max_spacing, "depth": g.depth,
+                 "fractions": [str(f) for f in g.fractions], "levels": list(g.levels),
+                 "kept_layers": len(self.layers.get(g.gap, ()))}
+                for g in self.gaps
+            ],
+            "partial_layers": self.n_layers,
+            "hole_fills": self.filled,
+        }
+
+
+def halvings(spacing, h: float, h_max: float, h_split: float) -> np.ndarray:
+    """How often a gap ``s`` is halved: 0 where ``s <= h_max h``, else the largest d with
+    ``s > threshold(d)`` (:func:`threshold`)."""
+    s = np.asarray(spacing, dtype=np.float64)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        d = np.ceil(np.log2(s / (h_split * h)) - 1e-12)
+    d = np.where(np.isfinite(s) & (s > h_max * h), np.maximum(d, 1.0), 0.0)
+    return d.astype(np.int64)
+
+
+def threshold(depth: int, h: float, h_max: float, h_split: float) -> float:
+    """The gap above which the levels of depth d are needed: ``h_max h`` for d = 1, ``2^(d-1) h_split h`` after."""
+    return h_max * h if depth <= 1 else 2.0 ** (depth - 1) * h_split * h
+
+
+def depth_of(fraction: Fraction) -> int:
+    """d of a dyadic fraction ``odd / 2^d``."""
+    return int(fraction.denominator).bit_length() - 1
+
+
+def spacing_at(X: np.ndarray, lower: Sequence[Curve], upper: Sequence[Curve]) -> np.ndarray:
+    """``d(X, lower) + d(X, upper)``: the local gap between two layers at points ``X`` (q, 3).
+
+    ``inf`` where either layer has no curve.
+    """
+    d_lo = closest_on_polylines(X, [c.points for c in lower])[0]
+    d_up = closest_on_polylines(X, [c.points for c in upper])[0]
+    return d_lo + d_up
+
+
+def plan_gaps(
+    mesh: Mesh, f: np.ndarray, full_layers: Sequence[Layer], h: float, config: PartialConfig
+) -> tuple[GapPlan, ...]:
+    """The gaps that may need partial layers and their candidate levels (see the module docstring).
+
+    Parameters
+    ----------
+    mesh : Mesh
+    f : (n,) float64
+        The field the full layers are iso-curves of.
+    full_layers : sequence of Layer
+        The TAGAS layers, ascending level.
+    h : float
+        Target layer height in mesh units.
+    config : PartialConfig
+    """
+    L = len(full_layers)
+    if L < 2:
+        return ()
+    taus = np.array([layer.level for layer in full_layers])
+    f = np.asarray(f, dtype=np.float64)
+    gap_of = np.clip(np.searchsorted(taus, f, side="right") - 1, 0, L - 2)
+    inside = (f >= taus[0]) & (f <= taus[-1])
+    # distances to each layer from the vertices of the gaps below and above it (each vertex is
+    # queried against its gap's two layers only: ~2 n point queries in all)
+    d_lo = np.full(mesh.n_vertices, np.inf)
+    d_up = np.full(mesh.n_vertices, np.inf)
+    order = np.argsort(gap_of, kind="stable")
+    bounds = np.searchsorted(gap_of[order], np.arange(L))
+    bounds = np.r_[bounds, mesh.n_vertices]
+    for k in range(L):
+        below = order[bounds[k - 1] : bounds[k]] if k >= 1 else np.zeros(0, np.int64)  # gap k-1: layer k is its upper
+        above = order[bounds[k] : bounds[k + 1]] if k <= L - 2 else np.zeros(0, np.int64)  # gap k: layer k is its lower
+        idx = np.concatenate([below, above])
+        idx = idx[inside[idx]]
+        if idx.size == 0:
+            continue
+        d = closest_on_polylines(mesh.V[idx], [c.points for c in full_layers[k]])[0]
+        is_up = np.isin(idx, below)
+        d_up[idx[is_up]] = d[is_up]
+        d_lo[idx[~is_up]] = d[~is_up]
+    s = d_lo + d_up
+    s[~inside] = 0.0
+    s[~np.isfinite(s)] = 0.0  # a gap with an empty layer has nothing to measure against
+    edge = mesh.mean_edge_length
+    widest = np.zeros(L - 1)
+    np.maximum.at(widest, gap_of, s)
+    plans = []
+    for k in np.flatnonzero(widest > config.h_max * h - edge):
+        depth = int(min(max(halvings(widest[k] + edge, h, config.h_max, config.h_split), 1), config.max_depth))
+        fr = sorted(Fraction(j, 2**d) for d in range(1, depth + 1) for j in range(1, 2**d, 2))
+        t0, t1 = float(taus[k]), float(taus[k + 1])
+        levels = tuple(t0 + float(p) * (t1 - t0) for p in fr)
+        plans.append(GapPlan(int(k), float(widest[k]), depth, tuple(fr), levels))
+    return tuple(plans)
+
+
+def clip_curve(
+    curve: Curve, spacing: np.ndarray, depth: int, h: float, config: PartialConfig, min_length: float
+) -> list[Curve]:
+    """The pieces of ``curve`` (a level of depth ``depth`` in its gap) where it is needed.
+
+    Parameters
+    ----------
+    curve : Curve
+        A finished curve at the intermediate level.
+    spacing : (s,) float64
+        Local gap at each of its points (:func:`spacing_at`).
+    depth : int
+        d of its level ``odd / 2^d``: needed where ``s > threshold(d)``, kept down to
+        ``s >= 2^(d-1) end_spacing h``.
+    h : float
+        Layer height, mesh units.
+    config : PartialConfig
+    min_length : float
+        Shortest piece kept, mesh units.
+
+    Returns
+    -------
+    list of Curve
+        Open pieces (a curve needed all round stays closed), in order along the curve.
+    """
+    need = threshold(depth, h, config.h_max, config.h_split)
+    return clip_runs(curve, spacing, need, 2.0 ** (int(depth) - 1) * config.end_spacing * h, min_length)
+
+
+def clip_runs(curve: Curve, value: np.ndarray, need: float, end: float, min_length: float, core=None) -> list[Curve]:
+    """The maximal runs of ``curve`` where ``value >= end`` that hold a point with ``value > need``
+    (or, if ``core`` (s,) bool is given, a point where ``core`` is True).
+
+    Each run's ends move towards the first dropped neighbour, to where ``value`` (interpolated
+    linearly) reaches ``end``; runs shorter than ``min_length`` are dropped; a closed curve kept
+    all round is returned as it is.
+    """
+    P, N, Fc = curve.points, curve.normals, curve.faces
+    s = np.asarray(value, dtype=np.float64)
+    if curve.closed:  # work on the distinct points; the closing repeat is re-added for a full loop
+        P, N, s = P[:-1], N[:-1], s[:-1]
+        Fc = Fc[:-1] if Fc is not None else None
+    cand = np.isfinite(s) & (s >= end)
+    if core is None:
+        core = np.isfinite(s) & (s > need)
+    else:
+        core = np.asarray(core, dtype=bool)[: len(s)] & cand
+    if not core.any():
+        return []
+    m = len(P)
+    if curve.closed and cand.all():
+        return [curve] if curve.length >= min_length else []
+    # runs of candidates; on a closed curve start at a dropped point so no run wraps past the end
+    shift = int(np.flatnonzero(~cand)[0]) if curve.closed else 0
+    roll = (np.arange(m) + shift) % m
+    c = cand[roll]
+    edges = np.diff(np.r_[0, c.astype(np.int8), 0])
+    starts, stops = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)  # [start, stop)
+    out = []
+    for a, b in zip(starts, stops):
+        run = roll[a:b]
+        if not core[run].any():
+            continue
+        idx = list(run)
+        pts = [P[i] for i in idx]
+        nrm = [N[i] for i in idx]
+        fcs = [Fc[i] for i in idx] if Fc is not None else None
+        # ends: move towards the first dropped neighbour, to where s crosses its threshold
+        for side in (0, 1):
+            inner = idx[0] if side == 0 else idx[-1]
+            pos = (a - 1) if side == 0 else b
+            if not curve.closed and (pos < 0 or pos >= m):
+                continue
+            outer = roll[pos % m]
+            t = _crossing(s[inner], s[outer], end)
+            q = P[inner] + t * (P[outer] - P[inner])
+            nq = N[inner] + t * (N[outer] - N[inner])
+            nq = nq / max(float(np.linalg.norm(nq)), 1e-300)
+            if side == 0:
+                pts.insert(0, q)
+                nrm.insert(0, nq)
+                if fcs is not None:
+                    fcs.insert(0, Fc[inner])
+            else:
+                pts.append(q)
+                nrm.append(nq)
+                if fcs is not None:
+                    fcs.append(Fc[inner])
+        Q = np.asarray(pts)
+        keep = np.r_[True, np.any(np.diff(Q, axis=0) != 0, axis=1)]  # a crossing at t = 0 repeats a point
+        Q = Q[keep]
+        if len(Q) < 2:
+            continue
+        piece = Curve(Q, np.asarray(nrm)[keep], False, None if fcs is None else np.asarray(fcs)[keep], curve.component)
+        if piece.length >= min_length:
+            out.append(piece)
+    return out
+
+
+def _crossing(s_in: float, s_out: float, end: float) -> float:
+    """Fraction of the way from a kept sample to a dropped one where ``s`` falls to ``end``."""
+    if not (np.isfinite(s_in) and np.isfinite(s_out)) or s_in <= s_out or s_in < end:
+        return 0.0 if np.isfinite(s_out) else 0.5
+    return float(np.clip((s_in - end) / (s_in - s_out), 0.0, 1.0))
+
+
+def resolve_placement(mesh: Mesh, h: float, config: PartialConfig) -> str:
+    """``config.placement``, with ``"auto"`` read as ``"distance"`` if the mesh resolves the layer
+    height (mean edge length <= h) and ``"field"`` otherwise: the interpolant is linear over faces,
+    and on faces larger than h its iso-curves stray from the fraction they stand for, while the
+    field's iso-curves stay consistent with the full layers (measured on the vases of
+    ``../shared/data``, edges 2.5 h: h_eff band 0.96-0.99 with distance, 1.0 with field)."""
+    if config.placement != "auto":
+        return config.placement
+    return "distance" if mesh.mean_edge_length <= h else "field"
+
+
+def gap_interpolant(mesh: Mesh, f: np.ndarray, lower: Layer, upper: Layer) -> np.ndarray:
+    """``u = d_lo / (d_lo + d_up)`` at the vertices of the gap between two full layers.
+
+    ``d_lo``, ``d_up``: exact distances to the two layers' polylines. Vertices of faces that touch
+    the band ``[tau_lo, tau_up]`` get it (extended as ``-d_lo / (d_lo + d_up)`` below the band and
+    ``1 + d_up / (d_lo + d_up)`` above, so that a face straddling a full layer interpolates across
+    it); every other vertex gets -1 below and 2 above. The iso-curve ``u = phi`` lies at the
+    fraction ``phi`` of the local distance from the lower layer to the upper one.
+    """
+    f = np.asarray(f, dtype=np.float64)
+    t0, t1 = lower.level, upper.level
+    band = (f >= t0) & (f <= t1)
+    near = np.zeros(mesh.n_vertices, dtype=bool)
+    near[mesh.F[band[mesh.F].any(axis=1)].reshape(-1)] = True
+    u = np.where(f < t0, -1.0, 2.0)
+    u[band] = 0.5
+    idx = np.flatnonzero(near)
+    if idx.size == 0:
+        return u
+    X = mesh.V[idx]
+    d_lo = closest_on_polylines(X, [c.points for c in lower])[0]
+    d_up = closest_on_polylines(X, [c.points for c in upper])[0]
+    tot = d_lo + d_up
+    ok = np.isfinite(tot) & (tot > 0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        r = np.where(ok, d_lo / np.where(ok, tot, 1.0), 0.5)
+        below = np.where(ok, -d_lo / np.where(ok, tot, 1.0), -1.0)
+        above = np.where(ok, 1.0 + d_up / np.where(ok, tot, 1.0), 2.0)
+    fi = f[idx]
+    u[idx] = np.where(fi < t0, below, np.where(fi > t1, above, r))
+    return u
+
+
+def partial_layers(
+    mesh: Mesh,
+    f: np.ndarray,
+    full_layers: Sequence[Layer],
+    h: float,
+    config: PartialConfig,
+    extract: Callable[[Sequence[tuple]], Sequence[Sequence[Sequence[Curve]]]],
+) -> PartialPlan:
+    """The partial layers of every gap that needs them (see the module docstring).
+
+    Parameters
+    ----------
+    mesh : Mesh
+    f : (n,) float64
+        The field of the full layers.
+    full_layers : sequence of Layer
+        The TAGAS layers, ascending level (print order).
+    h : float
+        Target layer height, mesh units.
+    config : PartialConfig
+    extract : callable
+        ``extract([(values, levels, screen), ...]) -> per request, per level, the finished
+        curves``: iso-curves of per-vertex ``values``, keeping only the raw polylines that
+        ``screen([points, ...]) -> [bool]`` accepts (None: all); the slicer passes the curve stage and finishes every
+        kept polyline in one batch. The requests are, per candidate gap, ``f`` and the gap's field
+        levels (``placement = "field"``) or its :func:`gap_interpolant` and the fractions
+        (``"distance"``), screened for a point where the gap exceeds 0.9 ``h_max h``; hole filling
+        asks for the field level of each hole, screened for polylines within 2 h of it.
+
+    Returns
+    -------
+    PartialPlan
+        ``layers[k]``: the partial layers of gap k, ascending level (``index`` -1; see
+        :func:`interleave`). A partial layer's ``level`` is ``tau_k + phi (tau_{k+1} - tau_k)``.
+    """
+    if not config.enabled:
+        return PartialPlan((), {})
+    plans = plan_gaps(mesh, f, full_layers, h, config)
+    if not plans:
+        return PartialPlan((), {})
+    min_length = config.min_length * h
+    placement = resolve_placement(mesh, h, config)
+    # raw polylines without a point where the gap needs any partial level are not finished
+    screens = [_screen(full_layers[g.gap], full_layers[g.gap + 1], 0.9 * threshold(1, h, config.h_max, config.h_split))
+               for g in plans]
+    if placement == "field":
+        per_gap = extract([(f, list(g.levels), sc) for g, sc in zip(plans, screens)])
+    else:
+        per_gap = extract([(gap_interpolant(mesh, f, full_layers[g.gap], full_layers[g.gap + 1]),
+                            [float(p) for p in g.fractions], sc) for g, sc in zip(plans, screens)])
+    stacks: dict[int, list[tuple[float, float, tuple[Curve, ...]]]] = {}  # gap -> (tau, phi, pieces)
+    for g, level_curves in zip(plans, per_gap):
+        lower, upper = full_layers[g.gap], full_layers[g.gap + 1]
+        stacks[g.gap] = []
+        for phi, tau, cs in zip(g.fractions, g.levels, level_curves):
+            pieces = _clip_all(cs, lower, upper, depth_of(phi), h, config, min_length)
+            if pieces:
+                stacks[g.gap].append((tau, float(phi), pieces))
+    n_fill = _fill_holes(mesh, f, full_layers, plans, stacks, h, config, extract, min_length)
+    out = {k: tuple(Layer(-1, tau, pieces, partial=True) for tau, _, pieces in sorted(st, key=lambda x: x[0]))
+           for k, st in sorted(stacks.items()) if st}
+    plan = PartialPlan(plans, out, n_fill)
+    log.info("partial layers: %d candidate gaps, %d partial layers", len(plans), plan.n_layers)
+    return plan
+
+
+def _fill_holes(mesh, f, full_layers, plans, stacks, h, config, extract, min_length) -> int:
+    """Hole filling: curves through the vertices still farther than ``cover_max * h`` from every curve of their gap.
+
+    Per pass and candidate gap, the worst such vertex v gets the field's iso-curve through it,
+    kept on the run of points at least ``0.5 h`` from every curve of the gap that holds the
+    curve's point nearest v (at least ``min(min_length, 0.25) h`` long: a hole can be small). The
+    dyadic levels miss such spots where the interpolant is flat or extremal (the far side of a
+    crotch, a local maximum of the distance to both layers). Returns the number of curves added.
+    """
+    added = 0
+    f = np.asarray(f, dtype=np.float64)
+    tried: set[int] = set()
+    for _ in range(config.fill_passes):
+        todo = []
+        for g in plans:
+            lower, upper = full_layers[g.gap], full_layers[g.gap + 1]
+            band = np.flatnonzero((f >= lower.level) & (f <= upper.level))
+            if band.size == 0:
+                continue
+            curves = [c.points for c in lower] + [c.points for c in upper]
+            curves += [c.points for _, _, pieces in stacks[g.gap] for c in pieces]
+            d = closest_on_polylines(mesh.V[band], curves)[0]
+            d[np.isin(band, list(tried))] = 0.0  # a vertex whose curve gave nothing is not retried
+            worst = int(np.argmax(d))
+            if d[worst] > config.cover_max * h:
+                todo.append((g, int(band[worst])))
+                tried.add(int(band[worst]))
+        if not todo:
+            break
+        fresh = 0
+        # the field's level through v: v is often a local extremum of the interpolant (the point
+        # farthest from both layers), whose level set there shrinks to v itself
+        found = extract([(f, [float(f[v])], _near(mesh.V[v], 2.0 * h)) for _, v in todo])
+        for (g, v), got in zip(todo, found):
+            lower, upper = full_layers[g.gap], full_layers[g.gap + 1]
+            dtau = upper.level - lower.level
+            phi = float(np.clip((float(f[v]) - lower.level) / dtau, 1e-6, 1.0 - 1e-6))
+            cs = got[0]
+            existing = [c.points for c in lower] + [c.points for c in upper]
+            existing += [c.points for _, _, pieces in stacks[g.gap] for c in pieces]
+            pieces: list[Curve] = []
+            if cs:
+                near = [float(np.min(np.linalg.norm(c.points - mesh.V[v], axis=1))) for c in cs]
+                c = cs[int(np.argmin(near))]
+                d = closest_on_polylines(c.points, existing)[0]
+                core = np.zeros(len(c.points), dtype=bool)
+                core[int(np.argmin(np.linalg.norm(c.points - mesh.V[v], axis=1)))] = True
+                pieces = clip_runs(c, d, np.inf, 0.5 * h, min(min_length, 0.25 * h), core=core)
+            if pieces:
+                stacks[g.gap].append((lower.level + phi * dtau, phi, tuple(pieces)))
+                fresh += 1
+        added += fresh
+        log.debug("hole filling: %d of %d holes got a curve", fresh, len(todo))
+    return added
+
+
+def _screen(lower: Layer, upper: Layer, limit: float):
+    """``[points] -> [bool]``: which raw polylines have a point where the gap exceeds ``limit``?"""
+    lo, up = [c.points for c in lower], [c.points for c in upper]
+
+    def wide(polylines) -> list[bool]:
+        X = np.concatenate(polylines)
+        s = closest_on_polylines(X, lo)[0] + closest_on_polylines(X, up)[0]
+        hit = np.isfinite(s) & (s > limit)
+        return [bool(h.any()) for h in np.split(hit, np.cumsum([len(P) for P in polylines])[:-1])]
+
+    return wide
+
+
+def _near(x: np.ndarray, r: float):
+    """``[points] -> [bool]``: which raw polylines come within ``r`` of ``x``?"""
+    return lambda polylines: [bool(np.min(np.linalg.norm(P - x, axis=1)) <= r) for P in polylines]
+
+
+def _clip_all(cs, lower, upper, depth, h, config, min_length) -> tuple[Curve, ...]:
+    """Clip the curves ``cs`` of one level between the curve sets ``lower`` and ``upper``."""
+    if not cs:
+        return ()
+    sizes = [len(c.points) for c in cs]
+    X = np.concatenate([c.points for c in cs])
+    d_lo = closest_on_polylines(X, [c.points for c in lower])[0]
+    d_up = closest_on_polylines(X, [c.points for c in upper])[0]
+    # a point closer than min_spacing * h to either full layer would be a squashed bead (the
+    # placement is off there, e.g. on faces much larger than h): it is dropped like a narrow gap
+    s = np.where(np.minimum(d_lo, d_up) >= config.min_spacing * h, d_lo + d_up, 0.0)
+    S = np.split(s, np.cumsum(sizes)[:-1])
+    pieces: list[Curve] = []
+    for c, sp in zip(cs, S):
+        pieces += clip_curve(c, sp, depth, h, config, min_length)
+    return tuple(pieces)
+
+
+def interleave(full_layers: Sequence[Layer], partial: dict) -> tuple[Layer, ...]:
+    """Full and partial layers in print order, ``index`` = print position.
+
+    Full layer k, then ``partial[k]`` (ascending level), then full layer k+1. The full layers'
+    curves are kept as they are.
+    """
+    out: list[Layer] = []
+    for k, layer in enumerate(full_layers):
+        out.append(Layer(len(out), layer.level, layer.curves, layer.partial))
+        for p in partial.get(k, ()):
+            out.append(Layer(len(out), p.level, p.curves, True))
+    return tuple(out)
