@@ -95,3 +95,19 @@ class OutputPathError(SlicerInputError):
 class CoordinateRangeError(NonFiniteVertexError):
     """Some vertex coordinates are finite but so large that lengths and areas overflow or lose all
     precision (beyond :data:`igl_slicer.intake.MAX_COORDINATE` mesh units)."""
+
+
+class LayerCountError(SlicerInputError):
+    """The part's height along the build axis and the layer height make too few or too many layers
+    (usually undeclared units), or more layers than the level controller can place; ``--force``
+    (``force=True``) goes on anyway."""
+
+
+class EmptyResultError(SlicerInputError):
+    """Slicing produced no curves at all (every level curve was dropped, or the part is degenerate
+    at this layer height); the message gives the reason."""
+
+
+class PairingError(SlicesFileError):
+    """A slices file does not belong to the mesh it is evaluated on: another part, or the same part
+    moved (its points do not lie on the mesh surface); ``--force`` evaluates anyway."""

@@ -77,15 +77,27 @@ class LevelPlan:
     step: np.ndarray
     n_intervals: int
     g_eff: float
+    #: steps the controller raised to ``step_min`` (eq. 32): there the layers are thicker than asked
+    clamped_steps: int = 0
+    #: the controller stopped at ``max_levels`` before reaching tau = 1 (the top of the part is missing)
+    truncated: bool = False
 
     def to_dict(self) -> dict:
         return {
             "n_intervals": int(self.n_intervals),
             "g_eff": float(self.g_eff),
+            "clamped_steps": int(self.clamped_steps),
+            "truncated": bool(self.truncated),
             "tau": self.tau.tolist(),
             "g": self.g.tolist(),
             "step": self.step.tolist(),
         }
+
+
+def level_cap(config: LevelsConfig = LevelsConfig(), max_levels: int = 100_000) -> int:
+    """The most levels the controller can place: the minimum step ``step_min`` (eq. 32) allows
+    ``floor(1 / step_min) + 1`` of them, and ``max_levels`` stops it outright."""
+    return int(min(max_levels, np.floor(1.0 / config.step_min * (1.0 + TOL.floor_slack)) + 1))
 
 
 def tagas_levels(
@@ -119,18 +131,21 @@ def tagas_levels(
     N = initial_intervals(layer_height, g_eff)
     alpha, lo, hi = config.alpha, config.step_min, config.step_max
     taus, gs, steps = [], [], []
-    tau, m = 0.0, 0
+    tau, m, clamped, truncated = 0.0, 0, 0, False
     while True:
         g_m = float(measure(tau))
         taus.append(tau)
         gs.append(g_m)
         if tau >= 1.0 or len(taus) >= max_levels:
+            truncated = tau < 1.0
             steps.append(0.0)
             break
         N_m = max(N - m, 1)
         uniform = (1.0 - tau) / N_m  # eq. 29
         adaptive = layer_height * g_m if np.isfinite(g_m) and g_m > 0 else uniform  # consistent eq. 30
         step = (1.0 - alpha) * uniform + alpha * adaptive  # eq. 31
+        if step < lo and lo < 1.0 - tau:
+            clamped += 1
         step = min(max(step, lo), min(hi, 1.0 - tau))  # eq. 32
         nxt = tau + step  # eq. 33
         # terminal condition (paper: tau >= 1 - delta_min). We also end when less than half a
@@ -140,4 +155,4 @@ def tagas_levels(
             nxt = 1.0
         steps.append(nxt - tau)
         tau, m = nxt, m + 1
-    return LevelPlan(np.array(taus), np.array(gs), np.array(steps), N, float(g_eff))
+    return LevelPlan(np.array(taus), np.array(gs), np.array(steps), N, float(g_eff), clamped, truncated)

@@ -58,13 +58,14 @@ from scipy.spatial import cKDTree
 
 from .boundaries import classify_boundaries
 from .curves import SurfaceProjector
-from .errors import BoundaryError, ConfigError, SlicesFileError, first_indices
+from .errors import BoundaryError, ConfigError, PairingError, SlicesFileError, first_indices
 from .mesh import Mesh
 from .model import Curve, Layer, Slices, closest_on_polylines, unit_rows
 
 log = logging.getLogger(__name__)
 
 __all__ = [
+    "check_pairing",
     "Evaluation",
     "boundary_distances",
     "effective_layer_height",
@@ -646,3 +647,54 @@ def format_table(summary: dict) -> str:
     lines = [f"target layer height h = {_f(s['layer_height_mm'])} mm"]
     lines += [f"  {label:<{width}}  {value}" for label, value in rows]
     return "\n".join(lines)
+
+
+# ============================================================================ pairing
+#: points farther than this fraction of the layer height from the surface are "off the mesh"
+PAIRING_TOLERANCE = 0.1
+#: a slices file is refused when more than this fraction of its points is off the mesh
+PAIRING_OFF_FRACTION = 0.01
+
+
+def check_pairing(slices: Slices, mesh: Mesh, layer_height_mm: float | None = None, *, force: bool = False) -> list[str]:
+    """Check that ``slices`` were made from ``mesh``; return warnings, raise :class:`PairingError`.
+
+    The mesh fingerprint recorded in the file (``slices.mesh``, from :meth:`Mesh.identity`) equal
+    to ``mesh.fingerprint``: fine. Otherwise (another fingerprint, or none: a file from another
+    slicer) every point must lie on the surface: within :data:`PAIRING_TOLERANCE` of the layer
+    height (mm; default: the file's, else 1e-3 of the bounding-box diagonal). More than
+    :data:`PAIRING_OFF_FRACTION` of the points farther away is a :class:`PairingError` (another
+    part, or the part moved), unless ``force``, which turns it into a warning. A different
+    fingerprint with points on the surface (a re-exported mesh) is a warning.
+    """
+    rec = slices.mesh if isinstance(slices.mesh, dict) else {}
+    recorded = rec.get("fingerprint")
+    if recorded is not None and recorded == mesh.fingerprint:
+        return []
+    P = np.concatenate([c.unique_points for c in slices.curves]) if slices.curves else np.zeros((0, 3))
+    if not len(P):
+        return []
+    h_mm = layer_height_mm if layer_height_mm is not None else slices.layer_height_mm
+    if h_mm is not None and np.isfinite(h_mm) and h_mm > 0:
+        tol = PAIRING_TOLERANCE * mesh.to_units(float(h_mm))
+        what = f"{PAIRING_TOLERANCE:g} of the layer height"
+    else:
+        lo, hi = mesh.bbox
+        tol = 1e-3 * float(np.linalg.norm(hi - lo))
+        what = "1e-3 of the mesh's size"
+    d = surface_distance(mesh, P)
+    off = d > tol
+    u = mesh.units
+    made_from = (f"made from {rec.get('name', 'another mesh')!r} (fingerprint {recorded})" if recorded
+                 else "without a mesh fingerprint (another slicer?)")
+    if off.mean() > PAIRING_OFF_FRACTION:
+        msg = (f"the slices do not lie on {mesh.name!r}: {int(off.sum())} of {len(P)} points are farther than "
+               f"{tol:.3g} {u} ({what}) from its surface, up to {d.max():.4g} {u}; they were {made_from}, "
+               f"this mesh has fingerprint {mesh.fingerprint}: another part, or the part moved?")
+        if not force:
+            raise PairingError(msg + "; --force (force=True) evaluates anyway")
+        return [msg + " (evaluated anyway: force)"]
+    if recorded is not None:
+        return [f"the slices were {made_from}, not from {mesh.name!r} (fingerprint {mesh.fingerprint}), but "
+                f"their points lie on its surface (within {d.max():.3g} {u}): a re-exported mesh? evaluating"]
+    return []

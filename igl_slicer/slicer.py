@@ -26,21 +26,37 @@ import igl
 import numpy as np
 
 from .boundaries import Boundaries, classify_boundaries
-from .config import SliceConfig
+from .config import CurvesConfig, SliceConfig
 from .critical import CriticalPoints, find_critical_points
 from .curves import SegmentExtractor, SurfaceProjector, finish_polylines, length_weighted_gradient, level_polylines
 from .field import ScalarField, build_field
 from .geodesics import make_solver
 from .intake import REPAIR_KEYS, load_mesh
-from .levels import LevelPlan, effective_gradient, face_gradient_norm, tagas_levels
-from .mesh import Mesh
+from .errors import EmptyResultError, LayerCountError
+from .levels import LevelPlan, effective_gradient, face_gradient_norm, level_cap, tagas_levels
+from .mesh import UNIT_MM, Mesh, axis_vector
 from .metrics import Evaluation, evaluate
 from .model import Layer, Slices
 from .slices import write_slices
 
 log = logging.getLogger(__name__)
 
-__all__ = ["SliceResult", "Slicer", "describe_mesh", "slice_mesh"]
+__all__ = ["SliceResult", "Slicer", "describe_mesh", "expected_layers", "mesh_record", "slice_mesh"]
+
+#: a part and a layer height that make fewer or more layers than this are refused (``force`` goes on)
+MIN_LAYERS, MAX_LAYERS = 3, 100_000
+TYPICAL_LAYERS = 100.0
+
+#: the controller's hard stop (passed to :func:`~igl_slicer.levels.tagas_levels`)
+MAX_LEVELS = 100_000
+
+#: the default eq. 41 length threshold is also at most this fraction of the layer height, so a
+#: part of any size keeps its curves (an explicit ``curves.min_length_mm`` is used as given)
+MIN_LENGTH_FRACTION = 1e-6
+
+#: what the slices file says about face indices when intake repaired the mesh
+REPAIRED_NOTE = ("vertices, faces, fingerprint and every curve's face indices refer to the mesh after "
+                 "these repairs, not to the file as written")
 
 
 @dataclass(frozen=True, eq=False)
@@ -77,6 +93,8 @@ class SliceResult:
     layers: tuple[Layer, ...]
     face_gradient: np.ndarray
     timings: dict = field(default_factory=dict)
+    #: one line per suspicious finding (also logged as warnings): layer cap reached, empty levels
+    warnings: tuple[str, ...] = ()
 
     @property
     def curves(self):
@@ -95,7 +113,7 @@ class SliceResult:
             method=self.field.method,
             geodesic=cfg.geodesic.backend.value,
             config=cfg.to_dict(),
-            mesh=self.mesh.identity(),
+            mesh=mesh_record(self.mesh),
         )
 
     def summary(self) -> dict:
@@ -209,6 +227,7 @@ class Slicer:
         method=None,
         geodesic=None,
         axis=None,
+        force: bool = False,
     ) -> SliceResult:
         """Slice the mesh into non-planar layers.
 
@@ -221,13 +240,27 @@ class Slicer:
         layer_height_mm, method, geodesic, axis : optional
             Overrides of the configuration (layer height in mm whatever the mesh's units; field
             method, geodesic backend and build axis by name).
+        force : bool
+            Slice even when the part's height and the layer height make fewer than
+            :data:`MIN_LAYERS` or more than :data:`MAX_LAYERS` layers, or more than the controller
+            can place (then the cap is reported in ``warnings``).
 
         Returns
         -------
         SliceResult
+
+        Raises
+        ------
+        LayerCountError
+            The layer count is implausible (see ``force``); the message names the part's height,
+            the layer height, the count and the likely cause (undeclared units).
+        EmptyResultError
+            No curve survived; the message says why.
         """
         config = _override(config if config is not None else self.config, layer_height_mm, method, geodesic, axis)
         mesh = self.mesh
+        notes = check_layer_count(mesh, config, force=force)
+        config = _relative_min_length(config)
         timings: dict[str, float] = {}
         t = time.perf_counter()
         solver = self.solver(config)
@@ -254,7 +287,7 @@ class Slicer:
                 on_level(len(extracted) - 1, tau)
             return length_weighted_gradient(segments, grad)
 
-        plan = tagas_levels(measure, h, effective_gradient(grad), config.levels)
+        plan = tagas_levels(measure, h, effective_gradient(grad), config.levels, max_levels=MAX_LEVELS)
         # phases 5-6 for every level at once: the surface queries go to the AABB tree in two calls
         polys = [p for _, level_polys in extracted for p in level_polys]
         curves = finish_polylines(mesh, polys, config.curves, self.projector)
@@ -265,12 +298,118 @@ class Slicer:
         timings["levels_and_curves"] = time.perf_counter() - t
         timings["total"] = sum(timings.values())
         log.info("sliced %s: %d layers, %d curves", mesh.name, len(layers), len(curves))
-        return SliceResult(mesh, config, boundaries, critical, fld, plan, tuple(layers), grad, timings)
+        notes += _check_result(mesh, config, plan, layers)
+        for note in notes:
+            log.warning("%s", note)
+        return SliceResult(mesh, config, boundaries, critical, fld, plan, tuple(layers), grad, timings, tuple(notes))
 
     def describe(self, config: SliceConfig | None = None) -> dict:
         """The facts ``igl-slicer info`` reports (:func:`describe_mesh`) under ``config``."""
         config = config if config is not None else self.config
         return describe_mesh(self.mesh, *self.features(config))
+
+
+def mesh_record(mesh: Mesh) -> dict:
+    """What a slices file records of its mesh: :meth:`Mesh.identity` and the intake repairs.
+
+    ``repairs`` holds the non-zero repair counts (empty for a clean input); when there are any,
+    ``note`` says that counts, fingerprint and face indices refer to the repaired mesh.
+    """
+    out = mesh.identity()
+    repairs = {k: int(mesh.report.get(k, 0)) for k in REPAIR_KEYS if mesh.report.get(k, 0)}
+    out["repairs"] = repairs
+    if repairs:
+        out["note"] = REPAIRED_NOTE
+    return out
+
+
+def part_height_mm(mesh: Mesh, axis) -> float:
+    """The part's extent along the build axis, in mm."""
+    h = mesh.heights(axis_vector(axis))
+    return float(np.ptp(h)) * mesh.mm_per_unit if len(h) else 0.0
+
+
+def expected_layers(mesh: Mesh, config: SliceConfig) -> float:
+    """About how many layers the part makes: its height along the axis over the layer height."""
+    return part_height_mm(mesh, config.axis) / config.levels.layer_height_mm
+
+
+def _units_hint(mesh: Mesh, span_mm: float, h_mm: float) -> str:
+    """``'; are its coordinates in m? pass --units m'`` for the unit that makes a plausible count."""
+    here = mesh.mm_per_unit
+
+    def count(u: str) -> float:
+        return span_mm / here * UNIT_MM[u] / h_mm
+
+    fits = [u for u in UNIT_MM if u != mesh.units and MIN_LAYERS <= count(u) <= MAX_LAYERS]
+    if fits:  # the unit giving the most ordinary count (about a hundred layers)
+        u = min(fits, key=lambda u: abs(np.log10(count(u) / TYPICAL_LAYERS)))
+        return f"; are its coordinates in {u}, not {mesh.units}? pass --units {u}"
+    return f"; check the units of its coordinates (--units, now {mesh.units})"
+
+
+def check_layer_count(mesh: Mesh, config: SliceConfig, *, force: bool = False) -> list[str]:
+    """Refuse (or, with ``force``, warn about) a layer count that cannot be what the user meant.
+
+    Returns the warnings (with ``force``); raises :class:`LayerCountError` otherwise. Checked
+    before any work: the part's height along the axis over the layer height must give between
+    :data:`MIN_LAYERS` and :data:`MAX_LAYERS` layers, and no more than the controller's cap
+    (:func:`~igl_slicer.levels.level_cap`: ``1 / levels.step_min + 1`` levels).
+    """
+    h_mm = config.levels.layer_height_mm
+    span = part_height_mm(mesh, config.axis)
+    n = span / h_mm
+    cap = level_cap(config.levels, MAX_LEVELS)
+    what = (f"{mesh.name}: the part is {span:.4g} mm tall along the build axis and the layer height is "
+            f"{h_mm:.4g} mm, about {n:.4g} layers")
+    again = "--force (force=True) slices anyway"
+    if n < MIN_LAYERS:
+        msg = (f"{what} (fewer than {MIN_LAYERS}){_units_hint(mesh, span, h_mm)}; or give a layer height "
+               f"near {span / 20:.3g} mm; {again}")
+    elif n > MAX_LAYERS:
+        msg = (f"{what} (more than {MAX_LAYERS:.0e}){_units_hint(mesh, span, h_mm)}; or give a larger "
+               f"--layer-height; {again}")
+    elif n > cap:
+        msg = (f"{what}, but the level controller places at most {cap} (levels.step_min = "
+               f"{config.levels.step_min:g}), so layers would be up to {n / cap:.3g} times thicker than asked"
+               f"{_units_hint(mesh, span, h_mm)}; or lower levels.step_min below {1.0 / n:.2g} or raise --layer-height; {again} (with the cap)")
+    else:
+        return []
+    if not force:
+        raise LayerCountError(msg)
+    return [msg.replace(f"; {again} (with the cap)", "").replace(f"; {again}", "") + " (sliced anyway: force)"]
+
+
+def _relative_min_length(config: SliceConfig) -> SliceConfig:
+    """The default eq. 41 length threshold, at most :data:`MIN_LENGTH_FRACTION` of the layer height."""
+    default = CurvesConfig().min_length_mm
+    if config.curves.min_length_mm != default:
+        return config
+    eps = min(default, MIN_LENGTH_FRACTION * config.levels.layer_height_mm)
+    return config if eps == default else config.replace(**{"curves.min_length_mm": eps})
+
+
+def _check_result(mesh: Mesh, config: SliceConfig, plan: LevelPlan, layers) -> list[str]:
+    """Raise :class:`EmptyResultError` for no curves; return warnings for a suspicious result."""
+    n_curves = sum(len(layer.curves) for layer in layers)
+    if n_curves == 0:
+        c = config.curves
+        raise EmptyResultError(
+            f"{mesh.name}: slicing gave 0 curves on {len(layers)} levels: every level curve had fewer than "
+            f"curves.min_points = {c.min_points} points or was shorter than curves.min_length_mm = "
+            f"{c.min_length_mm:g} mm (the part is {part_height_mm(mesh, config.axis):.4g} mm tall); lower "
+            "those settings or check --units"
+        )
+    notes = []
+    cap = level_cap(config.levels, MAX_LEVELS)
+    if plan.truncated or len(layers) >= cap:
+        notes.append(f"{mesh.name}: the level controller stopped at its cap of {cap} levels "
+                     f"(levels.step_min = {config.levels.step_min:g}); layers are thicker than asked")
+    empty = sum(1 for layer in layers if not layer.curves)
+    if empty > len(layers) // 2:
+        notes.append(f"{mesh.name}: {empty} of {len(layers)} levels have no curves; check curves.min_length_mm "
+                     "and curves.min_points")
+    return notes
 
 
 def _override(config: SliceConfig, layer_height_mm=None, method=None, geodesic=None, axis=None) -> SliceConfig:
@@ -296,6 +435,7 @@ def slice_mesh(
     axis=None,
     config: SliceConfig | None = None,
     on_level: Callable[[int, float], None] | None = None,
+    force: bool = False,
 ) -> SliceResult:
     """Load (if needed) and slice a part in one call.
 
@@ -312,6 +452,8 @@ def slice_mesh(
     config : SliceConfig, optional
     on_level : callable, optional
         See :meth:`Slicer.slice`.
+    force : bool
+        See :meth:`Slicer.slice`.
 
     Returns
     -------
@@ -319,7 +461,7 @@ def slice_mesh(
     """
     mesh = source if isinstance(source, Mesh) else load_mesh(source, units=units)
     return Slicer(mesh, config).slice(on_level=on_level, layer_height_mm=layer_height_mm, method=method,
-                                      geodesic=geodesic, axis=axis)
+                                      geodesic=geodesic, axis=axis, force=force)
 
 
 def describe_mesh(mesh: Mesh, boundaries: Boundaries | None = None, critical: CriticalPoints | None = None) -> dict:

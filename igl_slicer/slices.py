@@ -21,12 +21,12 @@ from pathlib import Path
 import numpy as np
 
 from .errors import SlicesFileError
-from .files import atomic_write_text
+from .files import atomic_write_bytes
 from .model import Curve, Layer, Slices
 
 FORMAT = "igl_slicer.slices/1"
 
-__all__ = ["FORMAT", "read_slices", "schema", "slices_from_dict", "slices_to_dict", "write_slices"]
+__all__ = ["FORMAT", "read_slices", "schema", "slices_from_dict", "slices_json", "slices_to_dict", "write_slices"]
 
 
 def schema() -> dict:
@@ -68,10 +68,18 @@ def slices_to_dict(slices: Slices) -> dict:
     return {k: v for k, v in out.items() if v is not None}
 
 
+def slices_json(slices: Slices) -> bytes:
+    """The bytes of the slices file of ``slices`` (compact JSON, never ``NaN``/``Infinity``)."""
+    try:
+        text = json.dumps(slices_to_dict(slices), separators=(",", ":"), allow_nan=False)
+    except ValueError as err:  # a non-finite value: a bug upstream, never written as NaN/Infinity
+        raise SlicesFileError(f"the slices hold a non-finite value ({err}); nothing was written") from None
+    return (text + "\n").encode("utf-8")
+
+
 def write_slices(slices: Slices, path: str | Path) -> Path:
     """Write ``slices`` as a slices file, atomically. Same layers, same bytes."""
-    text = json.dumps(slices_to_dict(slices), separators=(",", ":"), allow_nan=False)
-    return atomic_write_text(path, text + "\n")
+    return atomic_write_bytes(path, slices_json(slices))
 
 
 def read_slices(path: str | Path) -> Slices:

@@ -2,17 +2,23 @@
 
 One module per command (``info``, ``slice``, ``evaluate``, ...), each with ``add_parser(subparsers)``
 and ``run(args) -> exit code``; :mod:`._common` holds the options several commands share. Bad input
-(any :class:`~igl_slicer.errors.SlicerInputError`) is one line on stderr and exit code 2.
+(any :class:`~igl_slicer.errors.SlicerInputError`) and a file-system error (``OSError``: disk full,
+I/O error; the message names the user's path) are one line on stderr and exit code 2. Ctrl-C
+(``SIGINT``) is one line and exit code 130, ``SIGTERM`` one line and 143; outputs being written are
+discarded (``igl_slicer.files.OutputSet``), so the previous files stay as they were.
 """
 
 from __future__ import annotations
 
 import argparse
 import logging
+import signal
 import sys
+import threading
 
 from ..errors import SlicerInputError
 from . import evaluate, info, slicing
+from ._common import normalise_argv
 
 #: the commands, in the order ``--help`` lists them
 COMMANDS = (info, slicing, evaluate)
@@ -27,16 +33,48 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+#: exit status of a run stopped by SIGTERM (128 + 15), as igl_slicer.files raises it
+EXIT_SIGTERM = 128 + getattr(signal, "SIGTERM", 15)
+#: exit status of a run stopped by Ctrl-C (128 + SIGINT)
+EXIT_SIGINT = 128 + getattr(signal, "SIGINT", 2)
+
+
+def _on_sigterm(signum, _frame):
+    raise SystemExit(EXIT_SIGTERM)
+
+
+def os_error_line(err: OSError) -> str:
+    """``<strerror>: <path>`` of a file-system error (files.py puts the user's path in it)."""
+    what = err.strerror or str(err)
+    where = err.filename if err.filename is not None else ""
+    return f"{what}: {where}" if where and str(where) not in what else what
+
+
 def main(argv=None) -> int:
     parser = build_parser()
+    argv = normalise_argv(list(sys.argv[1:] if argv is None else argv))
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING, stream=sys.stderr,
                         format="%(levelname)s %(name)s: %(message)s")
+    old = None
+    if threading.current_thread() is threading.main_thread() and hasattr(signal, "SIGTERM"):
+        old = signal.signal(signal.SIGTERM, _on_sigterm)  # SIGTERM -> SystemExit(143): finally blocks run
     try:
         return args.func(args)
     except SlicerInputError as err:
         print(f"igl-slicer: error: {err}", file=sys.stderr)
         return 2
     except OSError as err:
-        print(f"igl-slicer: error: {err.strerror or err}: {err.filename or ''}".rstrip(": "), file=sys.stderr)
-        return 1
+        print(f"igl-slicer: error: {os_error_line(err)}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("igl-slicer: interrupted (SIGINT); no output was changed", file=sys.stderr)
+        return EXIT_SIGINT
+    except SystemExit as err:
+        if err.code != EXIT_SIGTERM:
+            raise
+        print("igl-slicer: terminated (SIGTERM); no output was changed", file=sys.stderr)
+        return EXIT_SIGTERM
+    finally:
+        if old is not None:
+            signal.signal(signal.SIGTERM, old)

@@ -2,14 +2,14 @@
 
 from __future__ import annotations
 
-import json
+import sys
 
 from ..errors import ConfigError
-from ..files import atomic_write_text
+from ..files import recover
 from ..intake import load_mesh
-from ..metrics import evaluate, format_table
+from ..metrics import check_pairing, evaluate, format_table
 from ..slices import read_slices
-from ._common import parse_axis
+from ._common import Outputs, add_weld_argument, json_bytes, parse_axis
 
 
 def add_parser(sub):
@@ -19,11 +19,18 @@ def add_parser(sub):
     q.add_argument("--units", default=None, help="units of the mesh (default: the slices file's units)")
     q.add_argument("--axis", default=None, help="build axis for classifying the interface loops (default: the file's)")
     q.add_argument("--layer-height", type=float, default=None, help="target layer height in mm (default: the file's)")
-    q.add_argument("--json", metavar="OUT", help="also write the summary as JSON (atomically)")
+    q.add_argument("--json", metavar="OUT", help="also write the summary as JSON (atomically; - for stdout)")
+    q.add_argument("--force", action="store_true",
+                   help="evaluate even when the slices' points do not lie on this mesh (another part, moved)")
+    add_weld_argument(q)
     return q
 
 
 def run(args) -> int:
+    outputs = Outputs()
+    if args.json and args.json != "-":
+        outputs.expect(args.json)
+    recover(args.slices)  # an interrupted slice run may have left its set half installed
     slices = read_slices(args.slices)
     units = args.units if args.units is not None else slices.units
     if units != slices.units:
@@ -31,11 +38,20 @@ def run(args) -> int:
             f"{args.slices!r} is in {slices.units!r} but --units says {units!r}; omit --units to use the "
             "slices file's units"
         )
-    mesh = load_mesh(args.mesh, units=units)
+    if args.layer_height is not None:
+        h = args.layer_height
+        if not (h == h and abs(h) != float("inf") and h > 0):
+            raise ConfigError(f"--layer-height must be a positive finite number of mm, got {h!r}")
+    mesh = load_mesh(args.mesh, units=units, weld_tolerance=args.weld_tolerance)
     axis = parse_axis(args.axis) if args.axis is not None else None
+    for note in check_pairing(slices, mesh, args.layer_height, force=args.force):
+        print(f"igl-slicer: warning: {note}", file=sys.stderr)
     summary = evaluate(slices, mesh, args.layer_height, axis=axis).summary()
     print(format_table(summary))
-    if args.json:
-        atomic_write_text(args.json, json.dumps(summary, indent=1) + "\n")
+    if args.json == "-":
+        sys.stdout.write(json_bytes(summary).decode("utf-8"))
+    elif args.json:
+        outputs.add(args.json, json_bytes(summary))
+        outputs.commit()
         print(f"wrote {args.json}")
     return 0
