@@ -45,7 +45,8 @@ __all__ = ["SliceResult", "Slicer", "describe_mesh", "expected_layers", "mesh_re
 
 #: a part and a layer height that make fewer or more layers than this are refused (``force`` goes on)
 MIN_LAYERS, MAX_LAYERS = 3, 100_000
-TYPICAL_LAYERS = 100.0
+#: units in the order the layer-count hint tries them (how often CAD and scan files use them)
+COMMON_UNITS = ("mm", "m", "in", "cm", "um", "ft")
 
 #: the controller's hard stop (passed to :func:`~igl_slicer.levels.tagas_levels`)
 MAX_LEVELS = 100_000
@@ -341,10 +342,9 @@ def _units_hint(mesh: Mesh, span_mm: float, h_mm: float) -> str:
     def count(u: str) -> float:
         return span_mm / here * UNIT_MM[u] / h_mm
 
-    fits = [u for u in UNIT_MM if u != mesh.units and MIN_LAYERS <= count(u) <= MAX_LAYERS]
-    if fits:  # the unit giving the most ordinary count (about a hundred layers)
-        u = min(fits, key=lambda u: abs(np.log10(count(u) / TYPICAL_LAYERS)))
-        return f"; are its coordinates in {u}, not {mesh.units}? pass --units {u}"
+    for u in COMMON_UNITS:  # the most common unit that makes a plausible count
+        if u != mesh.units and MIN_LAYERS <= count(u) <= MAX_LAYERS:
+            return f"; are its coordinates in {u}, not {mesh.units}? pass --units {u}"
     return f"; check the units of its coordinates (--units, now {mesh.units})"
 
 

@@ -134,6 +134,10 @@ def slices_from_dict(data, where: str = "the slices") -> Slices:
     out = []
     for k, layer in enumerate(layers):
         out.append(_layer(layer, k, where))
+    if "format" in data:  # an igl_slicer file: it must follow the shipped schema in full
+        problem = schema_problem(data, vectors_checked=True)
+        if problem is not None:
+            raise SlicesFileError(f"{where} does not follow the {FORMAT} schema: {problem}")
     mesh = data.get("mesh")
     return Slices(
         layers=tuple(out),
@@ -205,6 +209,100 @@ def _vec3(value, at: str, name: str) -> np.ndarray:
     if not np.isfinite(A).all():
         raise SlicesFileError(f"{at}: '{name}' has non-finite values")
     return A
+
+
+# ====================================================================== schema check
+def schema_problem(data, spec: dict | None = None, *, vectors_checked: bool = False) -> str | None:
+    """The first way ``data`` breaks the shipped schema (``'layers[2].curves[0].closed: ...'``), or None.
+
+    A small validator for the keywords the schema uses (``type``, ``const``, ``enum``,
+    ``required``, ``properties``, ``items``, ``minItems``, ``maxItems``, ``minimum``,
+    ``maximum``, ``exclusiveMinimum``, local ``$ref``), so reading needs no ``jsonschema``
+    (a test checks that both accept the same files). Runs on files that declare ``format``.
+    ``vectors_checked``: the arrays of number triples (points, normals) were checked already (the
+    reader does, with the same rule), so they are not walked again.
+    """
+    root = schema() if spec is None else spec
+    return _check(data, root, root, "", vectors_checked)
+
+
+_TYPES = {
+    "object": lambda x: isinstance(x, dict),
+    "array": lambda x: isinstance(x, list),
+    "string": lambda x: isinstance(x, str),
+    "boolean": lambda x: isinstance(x, bool),
+    "integer": lambda x: (isinstance(x, int) and not isinstance(x, bool)) or (isinstance(x, float) and x.is_integer()),
+    "number": lambda x: isinstance(x, (int, float)) and not isinstance(x, bool),
+}
+_KNOWN = {"type", "const", "enum", "required", "properties", "items", "minItems", "maxItems", "minimum", "maximum",
+          "exclusiveMinimum", "$ref", "description", "title", "$schema", "$id", "$defs"}
+
+
+def _check(x, spec: dict, root: dict, at: str, trusted: bool = False) -> str | None:
+    here = at or "the file"
+    unknown = set(spec) - _KNOWN
+    if unknown:  # the schema grew a keyword this validator does not know: say so, never pass silently
+        raise NotImplementedError(f"slices schema keyword(s) {sorted(unknown)} are not checked by slices.schema_problem")
+    if "$ref" in spec:
+        ref = spec["$ref"]
+        node = root
+        for part in ref.lstrip("#/").split("/"):
+            node = node[part]
+        return _check(x, node, root, at, trusted)
+    t = spec.get("type")
+    if t is not None and not _TYPES[t](x):
+        return f"{here}: expected {t}, got {type(x).__name__} {_short(x)}"
+    if "const" in spec and x != spec["const"]:
+        return f"{here}: must be {spec['const']!r}, got {_short(x)}"
+    if "enum" in spec and x not in spec["enum"]:
+        return f"{here}: must be one of {', '.join(map(str, spec['enum']))}, got {_short(x)}"
+    if _TYPES["number"](x):
+        if "minimum" in spec and x < spec["minimum"]:
+            return f"{here}: must be >= {spec['minimum']}, got {x!r}"
+        if "maximum" in spec and x > spec["maximum"]:
+            return f"{here}: must be <= {spec['maximum']}, got {x!r}"
+        if "exclusiveMinimum" in spec and x <= spec["exclusiveMinimum"]:
+            return f"{here}: must be > {spec['exclusiveMinimum']}, got {x!r}"
+    if isinstance(x, dict):
+        for key in spec.get("required", ()):
+            if key not in x:
+                return f"{here}: lacks the required key {key!r}"
+        for key, sub in spec.get("properties", {}).items():
+            if key in x:
+                problem = _check(x[key], sub, root, f"{at}.{key}" if at else key, trusted)
+                if problem is not None:
+                    return problem
+    if isinstance(x, list):
+        if "minItems" in spec and len(x) < spec["minItems"]:
+            return f"{here}: needs at least {spec['minItems']} items, has {len(x)}"
+        if "maxItems" in spec and len(x) > spec["maxItems"]:
+            return f"{here}: takes at most {spec['maxItems']} items, has {len(x)}"
+        items = spec.get("items")
+        if items is not None and _is_number_vector(items) and (trusted or _all_number_vectors(x, items)):
+            return None  # fast path for the points and normals (most of a file): all fine
+        if items is not None:
+            for i, item in enumerate(x):
+                problem = _check(item, items, root, f"{at}[{i}]", trusted)
+                if problem is not None:
+                    return problem
+    return None
+
+
+def _is_number_vector(spec: dict) -> bool:
+    """``spec`` is an array of plain numbers with only length bounds (a point)."""
+    return (spec.get("type") == "array" and spec.get("items") == {"type": "number"}
+            and set(spec) <= {"type", "items", "minItems", "maxItems", "description"})
+
+
+def _all_number_vectors(x: list, spec: dict) -> bool:
+    lo, hi = spec.get("minItems", 0), spec.get("maxItems", float("inf"))
+    number = _TYPES["number"]
+    return all(isinstance(p, list) and lo <= len(p) <= hi and all(number(v) for v in p) for p in x)
+
+
+def _short(x) -> str:
+    text = repr(x) if not isinstance(x, (dict, list)) else type(x).__name__
+    return text if len(text) <= 40 else text[:37] + "..."
 
 
 def _is_number(x) -> bool:

@@ -18,7 +18,7 @@ import threading
 
 from ..errors import SlicerInputError
 from . import evaluate, info, slicing
-from ._common import normalise_argv
+from ._common import normalise_argv, value_options
 
 #: the commands, in the order ``--help`` lists them
 COMMANDS = (info, slicing, evaluate)
@@ -52,7 +52,7 @@ def os_error_line(err: OSError) -> str:
 
 def main(argv=None) -> int:
     parser = build_parser()
-    argv = normalise_argv(list(sys.argv[1:] if argv is None else argv))
+    argv = normalise_argv(list(sys.argv[1:] if argv is None else argv), value_options(parser))
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING, stream=sys.stderr,
                         format="%(levelname)s %(name)s: %(message)s")
@@ -68,12 +68,12 @@ def main(argv=None) -> int:
         print(f"igl-slicer: error: {os_error_line(err)}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        print("igl-slicer: interrupted (SIGINT); no output was changed", file=sys.stderr)
+        print("igl-slicer: interrupted (SIGINT)", file=sys.stderr)
         return EXIT_SIGINT
     except SystemExit as err:
         if err.code != EXIT_SIGTERM:
             raise
-        print("igl-slicer: terminated (SIGTERM); no output was changed", file=sys.stderr)
+        print("igl-slicer: terminated (SIGTERM)", file=sys.stderr)
         return EXIT_SIGTERM
     finally:
         if old is not None:

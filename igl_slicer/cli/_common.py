@@ -21,9 +21,35 @@ from ..mesh import Mesh
 _SIGNED_AXIS = re.compile(r"^-[xyzXYZ]$")
 
 
-def normalise_argv(argv: list[str]) -> list[str]:
-    """``[..., "--axis", "-z", ...]`` -> ``[..., "--axis=-z", ...]``, so argparse does not read
-    ``-z`` as an option. Nothing else changes (``--`` ends the rewriting)."""
+def _is_negative_number(text: str) -> bool:
+    """``-1``, ``-1e5``, ``-inf``, ``-nan``: a value, not a flag (argparse knows only ``-1``/``-1.5``)."""
+    if not text.startswith("-"):
+        return False
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
+
+
+def value_options(parser: argparse.ArgumentParser) -> set[str]:
+    """The long options of ``parser`` and its sub-commands that take a value."""
+    out: set[str] = set()
+    stack = [parser]
+    while stack:
+        p = stack.pop()
+        for action in p._actions:
+            if isinstance(action, argparse._SubParsersAction):
+                stack.extend(action.choices.values())
+            elif action.option_strings and action.nargs != 0:
+                out.update(o for o in action.option_strings if o.startswith("--"))
+    return out
+
+
+def normalise_argv(argv: list[str], takes_value: set[str] | None = None) -> list[str]:
+    """Join an option and a value that looks like a flag: ``--axis -z`` -> ``--axis=-z``,
+    ``--layer-height -inf`` -> ``--layer-height=-inf`` (for the options in ``takes_value``),
+    so that argparse reads the value instead of an unknown option. ``--`` ends the rewriting."""
     out: list[str] = []
     i = 0
     while i < len(argv):
@@ -31,8 +57,10 @@ def normalise_argv(argv: list[str]) -> list[str]:
         if a == "--":
             out += argv[i:]
             break
-        if a == "--axis" and i + 1 < len(argv) and _SIGNED_AXIS.match(argv[i + 1]):
-            out.append(f"--axis={argv[i + 1]}")
+        nxt = argv[i + 1] if i + 1 < len(argv) else None
+        if nxt is not None and ((a == "--axis" and _SIGNED_AXIS.match(nxt))
+                                or (takes_value is not None and a in takes_value and _is_negative_number(nxt))):
+            out.append(f"{a}={nxt}")
             i += 2
             continue
         out.append(a)

@@ -8,7 +8,7 @@ import numpy as np
 
 from ..config import SliceConfig
 from ..slicer import Slicer
-from ._common import add_mesh_arguments, jsonable, load, parse_axis
+from ._common import add_mesh_arguments, finite_json, jsonable, load, parse_axis
 
 
 def add_parser(sub):
@@ -22,7 +22,7 @@ def run(args) -> int:
     mesh = load(args)
     info = Slicer(mesh, SliceConfig().replace(axis=parse_axis(args.axis))).describe()
     if args.json:
-        print(json.dumps(info, default=jsonable))
+        print(json.dumps(finite_json(info), default=jsonable, allow_nan=False))
     else:
         print_info(info)
     return 0

@@ -1,0 +1,446 @@
+"""Hostile input through the command line: nothing crashes, nothing lies, nothing is lost (issue 15).
+
+Every refusal is one line on stderr starting ``igl-slicer: error:`` and exit status 2, before any
+output is touched; an interrupted run exits 130 (SIGINT) or 143 (SIGTERM) with one line and leaves
+the complete old output set or the complete new one, never a temporary file.
+"""
+
+from __future__ import annotations
+
+import errno
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import jsonschema
+import numpy as np
+import pytest
+
+import igl_slicer
+from igl_slicer.cli import main
+from igl_slicer.cli._common import Outputs, json_bytes, normalise_argv
+from igl_slicer.config import SliceConfig
+from igl_slicer.errors import EmptyResultError, LayerCountError, OutputPathError
+from igl_slicer.examples import branch, example_path, tube
+from igl_slicer.levels import level_cap, tagas_levels
+from igl_slicer.mesh import Mesh
+from igl_slicer.slicer import check_layer_count, slice_mesh
+from igl_slicer.slices import schema
+
+SRC = Path(igl_slicer.__file__).parent
+ROOT = SRC.parent
+
+
+def one_error_line(capsys, *needles) -> str:
+    err = capsys.readouterr().err.strip()
+    lines = err.splitlines()
+    assert len(lines) == 1, err
+    assert lines[0].startswith("igl-slicer: error:"), err
+    for n in needles:
+        assert n in lines[0], (n, lines[0])
+    return lines[0]
+
+
+def leftovers(folder: Path) -> list[str]:
+    return sorted(p.name for p in folder.iterdir() if p.name.endswith((".igl-tmp", ".journal")))
+
+
+def write_obj(path: Path, V, F) -> Path:
+    with open(path, "w") as fh:
+        fh.writelines(f"v {float(x)!r} {float(y)!r} {float(z)!r}\n" for x, y, z in np.asarray(V, float))
+        fh.writelines(f"f {a + 1} {b + 1} {c + 1}\n" for a, b, c in np.asarray(F))
+    return path
+
+
+@pytest.fixture(scope="module")
+def tube_part():
+    s = tube(n_around=16)
+    return np.asarray(s.V, np.float64), np.asarray(s.F, np.int64)
+
+
+@pytest.fixture(scope="module")
+def files(tmp_path_factory, tube_part):
+    """A tube mesh, its slices file (sliced through the CLI), and a branch mesh."""
+    d = tmp_path_factory.mktemp("hostile_cli")
+    V, F = tube_part
+    mesh = write_obj(d / "tube.obj", V, F)
+    s = branch(target_vertices=2000)
+    other = write_obj(d / "branch.obj", s.V, s.F)
+    sl = d / "tube_slices.json"
+    assert main(["slice", str(mesh), "-q", "--samples", "40", "--layer-height", "30", "--out", str(sl)]) == 0
+    return {"dir": d, "mesh": mesh, "slices": sl, "other": other}
+
+
+# ----------------------------------------------------------------------------- 1. layer height
+@pytest.mark.parametrize("h", ["inf", "-inf", "nan", "0", "-1", "1e400"])
+def test_bad_layer_height_is_refused_before_anything_is_written(files, tmp_path, capsys, h):
+    out, pp = tmp_path / "s.json", tmp_path / "new.csv"
+    out.write_text("previous")
+    argv = ["slice", str(files["mesh"]), "-q", "--layer-height", h, "--out", str(out), "--printpoints", str(pp)]
+    assert main(argv) == 2
+    one_error_line(capsys, "layer_height")
+    assert out.read_text() == "previous" and not pp.exists() and leftovers(tmp_path) == []
+
+
+def test_no_writer_can_write_nan_or_infinity():
+    assert json_bytes({"a": float("nan"), "b": [np.float64("inf"), 1.5], "c": np.arange(2)}) == \
+        b'{\n "a": null,\n "b": [\n  null,\n  1.5\n ],\n "c": [\n  0,\n  1\n ]\n}\n'
+    # every json.dumps in the package refuses NaN/Infinity (the journal holds only file names)
+    for path in SRC.rglob("*.py"):
+        text = path.read_text()
+        for i, line in enumerate(text.splitlines()):
+            if "json.dumps(" in line and "allow_nan=False" not in line and not line.lstrip().startswith(('"', "#")):
+                assert path.name == "files.py" and "doc" in line, f"{path}:{i + 1}: {line.strip()}"
+
+
+def test_slice_outputs_land_together_or_not_at_all(files, tmp_path, capsys, monkeypatch):
+    """Disk full while writing the second output: both old files stay, no temp file, exit 2 naming it."""
+    out, pp = tmp_path / "s.json", tmp_path / "p.csv"
+    out.write_text("old json")
+    pp.write_text("old csv")
+    from igl_slicer.cli import slicing
+
+    def full(fh):
+        fh.write(b"partial")
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(slicing, "printpoints_bytes", lambda slices: full)
+    argv = ["slice", str(files["mesh"]), "-q", "--samples", "40", "--layer-height", "30",
+            "--out", str(out), "--printpoints", str(pp)]
+    assert main(argv) == 2
+    line = one_error_line(capsys, "No space left on device", str(pp))
+    assert ".igl-tmp" not in line
+    assert out.read_text() == "old json" and pp.read_text() == "old csv" and leftovers(tmp_path) == []
+    monkeypatch.undo()
+    assert main(argv) == 0
+    assert json.loads(out.read_text())["format"] == "igl_slicer.slices/1" and pp.read_text().startswith("layer,")
+
+
+def test_disk_full_on_fsync_is_exit_2_naming_the_users_path(files, tmp_path, capsys, monkeypatch):
+    import igl_slicer.files as files_module
+
+    def no_space(fd):
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    out = tmp_path / "s.json"
+    monkeypatch.setattr(files_module.os, "fsync", no_space)
+    argv = ["slice", str(files["mesh"]), "-q", "--samples", "40", "--layer-height", "30", "--out", str(out)]
+    assert main(argv) == 2
+    one_error_line(capsys, "No space left on device", str(out))
+    assert not out.exists() and leftovers(tmp_path) == []
+
+
+@pytest.mark.parametrize("target", ["/dev/full", "/dev/null", "{dir}", "-"])
+def test_refused_targets_fail_before_slicing(files, tmp_path, capsys, target):
+    t0 = time.perf_counter()
+    argv = ["slice", str(files["mesh"]), "-q", "--out", target.format(dir=tmp_path)]
+    assert main(argv) == 2
+    one_error_line(capsys)
+    assert time.perf_counter() - t0 < 5  # nothing was sliced (no timing assertion on the slicer itself)
+
+
+def test_outputs_helper_checks_targets(tmp_path):
+    o = Outputs()
+    o.expect(tmp_path / "a.json", None)
+    with pytest.raises(OutputPathError, match="side by side"):
+        o.expect(tmp_path / "sub" / "b.csv")
+    with pytest.raises(OutputPathError, match="standard output"):
+        o.expect("-")
+    o.add(tmp_path / "a.json", b"1")
+    o.add_json(tmp_path / "b.json", {"x": float("nan")})
+    o.add_text(tmp_path / "c.txt", "c")
+    o.add(None, b"skipped")
+    with pytest.raises(OutputPathError, match="twice"):
+        o.add(tmp_path / "a.json", b"2")
+    assert [p.name for p in o.commit()] == ["a.json", "b.json", "c.txt"]
+    assert json.loads((tmp_path / "b.json").read_text()) == {"x": None}
+
+
+# ----------------------------------------------------------------------------- 2. layer counts
+def test_part_in_other_units_is_refused_with_the_likely_cause(files, tmp_path, capsys):
+    out = tmp_path / "s.json"
+    assert main(["slice", str(files["mesh"]), "-q", "--units", "m", "--out", str(out)]) == 2
+    one_error_line(capsys, "mm tall", "pass --units mm", "--force")
+    assert main(["slice", str(files["mesh"]), "-q", "--units", "um", "--out", str(out)]) == 2
+    one_error_line(capsys, "fewer than 3", "pass --units mm")
+    assert not out.exists()
+
+
+def test_too_fine_a_layer_height_names_the_controller_cap(files, capsys):
+    assert main(["slice", str(files["mesh"]), "-q", "--layer-height", "0.001"]) == 2
+    one_error_line(capsys, "300 mm tall", "3e+05 layers", "--force")
+    assert main(["slice", str(files["mesh"]), "-q", "--layer-height", "0.01"]) == 2
+    one_error_line(capsys, "at most 10001", "levels.step_min")
+
+
+def test_layer_count_check_and_force(tube_part):
+    mesh = Mesh(*tube_part)
+    cfg = SliceConfig().replace(**{"levels.layer_height_mm": 0.01})
+    with pytest.raises(LayerCountError, match="at most 10001"):
+        check_layer_count(mesh, cfg)
+    (note,) = check_layer_count(mesh, cfg, force=True)
+    assert "sliced anyway" in note and "--force" not in note
+    assert check_layer_count(mesh, SliceConfig()) == []
+
+
+def test_controller_reports_its_cap():
+    cfg = SliceConfig().levels.replace(step_min=1e-3, step_max=0.2)
+    plan = tagas_levels(lambda tau: 1.0, 1e-6, 1.0, cfg)  # steps far below step_min: clamped
+    assert level_cap(cfg) == 1001 and level_cap(cfg) - 1 <= len(plan.tau) <= level_cap(cfg)
+    assert plan.clamped_steps > 900 and not plan.truncated
+    plan = tagas_levels(lambda tau: 1.0, 1e-6, 1.0, cfg, max_levels=50)
+    assert plan.truncated and len(plan.tau) == 50 and plan.to_dict()["truncated"] is True
+
+
+# ----------------------------------------------------------------------------- 3. empty results
+def test_min_length_beyond_every_curve_is_a_named_error(files, tmp_path, capsys):
+    cfg = tmp_path / "c.toml"
+    cfg.write_text("[curves]\nmin_length_mm = 1e9\n")
+    out = tmp_path / "s.json"
+    assert main(["slice", str(files["mesh"]), "-q", "--config", str(cfg), "--out", str(out)]) == 2
+    one_error_line(capsys, "0 curves", "min_length_mm")
+    assert not out.exists()
+    with pytest.raises(EmptyResultError):
+        slice_mesh(files["mesh"], config=SliceConfig.from_toml(cfg))
+
+
+def test_a_tiny_part_keeps_its_curves(tube_part):
+    """A part 1e-9 of the size with a layer height to match: the default length threshold follows."""
+    V, F = tube_part
+    small = slice_mesh(Mesh(V * 1e-9, F), layer_height_mm=30e-9)
+    big = slice_mesh(Mesh(V, F), layer_height_mm=30.0)
+    assert len(small.layers) == len(big.layers) and len(small.curves) == len(big.curves) > 0
+
+
+# ----------------------------------------------------------------------------- 5. repairs
+def test_slice_reports_and_records_repairs(tube_part, tmp_path, capsys):
+    V, F = tube_part
+    mesh = write_obj(tmp_path / "dup.obj", V, np.vstack([F, F[:3]]))  # three duplicate faces
+    out = tmp_path / "s.json"
+    assert main(["slice", str(mesh), "-q", "--samples", "40", "--layer-height", "30", "--out", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert "repaired 3 duplicate_faces" in printed and "repaired mesh" in printed
+    data = json.loads(out.read_text())
+    jsonschema.validate(data, schema())
+    assert data["mesh"]["repairs"] == {"duplicate_faces": 3} and "repairs" in data["mesh"]["note"]
+    assert data["mesh"]["faces"] == len(F)
+
+
+def test_clean_slice_records_no_repairs(files):
+    data = json.loads(files["slices"].read_text())
+    assert data["mesh"]["repairs"] == {} and "note" not in data["mesh"]
+
+
+# ----------------------------------------------------------------------------- 8. flags
+def test_signed_axis_is_accepted_as_a_value(files, capsys):
+    assert normalise_argv(["info", "m.obj", "--axis", "-z", "-v"]) == ["info", "m.obj", "--axis=-z", "-v"]
+    assert normalise_argv(["info", "--", "--axis", "-z"]) == ["info", "--", "--axis", "-z"]
+    assert normalise_argv(["--axis", "-q"]) == ["--axis", "-q"]
+    assert main(["info", str(files["mesh"]), "--axis", "-z", "--json"]) == 0
+    info = json.loads(capsys.readouterr().out)
+    assert info["vertices"] > 0
+
+
+def test_weld_tolerance_reaches_the_loader(files, tube_part, tmp_path, capsys):
+    V, F = tube_part
+    # split the tube along one seam: duplicate the vertices of one column, 1e-6 apart
+    col = np.flatnonzero((np.abs(np.arctan2(V[:, 1], V[:, 0])) < 1e-9) & (V[:, 0] > 0))
+    assert col.size
+    V2 = np.vstack([V, V[col] + [0.0, 1e-6, 0.0]])
+    remap = {int(v): len(V) + k for k, v in enumerate(col)}
+    cen = V[F].mean(axis=1)
+    F2 = F.copy()
+    for j in np.flatnonzero(cen[:, 1] > 0):  # faces on one side of the seam use the copies
+        F2[j] = [remap.get(int(v), int(v)) for v in F[j]]
+    seam = write_obj(tmp_path / "seam.obj", V2, F2)
+    assert main(["info", str(seam), "--json"]) == 2
+    one_error_line(capsys, "weld")
+    assert main(["info", str(seam), "--json", "--weld-tolerance", "1e-3"]) == 0
+    assert json.loads(capsys.readouterr().out)["repairs"]["merged_close_vertices"] == col.size
+    assert main(["info", str(files["mesh"]), "--weld-tolerance", "-1"]) == 2
+    one_error_line(capsys, "weld")
+    assert main(["evaluate", str(files["slices"]), str(files["mesh"]), "--weld-tolerance", "1e-9"]) == 0
+
+
+# ----------------------------------------------------------------------------- 4. evaluate
+def _layers_only(data, normals: bool):
+    return {"layers": [{"curves": [{"points": c["points"], **({"normals": c["normals"]} if normals else {})}
+                                   for c in layer["curves"]]} for layer in data["layers"]]}
+
+
+MALFORMED = {
+    "layers an object": {"layers": {}},
+    "layers a list of numbers": {"layers": [5]},
+    "a layer without curves": {"layers": [{"index": 0}]},
+    "curves a string": {"layers": [{"curves": "none"}]},
+    "a curve without points": {"layers": [{"curves": [{"normals": [[0, 0, 1], [0, 0, 1]]}]}]},
+    "points as strings": {"layers": [{"curves": [{"points": [["0", "0", "0"], ["1", "0", "0"]]}]}]},
+    "ragged points": {"layers": [{"curves": [{"points": [[0, 0, 0], [1, 0], [1, 1, 1]]}]}]},
+    "one point": {"layers": [{"curves": [{"points": [[0, 0, 0]]}]}]},
+    "points null": {"layers": [{"curves": [{"points": None}]}]},
+    "normals short": {"layers": [{"curves": [{"points": [[0, 0, 0], [1, 0, 0]], "normals": [[0, 0, 1]]}]}]},
+    "normals as booleans": {"layers": [{"curves": [{"points": [[0, 0, 0], [1, 0, 0]],
+                                                   "normals": [[True, 0, 0], [0, 0, 1]]}]}]},
+    "closed a string": {"layers": [{"curves": [{"points": [[0, 0, 0], [1, 0, 0]], "closed": "yes"}]}]},
+    "negative face": {"layers": [{"curves": [{"points": [[0, 0, 0], [1, 0, 0]], "faces": [-1, 0]}]}]},
+    "level a string": {"layers": [{"level": "x", "curves": []}]},
+    "partial a number": {"layers": [{"partial": 1, "curves": []}]},
+    "units a number": {"units": 5, "layers": []},
+    "unknown units": {"units": "furlong", "layers": [{"curves": [[[0, 0, 0], [1, 0, 0]]]}]},
+    "layer height negative": {"layer_height": -1, "layers": []},
+    "axis zero": {"axis": [0, 0, 0], "layers": []},
+    "another format": {"format": "other/1", "layers": []},
+    "a top-level list": [],
+    "no layers at all": {"layers": []},
+    "layers without curves": {"layers": [{"curves": []}, {"curves": []}]},
+    "igl file missing its keys": {"format": "igl_slicer.slices/1", "layers": []},
+    "coordinates beyond floats": {"layers": [{"curves": [{"points": [[0, 0, 1e308], [0, 0, -1e308]]}]}]},
+}
+RAW = {
+    "NaN literal": '{"layers": [{"curves": [{"points": [[NaN, 0, 0], [1, 0, 0]]}]}]}',
+    "Infinity literal": '{"layers": [{"curves": [{"points": [[Infinity, 0, 0], [1, 0, 0]]}]}]}',
+    "truncated": '{"layers": [{"curves": [{"points": [[0, 0',
+    "empty file": "",
+    "binary": "\x00\x01\x02\xff",
+    "deeply nested": "[" * 100_000 + "]" * 100_000,
+}
+
+
+@pytest.mark.parametrize("name", sorted(MALFORMED) + sorted(RAW))
+def test_evaluate_never_crashes_on_a_malformed_slices_file(files, tmp_path, capsys, name):
+    path = tmp_path / "bad.json"
+    if name in RAW:
+        path.write_bytes(RAW[name].encode("utf-8", errors="surrogateescape") if name != "binary" else b"\x00\x01\xff")
+    else:
+        path.write_text(json.dumps(MALFORMED[name]))
+    assert main(["evaluate", str(path), str(files["mesh"])]) == 2
+    one_error_line(capsys)
+
+
+@pytest.mark.parametrize("what", ["missing", "directory"])
+def test_evaluate_on_a_missing_slices_file(files, tmp_path, capsys, what):
+    path = tmp_path / "nope.json"
+    if what == "directory":
+        path.mkdir()
+    assert main(["evaluate", str(path), str(files["mesh"])]) == 2
+    one_error_line(capsys)
+
+
+def test_evaluate_refuses_another_part(files, capsys):
+    assert main(["evaluate", str(files["slices"]), str(files["other"])]) == 2
+    one_error_line(capsys, "do not lie on", "--force")
+
+
+def test_evaluate_refuses_the_part_moved(files, tube_part, tmp_path, capsys):
+    V, F = tube_part
+    moved = write_obj(tmp_path / "moved.obj", V + [500.0, 0.0, 0.0], F)
+    assert main(["evaluate", str(files["slices"]), str(moved)]) == 2
+    one_error_line(capsys, "do not lie on", "moved")
+    assert main(["evaluate", str(files["slices"]), str(moved), "--force"]) == 0
+    err = capsys.readouterr().err
+    assert "igl-slicer: warning:" in err and "evaluated anyway" in err
+
+
+def test_evaluate_warns_on_a_reexported_mesh(files, tube_part, tmp_path, capsys):
+    V, F = tube_part
+    rng = np.random.default_rng(0)
+    perm = rng.permutation(len(V))
+    inv = np.argsort(perm)
+    again = write_obj(tmp_path / "reexported.obj", V[perm], inv[F])
+    assert main(["evaluate", str(files["slices"]), str(again)]) == 0
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "re-exported" in err[0]
+
+
+def test_evaluate_on_its_own_mesh_is_silent(files, capsys):
+    assert main(["evaluate", str(files["slices"]), str(files["mesh"])]) == 0
+    captured = capsys.readouterr()
+    assert captured.err == "" and "conformance" in captured.out
+
+
+@pytest.mark.parametrize("normals", [True, False])
+def test_evaluate_judges_layers_from_another_slicer(files, tmp_path, capsys, normals):
+    data = json.loads(files["slices"].read_text())
+    path = tmp_path / "other_slicer.json"
+    path.write_text(json.dumps(_layers_only(data, normals)))
+    out = tmp_path / "e.json"
+    assert main(["evaluate", str(path), str(files["mesh"]), "--layer-height", "30", "--json", str(out)]) == 0
+    captured = capsys.readouterr()
+    assert captured.err == ""
+    ours = tmp_path / "ours.json"
+    assert main(["evaluate", str(files["slices"]), str(files["mesh"]), "--json", str(ours)]) == 0
+    a, b = json.loads(out.read_text()), json.loads(ours.read_text())
+    assert a["conformance"] == b["conformance"]
+    assert "NaN" not in out.read_text() and "Infinity" not in out.read_text()
+
+
+def test_evaluate_json_to_stdout(files, capsys):
+    assert main(["evaluate", str(files["slices"]), str(files["mesh"]), "--json", "-"]) == 0
+    out = capsys.readouterr().out
+    assert json.loads(out[out.index("{"):])["conformance"] is not None
+
+
+def test_evaluate_rejects_a_bad_layer_height(files, capsys):
+    for h in ("inf", "nan", "0", "-2"):
+        assert main(["evaluate", str(files["slices"]), str(files["mesh"]), "--layer-height", h]) == 2
+        one_error_line(capsys, "layer")
+
+
+# ----------------------------------------------------------------------------- 6. signals
+def _run_and_signal(argv, sig, trigger: str, delay: float, cwd: Path):
+    """Start the CLI (-v, so progress lines show it is running), send ``sig`` ``delay`` s after the
+    first stderr line containing ``trigger``; return (exit code, stderr lines that are not log lines)."""
+    env = {**os.environ, "PYTHONPATH": str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", "")}
+    proc = subprocess.Popen([sys.executable, "-m", "igl_slicer.cli", "-v", *argv], cwd=cwd, env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    lines = []
+    deadline = time.monotonic() + 120
+    try:
+        for line in proc.stderr:
+            lines.append(line.rstrip("\n"))
+            if trigger in line:
+                time.sleep(delay)
+                proc.send_signal(sig)
+                break
+            assert time.monotonic() < deadline, "the CLI did not get going"
+        rest = proc.communicate(timeout=120)[1]
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    lines += rest.splitlines()
+    return proc.returncode, [ln for ln in lines if not ln.startswith(("INFO ", "DEBUG "))]
+
+
+@pytest.mark.skipif(not example_path().exists(), reason="the shipped example is not built")
+@pytest.mark.skipif(sys.platform == "win32", reason="POSIX signals")
+@pytest.mark.parametrize(
+    "sig, trigger, delay",
+    [
+        (signal.SIGINT, "INFO", 0.0),  # while loading
+        (signal.SIGTERM, "INFO", 0.0),
+        (signal.SIGINT, "sliced", 0.0),  # while writing the set
+        (signal.SIGTERM, "sliced", 0.05),
+        (signal.SIGINT, "INFO", 1.0),  # while slicing
+    ],
+)
+def test_signals_exit_cleanly_and_keep_a_whole_output_set(tmp_path, sig, trigger, delay):
+    out, pp = tmp_path / "s.json", tmp_path / "p.csv"
+    out.write_text("old json")
+    pp.write_text("old csv")
+    code, err = _run_and_signal(["slice", "-q", "--out", str(out), "--printpoints", str(pp)], sig, trigger,
+                                delay, tmp_path)
+    assert "Traceback" not in "\n".join(err)
+    if code == 0:  # the signal came after the commit began: the new set is complete
+        assert json.loads(out.read_text())["format"] == "igl_slicer.slices/1"
+        assert pp.read_text().startswith("layer,")
+    else:
+        assert code == {signal.SIGINT: 130, signal.SIGTERM: 143}[sig], err
+        assert len(err) == 1 and err[0].startswith("igl-slicer:"), err
+        pair = (out.read_text()[:9], pp.read_text()[:7])
+        assert pair in {("old json", "old csv"), ('{"format"', "layer,c")}, pair
+    assert leftovers(tmp_path) == []
