@@ -26,6 +26,9 @@ from .model import Curve, Layer, Slices
 
 FORMAT = "igl_slicer.slices/1"
 
+#: largest accepted coordinate (as for meshes, igl_slicer.intake.MAX_COORDINATE)
+MAX_COORDINATE = 1e15
+
 __all__ = ["FORMAT", "read_slices", "schema", "slices_from_dict", "slices_json", "slices_to_dict", "write_slices"]
 
 
@@ -208,6 +211,9 @@ def _vec3(value, at: str, name: str) -> np.ndarray:
         raise SlicesFileError(f"{at}: '{name}' has {len(A)} point(s); a curve needs at least 2")
     if not np.isfinite(A).all():
         raise SlicesFileError(f"{at}: '{name}' has non-finite values")
+    if np.abs(A).max() > MAX_COORDINATE:
+        raise SlicesFileError(f"{at}: '{name}' has values beyond {MAX_COORDINATE:g}, where lengths overflow or "
+                              "lose all precision; check the units")
     return A
 
 

@@ -310,6 +310,7 @@ RAW = {
 }
 
 
+@pytest.mark.filterwarnings("error::RuntimeWarning")  # a numpy warning would be a second stderr line
 @pytest.mark.parametrize("name", sorted(MALFORMED) + sorted(RAW))
 def test_evaluate_never_crashes_on_a_malformed_slices_file(files, tmp_path, capsys, name):
     path = tmp_path / "bad.json"
@@ -318,6 +319,15 @@ def test_evaluate_never_crashes_on_a_malformed_slices_file(files, tmp_path, caps
     else:
         path.write_text(json.dumps(MALFORMED[name]))
     assert main(["evaluate", str(path), str(files["mesh"])]) == 2
+    one_error_line(capsys)
+
+
+@pytest.mark.filterwarnings("error::RuntimeWarning")
+@pytest.mark.parametrize("name", ["no layers at all", "layers without curves", "a layer without curves"])
+def test_evaluate_never_reports_success_on_no_curves(files, tmp_path, capsys, name):
+    path = tmp_path / "empty.json"
+    path.write_text(json.dumps(MALFORMED[name]))
+    assert main(["evaluate", str(path), str(files["mesh"]), "--layer-height", "30"]) == 2
     one_error_line(capsys)
 
 

@@ -66,3 +66,104 @@ def test_bad_slices_files(tmp_path, content, match):
         read_slices(p)
     with pytest.raises(SlicesFileError, match="does not exist"):
         read_slices(tmp_path / "missing.json")
+
+
+# ---------------------------------------------------------------------------- reader == schema
+# igl_slicer files (with "format") are checked against the shipped schema on read, by hand
+# (igl_slicer.slices.schema_problem; jsonschema stays a test dependency). On these mutations of a
+# real file the reader accepts exactly what jsonschema accepts. Rules the schema cannot state
+# (one normal per point, finite numbers, a curve of distinct points) only the reader enforces.
+def _set(path, value):
+    def mutate(d):
+        node = d
+        for k in path[:-1]:
+            node = node[k]
+        node[path[-1]] = value
+    return mutate
+
+
+def _drop(path):
+    def mutate(d):
+        node = d
+        for k in path[:-1]:
+            node = node[k]
+        del node[path[-1]]
+    return mutate
+
+
+C0 = ("layers", 0, "curves", 0)
+MUTATIONS = {
+    "unchanged": lambda d: None,
+    "units unknown": _set(("units",), "furlong"),
+    "units cm": _set(("units",), "cm"),
+    "method unknown": _set(("method",), "magic"),
+    "backend unknown": _set(("geodesic_backend",), "fast"),
+    "layer height zero": _set(("layer_height",), 0),
+    "layer height a string": _set(("layer_height",), "15"),
+    "no method": _drop(("method",)),
+    "no config": _drop(("config",)),
+    "no mesh": _drop(("mesh",)),
+    "config a list": _set(("config",), []),
+    "mesh a string": _set(("mesh",), "tube"),
+    "mesh vertices negative": _set(("mesh", "vertices"), -1),
+    "mesh fingerprint a number": _set(("mesh", "fingerprint"), 5),
+    "mesh bbox short": _set(("mesh", "bbox"), [[0, 0, 0]]),
+    "mesh repairs a list": _set(("mesh", "repairs"), []),
+    "mesh repairs counted": _set(("mesh", "repairs"), {"duplicate_faces": 2}),
+    "axis of two": _set(("axis",), [0, 1]),
+    "level above 1": _set(("layers", 0, "level"), 1.5),
+    "level negative": _set(("layers", 0, "level"), -0.1),
+    "index negative": _set(("layers", 0, "index"), -1),
+    "index a float": _set(("layers", 0, "index"), 0.5),
+    "no index": _drop(("layers", 0, "index")),
+    "no partial": _drop(("layers", 0, "partial")),
+    "partial a number": _set(("layers", 0, "partial"), 0),
+    "closed missing": _drop((*C0, "closed")),
+    "normals missing": _drop((*C0, "normals")),
+    "normals null": _set((*C0, "normals"), None),
+    "component negative": _set((*C0, "component"), -2),
+    "component a float": _set((*C0, "component"), 1.5),
+    "faces negative": _set((*C0, "faces"), [-1] * 2),
+    "point of two numbers": _set((*C0, "points", 0), [1.0, 2.0]),
+    "point of four numbers": _set((*C0, "points", 1), [1.0, 2.0, 3.0, 4.0]),
+    "point a string": _set((*C0, "points", 2, 0), "1"),
+    "points empty": _set((*C0, "points"), []),
+    "summary a list": _set(("summary",), []),
+    "layers an object": _set(("layers",), {}),
+    "format other": _set(("format",), "igl_slicer.slices/2"),
+}
+
+
+@pytest.mark.parametrize("name", sorted(MUTATIONS))
+def test_reader_accepts_exactly_what_the_schema_accepts(result, tmp_path, name):
+    data = json.loads(result.save(tmp_path / "s.json").read_text())
+    MUTATIONS[name](data)
+    path = tmp_path / "m.json"
+    path.write_text(json.dumps(data))
+    try:
+        jsonschema.validate(data, schema())
+        schema_ok = True
+    except jsonschema.ValidationError:
+        schema_ok = False
+    try:
+        read_slices(path)
+        reader_ok = True
+    except SlicesFileError:
+        reader_ok = False
+    assert reader_ok == schema_ok, name
+
+
+def test_schema_check_names_the_place(result, tmp_path):
+    data = json.loads(result.save(tmp_path / "s.json").read_text())
+    data["layers"][1]["curves"][0]["component"] = -3
+    path = tmp_path / "m.json"
+    path.write_text(json.dumps(data))
+    with pytest.raises(SlicesFileError, match=r"layers\[1\]\.curves\[0\]\.component: must be >= 0"):
+        read_slices(path)
+
+
+def test_files_of_other_slicers_need_only_points(tmp_path):
+    path = tmp_path / "other.json"
+    path.write_text(json.dumps({"layers": [{"curves": [{"points": [[0, 0, 0], [1, 0, 0], [1, 1, 0]]}]}]}))
+    s = read_slices(path)
+    assert len(s.layers) == 1 and s.units == "mm" and s.mesh is None

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import sys
 
-from ..errors import ConfigError
+from ..errors import ConfigError, SlicesFileError
 from ..files import recover
 from ..intake import load_mesh
 from ..metrics import check_pairing, evaluate, format_table
@@ -42,6 +42,10 @@ def run(args) -> int:
         h = args.layer_height
         if not (h == h and abs(h) != float("inf") and h > 0):
             raise ConfigError(f"--layer-height must be a positive finite number of mm, got {h!r}")
+    if not slices.curves:
+        raise SlicesFileError(f"{args.slices!r} has {len(slices.layers)} layer(s) but no curves: nothing to evaluate")
+    if args.layer_height is None and not slices.layer_height_mm == slices.layer_height_mm:  # NaN: not in the file
+        raise ConfigError(f"{args.slices!r} does not give its layer height; pass --layer-height (mm)")
     mesh = load_mesh(args.mesh, units=units, weld_tolerance=args.weld_tolerance)
     axis = parse_axis(args.axis) if args.axis is not None else None
     for note in check_pairing(slices, mesh, args.layer_height, force=args.force):
