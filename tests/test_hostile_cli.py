@@ -170,6 +170,21 @@ def test_part_in_other_units_is_refused_with_the_likely_cause(files, tmp_path, c
     assert not out.exists()
 
 
+def test_a_part_in_metres_without_units_is_refused(tube_part, tmp_path, capsys):
+    V, F = tube_part
+    metres = write_obj(tmp_path / "tube_m.obj", V / 1000.0, F)  # 0.3 units tall: metres, read as mm
+    assert main(["slice", str(metres), "-q", "--out", str(tmp_path / "s.json")]) == 2
+    one_error_line(capsys, "0.3 mm tall", "pass --units m")
+    assert main(["slice", str(metres), "-q", "--units", "m", "--samples", "40", "--layer-height", "30",
+                 "--out", str(tmp_path / "s.json")]) == 0
+
+
+def test_a_part_1e9_times_too_large_is_refused(tube_part):
+    V, F = tube_part
+    with pytest.raises(LayerCountError, match=r"3e\+11 mm tall.*more than 1e\+05.*check the units"):
+        check_layer_count(Mesh(V * 1e9, F), SliceConfig())
+
+
 def test_too_fine_a_layer_height_names_the_controller_cap(files, capsys):
     assert main(["slice", str(files["mesh"]), "-q", "--layer-height", "0.001"]) == 2
     one_error_line(capsys, "300 mm tall", "3e+05 layers", "--force")
@@ -436,6 +451,8 @@ def _run_and_signal(argv, sig, trigger: str, delay: float, cwd: Path):
         (signal.SIGINT, "sliced", 0.0),  # while writing the set
         (signal.SIGTERM, "sliced", 0.05),
         (signal.SIGINT, "INFO", 1.0),  # while slicing
+        (signal.SIGTERM, "sliced", 1.0),  # late: while writing or committing, or after
+        (signal.SIGINT, "sliced", 2.5),
     ],
 )
 def test_signals_exit_cleanly_and_keep_a_whole_output_set(tmp_path, sig, trigger, delay):
