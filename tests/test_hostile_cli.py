@@ -134,13 +134,20 @@ def test_disk_full_on_fsync_is_exit_2_naming_the_users_path(files, tmp_path, cap
     assert not out.exists() and leftovers(tmp_path) == []
 
 
-@pytest.mark.parametrize("target", ["/dev/full", "/dev/null", "{dir}", "-"])
+@pytest.mark.parametrize("target", ["/dev/full", "/dev/null", "{dir}", "- --printpoints {dir}/p.csv"])
 def test_refused_targets_fail_before_slicing(files, tmp_path, capsys, target):
     t0 = time.perf_counter()
-    argv = ["slice", str(files["mesh"]), "-q", "--out", target.format(dir=tmp_path)]
+    argv = ["slice", str(files["mesh"]), "-q", "--out", *target.format(dir=tmp_path).split()]
     assert main(argv) == 2
     one_error_line(capsys)
     assert time.perf_counter() - t0 < 5  # nothing was sliced (no timing assertion on the slicer itself)
+
+
+def test_slices_to_standard_output_alone(files, capsys):
+    argv = ["slice", str(files["mesh"]), "-q", "--samples", "40", "--layer-height", "30", "--out", "-"]
+    assert main(argv) == 0
+    captured = capsys.readouterr()
+    assert json.loads(captured.out)["format"] == "igl_slicer.slices/1" and "wrote -" in captured.err
 
 
 def test_outputs_helper_checks_targets(tmp_path):
@@ -150,6 +157,10 @@ def test_outputs_helper_checks_targets(tmp_path):
         o.expect(tmp_path / "sub" / "b.csv")
     with pytest.raises(OutputPathError, match="standard output"):
         o.expect("-")
+    alone = Outputs()
+    alone.expect("-")
+    with pytest.raises(OutputPathError, match="standard output"):
+        alone.expect(tmp_path / "a.json")
     o.add(tmp_path / "a.json", b"1")
     o.add_json(tmp_path / "b.json", {"x": float("nan")})
     o.add_text(tmp_path / "c.txt", "c")

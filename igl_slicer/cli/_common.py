@@ -13,7 +13,7 @@ import numpy as np
 from ..config import SliceConfig, cli_options
 from ..errors import ConfigError, OutputPathError
 from ..examples import example_path
-from ..files import STDOUT, OutputSet, Writer, recover, resolve_target
+from ..files import STDOUT, OutputSet, Writer, atomic_write_bytes, recover, resolve_target
 from ..intake import load_mesh
 from ..mesh import Mesh
 
@@ -177,8 +177,8 @@ class Outputs:
 
     Every target lives in one folder (an :class:`OutputSet` rule; a target elsewhere is an
     :class:`~igl_slicer.errors.OutputPathError` naming both). ``None`` paths are skipped, so an
-    optional flag can be passed as is. ``-`` (standard output) is refused: it cannot be part of an
-    all-or-nothing set.
+    optional flag can be passed as is. ``-`` (standard output) is refused with other outputs: it cannot be part of an
+    all-or-nothing set, unless it is the run's only output (then it is written directly).
     """
 
     def __init__(self) -> None:
@@ -192,16 +192,20 @@ class Outputs:
             if path is not None:
                 self._target(path)
 
-    def _target(self, path) -> Path:
+    def _target(self, path) -> Path | str:
         user = str(path)
-        if user == STDOUT:
-            raise OutputPathError("this command writes its files together; '-' (standard output) cannot be one "
-                                  "of them: give a file path")
+        if user == STDOUT or STDOUT in self._targets.values():
+            if self._targets and set(self._targets.values()) != {user}:
+                raise OutputPathError("'-' (standard output) can only be the one output of a run: its files are "
+                                      "installed together, and standard output cannot wait for the others; give "
+                                      "file paths")
+            self._targets[STDOUT] = STDOUT
+            return STDOUT
         target = resolve_target(user)
         other = self._targets.get(target)
         if other is not None and other != user:
             raise OutputPathError(f"{user} and {other} are the same file; give each output its own path")
-        folders = {t.parent for t in self._targets}
+        folders = {t.parent for t in self._targets if t != STDOUT}
         if folders and target.parent not in folders:
             (home,) = folders
             raise OutputPathError(f"{user}: the outputs of one run are written side by side, in {home}, "
@@ -236,6 +240,9 @@ class Outputs:
     def commit(self) -> list[Path]:
         """Write every collected output through one :class:`OutputSet`; return the targets."""
         if not self._items:
+            return []
+        if self._items[0][0] == STDOUT:  # the only output (see _target)
+            atomic_write_bytes(STDOUT, self._items[0][1])
             return []
         folder = next(iter(self._targets)).parent
         with OutputSet(folder) as out:

@@ -53,11 +53,12 @@ def run(args) -> int:
     out = Path(args.out) if args.out else default_out(args)
     outputs = Outputs()
     outputs.expect(out, args.printpoints)  # refused targets fail before slicing; recovers their folder
+    say = sys.stderr if str(out) == "-" else sys.stdout  # the slices JSON may go to standard output
     mesh = load(args)
     repairs = mesh_record(mesh)["repairs"]
     if repairs:
         print(f"{mesh.name}: intake repaired {', '.join(f'{v} {k}' for k, v in repairs.items())}; "
-              "counts and face indices in the output refer to the repaired mesh")
+              "counts and face indices in the output refer to the repaired mesh", file=say)
     bar = tqdm(total=1.0, desc="layers", unit="field", file=sys.stderr, disable=args.quiet,
                bar_format="{l_bar}{bar}| tau {n:.3f}/1 [{elapsed}]")
 
@@ -75,7 +76,7 @@ def run(args) -> int:
     s = result.summary()
     print(f"{mesh.name}: {s['layers']} layers, {s['curves']} curves "
           f"({s['closed_fraction']:.1%} closed, {s['open_curves']} open), {s['saddles']} saddles, "
-          f"path {s['path_length']:.1f} {mesh.units}")
-    print("time per stage: " + ", ".join(f"{k} {v:.2f} s" for k, v in s["timings_s"].items()))
-    print("wrote " + " and ".join(outputs.paths))
+          f"path {s['path_length']:.1f} {mesh.units}", file=say)
+    print("time per stage: " + ", ".join(f"{k} {v:.2f} s" for k, v in s["timings_s"].items()), file=say)
+    print("wrote " + " and ".join(outputs.paths), file=say)
     return 0
