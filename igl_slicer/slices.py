@@ -137,7 +137,7 @@ def slices_from_dict(data, where: str = "the slices") -> Slices:
     out = []
     for k, layer in enumerate(layers):
         out.append(_layer(layer, k, where))
-    if "format" in data:  # an igl_slicer file: it must follow the shipped schema in full
+    if is_igl_slicer_file(data):  # written by igl-slicer slice: it must follow the shipped schema in full
         problem = schema_problem(data, vectors_checked=True)
         if problem is not None:
             raise SlicesFileError(f"{where} does not follow the {FORMAT} schema: {problem}")
@@ -218,13 +218,21 @@ def _vec3(value, at: str, name: str) -> np.ndarray:
 
 
 # ====================================================================== schema check
+def is_igl_slicer_file(data: dict) -> bool:
+    """A file written by igl_slicer: it declares ``format`` and carries the writer's record of the
+    run (``config`` or ``mesh``). Such a file is checked against the shipped schema in full; other
+    files (from other slicers, or assembled by hand with only some of the keys) need only the
+    structure described in the module docstring."""
+    return "format" in data and ("config" in data or "mesh" in data)
+
+
 def schema_problem(data, spec: dict | None = None, *, vectors_checked: bool = False) -> str | None:
     """The first way ``data`` breaks the shipped schema (``'layers[2].curves[0].closed: ...'``), or None.
 
     A small validator for the keywords the schema uses (``type``, ``const``, ``enum``,
     ``required``, ``properties``, ``items``, ``minItems``, ``maxItems``, ``minimum``,
     ``maximum``, ``exclusiveMinimum``, local ``$ref``), so reading needs no ``jsonschema``
-    (a test checks that both accept the same files). Runs on files that declare ``format``.
+    (a test checks that both accept the same files). Runs on :func:`is_igl_slicer_file` files.
     ``vectors_checked``: the arrays of number triples (points, normals) were checked already (the
     reader does, with the same rule), so they are not walked again.
     """

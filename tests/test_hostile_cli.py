@@ -323,7 +323,7 @@ MALFORMED = {
     "a top-level list": [],
     "no layers at all": {"layers": []},
     "layers without curves": {"layers": [{"curves": []}, {"curves": []}]},
-    "igl file missing its keys": {"format": "igl_slicer.slices/1", "layers": []},
+    "igl file missing its keys": {"format": "igl_slicer.slices/1", "config": {}, "layers": []},
     "coordinates beyond floats": {"layers": [{"curves": [{"points": [[0, 0, 1e308], [0, 0, -1e308]]}]}]},
 }
 RAW = {

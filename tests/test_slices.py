@@ -69,7 +69,7 @@ def test_bad_slices_files(tmp_path, content, match):
 
 
 # ---------------------------------------------------------------------------- reader == schema
-# igl_slicer files (with "format") are checked against the shipped schema on read, by hand
+# igl_slicer files (with "format" and the writer's "config" or "mesh") are checked against the shipped schema on read, by hand
 # (igl_slicer.slices.schema_problem; jsonschema stays a test dependency). On these mutations of a
 # real file the reader accepts exactly what jsonschema accepts. Rules the schema cannot state
 # (one normal per point, finite numbers, a curve of distinct points) only the reader enforces.
@@ -103,6 +103,8 @@ MUTATIONS = {
     "no method": _drop(("method",)),
     "no config": _drop(("config",)),
     "no mesh": _drop(("mesh",)),
+    "no mesh nor config, no partial (hand-made: lenient)": lambda d: [d.pop("mesh"), d.pop("config"),
+                                                                      d["layers"][0].pop("partial")],
     "config a list": _set(("config",), []),
     "mesh a string": _set(("mesh",), "tube"),
     "mesh vertices negative": _set(("mesh", "vertices"), -1),
@@ -150,7 +152,10 @@ def test_reader_accepts_exactly_what_the_schema_accepts(result, tmp_path, name):
         reader_ok = True
     except SlicesFileError:
         reader_ok = False
-    assert reader_ok == schema_ok, name
+    if "lenient" in name:  # not an igl_slicer file: the structure is enough
+        assert reader_ok and not schema_ok
+    else:
+        assert reader_ok == schema_ok, name
 
 
 def test_schema_check_names_the_place(result, tmp_path):
