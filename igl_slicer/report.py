@@ -717,10 +717,19 @@ def plot(
     return fig
 
 
-def _save_png(fig, path) -> Path:
+def _png(fig) -> bytes:
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=fig.dpi, metadata={"Software": None})
-    return atomic_write_bytes(path, buf.getvalue())
+    return buf.getvalue()
+
+
+def _save_png(fig, path) -> Path:
+    return atomic_write_bytes(path, _png(fig))
+
+
+def png_bytes(slices, mesh: Mesh, **options) -> bytes:
+    """:func:`plot` as PNG bytes (for a set of outputs written together); options as :func:`plot`."""
+    return _png(plot(slices, mesh, **options))
 
 
 def write_png(slices, mesh: Mesh, path: str | Path, **options) -> Path:

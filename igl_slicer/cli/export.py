@@ -5,7 +5,7 @@ from __future__ import annotations
 from ..errors import ConfigError
 from ..intake import load_mesh
 from ..slices import read_slices
-from ._common import add_export_arguments, wants_export, write_exports
+from ._common import Outputs, add_export_arguments, collect_exports, export_targets, wants_export
 
 
 def add_parser(sub):
@@ -24,7 +24,10 @@ def run(args) -> int:
     units = args.units if args.units is not None else slices.units
     if units != slices.units:
         raise ConfigError(f"{args.slices!r} is in {slices.units!r} but --units says {units!r}; omit --units")
+    outputs = Outputs()
+    outputs.expect(*export_targets(args))  # refused targets fail before any work
     mesh = load_mesh(args.mesh, units=units) if args.mesh else None
-    for path in write_exports(slices, mesh, args):
-        print(f"wrote {path}")
+    collect_exports(slices, mesh, args, outputs)
+    outputs.commit()
+    print("wrote " + ", ".join(outputs.paths))
     return 0

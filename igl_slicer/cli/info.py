@@ -8,7 +8,7 @@ import numpy as np
 
 from ..config import SliceConfig
 from ..slicer import Slicer
-from ._common import add_boundary_arguments, add_mesh_arguments, boundary_changes, jsonable, load, parse_axis
+from ._common import add_boundary_arguments, add_mesh_arguments, boundary_changes, finite_json, jsonable, load, parse_axis
 
 
 def add_parser(sub):
@@ -24,7 +24,7 @@ def run(args) -> int:
     cfg = SliceConfig().replace(axis=parse_axis(args.axis), **boundary_changes(args))
     info = Slicer(mesh, cfg).describe()
     if args.json:
-        print(json.dumps(info, default=jsonable))
+        print(json.dumps(finite_json(info), default=jsonable, allow_nan=False))
     else:
         print_info(info)
     return 0

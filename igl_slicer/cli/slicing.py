@@ -7,9 +7,12 @@ from pathlib import Path
 
 from tqdm import tqdm
 
-from ..report import require_matplotlib, require_plotly
-from ..slicer import Slicer
-from ._common import add_export_arguments, add_mesh_arguments, add_slice_arguments, config_from, load, write_exports
+from ..examples import example_path
+from ..report import html_report, png_bytes, require_matplotlib, require_plotly
+from ..slicer import Slicer, mesh_record
+from ..slices import slices_json
+from ._common import (Outputs, add_export_arguments, add_mesh_arguments, add_slice_arguments, collect_exports,
+                      config_from, export_targets, load)
 
 
 def add_parser(sub):
@@ -19,19 +22,46 @@ def add_parser(sub):
     q.add_argument("--out", help="output slices JSON (default <mesh>_slices.json)")
     q.add_argument("--report", metavar="HTML", help="also write the self-contained HTML report (needs plotly)")
     q.add_argument("--plot", metavar="PNG", help="also write a PNG picture of the layers (needs matplotlib)")
+    q.add_argument("--force", action="store_true",
+                   help="slice even when the part and the layer height make fewer than 3 or more than 1e5 layers")
     q.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     add_export_arguments(q)
     return q
 
 
+def default_out(args) -> Path:
+    """``<mesh stem>_slices.json`` in the current folder."""
+    source = Path(args.mesh) if args.mesh is not None else example_path()
+    return Path(f"{source.stem}_slices.json")
+
+
+def collect_outputs(args, result, outputs: Outputs, out: Path) -> None:
+    """Every file of this run, in one set (add an output here: ``outputs.add(path, bytes or writer)``)."""
+    outputs.add(out, slices_json(result.slices))
+    collect_exports(result.slices, result.mesh, args, outputs)
+    if args.report or args.plot:
+        pictures = dict(boundaries=result.boundaries, saddles=result.critical.saddles, evaluation=result.evaluate())
+        if args.report:
+            outputs.add_text(args.report, html_report(result.slices, result.mesh, **pictures))
+        if args.plot:
+            outputs.add(args.plot, png_bytes(result.slices, result.mesh, **pictures))
+
+
 def run(args) -> int:
-    cfg = config_from(args)
+    cfg = config_from(args)  # bad settings (--layer-height inf) fail here, before anything is read or written
     if args.report:
         require_plotly()  # fail before the slicing, not after it
     if args.plot:
         require_matplotlib()
+    out = Path(args.out) if args.out else default_out(args)
+    outputs = Outputs()
+    outputs.expect(out, *export_targets(args), args.report, args.plot)  # refused targets fail before slicing
+    say = sys.stderr if str(out) == "-" else sys.stdout  # the slices JSON may go to standard output
     mesh = load(args)
-    out = Path(args.out) if args.out else Path(f"{Path(mesh.name).stem}_slices.json")
+    repairs = mesh_record(mesh)["repairs"]
+    if repairs:
+        print(f"{mesh.name}: intake repaired {', '.join(f'{v} {k}' for k, v in repairs.items())}; "
+              "counts and face indices in the output refer to the repaired mesh", file=say)
     bar = tqdm(total=1.0, desc="layers", unit="field", file=sys.stderr, disable=args.quiet,
                bar_format="{l_bar}{bar}| tau {n:.3f}/1 [{elapsed}]")
 
@@ -41,27 +71,20 @@ def run(args) -> int:
         bar.refresh()
 
     try:
-        result = Slicer(mesh, cfg).slice(on_level=progress)
+        result = Slicer(mesh, cfg).slice(on_level=progress, force=args.force)
     finally:
         bar.close()
-    result.save(out)
-    written = write_exports(result.slices, mesh, args)
+    collect_outputs(args, result, outputs, out)
+    outputs.commit()
     for loop in result.boundaries.loops:
         if loop.middle_range and loop.rule != "override":
             print(f"igl-slicer: warning: loop {loop.id} lies in the middle of the build range; the {loop.rule} rule made "
                   f"it {loop.side} (margin {loop.margin:.3g} {loop.margin_unit}); check it with `igl-slicer info` or set it with "
                   f"--lower/--upper {loop.id}", file=sys.stderr)
-    pictures = [p for p in (args.report, args.plot) if p]
-    if pictures:
-        evaluation = result.evaluate()
-        if args.report:
-            result.report(args.report, evaluation=evaluation)
-        if args.plot:
-            result.plot(args.plot, evaluation=evaluation)
     s = result.summary()
-    print(f"{mesh.name}: {s['layers']} layers, {s['curves']} curves "
-          f"({s['closed_fraction']:.1%} closed, {s['open_curves']} open), {s['saddles']} saddles, "
-          f"path {s['path_length']:.1f} {mesh.units}")
-    print("time per stage: " + ", ".join(f"{k} {v:.2f} s" for k, v in s["timings_s"].items()))
-    print(f"wrote {out}" + "".join(f", {p}" for p in (*written, *pictures)))
+    print(f"{mesh.name}: {s['layers']} layers ({s['partial_layers']} partial), {s['curves']} curves "
+          f"({s['closed_fraction']:.1%} of the full layers' closed, {s['open_curves']} open), {s['saddles']} saddles, "
+          f"path {s['path_length']:.1f} {mesh.units}", file=say)
+    print("time per stage: " + ", ".join(f"{k} {v:.2f} s" for k, v in s["timings_s"].items()), file=say)
+    print("wrote " + ", ".join(outputs.paths), file=say)
     return 0

@@ -93,7 +93,8 @@ def printpoints_dict(tp: Toolpath, nested: bool = False, units: str | None = Non
 
 
 def printpoints_json(tp: Toolpath, nested: bool = False, units: str | None = None, indent: int | None = None) -> str:
-    return json.dumps(printpoints_dict(tp, nested, units), indent=indent, separators=None if indent else (",", ":"))
+    sep = None if indent else (",", ":")
+    return json.dumps(printpoints_dict(tp, nested, units), indent=indent, separators=sep, allow_nan=False)
 
 
 def write_printpoints_json(tp: Toolpath, path, nested: bool = False, units: str | None = None,
