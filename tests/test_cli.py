@@ -80,3 +80,26 @@ def test_console_script_on_the_shipped_example():
     assert proc.returncode == 0, proc.stderr
     info = json.loads(proc.stdout)
     assert info["genus"] >= 5 and len(info["loops"]) >= 4
+
+
+def test_cli_start_up_imports_no_heavy_libraries():
+    """``import igl_slicer.cli`` and ``--help`` stay cheap: no scipy, libigl, pymeshlab or tqdm (deferred imports)."""
+    code = (
+        "import sys, contextlib, io\n"
+        "import igl_slicer.cli as cli\n"
+        "cli.build_parser()\n"
+        "with contextlib.redirect_stdout(io.StringIO()):\n"
+        "    try:\n"
+        "        cli.main(['--help'])\n"
+        "    except SystemExit:\n"
+        "        pass\n"
+        "heavy = sorted(m for m in sys.modules if m.split('.')[0] in ('scipy', 'igl', 'pymeshlab', 'tqdm'))\n"
+        "print(','.join(heavy))\n"
+    )
+    import os
+    from pathlib import Path
+
+    root = str(Path(__file__).resolve().parents[1])  # this checkout's igl_slicer first
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([root, os.environ.get("PYTHONPATH", "")])}
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, env=env)
+    assert out.stdout.strip() == ""

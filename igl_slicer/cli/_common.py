@@ -3,14 +3,15 @@
 from __future__ import annotations
 
 import argparse
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ..config import SliceConfig, cli_options
 from ..errors import ConfigError
-from ..examples import example_path
-from ..intake import load_mesh
-from ..mesh import Mesh
+
+if TYPE_CHECKING:
+    from ..mesh import Mesh
 
 
 def parse_axis(text: str):
@@ -31,6 +32,9 @@ def add_mesh_arguments(q: argparse.ArgumentParser, axis_default: str | None) -> 
 
 
 def load(args) -> Mesh:
+    from ..examples import example_path  # deferred: start-up time (see the package docstring)
+    from ..intake import load_mesh
+
     source = args.mesh if args.mesh is not None else example_path()
     return load_mesh(source, units=args.units, keep_largest=args.keep_largest)
 

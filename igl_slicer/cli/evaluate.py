@@ -5,10 +5,6 @@ from __future__ import annotations
 import json
 
 from ..errors import ConfigError
-from ..files import atomic_write_text
-from ..intake import load_mesh
-from ..metrics import evaluate, format_table
-from ..slices import read_slices
 from ._common import parse_axis
 
 
@@ -24,6 +20,12 @@ def add_parser(sub):
 
 
 def run(args) -> int:
+    # deferred: start-up time (see the package docstring)
+    from ..files import atomic_write_text
+    from ..intake import load_mesh
+    from ..metrics import evaluate, format_table
+    from ..slices import read_slices
+
     slices = read_slices(args.slices)
     units = args.units if args.units is not None else slices.units
     if units != slices.units:

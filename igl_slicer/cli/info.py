@@ -7,7 +7,6 @@ import json
 import numpy as np
 
 from ..config import SliceConfig
-from ..slicer import Slicer
 from ._common import add_mesh_arguments, jsonable, load, parse_axis
 
 
@@ -19,6 +18,8 @@ def add_parser(sub):
 
 
 def run(args) -> int:
+    from ..slicer import Slicer  # deferred: start-up time (see the package docstring)
+
     mesh = load(args)
     info = Slicer(mesh, SliceConfig().replace(axis=parse_axis(args.axis))).describe()
     if args.json:

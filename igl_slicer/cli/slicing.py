@@ -5,10 +5,6 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from tqdm import tqdm
-
-from ..export.toolpath import write_printpoints_csv
-from ..slicer import Slicer
 from ._common import add_mesh_arguments, add_slice_arguments, config_from, load
 
 
@@ -23,6 +19,12 @@ def add_parser(sub):
 
 
 def run(args) -> int:
+    # deferred: start-up time (see the package docstring)
+    from tqdm import tqdm
+
+    from ..export.toolpath import write_printpoints_csv
+    from ..slicer import Slicer
+
     cfg = config_from(args)
     mesh = load(args)
     out = Path(args.out) if args.out else Path(f"{Path(mesh.name).stem}_slices.json")
