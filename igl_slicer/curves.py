@@ -65,7 +65,6 @@ from functools import cached_property
 
 import numpy as np
 import scipy.sparse as sp
-from scipy.signal import savgol_filter
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
@@ -654,13 +653,39 @@ def smooth_polyline(points, closed: bool, window: int = 7, order: int = 2) -> np
     w = min(int(window), n if n % 2 else n - 1)
     if w <= order or w < 3:
         return P.copy()
-    if closed:
-        S = savgol_filter(X, w, order, axis=0, mode="wrap")
-        return np.vstack([S, S[:1]])
     h = w // 2
+    if closed:
+        S = _savgol_valid(np.vstack([X[n - h :], X, X[:h]]), w, order)
+        return np.vstack([S, S[:1]])
     pad = np.vstack([2.0 * X[0] - X[h:0:-1], X, 2.0 * X[-1] - X[-2 : -2 - h : -1]])
-    S = savgol_filter(pad, w, order, axis=0, mode="interp")[h : h + n]
+    S = _savgol_valid(pad, w, order)
     S[0], S[-1] = X[0], X[-1]
+    return S
+
+
+def _savgol_weights(window: int, order: int) -> np.ndarray:
+    """(w,) weights of the Savitzky-Golay smoother: the value at the window's centre of the
+    least-squares polynomial of degree ``order`` through ``window`` equally spaced samples."""
+    h = window // 2
+    x = np.arange(-h, h + 1, dtype=np.float64)
+    A = x[:, None] ** np.arange(order + 1)  # (w, p+1) Vandermonde matrix
+    return np.linalg.pinv(A)[0]
+
+
+def _savgol_valid(Y: np.ndarray, window: int, order: int) -> np.ndarray:
+    """Savitzky-Golay smoothing of the rows of ``Y`` where the whole window fits: (len(Y) - w + 1, 3).
+
+    The filter is a convolution with :func:`_savgol_weights`, the same as
+    ``scipy.signal.savgol_filter`` away from the ends (to round-off). It is written out here
+    because importing ``scipy.signal`` costs 0.4-1 s at start-up (scipy parses its docstrings),
+    more than smoothing every curve of a part; the callers pad or wrap ``Y`` themselves, so the
+    library's edge modes are not needed.
+    """
+    c = _savgol_weights(window, order)
+    m = Y.shape[0] - window + 1
+    S = c[0] * Y[:m]
+    for j in range(1, window):  # over the (small) window, vectorised over points
+        S = S + c[j] * Y[j : j + m]
     return S
 
 

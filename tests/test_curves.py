@@ -678,3 +678,27 @@ def test_bad_input_raises_named_errors(cyl, cyl_projector):
 
     with pytest.raises(FieldError, match="soup"):
         finish_polyline(cyl, soup_only, CFG, cyl_projector)
+
+
+@pytest.mark.parametrize("n", [3, 4, 5, 8, 41])
+@pytest.mark.parametrize("window,order", [(7, 2), (5, 3), (3, 1), (9, 4)])
+def test_smooth_polyline_matches_scipy_savgol(n, window, order):
+    """The numpy Savitzky-Golay smoother equals scipy.signal.savgol_filter (wrap / padded interp) to round-off."""
+    from scipy.signal import savgol_filter
+
+    from igl_slicer.curves import smooth_polyline
+
+    X = np.random.default_rng(n * 100 + window).normal(size=(n, 3)) * 10.0
+    w = min(window, n if n % 2 else n - 1)
+    closed = smooth_polyline(np.vstack([X, X[:1]]), True, window, order)
+    opened = smooth_polyline(X, False, window, order)
+    if w <= order or w < 3:
+        np.testing.assert_array_equal(opened, X)
+        return
+    ref = savgol_filter(X, w, order, axis=0, mode="wrap")
+    np.testing.assert_allclose(closed, np.vstack([ref, ref[:1]]), rtol=0, atol=1e-12)
+    h = w // 2
+    pad = np.vstack([2.0 * X[0] - X[h:0:-1], X, 2.0 * X[-1] - X[-2 : -2 - h : -1]])
+    ref = savgol_filter(pad, w, order, axis=0, mode="interp")[h : h + n]
+    ref[0], ref[-1] = X[0], X[-1]
+    np.testing.assert_allclose(opened, ref, rtol=0, atol=1e-12)
