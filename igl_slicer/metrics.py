@@ -173,8 +173,26 @@ def effective_layer_height(
     return tuple(out)
 
 
+#: Length of a group of consecutive segments in the candidate search of :func:`_crossings`, as a
+#: fraction of the search radius, and the bounds on its number of segments (measured on the
+#: shipped example at 200 and 1800 samples per curve).
+_GROUP_LENGTH = 1.0 / 12.0
+_GROUP_SEGMENTS = (4, 64)
+
+
 def _crossings(U, B, M, A, C, r, cos_max, chunk):
     """Nearest valid plane/segment crossing on the +b and -b side of every point (inf if none).
+
+    The candidate search is exact but pruned in two steps, so that the per-pair work is done only
+    for segments the plane can cut: (1) the previous layer's segments are grouped in runs of
+    :data:`_GROUP_LENGTH` times r (never across a gap between curves), each bounded by a
+    ball (centre c, radius rho), and the groups whose ball comes within r of p are found with a
+    cKDTree; (2) a group is kept only if the
+    plane through p with normal m meets its ball, ``|(c - p).m| <= rho``. A segment with a crossing
+    q within r of p lies in a kept group (|c - p| <= |q - p| + rho and |(c - p).m| = |(c - q).m| <=
+    rho), so the result equals testing every segment within r (the tests compare with that brute
+    force); the per-segment test below is unchanged. Without step (2) a ball of radius r around p
+    holds hundreds of segments of which one or two cross the plane.
 
     Per-pair work gathers coordinates from separate contiguous x/y/z arrays, which numpy does
     several times faster than gathering rows of an (n, 3) array.
@@ -185,21 +203,52 @@ def _crossings(U, B, M, A, C, r, cos_max, chunk):
     ok = np.all(np.isfinite(B), axis=1) & np.all(np.isfinite(M), axis=1)
     o = U.mean(axis=0)  # local origin: p.m and A.m then cancel without losing digits
     U, A, C = U - o, A - o, C - o
-    half = 0.5 * float(np.linalg.norm(C - A, axis=1).max())
-    tree = cKDTree(0.5 * (A + C))
+    n_seg = len(A)
+    if n_seg == 0:
+        return d_plus, d_minus
+    # groups: runs of consecutive segments about r / 12 long, never across a gap between curves
+    seg = float(np.median(np.linalg.norm(C - A, axis=1)))
+    K = int(np.clip(_GROUP_LENGTH * r / seg, *_GROUP_SEGMENTS)) if seg > 0 else _GROUP_SEGMENTS[0]
+    gap = np.ones(n_seg, dtype=bool)
+    gap[1:] = np.any(A[1:] != C[:-1], axis=1)
+    run = np.cumsum(gap) - 1
+    pos = np.arange(n_seg) - np.flatnonzero(gap)[run]
+    first = gap | (pos % K == 0)
+    start = np.flatnonzero(first)  # first segment of each group
+    size = np.diff(np.append(start, n_seg))
+    g_of = np.cumsum(first) - 1  # group of each segment
+    lo = np.minimum.reduceat(np.minimum(A, C), start, axis=0)
+    hi = np.maximum.reduceat(np.maximum(A, C), start, axis=0)
+    centre = 0.5 * (lo + hi)
+    rho = np.maximum(np.linalg.norm(A - centre[g_of], axis=1), np.linalg.norm(C - centre[g_of], axis=1))
+    rho = np.maximum.reduceat(rho, start)
+    scale = float(np.abs(U).max() + np.abs(centre).max() + rho.max())
+    rho = rho * (1.0 + 1e-9) + 1e-12 * scale  # round-off margin: the pruning must stay conservative
+    tree = cKDTree(centre)
+    rho_max = float(rho.max())
     pm = np.einsum("ij,ij->i", U, M)  # plane offsets p.m
     Ut, Bt, Mt = (np.ascontiguousarray(X.T) for X in (U, B, M))
     At, Ct, Dt = (np.ascontiguousarray(X.T) for X in (A, C, C - A))
+    Gt = np.ascontiguousarray(centre.T)
+    offsets = np.arange(K)
     for s in range(0, n, chunk):
         idx = np.arange(s, min(s + chunk, n))
         idx = idx[ok[idx]]
         if idx.size == 0:
             continue
-        pairs = cKDTree(U[idx]).sparse_distance_matrix(tree, r + half, output_type="ndarray")
+        pairs = cKDTree(U[idx]).sparse_distance_matrix(tree, r + rho_max, output_type="ndarray")
         if pairs.size == 0:
             continue
         i = idx[pairs["i"]]
-        j = pairs["j"].astype(np.int64)
+        g = pairs["j"].astype(np.int64)
+        # (1) the group's own ball within r of p, (2) the plane meets the ball
+        dist = pairs["v"]
+        gm = Gt[0][g] * Mt[0][i] + Gt[1][g] * Mt[1][i] + Gt[2][g] * Mt[2][i] - pm[i]
+        near = (dist <= r + rho[g]) & (np.abs(gm) <= rho[g])
+        i, g = i[near], g[near]
+        j = (start[g][:, None] + offsets).reshape(-1)
+        real = (offsets < size[g][:, None]).reshape(-1)
+        i, j = np.repeat(i, K)[real], j[real]
         # signed distances of the segment ends to the plane; a vertex shared by two segments gets
         # the same value in both, so a plane through a vertex is never missed
         mi = [Mt[k][i] for k in range(3)]

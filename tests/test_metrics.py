@@ -327,3 +327,49 @@ def test_cli_evaluate(tmp_path, capsys):
     bad = tmp_path / "bad.json"
     bad.write_text("{")
     assert main(["evaluate", str(bad), str(mesh_path)]) == 2
+
+
+def _crossings_brute_force(U, B, M, A, C, r, cos_max):
+    """Every point against every segment, one pair at a time (the definition, no candidate search)."""
+    o = U.mean(axis=0)
+    U, A, C = U - o, A - o, C - o
+    d_plus, d_minus = np.full(len(U), np.inf), np.full(len(U), np.inf)
+    for i in range(len(U)):
+        if not (np.isfinite(B[i]).all() and np.isfinite(M[i]).all()):
+            continue
+        da, dc = A @ M[i] - U[i] @ M[i], C @ M[i] - U[i] @ M[i]
+        for j in np.flatnonzero((da * dc <= 0) & (da != dc)):
+            q = A[j] + da[j] / (da[j] - dc[j]) * (C[j] - A[j])
+            d = math.sqrt(((q - U[i]) ** 2).sum())
+            wb = (q - U[i]) @ B[i]
+            if d <= r and abs(wb) >= cos_max * d:
+                if wb >= 0:
+                    d_plus[i] = min(d_plus[i], d)
+                if wb <= 0:
+                    d_minus[i] = min(d_minus[i], d)
+    return d_plus, d_minus
+
+
+@pytest.mark.parametrize("samples", [40, 400])
+def test_crossings_candidate_search_equals_brute_force(samples):
+    """The pruned candidate search of _crossings finds exactly the crossings of an all-pairs search."""
+    from igl_slicer.metrics import _crossings, _segments, _unit
+
+    rng = np.random.default_rng(samples)
+    lower = [circle(0.0, tan=0.2, n=samples), circle(-1.0, n=samples // 2, radius=0.6 * R, reverse=True),
+             circle(0.5, n=samples, radius=1.5 * R, closed=False)]
+    upper = [circle(H, tan=0.3, n=samples, phase=0.01), circle(H + 1.0, n=samples, radius=0.6 * R)]
+    wobble = [c.replace(points=c.points + rng.normal(scale=0.05, size=c.points.shape)) for c in upper]
+    U = np.concatenate([c.unique_points for c in wobble])
+    N = np.concatenate([c.unique_normals for c in wobble])
+    T = np.concatenate([c.tangents[: len(c.unique_points)] for c in wobble])
+    B = _unit(np.cross(N, T))
+    M = _unit(T - np.einsum("ij,ij->i", T, N)[:, None] * N)
+    A, C = _segments(lower)
+    r, cos_max = 3.0 * H, math.cos(math.radians(60.0))
+    got = _crossings(U, B, M, A, C, r, cos_max, 97)
+    want = _crossings_brute_force(U, B, M, A, C, r, cos_max)
+    for g, w in zip(got, want):  # the same crossings; distances to round-off (other summation order)
+        np.testing.assert_array_equal(np.isfinite(g), np.isfinite(w))
+        np.testing.assert_allclose(g[np.isfinite(g)], w[np.isfinite(w)], rtol=1e-13, atol=0)
+    assert np.isfinite(got[1]).sum() > len(U) // 2  # the case has crossings to find
