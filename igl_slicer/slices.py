@@ -9,6 +9,14 @@ default to zero (fill them from the mesh with :func:`igl_slicer.metrics.with_sur
 ``closed`` to "first point equals last", the units to mm and the layer height to ``None`` (give it
 when evaluating). The schema shipped in ``igl_slicer/data/slices.schema.json`` describes the
 full form.
+
+Precision. Points are written rounded to a decimal quantum of at most 1e-9 of the diagonal of
+their bounding box (:func:`point_decimals`: e.g. 6 decimals, 1e-6 mm, for a part 1.1 m across),
+normals to :data:`NORMAL_DECIMALS` decimals; every other number is written exactly. The numbers
+are the shortest decimals that read back as the rounded values, so reading a file gives exactly
+``np.round(points, point_decimals(...))``, within half a quantum of the computed points, and the
+same layers give the same bytes. Full double precision (17 digits) would add nothing a printer
+resolves and doubles the file size and its writing time.
 """
 
 from __future__ import annotations
@@ -26,7 +34,16 @@ from .model import Curve, Layer, Slices
 
 FORMAT = "igl_slicer.slices/1"
 
-__all__ = ["FORMAT", "read_slices", "schema", "slices_from_dict", "slices_to_dict", "write_slices"]
+#: Decimals of the unit normals in a slices file (a quantum of 1e-9).
+NORMAL_DECIMALS = 9
+#: Points are rounded to 10**-d with the smallest d for which that is <= this fraction of the
+#: bounding-box diagonal of all points.
+POINT_RELATIVE_PRECISION = 1e-9
+
+__all__ = [
+    "FORMAT", "NORMAL_DECIMALS", "POINT_RELATIVE_PRECISION", "point_decimals", "read_slices", "schema",
+    "slices_from_dict", "slices_to_dict", "write_slices",
+]
 
 
 def schema() -> dict:
@@ -34,8 +51,22 @@ def schema() -> dict:
     return json.loads(resources.files("igl_slicer").joinpath("data/slices.schema.json").read_text())
 
 
+def point_decimals(slices: Slices) -> int:
+    """Decimals the points of ``slices`` are written with (see the module docstring); 0 to 17."""
+    curves = [c.points for layer in slices.layers for c in layer.curves if len(c.points)]
+    if not curves:
+        return 17
+    lo = np.min([P.min(axis=0) for P in curves], axis=0)
+    hi = np.max([P.max(axis=0) for P in curves], axis=0)
+    diag = float(np.linalg.norm(hi - lo))
+    if not (math.isfinite(diag) and diag > 0):
+        diag = float(np.abs(np.concatenate(curves)).max()) or 1.0  # a single point: its magnitude
+    return int(min(17, max(0, -math.floor(math.log10(POINT_RELATIVE_PRECISION * diag)))))
+
+
 def slices_to_dict(slices: Slices) -> dict:
-    """The JSON-ready dict of a layer set."""
+    """The JSON-ready dict of a layer set (points and normals rounded: see the module docstring)."""
+    d = point_decimals(slices)
     out = {
         "format": FORMAT,
         "units": slices.units,
@@ -55,8 +86,8 @@ def slices_to_dict(slices: Slices) -> dict:
                     {
                         "closed": c.closed,
                         "component": c.component,
-                        "points": c.points.tolist(),
-                        "normals": c.normals.tolist(),
+                        "points": np.round(c.points, d).tolist(),
+                        "normals": np.round(c.normals, NORMAL_DECIMALS).tolist(),
                         **({"faces": c.faces.tolist()} if c.faces is not None else {}),
                     }
                     for c in layer.curves

@@ -133,7 +133,14 @@ def test_front_door_paths_arrays_and_mesh_agree(tmp_path):
     assert c.field.method == "both" and c.config.levels.layer_height_mm == 10.0
     back = isl.read_slices(a.save(tmp_path / "t.json"))
     assert isinstance(back, isl.Slices) and len(back.layers) == 7
-    assert isl.evaluate(back, a.mesh).summary() == a.evaluate().summary()
+    # the file holds points to 1e-9 of the part's size (1e-7 mm here): the metrics agree to that
+    got, want = isl.evaluate(back, a.mesh).summary(), a.evaluate().summary()
+    assert got.keys() == want.keys()
+    for key, value in want.items():
+        if isinstance(value, float) and not isinstance(value, bool):
+            assert got[key] == pytest.approx(value, rel=1e-6, abs=1e-6, nan_ok=True), key
+        else:
+            assert got[key] == value, key
 
 
 def test_slicer_reuses_its_solver_across_overrides():

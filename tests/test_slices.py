@@ -9,7 +9,7 @@ import pytest
 from igl_slicer.config import SliceConfig
 from igl_slicer.errors import SlicesFileError
 from igl_slicer.model import Layer
-from igl_slicer.slices import read_slices, schema, write_slices
+from igl_slicer.slices import NORMAL_DECIMALS, point_decimals, read_slices, schema, write_slices
 from igl_slicer.mesh import Mesh
 from igl_slicer.examples import tube
 from igl_slicer.slicer import slice_mesh
@@ -35,11 +35,17 @@ def test_round_trip(result, tmp_path):
     assert len(back.layers) == len(result.layers)
     assert back.units == "cm" and back.layer_height_mm == 15.0 and back.axis == (0.0, 0.0, 1.0)
     assert back.mesh["fingerprint"] == result.mesh.fingerprint
+    d = point_decimals(result.slices)
+    diag = np.linalg.norm(np.ptp(np.concatenate([c.points for c in result.slices.curves]), axis=0))
+    assert 1e-10 * diag < 10.0**-d <= 1e-9 * diag  # the stated precision
     for layer, orig in zip(back.layers, result.layers):
         assert isinstance(layer, Layer) and layer.level == orig.level and layer.partial is False
         for c, o in zip(layer.curves, orig.curves):
-            np.testing.assert_array_equal(c.points, o.points)  # repr floats: exact
-            np.testing.assert_array_equal(c.normals, o.normals)
+            # exact to the written precision: the rounded values come back bit for bit
+            np.testing.assert_array_equal(c.points, np.round(o.points, d))
+            assert np.abs(c.points - o.points).max() <= 0.5 * 10.0**-d * (1 + 1e-6)
+            # normals: rounded to 9 decimals, then made unit again by the reader
+            assert np.abs(c.normals - o.normals).max() <= 1.5 * 10.0**-NORMAL_DECIMALS
             np.testing.assert_array_equal(c.faces, o.faces)
             assert c.closed == o.closed and c.component == o.component
     # the layers' points are in the mesh's units (cm): the tube is 9 cm tall
