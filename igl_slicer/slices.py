@@ -24,6 +24,7 @@ from __future__ import annotations
 import json
 import math
 from importlib import resources
+from itertools import chain
 from pathlib import Path
 
 import numpy as np
@@ -220,9 +221,19 @@ def _curve(curve, at: str) -> Curve:
 def _vec3(value, at: str, name: str) -> np.ndarray:
     if not isinstance(value, list) or not all(isinstance(p, list) and len(p) == 3 for p in value):
         raise SlicesFileError(f"{at}: '{name}' must be a list of [x, y, z] triples")
-    if not all(_is_number(x) for p in value for x in p):
-        raise SlicesFileError(f"{at}: '{name}' has entries that are not numbers (strings, null or booleans)")
-    A = np.asarray(value, dtype=np.float64).reshape(-1, 3)
+    A = None
+    if set(map(type, chain.from_iterable(value))) <= {float, int}:  # the common case, checked at C speed
+        with np.errstate(over="ignore"):
+            try:
+                A = np.asarray(value, dtype=np.float64).reshape(-1, 3)
+            except OverflowError:
+                A = None
+        if A is not None and not np.isfinite(A).all():
+            A = None  # NaN, inf or overflow: the per-entry check below says which message
+    if A is None:
+        if not all(_is_number(x) for p in value for x in p):
+            raise SlicesFileError(f"{at}: '{name}' has entries that are not numbers (strings, null or booleans)")
+        A = np.asarray(value, dtype=np.float64).reshape(-1, 3)
     if len(A) < 2:
         raise SlicesFileError(f"{at}: '{name}' has {len(A)} point(s); a curve needs at least 2")
     if not np.isfinite(A).all():
