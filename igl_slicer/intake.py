@@ -14,6 +14,9 @@ and non-manifold elements". :func:`load_mesh` turns a file or a ``(V, F)`` pair 
 3. **Cleanup** with pymeshlab, each repair counted in ``Mesh.report``: exact duplicate vertices,
    optional welding within ``weld_tolerance``, duplicate faces, zero-area (null) faces,
    unreferenced vertices. When nothing is repaired the input arrays are returned unchanged.
+   Fast path: when cheap numpy tests show there is nothing to repair (and in step 4 when the
+   orientation is already coherent), MeshLab is not called; the result and the report are the
+   same as through MeshLab (a test checks both paths on clean and dirty meshes).
 4. **Topology checks**: edge-manifold, vertex-manifold, one connected component (or the largest
    with ``keep_largest=True``), coherent orientation (repaired with MeshLab's coherent
    re-orientation, keeping the majority orientation, then verified), at least one boundary and at
@@ -818,8 +821,43 @@ def _apply(ms: "ml.MeshSet", filt: str, label: str, **kwargs) -> None:
         raise DegenerateMeshError(f"{label}: cleanup step {filt} failed ({detail}); repair the mesh in a modeller") from None
 
 
+def _is_clean(V: np.ndarray, F: np.ndarray, tol: float) -> bool:
+    """True when the cheap numpy tests show that :func:`_clean`'s filters would remove nothing.
+
+    No exact duplicate vertices (``-0.0 == 0.0`` as in MeshLab), no unreferenced vertex, no face
+    with a repeated corner, no duplicate face (same corner set), no zero-area face (MeshLab removes
+    exactly zero areas; here any face whose doubled area is within 1e-12 of its longest edge
+    squared takes the full path, so that round-off cannot make the two tests disagree), and no
+    welding requested. Any doubt returns False and the pymeshlab path decides.
+    """
+    n = V.shape[0]
+    if tol > 0 or n == 0:
+        return False
+    used = np.zeros(n, dtype=bool)
+    used[F.reshape(-1)] = True
+    if not used.all():
+        return False
+    if ((F[:, 0] == F[:, 1]) | (F[:, 1] == F[:, 2]) | (F[:, 2] == F[:, 0])).any():
+        return False
+    S = np.sort(F, axis=1)
+    S = S[np.lexsort(S.T[::-1])]
+    if (S[1:] == S[:-1]).all(axis=1).any():
+        return False
+    W = V[np.lexsort(V.T[::-1])]
+    if (W[1:] == W[:-1]).all(axis=1).any():
+        return False
+    with np.errstate(over="ignore", invalid="ignore"):
+        P0, P1, P2 = V[F[:, 0]], V[F[:, 1]], V[F[:, 2]]
+        E1, E2 = P1 - P0, P2 - P0
+        area2 = np.linalg.norm(np.cross(E1, E2), axis=1)
+        longest = np.max([np.einsum("ij,ij->i", E, E) for E in (E1, E2, P2 - P1)], axis=0)
+        return bool(np.all(area2 > 1e-12 * longest))
+
+
 def _clean(V, F, tol: float, report: dict, label: str):
-    """pymeshlab cleanup, counting what each filter removed."""
+    """pymeshlab cleanup, counting what each filter removed (skipped when :func:`_is_clean`)."""
+    if _is_clean(V, F, tol):
+        return V, F  # what the filters return when they remove nothing; the counts stay 0
     ms = ml.MeshSet()
     ms.add_mesh(ml.Mesh(vertex_matrix=V, face_matrix=F))
     steps = [("duplicate_vertices", "meshing_remove_duplicate_vertices", {})]
@@ -924,8 +962,23 @@ def _same_orientation(F: np.ndarray, G: np.ndarray) -> np.ndarray:
     return G[rows, (at + 1) % 3] == F[:, 1]
 
 
+def _coherent(F: np.ndarray, n: int) -> bool:
+    """Every directed edge occurs once: on an edge-manifold surface, a coherent orientation."""
+    half = F[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)
+    key = np.sort(half[:, 0] * np.int64(n) + half[:, 1])
+    return not (key[1:] == key[:-1]).any()
+
+
 def _orient(V, F, report: dict, label: str) -> np.ndarray:
-    """MeshLab's coherent re-orientation, keeping the orientation most input faces already have."""
+    """MeshLab's coherent re-orientation, keeping the orientation most input faces already have.
+
+    An already coherent surface (:func:`_coherent`) is returned as it is without calling MeshLab:
+    its re-orientation would keep every face or flip every face, and the majority rule then keeps
+    every face.
+    """
+    if _coherent(F, V.shape[0]):
+        report["reoriented_faces"] = 0
+        return F
     ms = ml.MeshSet()
     ms.add_mesh(ml.Mesh(vertex_matrix=V, face_matrix=F))
     _apply(ms, "meshing_re_orient_faces_coherently", label)

@@ -586,3 +586,65 @@ def test_damaged_files_raise_only_named_errors(tmp_path, writer, suffix, float32
             assert str(path.name) in str(err) or "mesh" in str(err)
             outcomes.add(type(err).__name__)
     assert outcomes - {"loaded"}  # damage was detected at least once
+
+
+# ------------------------------------------------------------------ fast path (no MeshLab cleanup)
+def _full_path(monkeypatch):
+    import igl_slicer.intake as intake
+
+    monkeypatch.setattr(intake, "_is_clean", lambda V, F, tol: False)
+    monkeypatch.setattr(intake, "_coherent", lambda F, n: False)
+
+
+@pytest.mark.parametrize("defect", [None, "flip", "duplicate_face", "duplicate_vertex", "unreferenced", "null"])
+def test_fast_path_gives_the_full_paths_mesh_and_report(monkeypatch, defect):
+    """A clean mesh skips MeshLab's cleanup and re-orientation; dirty ones take it. Same Mesh, same report."""
+    from igl_slicer.examples import tube
+    from igl_slicer.intake import _coherent, _is_clean
+
+    s = tube(radius=20.0, height=40.0, n_around=16)
+    V, F = s.V.copy(), s.F.astype(np.int64).copy()
+    if defect == "flip":
+        F[3] = F[3][[0, 2, 1]]
+    elif defect == "duplicate_face":
+        F = np.vstack([F, F[5][[1, 2, 0]]])
+    elif defect == "duplicate_vertex":  # vertex 0 again, used by one face
+        V = np.vstack([V, V[0]])
+        f = np.flatnonzero((F == 0).any(axis=1))[0]
+        F[f] = np.where(F[f] == 0, len(V) - 1, F[f])
+    elif defect == "unreferenced":
+        V = np.vstack([V, [1e3, 1e3, 1e3]])
+    elif defect == "null":  # a zero-area sliver on a new vertex at an edge's midpoint, nothing else changes
+        a, b = F[0][:2]
+        V = np.vstack([V, 0.5 * (V[a] + V[b])])
+        F = np.vstack([F, [a, len(V) - 1, b]])
+    clean = defect is None
+    assert (_is_clean(V, F, 0.0) and _coherent(F, len(V))) == clean
+    with monkeypatch.context() as m:
+        _full_path(m)
+        try:
+            full = load_mesh((V, F), keep_largest=True)
+        except Exception as err:  # noqa: BLE001 - the fast path must fail the same way
+            with pytest.raises(type(err)):
+                load_mesh((V, F), keep_largest=True)
+            return
+    fast = load_mesh((V, F), keep_largest=True)
+    assert fast.V.tobytes() == full.V.tobytes() and fast.F.tobytes() == full.F.tobytes()
+    assert fast.report == full.report
+    if clean:
+        assert fast.V.tobytes() == V.tobytes() and fast.F.tobytes() == F.tobytes()
+        assert all(fast.report[k] == 0 for k in REPAIR_KEYS)
+
+
+def test_fast_path_checks(monkeypatch):
+    from igl_slicer.intake import _is_clean
+
+    V = np.array([[0.0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 1, 0]])
+    F = np.array([[0, 1, 2], [1, 3, 2]])
+    assert _is_clean(V, F, 0.0)
+    assert not _is_clean(V, F, 1e-3)  # welding requested: MeshLab decides
+    assert not _is_clean(V, np.array([[0, 1, 1], [1, 3, 2]]), 0.0)  # repeated corner
+    assert not _is_clean(np.vstack([V, [[-0.0, 0.0, 0.0]]]), np.array([[4, 1, 2], [1, 3, 2], [0, 1, 3]]), 0.0)  # -0 == 0
+    W = V.copy()
+    W[3] = [0.5, 0.5, 0]  # face 1 collinear: zero area
+    assert not _is_clean(W, F, 0.0)
