@@ -22,7 +22,6 @@ def run(args) -> int:
     # deferred: start-up time (see the package docstring)
     from tqdm import tqdm
 
-    from ..export.toolpath import write_printpoints_csv
     from ..slicer import Slicer
 
     cfg = config_from(args)
@@ -42,6 +41,8 @@ def run(args) -> int:
         bar.close()
     result.save(out)
     if args.printpoints:
+        from ..export.toolpath import write_printpoints_csv  # only when asked for
+
         write_printpoints_csv(result.slices, args.printpoints)
     s = result.summary()
     print(f"{mesh.name}: {s['layers']} layers, {s['curves']} curves "
