@@ -205,7 +205,9 @@ def _curve(curve, at: str) -> Curve:
         raise SlicesFileError(f"{at}: 'closed' must be true or false, got {closed!r}")
     faces = curve.get("faces")
     if faces is not None:
-        if not (isinstance(faces, list) and all(isinstance(f, int) and not isinstance(f, bool) and f >= 0 for f in faces)):
+        ok = isinstance(faces, list) and set(map(type, faces)) <= {int} and (not faces or min(faces) >= 0)
+        ok = ok or isinstance(faces, list) and all(isinstance(f, int) and not isinstance(f, bool) and f >= 0 for f in faces)
+        if not ok:
             raise SlicesFileError(f"{at}: 'faces' must be a list of non-negative face indices")
         if len(faces) != len(P):
             faces = None  # the face list belongs to a different resampling: drop it rather than lie
@@ -219,7 +221,10 @@ def _curve(curve, at: str) -> Curve:
 
 
 def _vec3(value, at: str, name: str) -> np.ndarray:
-    if not isinstance(value, list) or not all(isinstance(p, list) and len(p) == 3 for p in value):
+    if not isinstance(value, list):
+        raise SlicesFileError(f"{at}: '{name}' must be a list of [x, y, z] triples")
+    rows_ok = set(map(type, value)) <= {list} and set(map(len, value)) <= {3}  # C speed; else per row
+    if not (rows_ok or all(isinstance(p, list) and len(p) == 3 for p in value)):
         raise SlicesFileError(f"{at}: '{name}' must be a list of [x, y, z] triples")
     A = None
     if set(map(type, chain.from_iterable(value))) <= {float, int}:  # the common case, checked at C speed
