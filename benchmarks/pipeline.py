@@ -69,7 +69,7 @@ def _median_run(name: str, cmd: list[str], cwd: Path, repeat: int) -> dict:
     runs = [_timed(cmd, cwd) for _ in range(repeat)]
     return {
         "name": name,
-        "command": " ".join(["igl-slicer", *cmd[3:]]),
+        "command": " ".join(["igl-slicer", *cmd[3:]]).replace(f"{cwd}/", "").replace(f"{ROOT}/", ""),
         "runs": repeat,
         "wall_s": statistics.median(r[0] for r in runs),
         "cpu_s": statistics.median(r[1] for r in runs),
@@ -212,7 +212,10 @@ def cli_markdown(cli: dict | None, machine: dict) -> str:
 
 
 def to_markdown(rows: list[dict]) -> str:
-    stages = ["load", "geodesic_setup", "boundaries", "critical_points", "field", "levels_and_curves", "write_json", "total"]
+    stages = ["load"]  # then the pipeline's own stages, in its order
+    for r in rows:
+        stages += [k for k in r.get("stages_s", {}) if k not in stages and k not in ("write_json", "total")]
+    stages += ["write_json", "total"]
     head = "| vertices | backend | layers | curves | closed | " + " | ".join(stages) + " | peak MB |\n"
     head += "|" + "---|" * (6 + len(stages)) + "\n"
     lines = []
