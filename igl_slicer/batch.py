@@ -78,7 +78,7 @@ from .mesh import Mesh, mm_per_unit
 from .metrics import polyline_distance
 from .model import Curve, Slices
 from .slicer import Slicer
-from .slices import slices_json
+from .slices import as_written, slices_json
 
 log = logging.getLogger(__name__)
 
@@ -435,8 +435,9 @@ def run_part(task: _Task) -> dict:
                                                "coverage_max_mm", "coverage_max_rel", "path_length_mm")})
         name = task.part.name
         blobs = {f"{name}.json": slices_json(result.slices)}
+        written = as_written(result.slices) if task.exports else None  # as `slice` exports them
         for suffix, writer in task.exports:
-            blobs[f"{name}.{suffix}"] = writer(result.slices, mesh)
+            blobs[f"{name}.{suffix}"] = writer(written, mesh)
         rec["status"], rec["error_type"], rec["error"] = "ok", "", ""
         rec["time_s"] = time.perf_counter() - t0
         rec["cpu_s"] = time.process_time() - c0  # of the worker process: far below time_s on a busy machine

@@ -9,6 +9,14 @@ default to zero (fill them from the mesh with :func:`igl_slicer.metrics.with_sur
 ``closed`` to "first point equals last", the units to mm and the layer height to ``None`` (give it
 when evaluating). The schema shipped in ``igl_slicer/data/slices.schema.json`` describes the
 full form.
+
+Precision. Points are written rounded to a decimal quantum of at most 1e-9 of the diagonal of
+their bounding box (:func:`point_decimals`: e.g. 6 decimals, 1e-6 mm, for a part 1.1 m across),
+normals to :data:`NORMAL_DECIMALS` decimals; every other number is written exactly. The numbers
+are the shortest decimals that read back as the rounded values, so reading a file gives exactly
+``np.round(points, point_decimals(...))``, within half a quantum of the computed points, and the
+same layers give the same bytes. Full double precision (17 digits) would add nothing a printer
+resolves and doubles the file size and its writing time.
 """
 
 from __future__ import annotations
@@ -16,6 +24,7 @@ from __future__ import annotations
 import json
 import math
 from importlib import resources
+from itertools import chain
 from pathlib import Path
 
 import numpy as np
@@ -28,8 +37,16 @@ FORMAT = "igl_slicer.slices/1"
 
 #: largest accepted coordinate (as for meshes, igl_slicer.intake.MAX_COORDINATE)
 MAX_COORDINATE = 1e15
+#: Decimals of the unit normals in a slices file (a quantum of 1e-9).
+NORMAL_DECIMALS = 9
+#: Points are rounded to 10**-d with the smallest d for which that is <= this fraction of the
+#: bounding-box diagonal of all points.
+POINT_RELATIVE_PRECISION = 1e-9
 
-__all__ = ["FORMAT", "read_slices", "schema", "slices_from_dict", "slices_json", "slices_to_dict", "write_slices"]
+__all__ = [
+    "FORMAT", "NORMAL_DECIMALS", "as_written", "POINT_RELATIVE_PRECISION", "point_decimals", "read_slices", "schema",
+    "slices_from_dict", "slices_json", "slices_to_dict", "write_slices",
+]
 
 
 def schema() -> dict:
@@ -37,8 +54,22 @@ def schema() -> dict:
     return json.loads(resources.files("igl_slicer").joinpath("data/slices.schema.json").read_text())
 
 
+def point_decimals(slices: Slices) -> int:
+    """Decimals the points of ``slices`` are written with (see the module docstring); 0 to 17."""
+    curves = [c.points for layer in slices.layers for c in layer.curves if len(c.points)]
+    if not curves:
+        return 17
+    lo = np.min([P.min(axis=0) for P in curves], axis=0)
+    hi = np.max([P.max(axis=0) for P in curves], axis=0)
+    diag = float(np.linalg.norm(hi - lo))
+    if not (math.isfinite(diag) and diag > 0):
+        diag = float(np.abs(np.concatenate(curves)).max()) or 1.0  # a single point: its magnitude
+    return int(min(17, max(0, -math.floor(math.log10(POINT_RELATIVE_PRECISION * diag)))))
+
+
 def slices_to_dict(slices: Slices) -> dict:
-    """The JSON-ready dict of a layer set."""
+    """The JSON-ready dict of a layer set (points and normals rounded: see the module docstring)."""
+    d = point_decimals(slices)
     out = {
         "format": FORMAT,
         "units": slices.units,
@@ -58,8 +89,8 @@ def slices_to_dict(slices: Slices) -> dict:
                     {
                         "closed": c.closed,
                         "component": c.component,
-                        "points": c.points.tolist(),
-                        "normals": c.normals.tolist(),
+                        "points": np.round(c.points, d).tolist(),
+                        "normals": np.round(c.normals, NORMAL_DECIMALS).tolist(),
                         **({"faces": c.faces.tolist()} if c.faces is not None else {}),
                     }
                     for c in layer.curves
@@ -78,6 +109,12 @@ def slices_json(slices: Slices) -> bytes:
     except ValueError as err:  # a non-finite value: a bug upstream, never written as NaN/Infinity
         raise SlicesFileError(f"the slices hold a non-finite value ({err}); nothing was written") from None
     return (text + "\n").encode("utf-8")
+
+
+def as_written(slices: Slices) -> Slices:
+    """``slices`` as :func:`read_slices` gives them back from their file (numbers at the file's
+    precision), so that what is made from a result and from its file agrees to the byte."""
+    return slices_from_dict(json.loads(slices_json(slices)), where="the slices")
 
 
 def write_slices(slices: Slices, path: str | Path) -> Path:
@@ -188,7 +225,9 @@ def _curve(curve, at: str) -> Curve:
         raise SlicesFileError(f"{at}: 'closed' must be true or false, got {closed!r}")
     faces = curve.get("faces")
     if faces is not None:
-        if not (isinstance(faces, list) and all(isinstance(f, int) and not isinstance(f, bool) and f >= 0 for f in faces)):
+        ok = isinstance(faces, list) and set(map(type, faces)) <= {int} and (not faces or min(faces) >= 0)
+        ok = ok or isinstance(faces, list) and all(isinstance(f, int) and not isinstance(f, bool) and f >= 0 for f in faces)
+        if not ok:
             raise SlicesFileError(f"{at}: 'faces' must be a list of non-negative face indices")
         if len(faces) != len(P):
             faces = None  # the face list belongs to a different resampling: drop it rather than lie
@@ -202,11 +241,24 @@ def _curve(curve, at: str) -> Curve:
 
 
 def _vec3(value, at: str, name: str) -> np.ndarray:
-    if not isinstance(value, list) or not all(isinstance(p, list) and len(p) == 3 for p in value):
+    if not isinstance(value, list):
         raise SlicesFileError(f"{at}: '{name}' must be a list of [x, y, z] triples")
-    if not all(_is_number(x) for p in value for x in p):
-        raise SlicesFileError(f"{at}: '{name}' has entries that are not numbers (strings, null or booleans)")
-    A = np.asarray(value, dtype=np.float64).reshape(-1, 3)
+    rows_ok = set(map(type, value)) <= {list} and set(map(len, value)) <= {3}  # C speed; else per row
+    if not (rows_ok or all(isinstance(p, list) and len(p) == 3 for p in value)):
+        raise SlicesFileError(f"{at}: '{name}' must be a list of [x, y, z] triples")
+    A = None
+    if set(map(type, chain.from_iterable(value))) <= {float, int}:  # the common case, checked at C speed
+        with np.errstate(over="ignore"):
+            try:
+                A = np.asarray(value, dtype=np.float64).reshape(-1, 3)
+            except OverflowError:
+                A = None
+        if A is not None and not np.isfinite(A).all():
+            A = None  # NaN, inf or overflow: the per-entry check below says which message
+    if A is None:
+        if not all(_is_number(x) for p in value for x in p):
+            raise SlicesFileError(f"{at}: '{name}' has entries that are not numbers (strings, null or booleans)")
+        A = np.asarray(value, dtype=np.float64).reshape(-1, 3)
     if len(A) < 2:
         raise SlicesFileError(f"{at}: '{name}' has {len(A)} point(s); a curve needs at least 2")
     if not np.isfinite(A).all():

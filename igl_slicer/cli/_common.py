@@ -7,20 +7,16 @@ import json
 import math
 import re
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ..config import SliceConfig, cli_options
 from ..errors import ConfigError, OutputPathError
-from ..examples import example_path
-from ..export import ToolpathOptions, organize
-from ..export.gcode import gcode_text
-from ..export.printer import load_printer
-from ..export.printpoints import printpoints_json
-from ..export.robot import robot_csv
 from ..files import STDOUT, OutputSet, Writer, atomic_write_bytes, recover, resolve_target
-from ..intake import load_mesh
-from ..mesh import Mesh, mm_per_unit
+
+if TYPE_CHECKING:
+    from ..mesh import Mesh
 
 #: ``--axis -z`` (a value that looks like a flag): rewritten to ``--axis=-z`` before parsing
 _SIGNED_AXIS = re.compile(r"^-[xyzXYZ]$")
@@ -126,6 +122,10 @@ def boundary_changes(args) -> dict:
 
 
 def load(args) -> Mesh:
+    # deferred: start-up time (see the igl_slicer.cli docstring)
+    from ..examples import example_path
+    from ..intake import load_mesh
+
     source = args.mesh if args.mesh is not None else example_path()
     return load_mesh(source, units=args.units, keep_largest=args.keep_largest,
                      weld_tolerance=getattr(args, "weld_tolerance", None))
@@ -333,6 +333,10 @@ def collect_exports(slices, mesh, args, outputs: Outputs) -> None:
     if not wants_export(args):
         return
     opts = {field: getattr(args, name) for name, field in _EXPORT_OPTIONS.items() if getattr(args, name) is not None}
+    from ..export import ToolpathOptions, gcode_text, load_printer, organize, robot_csv  # deferred: start-up
+    from ..export.printpoints import printpoints_json
+    from ..mesh import mm_per_unit
+
     mm_per_unit(args.out_units)  # validates the unit before any work
     profile = load_printer(args.printer) if args.gcode else None
     toolpath = organize(slices, mesh, ToolpathOptions(**opts))

@@ -21,8 +21,6 @@ import logging
 import sys
 from pathlib import Path
 
-from tqdm import tqdm
-
 from ..config import cli_options
 from ..errors import ConfigError
 from ._common import add_slice_arguments, config_from
@@ -99,6 +97,9 @@ def _load_engine():
 
 
 def run(args) -> int:
+    # deferred: start-up time (see the igl_slicer.cli docstring)
+    from tqdm import tqdm
+
     engine = _load_engine()
     if not logging.getLogger().isEnabledFor(logging.INFO):  # without -v: dask's start/stop chatter off
         logging.getLogger("distributed").setLevel(logging.WARNING)

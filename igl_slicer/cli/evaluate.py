@@ -6,9 +6,6 @@ import sys
 
 from ..errors import ConfigError, SlicesFileError
 from ..files import recover
-from ..intake import load_mesh
-from ..metrics import check_pairing, evaluate, format_table
-from ..slices import read_slices
 from ._common import Outputs, add_weld_argument, json_bytes, parse_axis
 
 
@@ -27,6 +24,11 @@ def add_parser(sub):
 
 
 def run(args) -> int:
+    # deferred: start-up time (see the igl_slicer.cli docstring)
+    from ..intake import load_mesh
+    from ..metrics import check_pairing, evaluate, format_table
+    from ..slices import read_slices
+
     outputs = Outputs()
     if args.json and args.json != "-":
         outputs.expect(args.json)

@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 from ..errors import ConfigError
-from ..intake import load_mesh
-from ..slices import read_slices
 from ._common import Outputs, add_export_arguments, collect_exports, export_targets, wants_export
 
 
@@ -18,6 +16,10 @@ def add_parser(sub):
 
 
 def run(args) -> int:
+    # deferred: start-up time (see the igl_slicer.cli docstring)
+    from ..intake import load_mesh
+    from ..slices import read_slices
+
     if not wants_export(args):
         raise ConfigError("nothing to export: give --printpoints P.json, --gcode P.gcode and/or --robot-csv P.csv")
     slices = read_slices(args.slices)

@@ -7,7 +7,6 @@ import json
 import numpy as np
 
 from ..config import SliceConfig
-from ..slicer import Slicer
 from ._common import add_boundary_arguments, add_mesh_arguments, boundary_changes, finite_json, jsonable, load, parse_axis
 
 
@@ -20,6 +19,9 @@ def add_parser(sub):
 
 
 def run(args) -> int:
+    # deferred: start-up time (see the igl_slicer.cli docstring)
+    from ..slicer import Slicer
+
     mesh = load(args)
     cfg = SliceConfig().replace(axis=parse_axis(args.axis), **boundary_changes(args))
     info = Slicer(mesh, cfg).describe()

@@ -6,11 +6,6 @@ from pathlib import Path
 
 from ..config import SliceConfig
 from ..errors import ConfigError
-from ..intake import load_mesh
-from ..metrics import evaluate
-from ..report import require_matplotlib, require_plotly, write_html_report, write_png
-from ..slicer import Slicer
-from ..slices import read_slices
 from ._common import parse_axis
 
 
@@ -36,6 +31,13 @@ def _config(slices) -> SliceConfig:
 
 
 def run(args) -> int:
+    # deferred: start-up time (see the igl_slicer.cli docstring)
+    from ..intake import load_mesh
+    from ..metrics import evaluate
+    from ..report import require_matplotlib, require_plotly, write_html_report, write_png
+    from ..slicer import Slicer
+    from ..slices import read_slices
+
     out = args.out if args.out or args.plot else f"{Path(args.slices).stem}_report.html"
     if out:
         require_plotly()

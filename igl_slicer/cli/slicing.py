@@ -5,12 +5,6 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from tqdm import tqdm
-
-from ..examples import example_path
-from ..report import html_report, png_bytes, require_matplotlib, require_plotly
-from ..slicer import Slicer, mesh_record
-from ..slices import slices_json
 from ._common import (Outputs, add_export_arguments, add_mesh_arguments, add_slice_arguments, collect_exports,
                       config_from, export_targets, load)
 
@@ -31,14 +25,22 @@ def add_parser(sub):
 
 def default_out(args) -> Path:
     """``<mesh stem>_slices.json`` in the current folder."""
+    # deferred: start-up time (see the igl_slicer.cli docstring)
+    from ..examples import example_path
+
     source = Path(args.mesh) if args.mesh is not None else example_path()
     return Path(f"{source.stem}_slices.json")
 
 
 def collect_outputs(args, result, outputs: Outputs, out: Path) -> None:
     """Every file of this run, in one set (add an output here: ``outputs.add(path, bytes or writer)``)."""
+    # deferred: start-up time (see the igl_slicer.cli docstring)
+    from ..report import html_report, png_bytes
+    from ..slices import as_written, slices_json
+
     outputs.add(out, slices_json(result.slices))
-    collect_exports(result.slices, result.mesh, args, outputs)
+    # exports from the layers as the file holds them: `igl-slicer export` of the file gives the same bytes
+    collect_exports(as_written(result.slices), result.mesh, args, outputs)
     if args.report or args.plot:
         pictures = dict(boundaries=result.boundaries, saddles=result.critical.saddles, evaluation=result.evaluate())
         if args.report:
@@ -48,6 +50,12 @@ def collect_outputs(args, result, outputs: Outputs, out: Path) -> None:
 
 
 def run(args) -> int:
+    # deferred: start-up time (see the igl_slicer.cli docstring)
+    from tqdm import tqdm
+
+    from ..report import require_matplotlib, require_plotly
+    from ..slicer import Slicer, mesh_record
+
     cfg = config_from(args)  # bad settings (--layer-height inf) fail here, before anything is read or written
     if args.report:
         require_plotly()  # fail before the slicing, not after it
