@@ -58,6 +58,14 @@ _PUBLIC = {
     "FieldError": "errors",
     "SlicesFileError": "errors",
     "GeodesicSourceError": "errors",
+    "OutputPathError": "errors",
+    "CoordinateRangeError": "errors",
+    "MissingDependencyError": "errors",
+    "LayerCountError": "errors",
+    "EmptyResultError": "errors",
+    "PairingError": "errors",
+    "organize": "export",
+    "export": "export",
 }
 _SUBMODULES = ("examples",)
 
