@@ -7,7 +7,7 @@ number of layers as ours, and both layer sets are judged by :func:`igl_slicer.me
 of the process that sliced. Results: ``benchmarks/results/peers.{md,json}``.
 
 compas_slicer 0.7 needs ``compas<2`` and does not install next to igl_slicer's dependencies, so
-it runs in its own virtual environment (``--peer-python``, default ``/work/venv-peers/bin/python``
+it runs in its own virtual environment (``--peer-python``, default ``../venv-peers/bin/python`` next to the checkout
 or ``$PEERS_PYTHON``) in a subprocess of this script; mesh and boundaries go to it in an ``.npz``
 file and its layers come back as JSON. Our slicer runs in a subprocess too, so that each side's
 peak resident memory is its own. When the peer cannot be imported the peer rows say so and only
@@ -28,7 +28,7 @@ libigl 2.6 the target list lands in the face-source argument, and its alternativ
 ``numpy<=1.23.2`` and ``pyclipper<1.3`` do not resolve or build here); igl_slicer is not needed
 there. Set-up::
 
-    python3 -m venv /work/venv-peers && . /work/venv-peers/bin/activate
+    python3 -m venv ../venv-peers && . ../venv-peers/bin/activate
     pip install "compas<2" pyclipper "networkx<3.2" "progressbar2<4.4" rdp attrs "matplotlib<3.8" scipy \
         "libigl>=2.4.1,<2.5" && pip install --no-deps compas_slicer==0.7.0
 
@@ -52,7 +52,7 @@ import numpy as np
 
 HERE = Path(__file__).resolve().parent
 RESULTS = HERE / "results"
-DATA = Path(os.environ.get("IGL_SLICER_SHARED_DATA", "/work/shared/data"))
+DATA = Path(os.environ.get("IGL_SLICER_SHARED_DATA", Path(__file__).resolve().parents[2] / "shared" / "data"))
 #: layer heights of the shared meshes (mm), as in the comparative study
 DATA_LAYER_HEIGHT_MM = {"y_shape.obj": 5.0, "vase.obj": 4.0, "wavy_vase.obj": 4.0, "simple_vase.obj": 4.0,
                         "facade_infill.obj": 4.0}
@@ -74,7 +74,7 @@ def _peak_mb() -> float:
 
 
 def default_peer_python() -> str:
-    return os.environ.get("PEERS_PYTHON", "/work/venv-peers/bin/python")
+    return os.environ.get("PEERS_PYTHON", str(Path(__file__).resolve().parents[2] / "venv-peers" / "bin" / "python"))
 
 
 # =============================================================================== the peer (its venv)

@@ -308,7 +308,7 @@ def _check(x, spec: dict, root: dict, at: str, trusted: bool = False) -> str | N
     here = at or "the file"
     unknown = set(spec) - _KNOWN
     if unknown:  # the schema grew a keyword this validator does not know: say so, never pass silently
-        raise NotImplementedError(f"slices schema keyword(s) {sorted(unknown)} are not checked by slices.schema_problem")
+        raise RuntimeError(f"slices schema keyword(s) {sorted(unknown)} are not checked by slices.schema_problem")
     if "$ref" in spec:
         ref = spec["$ref"]
         node = root

@@ -1,7 +1,7 @@
 """compas_slicer print points JSON, checked by compas_slicer itself when it is available.
 
 compas_slicer 0.7 needs compas < 2 and lives in its own environment: the test runs it in
-``/work/venv-compas`` (or $IGL_SLICER_COMPAS_PYTHON) as a subprocess, or imports it directly when
+``../venv-compas`` next to the checkout (or $IGL_SLICER_COMPAS_PYTHON) as a subprocess, or imports it directly when
 installed here (.ci/requirements-compas.sh); without either it is skipped, saying so.
 """
 
@@ -39,7 +39,7 @@ json.dump({"points": out, "nested": [list(p) for p in flat]}, sys.stdout)
 
 
 def _compas_python():
-    exe = os.environ.get("IGL_SLICER_COMPAS_PYTHON", "/work/venv-compas/bin/python")
+    exe = os.environ.get("IGL_SLICER_COMPAS_PYTHON", str(Path(__file__).resolve().parents[2] / "venv-compas" / "bin" / "python"))
     if importlib.util.find_spec("compas_slicer") is not None:
         return sys.executable
     if Path(exe).is_file():
@@ -75,7 +75,7 @@ def test_layout_is_compas_slicers(toolpath):
 def test_compas_slicer_loads_every_point(toolpath, tmp_path):
     exe = _compas_python()
     if exe is None:
-        pytest.skip("compas_slicer is not importable here and /work/venv-compas/bin/python is absent "
+        pytest.skip("compas_slicer is not importable here and ../venv-compas/bin/python is absent "
                     "(install it with .ci/requirements-compas.sh)")
     flat, nested = tmp_path / "pp.json", tmp_path / "nested.json"
     write_printpoints_json(toolpath, flat)
