@@ -25,6 +25,7 @@
 #    nothing behind).
 
 # %%
+# %matplotlib inline
 import json
 import shutil
 import tempfile
@@ -34,7 +35,6 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 import igl_slicer as isl
-from igl_slicer.intake import REPAIR_KEYS
 
 # %% [markdown]
 # ## 1. The mesh
@@ -72,7 +72,7 @@ for loop in info["loops"]:
 cp = info["critical_points"]
 print(f"{len(cp['saddles'])} saddles, Euler balance {cp['euler_balance']} "
       f"(equals the Euler characteristic: {cp['euler_balance'] == info['euler_characteristic']})")
-repairs = {key: info["repairs"][key] for key in REPAIR_KEYS if info["repairs"][key]}
+repairs = {key: count for key, count in info["repairs"].items() if count}
 print("repairs:", repairs or "none (the file was clean)")
 
 # %% [markdown]
@@ -105,6 +105,7 @@ for key, value in summary.items():
 # along the surface it takes smaller steps, so that the physical spacing stays close to 15 mm.
 
 # %%
+# the notebook's own small chart (the report has no per-layer bar chart)
 curves_per_layer = np.array([len(layer.curves) for layer in result.layers])
 levels = np.array([layer.level for layer in result.layers])
 
@@ -120,25 +121,17 @@ fig.tight_layout()
 # %% [markdown]
 # ## 3. The layers in 3D
 #
-# Each curve is drawn in the colour of its layer (dark: printed first, bright: printed last).
-# Near the bottom and the top the layers follow the tilted cuts; in between they bend smoothly
-# from one tilt to the other, and the layers of the two chords meet the diagonals without gaps.
+# `result.plot()` draws the picture `igl-slicer slice --plot` writes: each curve in the colour of
+# its layer (dark: printed first, bright: printed last; partial layers dashed), the lower and
+# upper interface loops and the saddles, and beside it the histogram of the effective layer
+# height h_eff / h (the distance from each layer point to the layer printed below it, relative
+# to the 15 mm target) with the band [0.5, 1.5]. Near the bottom and the top the layers follow
+# the tilted cuts; in between they bend smoothly from one tilt to the other, and the layers of
+# the two chords meet the diagonals without gaps. (`result.plot(path)` also writes the PNG;
+# `result.report(path)` writes the interactive HTML report.)
 
 # %%
-fig = plt.figure(figsize=(7, 8))
-ax = fig.add_subplot(projection="3d")
-colours = plt.cm.viridis(np.linspace(0.0, 1.0, len(result.layers)))
-for layer, colour in zip(result.layers, colours):
-    for curve in layer.curves:
-        ax.plot(*curve.points.T, color=colour, linewidth=0.8)
-V = mesh.V
-ax.set_box_aspect(np.ptp(V, axis=0))
-ax.set_xlim(V[:, 0].min(), V[:, 0].max())
-ax.set_ylim(V[:, 1].min(), V[:, 1].max())
-ax.set_zlim(V[:, 2].min(), V[:, 2].max())
-ax.view_init(elev=12, azim=-70)
-ax.set_title(f"{len(result.layers)} layers, {summary['curves']} curves")
-ax.set_axis_off()
+result.plot()
 
 # %% [markdown]
 # ## 4. Save the layers

@@ -36,19 +36,13 @@ SAMPLES = 200  # points per curve
 # ----------------------------------------------------------------------------------------------
 
 # %%
-import matplotlib.pyplot as plt
-import numpy as np
-from mpl_toolkits.mplot3d.art3d import Line3DCollection
+# %matplotlib inline
+from IPython.display import Markdown, display
 
 import igl_slicer as isl
-from igl_slicer.examples import example_path
-from igl_slicer.config import SliceConfig
-from igl_slicer.intake import REPAIR_KEYS, load_mesh
-from igl_slicer.metrics import format_table
-from igl_slicer.slicer import slice_mesh
 
-source = example_path() if MESH_PATH is None else MESH_PATH
-mesh = load_mesh(source, units=UNITS, keep_largest=KEEP_LARGEST)
+source = isl.examples.example_path() if MESH_PATH is None else MESH_PATH
+mesh = isl.load_mesh(source, units=UNITS, keep_largest=KEEP_LARGEST)
 mesh
 
 # %% [markdown]
@@ -61,7 +55,7 @@ mesh
 
 # %%
 info = isl.Slicer(mesh, isl.SliceConfig().replace(axis=AXIS)).describe()
-repairs = {key: mesh.report[key] for key in REPAIR_KEYS if mesh.report[key]}
+repairs = {key: count for key, count in info["repairs"].items() if count}
 print(f"{info['vertices']} vertices, {info['faces']} faces, genus {info['genus']}, "
       f"mean edge {info['mean_edge_length']:.3g} {mesh.units} = {mesh.mean_edge_length * mesh.mm_per_unit:.3g} mm")
 print("repairs:", repairs or "none")
@@ -81,14 +75,14 @@ print(f"{len(cp['saddles'])} saddles; Euler balance {cp['euler_balance']}, "
 # layers as the same mesh in millimetres, only scaled.
 
 # %%
-config = SliceConfig().replace(**{
+config = isl.SliceConfig().replace(**{
     "axis": AXIS,
     "geodesic": GEODESIC,
     "field.method": METHOD,
     "levels.layer_height_mm": LAYER_HEIGHT_MM,
     "curves.samples": SAMPLES,
 })
-result = slice_mesh(mesh, config=config)
+result = isl.slice_mesh(mesh, config=config)
 s = result.summary()
 print(f"{s['layers']} layers, {s['curves']} curves ({s['open_curves']} open), {s['saddles']} saddles, "
       f"path length {s['path_length'] * mesh.mm_per_unit / 1000:.1f} m")
@@ -97,8 +91,8 @@ print("seconds per stage:", s["timings_s"])
 # %% [markdown]
 # ## Evaluate
 #
-# `evaluate` measures the layers on the mesh; `summary()` gives every number as a flat dict and
-# `format_table` prints the main ones. In short:
+# `evaluate` measures the layers on the mesh; `summary()` gives every number as a flat dict (the
+# table below shows the main ones; `igl-slicer evaluate` prints them too). In short:
 #
 # * **h_eff / h**: the distance from each layer point to the layer below, along the surface,
 #   relative to the target height. Near 1 is what you asked for; spread means uneven layers.
@@ -112,53 +106,26 @@ print("seconds per stage:", s["timings_s"])
 # %%
 evaluation = result.evaluate()
 summary = evaluation.summary()
-print(format_table(summary))
+MAIN = [("layers", "full layers", "{:.0f}"), ("partial_layers", "partial layers", "{:.0f}"),
+        ("curves", "curves", "{:.0f}"), ("conformance", "conformance (closed share)", "{:.3f}"),
+        ("h_eff_rel_median", "h_eff / h, median", "{:.3f}"), ("h_eff_rel_iqr", "h_eff / h, IQR", "{:.3f}"),
+        ("h_eff_rel_in_band", "h_eff / h in [0.5, 1.5]", "{:.1%}"),
+        ("normalised_gradient_median_per_mm", "normalised gradient, median (1/mm)", "{:.3g}"),
+        ("coverage_max_mm", "coverage, max (mm)", "{:.2f}"), ("coverage_within_h", "surface within h of a layer", "{:.1%}"),
+        ("lower_adherence_max_mm", "lower adherence, max (mm)", "{:.3f}"),
+        ("upper_adherence_max_mm", "upper adherence, max (mm)", "{:.3f}"),
+        ("surface_error_max_mm", "on-surface error, max (mm)", "{:.3f}")]
+display(Markdown("\n".join(["| metric | value |", "|---|---:|"]
+                           + [f"| {label} | {fmt.format(summary[key])} |" for key, label, fmt in MAIN])))
 
 # %% [markdown]
-# The layers coloured by their effective layer height relative to the target. Points without
-# a value (the whole first layer, which has nothing below it, and points where no previous layer
-# was found nearby) are grey. Yellow means thicker than the target, dark thinner.
+# The picture `igl-slicer slice --plot` draws (`result.plot()`), here with the layers coloured by
+# their effective layer height relative to the target (`color_by="h"`): yellow is thicker than
+# the target, dark thinner; the first layer has nothing below it. Beside it, the distribution of
+# h_eff / h over all points with the band [0.5 h, 1.5 h] that the table counts as on target.
 
 # %%
-h_mm = evaluation.layer_height_mm
-pieces, colour_values = [], []
-for layer, h_layer in zip(result.layers, evaluation.h_eff):
-    for curve, h_eff in zip(layer.curves, h_layer):
-        P = curve.points
-        pieces.append(np.stack([P[:-1], P[1:]], axis=1))
-        colour_values.append(0.5 * (h_eff[:-1] + h_eff[1:]) / h_mm)  # NaN where an end has no value
-cmap = plt.get_cmap("viridis").with_extremes(bad="0.6")
-norm = plt.Normalize(0.5, 1.5)
-lines = Line3DCollection(np.concatenate(pieces), cmap=cmap, norm=norm, linewidths=0.8)
-lines.set_array(np.concatenate(colour_values))
-
-fig = plt.figure(figsize=(7, 8))
-ax = fig.add_subplot(projection="3d")
-ax.add_collection3d(lines)
-V = mesh.V
-ax.view_init(elev=12, azim=-70)
-ax.set_box_aspect(np.ptp(V, axis=0))
-ax.set_xlim(V[:, 0].min(), V[:, 0].max())
-ax.set_ylim(V[:, 1].min(), V[:, 1].max())
-ax.set_zlim(V[:, 2].min(), V[:, 2].max())
-ax.set_axis_off()
-_ = fig.colorbar(plt.cm.ScalarMappable(norm, "viridis"), ax=ax, shrink=0.5, label="h_eff / h")
-
-# %% [markdown]
-# And the distribution of h_eff / h over all points (layers 1 and up), with the band
-# [0.5 h, 1.5 h] that the table counts as on target:
-
-# %%
-rel = evaluation.h_eff_points() / h_mm
-rel = rel[np.isfinite(rel)]
-fig, ax = plt.subplots(figsize=(7, 3))
-ax.hist(rel, bins=60, color="tab:blue")
-ax.axvspan(0.5, 1.5, color="tab:green", alpha=0.1)
-ax.axvline(1.0, color="k", linewidth=0.8)
-ax.set_xlabel("h_eff / h")
-ax.set_ylabel("points")
-ax.set_title(f"median {np.median(rel):.2f}, {summary['h_eff_rel_in_band']:.0%} within [0.5, 1.5]")
-fig.tight_layout()
+result.plot(evaluation=evaluation, color_by="h")
 
 # %% [markdown]
 # To save the layers, use `result.save("part_slices.json")` (see
