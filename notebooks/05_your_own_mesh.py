@@ -120,8 +120,8 @@ display(Markdown("\n".join(["| metric | value |", "|---|---:|"]
 
 # %% [markdown]
 # The picture `igl-slicer slice --plot` draws (`result.plot()`), here with the layers coloured by
-# their effective layer height relative to the target (`color_by="h"`): yellow is thicker than
-# the target, dark thinner; the first layer has nothing below it. Beside it, the distribution of
+# their effective layer height relative to the target (`color_by="h"`): red is thicker than
+# the target, blue thinner, green on target; the first layer has nothing below it (grey). Beside it, the distribution of
 # h_eff / h over all points with the band [0.5 h, 1.5 h] that the table counts as on target.
 
 # %%

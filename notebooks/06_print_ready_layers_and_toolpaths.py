@@ -86,7 +86,7 @@ display(Markdown("\n".join(rows)))
 config = isl.SliceConfig().replace(**{"levels.layer_height_mm": 15.0, "curves.samples": 100})
 result = isl.slice_mesh(mesh, config=config)
 evaluation = result.evaluate()
-result.plot(evaluation=evaluation, size_px=(1000, 480))
+result.plot(evaluation=evaluation)
 
 # %% [markdown]
 # ## 2. Overriding a loop
@@ -102,7 +102,7 @@ RIM = next(loop["id"] for loop in info["loops"] if loop["rule"] == "printable")
 overridden = isl.slice_mesh(mesh, config=config.replace(**{"boundaries.lower_ids": (RIM,)}))
 loops_after = isl.describe_mesh(mesh, overridden.boundaries)["loops"]
 print("sides after the override:", {loop["id"]: f"{loop['side']} ({loop['rule']})" for loop in loops_after})
-overridden.plot(size_px=(1000, 480))
+overridden.plot()
 
 # %% [markdown]
 # ## 3. Partial layers: with and without
@@ -134,13 +134,13 @@ display(Markdown("\n".join(rows)))
 
 # %% [markdown]
 # The same picture for both, now coloured by h_eff / h (`color_by="h"`): without partial layers
-# the layers next to the flange sit too far above the ones below them (yellow, above 1.5).
+# the layers next to the flange sit too far above the ones below them (red, above 1.5).
 
 # %%
-without.plot(color_by="h", size_px=(1000, 480))
+without.plot(color_by="h")
 
 # %%
-result.plot(evaluation=evaluation, color_by="h", size_px=(1000, 480))
+result.plot(evaluation=evaluation, color_by="h")
 
 # %% [markdown]
 # ## 4. The toolpath

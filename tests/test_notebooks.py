@@ -52,7 +52,7 @@ def _content(nb):
 
 
 def test_notebooks_exist():
-    assert len(SOURCES) >= 6, f"expected the six exploration notebooks in {NOTEBOOKS}, found {SOURCES}"
+    assert len(SOURCES) >= 7, f"expected the seven exploration notebooks in {NOTEBOOKS}, found {SOURCES}"
 
 
 def test_every_ipynb_has_a_source():
