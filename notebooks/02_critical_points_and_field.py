@@ -30,16 +30,14 @@ from IPython.display import Markdown, display
 from matplotlib.colors import LogNorm, Normalize
 from mpl_toolkits.mplot3d.art3d import Line3DCollection, Poly3DCollection
 
-from igl_slicer.examples import example_path
-from igl_slicer.config import CriticalConfig, FieldConfig, SliceConfig
+import igl_slicer as isl
+# stage-level exploration: the detector, the iso-segments and the field builder themselves
+from igl_slicer.config import CriticalConfig, FieldConfig
 from igl_slicer.critical import find_critical_points
 from igl_slicer.curves import extract_segments_batch
 from igl_slicer.field import build_field
-from igl_slicer.geodesics import make_solver
-from igl_slicer.intake import load_mesh
-from igl_slicer.slicer import slice_mesh
 
-mesh = load_mesh(example_path(), units="mm")
+mesh = isl.load_mesh(isl.examples.example_path(), units="mm")
 V, F = mesh.V, mesh.F
 mesh
 
@@ -90,7 +88,7 @@ def front_lines(ax, segments, colour="k", width=0.6):
 # are its level sets at the levels the controller chose, plus partial layers in wide gaps.
 
 # %%
-result = slice_mesh(mesh, config=SliceConfig().replace(**{"curves.samples": 100, "field.method": "conformal"}))
+result = isl.slice_mesh(mesh, config=isl.SliceConfig().replace(**{"curves.samples": 100, "field.method": "conformal"}))
 field = result.field.values
 print(f"field '{result.field.method}': {len(result.layers)} layers, {len(result.critical.saddles)} saddles used")
 
@@ -237,7 +235,7 @@ print(f"boundary index of the raw detector: {crit.boundary_index} (0: the cuts a
 # * `planar`: the height itself; the tilted and staggered cuts cut across its level sets.
 
 # %%
-solver = make_solver(mesh, "heat")
+solver = isl.make_solver(mesh, "heat")
 methods = ["paper", "conformal", "both", "upper", "lower", "planar"]
 fields = {m: build_field(mesh, result.boundaries, crit.saddles, solver, FieldConfig(method=m),
                          axis=result.boundaries.axis).values for m in methods}

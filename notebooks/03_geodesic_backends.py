@@ -37,12 +37,8 @@ from IPython.display import Markdown, display
 from matplotlib.colors import LogNorm, Normalize
 from matplotlib.tri import Triangulation
 
-from igl_slicer.config import SliceConfig
-from igl_slicer.examples import branch, tube
-from igl_slicer.geodesics import make_solver
-from igl_slicer.intake import load_mesh
-from igl_slicer.metrics import polyline_distance
-from igl_slicer.slicer import slice_mesh
+import igl_slicer as isl
+from igl_slicer.metrics import polyline_distance  # the metrics' point-to-polyline distance, to compare layers
 
 BACKENDS = ["dijkstra", "heat", "exact"]
 
@@ -64,8 +60,8 @@ BACKENDS = ["dijkstra", "heat", "exact"]
 # %%
 R, H, N_AROUND = 50.0, 300.0, 64
 cylinders = {
-    "regular": tube(radius=R, height=H, n_around=N_AROUND),
-    "irregular": tube(radius=R, height=H, n_around=N_AROUND, irregular=True, seed=3),
+    "regular": isl.examples.tube(radius=R, height=H, n_around=N_AROUND),
+    "irregular": isl.examples.tube(radius=R, height=H, n_around=N_AROUND, irregular=True, seed=3),
 }
 
 
@@ -94,7 +90,7 @@ rows = ["| mesh | backend | setup | ring query | ring error mean / max | single 
         "|---|---|---:|---:|---:|---:|---:|"]
 single_errors = {}
 for name, shape in cylinders.items():
-    mesh = load_mesh((shape.V, shape.F), name=f"{name} cylinder")
+    mesh = isl.load_mesh((shape.V, shape.F), name=f"{name} cylinder")
     V = mesh.V
     ring = np.arange(N_AROUND)  # the first ring of vertices lies at z = 0
     n_along = len(V) // N_AROUND - 1
@@ -103,7 +99,7 @@ for name, shape in cylinders.items():
     far = V[:, 2] > 0.1 * H
     others = truth_single > 0
     for backend in BACKENDS:
-        solver, setup = timed(lambda: make_solver(mesh, backend), 1)
+        solver, setup = timed(lambda: isl.make_solver(mesh, backend), 1)
         repeat = 1 if backend == "exact" else 3
         d_ring, t_ring = timed(lambda: solver.distance(ring), repeat)
         d_single, t_single = timed(lambda: solver.distance([source]), repeat)
@@ -139,6 +135,7 @@ u = R * theta
 seam = np.ptp(theta[F], axis=1) > np.pi  # faces that straddle theta = +-pi
 tri = Triangulation(u, V[:, 2], F[~seam])
 norm = LogNorm(1e-5, 0.5)
+# the notebook's own drawing of the distance errors (no report equivalent)
 fig, axes = plt.subplots(1, 3, figsize=(14, 4.5), sharey=True)
 for ax, backend in zip(axes, BACKENDS):
     e = np.clip(np.nan_to_num(single_errors[backend], nan=norm.vmin), norm.vmin, norm.vmax)
@@ -163,13 +160,13 @@ _ = fig.colorbar(pc, ax=axes, shrink=0.8, label="relative error")
 # different number of layers, only the common indices are compared.
 
 # %%
-shape = branch(target_vertices=2500)
-mesh = load_mesh((shape.V, shape.F), name="branch")
-config = SliceConfig().replace(**{"levels.layer_height_mm": 15.0, "curves.samples": 100})
+shape = isl.examples.branch(target_vertices=2500)
+mesh = isl.load_mesh((shape.V, shape.F), name="branch")
+config = isl.SliceConfig().replace(**{"levels.layer_height_mm": 15.0, "curves.samples": 100})
 results, seconds = {}, {}
 for backend in BACKENDS:
     t = time.perf_counter()
-    results[backend] = slice_mesh(mesh, config=config.replace(geodesic=backend))
+    results[backend] = isl.slice_mesh(mesh, config=config.replace(geodesic=backend))
     seconds[backend] = time.perf_counter() - t
     print(f"{backend:9s} {len(results[backend].layers)} layers, {seconds[backend]:.2f} s")
 
@@ -202,6 +199,7 @@ display(Markdown("\n".join(rows)))
 # %%
 V, F = mesh.V, mesh.F
 vmax = max(d.max() for _, d in displacement.values())
+# the notebook's own drawing: layers coloured by their displacement between backends (no report equivalent)
 fig = plt.figure(figsize=(12, 7))
 for i, backend in enumerate(["dijkstra", "heat"]):
     ax = fig.add_subplot(1, 2, i + 1, projection="3d")

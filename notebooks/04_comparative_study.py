@@ -36,12 +36,7 @@ import numpy as np
 from IPython.display import Markdown, display
 from scipy.stats import gaussian_kde
 
-from igl_slicer.config import SliceConfig
-from igl_slicer.examples import truss_segment
-from igl_slicer.geodesics import make_solver
-from igl_slicer.intake import load_mesh
-
-from igl_slicer.slicer import Slicer
+import igl_slicer as isl
 
 METHODS = ["conformal", "paper", "both", "upper", "lower", "planar"]
 COLOURS = dict(zip(METHODS, plt.cm.tab10.colors))
@@ -60,10 +55,11 @@ SEGMENTS = {
 }
 meshes = {}
 for name, params in SEGMENTS.items():
-    shape = truss_segment(**params)
-    meshes[name] = load_mesh((shape.V, shape.F), units="mm", name=f"segment {name}")
+    shape = isl.examples.truss_segment(**params)
+    meshes[name] = isl.load_mesh((shape.V, shape.F), units="mm", name=f"segment {name}")
     print(meshes[name])
 
+# the notebook's own drawing of the bare meshes and their cuts (the report draws layers, not a mesh preview)
 fig = plt.figure(figsize=(8, 6))
 for i, (name, mesh) in enumerate(meshes.items()):
     ax = fig.add_subplot(1, 2, i + 1, projection="3d")
@@ -84,13 +80,13 @@ for i, (name, mesh) in enumerate(meshes.items()):
 # mesh.
 
 # %%
-config = SliceConfig().replace(**{"levels.layer_height_mm": 15.0, "levels.alpha": 0.5})
+config = isl.SliceConfig().replace(**{"levels.layer_height_mm": 15.0, "levels.alpha": 0.5})
 results, evaluations = {}, {}
 t0 = time.perf_counter()
 for name, mesh in meshes.items():
-    solver = make_solver(mesh, "heat")
+    solver = isl.make_solver(mesh, "heat")
     for method in METHODS:
-        result = Slicer(mesh, config.replace(**{"field.method": method}), solver=solver).slice()
+        result = isl.Slicer(mesh, config.replace(**{"field.method": method}), solver=solver).slice()
         results[name, method] = result
         evaluations[name, method] = result.evaluate()
 print(f"{len(results)} runs in {time.perf_counter() - t0:.1f} s")
@@ -123,6 +119,7 @@ display(Markdown("\n".join(rows)))
 # values span four orders of magnitude; zeros are left out), drawn on a logarithmic axis.
 
 # %%
+# gradient box and density plots are the notebook's own (the report draws the h_eff histogram only)
 values = {}
 for method in METHODS:
     g = np.concatenate([np.concatenate([a for layer in evaluations[name, method].normalised_gradient for a in layer])
@@ -186,6 +183,7 @@ print(f"conformal vs both: median {median['conformal']:.3g} vs {median['both']:.
 # of running along it.
 
 # %%
+# the notebook's own drawing: the report colours layers by print order or h_eff, not by open/closed
 fig = plt.figure(figsize=(12, 8))
 for i, method in enumerate(["planar", "conformal"]):
     ax = fig.add_subplot(1, 2, i + 1, projection="3d")
