@@ -156,4 +156,4 @@ print("first curve of layer 0:", first.points.shape, "points, closed =", first.c
 
 # %%
 shutil.rmtree(out_dir)
-print("removed", out_dir)
+print("temporary folder removed:", not out_dir.exists())

@@ -12,7 +12,7 @@ The ``.py`` (jupytext percent format) is the source of truth. For each one this 
    notebooks write into ``tempfile.mkdtemp()`` folders and clean up; nothing lands in the
    checkout), with figures rendered as PNG only at a modest resolution,
 3. strips what changes on every run (cell timing metadata, the kernel's language_info patch
-   version) and writes ``NN_name.ipynb`` next to the source.
+   version, how stream output happened to be chunked) and writes ``NN_name.ipynb`` next to the source.
 
 It prints the run time and output size per notebook. ``tests/test_notebooks.py`` checks that each
 committed .ipynb, outputs aside, is what jupytext makes of its .py.
@@ -80,10 +80,24 @@ def execute(nb, timeout: int = CELL_TIMEOUT):
     return seconds
 
 
+def _coalesce_streams(outputs):
+    """Join consecutive stream outputs of one stream (how a kernel chunks them varies by run)."""
+    joined = []
+    for output in outputs:
+        if (output.get("output_type") == "stream" and joined and joined[-1].get("output_type") == "stream"
+                and joined[-1].get("name") == output.get("name")):
+            joined[-1]["text"] += output["text"]
+        else:
+            joined.append(output)
+    return joined
+
+
 def strip_volatile(nb):
     for cell in nb.cells:
         for key in VOLATILE_CELL_KEYS:
             cell.metadata.pop(key, None)
+        if cell.cell_type == "code":
+            cell.outputs = _coalesce_streams(cell.outputs)
     info = nb.metadata.get("language_info")
     if info:
         nb.metadata["language_info"] = {k: info[k] for k in ("name", "file_extension", "mimetype") if k in info}
