@@ -372,7 +372,7 @@ def _stamp_key(part: Part, config: SliceConfig, exports: Sequence[tuple[str, Exp
         "exports": [[suffix, f"{getattr(w, '__module__', '')}.{getattr(w, '__qualname__', repr(w))}"]
                     for suffix, w in exports],
     }
-    return hashlib.sha256(json.dumps(doc, sort_keys=True, default=str).encode()).hexdigest()
+    return hashlib.sha256(json.dumps(doc, sort_keys=True, default=str, allow_nan=False).encode()).hexdigest()
 
 
 @dataclass(frozen=True)
@@ -434,7 +434,7 @@ def run_part(task: _Task) -> dict:
             rec.update({k: e.get(k) for k in ("partial_layers", "conformance", "h_eff_rel_in_band", "h_eff_rel_median",
                                                "coverage_max_mm", "coverage_max_rel", "path_length_mm")})
         name = task.part.name
-        blobs = {f"{name}.json": slices_json(result.slices).encode()}
+        blobs = {f"{name}.json": slices_json(result.slices)}
         for suffix, writer in task.exports:
             blobs[f"{name}.{suffix}"] = writer(result.slices, mesh)
         rec["status"], rec["error_type"], rec["error"] = "ok", "", ""

@@ -99,3 +99,19 @@ class CoordinateRangeError(NonFiniteVertexError):
 
 class MissingDependencyError(SlicerInputError):
     """An optional dependency is not installed (the message says what to ``pip install``)."""
+
+
+class LayerCountError(SlicerInputError):
+    """The part's height along the build axis and the layer height make too few or too many layers
+    (usually undeclared units), or more layers than the level controller can place; ``--force``
+    (``force=True``) goes on anyway."""
+
+
+class EmptyResultError(SlicerInputError):
+    """Slicing produced no curves at all (every level curve was dropped, or the part is degenerate
+    at this layer height); the message gives the reason."""
+
+
+class PairingError(SlicesFileError):
+    """A slices file does not belong to the mesh it is evaluated on: another part, or the same part
+    moved (its points do not lie on the mesh surface); ``--force`` evaluates anyway."""

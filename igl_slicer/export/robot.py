@@ -80,9 +80,9 @@ def robot_csv(tp: Toolpath, units: str = "mm") -> str:
         f"units: {units} (positions, layer_height, blend_radius); speed mm/s; wait_time s; angles deg",
         "frame: x = travel direction, z = tool axis, y = z x x; q1..q4 = quaternion w, x, y, z (ABB RAPID); "
         "a, b, c = KUKA ZYX Euler (R = Rz(a) Ry(b) Rx(c))",
-        f"source mesh: {json.dumps(src, sort_keys=True)}",
-        f"toolpath: {json.dumps(tp.options.to_dict(), sort_keys=True)}",
-        f"config: {json.dumps(tp.config, sort_keys=True)}",
+        f"source mesh: {json.dumps(src, sort_keys=True, allow_nan=False)}",
+        f"toolpath: {json.dumps(tp.options.to_dict(), sort_keys=True, allow_nan=False)}",
+        f"config: {json.dumps(tp.config, sort_keys=True, allow_nan=False)}",
         f"targets: {len(table)} ({tp.n_points} print points, {tp.n_paths} paths)",
     ]
     buf = io.StringIO()
