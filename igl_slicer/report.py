@@ -204,7 +204,7 @@ def _scene(slices, mesh: Mesh, boundaries, saddles, evaluation, max_points: int,
     n_shown = sum(len(p) for ps in pts for p in ps)
     rel_all = np.concatenate([r[:-1] if c.closed else r for layer, rs in zip(layers[1:], rel[1:])
                               for c, r in zip(layer.curves, rs)] or [np.zeros(0)])
-    planned = meta if meta is not None else Slices(layers, units=mesh.units, layer_height_mm=float(h_mm), axis=axis)
+    planned = Slices(layers, units=mesh.units, layer_height_mm=float(h_mm), axis=axis)  # h given or the file's
     toolpath = organize(planned, mesh)
     seams = toolpath.points[toolpath.seams]
     travels = tuple(np.asarray(w, dtype=np.float64).reshape(-1, 3) for w in toolpath.travels[1:])

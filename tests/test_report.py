@@ -310,3 +310,18 @@ def test_the_core_imports_without_the_viz_extra():
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert proc.returncode == 0, proc.stderr[-2000:]
     assert proc.stdout.strip() == "[]"
+
+
+def test_a_file_without_a_layer_height_draws_with_the_one_given(part, tmp_path):
+    """Other slicers' files carry no layer height: the one passed is used for h_eff / h and the toolpath."""
+    from igl_slicer.slices import read_slices
+
+    _, result, _ = part
+    path = tmp_path / "minimal.json"
+    path.write_text(json.dumps({"layers": [{"curves": [{"points": c.points.tolist()} for c in layer.curves]}
+                                           for layer in result.slices.full_layers]}))
+    theirs = read_slices(path)
+    assert np.isnan(theirs.layer_height_mm)
+    fig = report.figure(theirs, result.mesh, layer_height_mm=result.config.levels.layer_height_mm)
+    seams = next(t for t in fig.data if t.name == "seams")
+    assert len(seams.x) == sum(c.closed for c in theirs.curves)  # a seam per closed curve
