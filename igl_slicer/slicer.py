@@ -35,6 +35,7 @@ from .intake import REPAIR_KEYS, load_mesh
 from .errors import EmptyResultError, LayerCountError
 from .levels import LevelPlan, effective_gradient, face_gradient_norm, level_cap, tagas_levels
 from .mesh import UNIT_MM, Mesh, axis_vector
+from .export import Toolpath, ToolpathOptions, export, organize
 from .metrics import Evaluation, evaluate
 from .model import Layer, Slices
 from .partial import interleave, partial_layers
@@ -137,6 +138,16 @@ class SliceResult:
         options.setdefault("lower", self.boundaries.lower)
         options.setdefault("upper", self.boundaries.upper)
         return evaluate(self.slices, self.mesh, **options)
+
+    def toolpath(self, options: ToolpathOptions | None = None) -> Toolpath:
+        """The organised toolpath (:func:`igl_slicer.export.organize`): ordered paths, frames, travels."""
+        return organize(self.slices, self.mesh, options)
+
+    def export(self, *, printpoints=None, gcode=None, robot=None, **options) -> list[Path]:
+        """Write the toolpath as compas_slicer print points JSON, G-code and/or robot CSV
+        (:func:`igl_slicer.export.export`; ``options``: ``options``, ``printer``, ``nested``,
+        ``out_units``). Returns the paths written."""
+        return export(self.slices, self.mesh, printpoints=printpoints, gcode=gcode, robot=robot, **options)[1]
 
     def plot(self, path: str | Path | None = None, *, evaluation: Evaluation | None = None, **options):
         """A static picture of the layers, loops, saddles and the h_eff / h histogram

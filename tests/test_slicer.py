@@ -154,3 +154,15 @@ def test_slicer_reuses_its_solver_across_overrides():
     fresh = slice_mesh(Mesh(s.V, s.F), layer_height_mm=20.0)
     for x, y in zip(r20.curves, fresh.curves):
         np.testing.assert_array_equal(x.points, y.points)
+
+
+def test_result_exports_its_toolpath(tmp_path):
+    import json
+
+    s = tube(radius=30.0, height=60.0, n_around=24)
+    r = slice_mesh(Mesh(s.V, s.F), layer_height_mm=10)
+    tp = r.toolpath()
+    assert tp.n_paths == len(r.curves) and np.all(tp.layer_height > 0)
+    written = r.export(printpoints=tmp_path / "p.json", gcode=tmp_path / "p.gcode")
+    assert [p.name for p in written] == ["p.json", "p.gcode"]
+    assert len(json.loads((tmp_path / "p.json").read_text())) == tp.n_points
