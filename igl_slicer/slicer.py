@@ -247,10 +247,8 @@ class Slicer:
             solver = self.solver(config)
             bc = config.boundaries
             b = classify_boundaries(self.mesh, config.axis, bc.delta, solver=solver, middle=bc.middle,
-                                    lower=getattr(bc, "lower_ids", ()), upper=getattr(bc, "upper_ids", ()),
-                                    boundary_files=getattr(bc, "boundary_files", ()),
-                                    max_rise_deg=getattr(bc, "max_rise_deg", 45.0),
-                                    max_below_fraction=getattr(bc, "max_below_fraction", 0.05))
+                                    lower=bc.lower_ids, upper=bc.upper_ids, boundary_files=bc.boundary_files,
+                                    max_rise_deg=bc.max_rise_deg, max_below_fraction=bc.max_below_fraction)
             c = find_critical_points(self.mesh, axis=config.axis, config=config.critical, solver=solver,
                                      interfaces=interface_vertices(self.mesh, b))
             _warn_balance(self.mesh, c)
