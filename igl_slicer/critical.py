@@ -116,7 +116,6 @@ from typing import NamedTuple
 import numpy as np
 import scipy.sparse as sp
 from scipy.sparse import csgraph
-from scipy.spatial import cKDTree
 
 from .config import CriticalConfig
 from .errors import ConfigError, FieldError, first_indices
@@ -689,16 +688,37 @@ def _significant(x: np.ndarray, digits: int) -> np.ndarray:
 
 
 # --------------------------------------------------------------------------------------- clustering
+#: up to this many saddles, :func:`_with_neighbour` compares all pairs in numpy (a few ms) instead
+#: of importing and building a kd-tree (importing ``scipy.spatial`` alone costs ~0.1 s at start-up)
+DENSE_PAIRS_MAX = 2048
+
+
+def _with_neighbour(X: np.ndarray, r: float) -> np.ndarray:
+    """Indices (ascending) of the points of ``X`` (s, 3) with another point within distance ``r``."""
+    s = X.shape[0]
+    if s > DENSE_PAIRS_MAX:
+        from scipy.spatial import cKDTree  # deferred: start-up time (see DENSE_PAIRS_MAX)
+
+        return np.unique(cKDTree(X).query_pairs(r, output_type="ndarray"))
+    has = np.zeros(s, dtype=bool)
+    rows = max(1, (1 << 18) // max(s, 1))  # blocks of ~256k pairs
+    for a in range(0, s, rows):
+        Dx = X[a : a + rows, None, :] - X[None, :, :]
+        near = np.einsum("ijk,ijk->ij", Dx, Dx) <= r * r
+        near[np.arange(near.shape[0]), np.arange(a, a + near.shape[0])] = False  # not itself
+        has[a : a + rows] = near.any(axis=1)
+    return np.flatnonzero(has)
+
+
 def _cluster(mesh, saddles, tau, solver):
     """Single-linkage clusters of ``saddles`` closer than ``tau`` (geodesic); labels (s,) int64."""
     s = saddles.size
     labels = np.arange(s, dtype=np.int64)
     if s < 2 or tau <= 0:
         return labels
-    pairs = cKDTree(mesh.V[saddles]).query_pairs(tau, output_type="ndarray")  # Euclid <= geodesic
-    if pairs.size == 0:
+    involved = _with_neighbour(mesh.V[saddles], tau)  # Euclid <= geodesic: only these can have a geodesic pair
+    if involved.size == 0:
         return labels
-    involved = np.unique(pairs)
     col = np.full(mesh.n_vertices, -1, dtype=np.int64)
     col[saddles] = np.arange(s)
     rows, cols = [], []

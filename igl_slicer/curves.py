@@ -66,7 +66,6 @@ from functools import cached_property
 import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
-from scipy.spatial import cKDTree
 
 from .config import CurvesConfig
 from .errors import FieldError, MeshFormatError, NonOrientableError, first_indices
@@ -508,6 +507,8 @@ def assemble_soup(points_a, points_b, eps_round: float = EPS_ROUND, k_theta: flo
     seg_len = np.linalg.norm(B - A, axis=1)
     diag = float(np.linalg.norm(X.max(axis=0) - X.min(axis=0)))
     radius = max(eps_round * diag, k_theta * float(np.median(seg_len)))
+    from scipy.spatial import cKDTree  # deferred: start-up time (slicing never assembles a soup)
+
     pairs = cKDTree(X).query_pairs(radius, output_type="ndarray") if radius > 0 else np.zeros((0, 2), np.int64)
     n2 = 2 * k
     G = sp.csr_matrix((np.ones(len(pairs), dtype=np.int8), (pairs[:, 0], pairs[:, 1])), shape=(n2, n2))

@@ -85,7 +85,6 @@ import igl
 import numpy as np
 import scipy.sparse as sp
 from scipy.sparse import csgraph
-from scipy.spatial import cKDTree
 
 from .config import GeodesicBackend, as_enum, solver_options
 from .errors import ConfigError, DegenerateMeshError, GeodesicSourceError, MeshFormatError, first_indices
@@ -809,6 +808,8 @@ class ExactSolver(_PartwiseSolver):
     def _truncated(self, part: _Part, src: np.ndarray, limit: float) -> np.ndarray | None:
         """Distances on the sub-mesh that can hold every path of length <= limit, or None."""
         reach = limit + part.max_edge * (1.0 + 1e-9)
+        from scipy.spatial import cKDTree  # deferred: start-up time (only the exact backend needs it)
+
         near, _ = cKDTree(part.V[src]).query(part.V, k=1, distance_upper_bound=reach)
         keep = np.isfinite(near)[part.F].any(axis=1)
         if keep.sum() > self.truncate_fraction * len(part.F):

@@ -10,6 +10,11 @@ so slicing one part with several layer heights or field methods pays for them on
         result = slicer.slice(layer_height_mm=h)
 
 :func:`slice_mesh` is the one-off form that also loads the mesh.
+
+Start-up time. Importing this module loads what slicing needs and nothing else: the evaluation,
+the toolpath exporters and the pictures (:mod:`igl_slicer.metrics`, :mod:`igl_slicer.export`,
+:mod:`igl_slicer.report`, which pull in ``scipy.spatial`` and plotting) are imported by the
+:class:`SliceResult` methods that use them, so ``igl-slicer slice`` does not pay for them.
 """
 
 from __future__ import annotations
@@ -20,7 +25,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import igl
 import numpy as np
@@ -35,13 +40,13 @@ from .intake import REPAIR_KEYS, load_mesh
 from .errors import EmptyResultError, LayerCountError
 from .levels import LevelPlan, effective_gradient, face_gradient_norm, level_cap, tagas_levels
 from .mesh import UNIT_MM, Mesh, axis_vector
-from .export import Toolpath, ToolpathOptions, export, organize
-from .metrics import Evaluation, evaluate
 from .model import Layer, Slices
 from .partial import interleave, partial_layers
-from .report import plot as _plot
-from .report import require_matplotlib, require_plotly, write_html_report
 from .slices import write_slices
+
+if TYPE_CHECKING:
+    from .export import Toolpath, ToolpathOptions
+    from .metrics import Evaluation
 
 log = logging.getLogger(__name__)
 
@@ -135,29 +140,39 @@ class SliceResult:
 
     def evaluate(self, **options) -> Evaluation:
         """The paper's metrics and more (:func:`igl_slicer.metrics.evaluate`) on this result's mesh and loops."""
+        from .metrics import evaluate  # deferred: start-up time (see the module docstring)
+
         options.setdefault("lower", self.boundaries.lower)
         options.setdefault("upper", self.boundaries.upper)
         return evaluate(self.slices, self.mesh, **options)
 
     def toolpath(self, options: ToolpathOptions | None = None) -> Toolpath:
         """The organised toolpath (:func:`igl_slicer.export.organize`): ordered paths, frames, travels."""
+        from .export import organize  # deferred: start-up time (see the module docstring)
+
         return organize(self.slices, self.mesh, options)
 
     def export(self, *, printpoints=None, gcode=None, robot=None, **options) -> list[Path]:
         """Write the toolpath as compas_slicer print points JSON, G-code and/or robot CSV
         (:func:`igl_slicer.export.export`; ``options``: ``options``, ``printer``, ``nested``,
         ``out_units``). Returns the paths written."""
+        from .export import export  # deferred: start-up time (see the module docstring)
+
         return export(self.slices, self.mesh, printpoints=printpoints, gcode=gcode, robot=robot, **options)[1]
 
     def plot(self, path: str | Path | None = None, *, evaluation: Evaluation | None = None, **options):
         """A static picture of the layers, loops, saddles and the h_eff / h histogram
         (:func:`igl_slicer.report.plot`; needs matplotlib). Returns the matplotlib Figure."""
+        from .report import plot, require_matplotlib  # deferred: start-up time (see the module docstring)
+
         require_matplotlib()  # before the evaluation, not after it
-        return _plot(self.slices, self.mesh, boundaries=self.boundaries, saddles=self.critical.saddles,
+        return plot(self.slices, self.mesh, boundaries=self.boundaries, saddles=self.critical.saddles,
                      evaluation=evaluation if evaluation is not None else self.evaluate(), path=path, **options)
 
     def report(self, path: str | Path, *, evaluation: Evaluation | None = None, **options) -> Path:
         """Write the self-contained HTML report (:func:`igl_slicer.report.html_report`; needs plotly)."""
+        from .report import require_plotly, write_html_report  # deferred: start-up time (see the module docstring)
+
         require_plotly()
         return write_html_report(self.slices, self.mesh, path, boundaries=self.boundaries,
                                  saddles=self.critical.saddles,

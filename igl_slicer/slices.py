@@ -45,7 +45,7 @@ POINT_RELATIVE_PRECISION = 1e-9
 
 __all__ = [
     "FORMAT", "NORMAL_DECIMALS", "as_written", "POINT_RELATIVE_PRECISION", "point_decimals", "read_slices", "schema",
-    "slices_from_dict", "slices_json", "slices_to_dict", "write_slices",
+    "slices_from_dict", "slices_from_json", "slices_json", "slices_to_dict", "write_slices",
 ]
 
 
@@ -114,7 +114,12 @@ def slices_json(slices: Slices) -> bytes:
 def as_written(slices: Slices) -> Slices:
     """``slices`` as :func:`read_slices` gives them back from their file (numbers at the file's
     precision), so that what is made from a result and from its file agrees to the byte."""
-    return slices_from_dict(json.loads(slices_json(slices)), where="the slices")
+    return slices_from_json(slices_json(slices))
+
+
+def slices_from_json(data: bytes, where: str = "the slices") -> Slices:
+    """The layers of the slices file bytes ``data`` (what :func:`slices_json` wrote)."""
+    return slices_from_dict(json.loads(data), where=where)
 
 
 def write_slices(slices: Slices, path: str | Path) -> Path:

@@ -16,7 +16,9 @@ from igl_slicer import examples
 from igl_slicer.boundaries import classify_boundaries
 from igl_slicer.config import CriticalConfig
 from igl_slicer.critical import (
+    DENSE_PAIRS_MAX,
     CriticalPoints,
+    _with_neighbour,
     adaptive_epsilon,
     find_critical_points,
     symbolic_rank,
@@ -833,3 +835,19 @@ def test_describe_mesh_reports_balance_and_loop_terms():
     plain = describe_mesh(m, classify_boundaries(m), find_critical_points(m))
     assert [loop["boundary_term"] for loop in plain["loops"]] == [0, -1, 0]
     assert len(plain["warnings"]) == 1 and "Euler balance 0 (interior) vs Euler characteristic -1" in plain["warnings"][0]
+
+
+@pytest.mark.parametrize("s", [2, 3, 50, 700, DENSE_PAIRS_MAX + 300])
+def test_points_with_a_neighbour_match_the_kd_tree(s):
+    """The all-pairs test (few saddles) and the kd-tree (many) find the same points, ties at r included."""
+    from scipy.spatial import cKDTree
+
+    rng = np.random.default_rng(s)
+    # quarter-integer coordinates: every squared distance is exact, so pairs at exactly r are ties
+    X = rng.integers(-4 * s ** (1 / 3), 4 * s ** (1 / 3), size=(s, 3)) / 4.0
+    X[1] = X[0]  # coincident points are neighbours
+    r = 1.0
+    expected = np.unique(cKDTree(X).query_pairs(r, output_type="ndarray"))
+    assert 0 < expected.size < s or s == 2
+    np.testing.assert_array_equal(_with_neighbour(X, r), expected)
+    assert _with_neighbour(X[:1], r).size == 0

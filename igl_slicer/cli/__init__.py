@@ -6,6 +6,12 @@ and ``run(args) -> exit code``; :mod:`._common` holds the options several comman
 I/O error; the message names the user's path) are one line on stderr and exit code 2. Ctrl-C
 (``SIGINT``) is one line and exit code 130, ``SIGTERM`` one line and 143; outputs being written are
 discarded (``igl_slicer.files.OutputSet``), so the previous files stay as they were.
+
+Start-up time. ``igl-slicer --help`` and a small part must not wait for libraries they do not use
+(numpy, scipy, libigl, pymeshlab, plotting), so the command modules import the library inside
+``run`` and import what an option needs (the report, the exporters) only when it is given. Such
+imports carry the comment ``# deferred: start-up time``; nowhere else does the package import
+inside a function.
 """
 
 from __future__ import annotations

@@ -6,7 +6,7 @@ import sys
 from pathlib import Path
 
 from ._common import (Outputs, add_export_arguments, add_mesh_arguments, add_slice_arguments, collect_exports,
-                      config_from, export_targets, load)
+                      config_from, export_targets, load, wants_export)
 
 
 def add_parser(sub):
@@ -35,13 +35,16 @@ def default_out(args) -> Path:
 def collect_outputs(args, result, outputs: Outputs, out: Path) -> None:
     """Every file of this run, in one set (add an output here: ``outputs.add(path, bytes or writer)``)."""
     # deferred: start-up time (see the igl_slicer.cli docstring)
-    from ..report import html_report, png_bytes
-    from ..slices import as_written, slices_json
+    from ..slices import slices_json, slices_from_json
 
-    outputs.add(out, slices_json(result.slices))
-    # exports from the layers as the file holds them: `igl-slicer export` of the file gives the same bytes
-    collect_exports(as_written(result.slices), result.mesh, args, outputs)
+    data = slices_json(result.slices)
+    outputs.add(out, data)
+    if wants_export(args):
+        # exports from the layers as the file holds them: `igl-slicer export` of the file gives the same bytes
+        collect_exports(slices_from_json(data), result.mesh, args, outputs)
     if args.report or args.plot:
+        from ..report import html_report, png_bytes  # deferred: start-up time
+
         pictures = dict(boundaries=result.boundaries, saddles=result.critical.saddles, evaluation=result.evaluate())
         if args.report:
             outputs.add_text(args.report, html_report(result.slices, result.mesh, **pictures))
@@ -49,18 +52,36 @@ def collect_outputs(args, result, outputs: Outputs, out: Path) -> None:
             outputs.add(args.plot, png_bytes(result.slices, result.mesh, **pictures))
 
 
+class LevelBar:
+    """The progress bar of the field levels on stderr (``show(index, tau)`` after each level)."""
+
+    def __init__(self):
+        from tqdm import tqdm  # deferred: start-up time (-q does not import it)
+
+        self._bar = tqdm(total=1.0, desc="layers", unit="field", file=sys.stderr,
+                         bar_format="{l_bar}{bar}| tau {n:.3f}/1 [{elapsed}]")
+
+    def show(self, index: int, tau: float) -> None:
+        self._bar.n = tau
+        self._bar.set_postfix_str(f"layer {index}", refresh=False)
+        self._bar.refresh()
+
+    def close(self) -> None:
+        self._bar.close()
+
+
 def run(args) -> int:
     # deferred: start-up time (see the igl_slicer.cli docstring)
-    from tqdm import tqdm
-
-    from ..report import require_matplotlib, require_plotly
     from ..slicer import Slicer, mesh_record
 
     cfg = config_from(args)  # bad settings (--layer-height inf) fail here, before anything is read or written
-    if args.report:
-        require_plotly()  # fail before the slicing, not after it
-    if args.plot:
-        require_matplotlib()
+    if args.report or args.plot:
+        from ..report import require_matplotlib, require_plotly  # deferred: start-up time
+
+        if args.report:
+            require_plotly()  # fail before the slicing, not after it
+        if args.plot:
+            require_matplotlib()
     out = Path(args.out) if args.out else default_out(args)
     outputs = Outputs()
     outputs.expect(out, *export_targets(args), args.report, args.plot)  # refused targets fail before slicing
@@ -70,18 +91,12 @@ def run(args) -> int:
     if repairs:
         print(f"{mesh.name}: intake repaired {', '.join(f'{v} {k}' for k, v in repairs.items())}; "
               "counts and face indices in the output refer to the repaired mesh", file=say)
-    bar = tqdm(total=1.0, desc="layers", unit="field", file=sys.stderr, disable=args.quiet,
-               bar_format="{l_bar}{bar}| tau {n:.3f}/1 [{elapsed}]")
-
-    def progress(index: int, tau: float) -> None:
-        bar.n = tau
-        bar.set_postfix_str(f"layer {index}", refresh=False)
-        bar.refresh()
-
+    bar = None if args.quiet else LevelBar()
     try:
-        result = Slicer(mesh, cfg).slice(on_level=progress, force=args.force)
+        result = Slicer(mesh, cfg).slice(on_level=None if bar is None else bar.show, force=args.force)
     finally:
-        bar.close()
+        if bar is not None:
+            bar.close()
     collect_outputs(args, result, outputs, out)
     outputs.commit()
     for loop in result.boundaries.loops:
