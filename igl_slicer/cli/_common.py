@@ -121,12 +121,18 @@ def boundary_changes(args) -> dict:
     return changes
 
 
+def shipped_example() -> Path:
+    """The path of the shipped example mesh (what a command reads when given no mesh)."""
+    from ..examples import example_path  # deferred: start-up time (the examples import pymeshlab)
+
+    return example_path()
+
+
 def load(args) -> Mesh:
     # deferred: start-up time (see the igl_slicer.cli docstring)
-    from ..examples import example_path
     from ..intake import load_mesh
 
-    source = args.mesh if args.mesh is not None else example_path()
+    source = args.mesh if args.mesh is not None else shipped_example()
     return load_mesh(source, units=args.units, keep_largest=args.keep_largest,
                      weld_tolerance=getattr(args, "weld_tolerance", None))
 

@@ -6,7 +6,7 @@ import sys
 from pathlib import Path
 
 from ._common import (Outputs, add_export_arguments, add_mesh_arguments, add_slice_arguments, collect_exports,
-                      config_from, export_targets, load, wants_export)
+                      config_from, export_targets, load, shipped_example, wants_export)
 
 
 def add_parser(sub):
@@ -25,10 +25,7 @@ def add_parser(sub):
 
 def default_out(args) -> Path:
     """``<mesh stem>_slices.json`` in the current folder."""
-    # deferred: start-up time (see the igl_slicer.cli docstring)
-    from ..examples import example_path
-
-    source = Path(args.mesh) if args.mesh is not None else example_path()
+    source = Path(args.mesh) if args.mesh is not None else shipped_example()
     return Path(f"{source.stem}_slices.json")
 
 
