@@ -25,6 +25,7 @@ from .errors import SlicesFileError, first_indices
 __all__ = [
     "Curve",
     "Layer",
+    "PolylineIndex",
     "Slices",
     "closest_on_polylines",
     "polyline_length",
@@ -75,6 +76,8 @@ def closest_on_polylines(
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Exact closest points of ``X`` (q, 3) on a set of polylines.
 
+    Builds a :class:`PolylineIndex` for the one call; to query the same polylines again, keep one.
+
     Parameters
     ----------
     X : (q, 3) float64
@@ -92,20 +95,67 @@ def closest_on_polylines(
         Index of the segment (from point i to i + 1) of that polyline holding the closest point.
     """
     X = np.ascontiguousarray(X, dtype=np.float64).reshape(-1, 3)
-    polylines = [np.asarray(p, dtype=np.float64).reshape(-1, 3) for p in polylines]
-    counts = np.array([max(len(p) - 1, 0) for p in polylines], dtype=np.int64)
-    if counts.sum() == 0 or len(X) == 0:
-        none = np.full(len(X), -1, np.int64)
-        return np.full(len(X), np.inf), none, np.full((len(X), 3), np.nan), none.copy()
-    V = np.ascontiguousarray(np.concatenate(polylines))
-    starts = np.cumsum([0] + [len(p) for p in polylines])[:-1]
-    a = np.concatenate([s + np.arange(c) for s, c in zip(starts, counts)]).astype(np.int64)
-    E = np.ascontiguousarray(np.stack([a, a + 1], axis=1))
-    sqrD, seg, C = igl.point_mesh_squared_distance(X, V, E)  # edges as elements: exact, AABB-accelerated
-    seg = np.asarray(seg, dtype=np.int64)
-    owner = np.repeat(np.arange(len(polylines)), counts)
-    first = np.cumsum(counts) - counts  # global index of each polyline's first segment
-    return np.sqrt(np.maximum(sqrD, 0.0)), owner[seg], np.asarray(C), seg - first[owner[seg]]
+    if len(X) == 0:  # nothing to ask: no tree
+        return PolylineIndex(()).closest(X)
+    return PolylineIndex(polylines).closest(X)
+
+
+class PolylineIndex:
+    """A set of polylines prepared for many closest-point queries: the libigl AABB tree over their
+    segments is built once.
+
+    ``PolylineIndex(polylines).closest(X)`` is :func:`closest_on_polylines` ``(X, polylines)`` bit
+    for bit (the same tree over the same segments; each point is queried on its own, so the answer
+    does not depend on which other points are asked with it).
+
+    Parameters
+    ----------
+    polylines : sequence of (n_i, 3) float64
+        Each an ordered polyline (closed ones repeat their first point); copied.
+    """
+
+    def __init__(self, polylines: Sequence[np.ndarray]):
+        polylines = [np.asarray(p, dtype=np.float64).reshape(-1, 3) for p in polylines]
+        counts = np.array([max(len(p) - 1, 0) for p in polylines], dtype=np.int64)
+        self.n_polylines = len(polylines)
+        self.n_segments = int(counts.sum())
+        if self.n_segments == 0:
+            self._tree = None
+            return
+        V = np.ascontiguousarray(np.concatenate(polylines))
+        starts = np.cumsum([0] + [len(p) for p in polylines])[:-1]
+        a = np.concatenate([s + np.arange(c) for s, c in zip(starts, counts)]).astype(np.int64)
+        E = np.ascontiguousarray(np.stack([a, a + 1], axis=1))
+        for arr in (V, E):
+            arr.setflags(write=False)
+        self._V, self._E = V, E
+        self._tree = igl.AABB()
+        self._tree.init(V, E)  # edges as elements: exact, the tree igl.point_mesh_squared_distance builds
+        self._owner = np.repeat(np.arange(len(polylines)), counts)
+        self._first = np.cumsum(counts) - counts  # global index of each polyline's first segment
+
+    def _query(self, X: np.ndarray):
+        X = np.ascontiguousarray(X, dtype=np.float64).reshape(-1, 3)
+        if self._tree is None or len(X) == 0:
+            return X, None, None, None
+        sqrD, seg, C = self._tree.squared_distance(self._V, self._E, X)
+        return X, sqrD, np.asarray(seg, dtype=np.int64), C
+
+    def distance(self, X: np.ndarray) -> np.ndarray:
+        """(q,) exact distances from ``X`` (q, 3) to the nearest polyline; ``inf`` without segments."""
+        X, sqrD, _, _ = self._query(X)
+        if sqrD is None:
+            return np.full(len(X), np.inf)
+        return np.sqrt(np.maximum(sqrD, 0.0))
+
+    def closest(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """``(distance, which, closest, segment)`` of ``X`` (q, 3), as :func:`closest_on_polylines`."""
+        X, sqrD, seg, C = self._query(X)
+        if sqrD is None:
+            none = np.full(len(X), -1, np.int64)
+            return np.full(len(X), np.inf), none, np.full((len(X), 3), np.nan), none.copy()
+        owner = self._owner[seg]
+        return np.sqrt(np.maximum(sqrD, 0.0)), owner, np.asarray(C), seg - self._first[owner]
 
 
 # ==================================================================================== model
