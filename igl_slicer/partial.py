@@ -83,12 +83,12 @@ import numpy as np
 
 from .config import PartialConfig
 from .mesh import Mesh
-from .model import Curve, Layer, closest_on_polylines
+from .model import Curve, Layer, PolylineIndex, closest_on_polylines
 
 log = logging.getLogger(__name__)
 
 __all__ = [
-    "GapPlan", "PartialPlan", "clip_curve", "clip_runs", "depth_of", "gap_interpolant", "halvings", "interleave", "partial_layers", "resolve_placement",
+    "GapPlan", "LayerDistances", "PartialPlan", "clip_curve", "clip_runs", "depth_of", "gap_interpolant", "halvings", "interleave", "partial_layers", "resolve_placement",
     "plan_gaps", "spacing_at", "threshold",
 ]
 
@@ -143,6 +143,51 @@ class PartialPlan:
         }
 
 
+class LayerDistances:
+    """Exact distances to layers' polylines, each layer's :class:`igl_slicer.model.PolylineIndex`
+    built once and each (layer, mesh vertex) pair queried once.
+
+    The answers are those of :func:`igl_slicer.model.closest_on_polylines` bit for bit; the stage
+    asks the same layers again and again (per gap, per level, per screen), so it keeps one of these.
+
+    Parameters
+    ----------
+    mesh : Mesh
+        The mesh whose vertices :meth:`at_vertices` takes by index.
+    """
+
+    def __init__(self, mesh: Mesh):
+        self.mesh = mesh
+        self._index: dict[int, tuple[object, PolylineIndex]] = {}  # id(layer) -> (layer, index)
+        self._vertex: dict[int, tuple[np.ndarray, np.ndarray]] = {}  # id(layer) -> (known, distance) per vertex
+
+    def index(self, layer: Sequence[Curve]) -> PolylineIndex:
+        """The index of ``layer``'s polylines (a Layer or any sequence of curves; by identity)."""
+        got = self._index.get(id(layer))
+        if got is None:  # the layer is kept with its index, so its id is not reused while cached
+            got = self._index[id(layer)] = (layer, PolylineIndex([c.points for c in layer]))
+        return got[1]
+
+    def at(self, layer: Sequence[Curve], X: np.ndarray) -> np.ndarray:
+        """(q,) distances from points ``X`` (q, 3) to ``layer``; ``inf`` if it has no curve."""
+        return self.index(layer).distance(X)
+
+    def at_vertices(self, layer: Sequence[Curve], idx: np.ndarray) -> np.ndarray:
+        """(len(idx),) distances from the mesh vertices ``idx`` to ``layer``, each vertex queried once."""
+        idx = np.asarray(idx, dtype=np.int64).reshape(-1)
+        self.index(layer)
+        got = self._vertex.get(id(layer))
+        if got is None:
+            got = self._vertex[id(layer)] = (np.zeros(self.mesh.n_vertices, dtype=bool),
+                                             np.full(self.mesh.n_vertices, np.inf))
+        known, d = got
+        todo = np.unique(idx[~known[idx]])
+        if todo.size:
+            d[todo] = self.at(layer, self.mesh.V[todo])
+            known[todo] = True
+        return d[idx]
+
+
 def halvings(spacing, h: float, h_max: float, h_split: float) -> np.ndarray:
     """How often a gap ``s`` is halved: 0 where ``s <= h_max h``, else the largest d with
     ``s > threshold(d)`` (:func:`threshold`)."""
@@ -174,7 +219,8 @@ def spacing_at(X: np.ndarray, lower: Sequence[Curve], upper: Sequence[Curve]) ->
 
 
 def plan_gaps(
-    mesh: Mesh, f: np.ndarray, full_layers: Sequence[Layer], h: float, config: PartialConfig
+    mesh: Mesh, f: np.ndarray, full_layers: Sequence[Layer], h: float, config: PartialConfig,
+    distances: LayerDistances | None = None,
 ) -> tuple[GapPlan, ...]:
     """The gaps that may need partial layers and their candidate levels (see the module docstring).
 
@@ -188,12 +234,15 @@ def plan_gaps(
     h : float
         Target layer height in mesh units.
     config : PartialConfig
+    distances : LayerDistances, optional
+        Where to ask (and keep) the vertex distances; a fresh one if None.
     """
     L = len(full_layers)
     if L < 2:
         return ()
     taus = np.array([layer.level for layer in full_layers])
     f = np.asarray(f, dtype=np.float64)
+    dist = distances if distances is not None else LayerDistances(mesh)
     gap_of = np.clip(np.searchsorted(taus, f, side="right") - 1, 0, L - 2)
     inside = (f >= taus[0]) & (f <= taus[-1])
     # distances to each layer from the vertices of the gaps below and above it (each vertex is
@@ -210,7 +259,7 @@ def plan_gaps(
         idx = idx[inside[idx]]
         if idx.size == 0:
             continue
-        d = closest_on_polylines(mesh.V[idx], [c.points for c in full_layers[k]])[0]
+        d = dist.at_vertices(full_layers[k], idx)
         is_up = np.isin(idx, below)
         d_up[idx[is_up]] = d[is_up]
         d_lo[idx[~is_up]] = d[~is_up]
@@ -347,14 +396,17 @@ def resolve_placement(mesh: Mesh, h: float, config: PartialConfig) -> str:
     return "distance" if mesh.mean_edge_length <= h else "field"
 
 
-def gap_interpolant(mesh: Mesh, f: np.ndarray, lower: Layer, upper: Layer) -> np.ndarray:
+def gap_interpolant(
+    mesh: Mesh, f: np.ndarray, lower: Layer, upper: Layer, distances: LayerDistances | None = None
+) -> np.ndarray:
     """``u = d_lo / (d_lo + d_up)`` at the vertices of the gap between two full layers.
 
     ``d_lo``, ``d_up``: exact distances to the two layers' polylines. Vertices of faces that touch
     the band ``[tau_lo, tau_up]`` get it (extended as ``-d_lo / (d_lo + d_up)`` below the band and
     ``1 + d_up / (d_lo + d_up)`` above, so that a face straddling a full layer interpolates across
     it); every other vertex gets -1 below and 2 above. The iso-curve ``u = phi`` lies at the
-    fraction ``phi`` of the local distance from the lower layer to the upper one.
+    fraction ``phi`` of the local distance from the lower layer to the upper one. ``distances``
+    (:class:`LayerDistances`) keeps the vertex distances for other gaps of the same layers.
     """
     f = np.asarray(f, dtype=np.float64)
     t0, t1 = lower.level, upper.level
@@ -366,9 +418,9 @@ def gap_interpolant(mesh: Mesh, f: np.ndarray, lower: Layer, upper: Layer) -> np
     idx = np.flatnonzero(near)
     if idx.size == 0:
         return u
-    X = mesh.V[idx]
-    d_lo = closest_on_polylines(X, [c.points for c in lower])[0]
-    d_up = closest_on_polylines(X, [c.points for c in upper])[0]
+    dist = distances if distances is not None else LayerDistances(mesh)
+    d_lo = dist.at_vertices(lower, idx)
+    d_up = dist.at_vertices(upper, idx)
     tot = d_lo + d_up
     ok = np.isfinite(tot) & (tot > 0)
     with np.errstate(invalid="ignore", divide="ignore"):
@@ -417,25 +469,26 @@ def partial_layers(
     """
     if not config.enabled:
         return PartialPlan((), {})
-    plans = plan_gaps(mesh, f, full_layers, h, config)
+    dist = LayerDistances(mesh)  # every full layer's tree is built once for the whole stage
+    plans = plan_gaps(mesh, f, full_layers, h, config, dist)
     if not plans:
         return PartialPlan((), {})
     min_length = config.min_length * h
     placement = resolve_placement(mesh, h, config)
     # raw polylines without a point where the gap needs any partial level are not finished
-    screens = [_screen(full_layers[g.gap], full_layers[g.gap + 1], 0.9 * threshold(1, h, config.h_max, config.h_split))
-               for g in plans]
+    screens = [_screen(full_layers[g.gap], full_layers[g.gap + 1], 0.9 * threshold(1, h, config.h_max, config.h_split),
+                       dist) for g in plans]
     if placement == "field":
         per_gap = extract([(f, list(g.levels), sc) for g, sc in zip(plans, screens)])
     else:
-        per_gap = extract([(gap_interpolant(mesh, f, full_layers[g.gap], full_layers[g.gap + 1]),
+        per_gap = extract([(gap_interpolant(mesh, f, full_layers[g.gap], full_layers[g.gap + 1], dist),
                             [float(p) for p in g.fractions], sc) for g, sc in zip(plans, screens)])
     stacks: dict[int, list[tuple[float, float, tuple[Curve, ...]]]] = {}  # gap -> (tau, phi, pieces)
     for g, level_curves in zip(plans, per_gap):
         lower, upper = full_layers[g.gap], full_layers[g.gap + 1]
         stacks[g.gap] = []
         for phi, tau, cs in zip(g.fractions, g.levels, level_curves):
-            pieces = _clip_all(cs, lower, upper, depth_of(phi), h, config, min_length)
+            pieces = _clip_all(cs, lower, upper, depth_of(phi), h, config, min_length, dist)
             if pieces:
                 stacks[g.gap].append((tau, float(phi), pieces))
     n_fill = _fill_holes(mesh, f, full_layers, plans, stacks, h, config, extract, min_length)
@@ -502,13 +555,12 @@ def _fill_holes(mesh, f, full_layers, plans, stacks, h, config, extract, min_len
     return added
 
 
-def _screen(lower: Layer, upper: Layer, limit: float):
+def _screen(lower: Layer, upper: Layer, limit: float, dist: LayerDistances):
     """``[points] -> [bool]``: which raw polylines have a point where the gap exceeds ``limit``?"""
-    lo, up = [c.points for c in lower], [c.points for c in upper]
 
     def wide(polylines) -> list[bool]:
         X = np.concatenate(polylines)
-        s = closest_on_polylines(X, lo)[0] + closest_on_polylines(X, up)[0]
+        s = dist.at(lower, X) + dist.at(upper, X)
         hit = np.isfinite(s) & (s > limit)
         return [bool(h.any()) for h in np.split(hit, np.cumsum([len(P) for P in polylines])[:-1])]
 
@@ -520,14 +572,14 @@ def _near(x: np.ndarray, r: float):
     return lambda polylines: [bool(np.min(np.linalg.norm(P - x, axis=1)) <= r) for P in polylines]
 
 
-def _clip_all(cs, lower, upper, depth, h, config, min_length) -> tuple[Curve, ...]:
+def _clip_all(cs, lower, upper, depth, h, config, min_length, dist: LayerDistances) -> tuple[Curve, ...]:
     """Clip the curves ``cs`` of one level between the curve sets ``lower`` and ``upper``."""
     if not cs:
         return ()
     sizes = [len(c.points) for c in cs]
     X = np.concatenate([c.points for c in cs])
-    d_lo = closest_on_polylines(X, [c.points for c in lower])[0]
-    d_up = closest_on_polylines(X, [c.points for c in upper])[0]
+    d_lo = dist.at(lower, X)
+    d_up = dist.at(upper, X)
     # a point closer than min_spacing * h to either full layer would be a squashed bead (the
     # placement is off there, e.g. on faces much larger than h): it is dropped like a narrow gap
     s = np.where(np.minimum(d_lo, d_up) >= config.min_spacing * h, d_lo + d_up, 0.0)

@@ -13,8 +13,10 @@ from igl_slicer.config import PartialConfig, SliceConfig
 from igl_slicer.errors import ConfigError
 from igl_slicer.mesh import Mesh
 from igl_slicer.metrics import effective_layer_height
-from igl_slicer.model import Curve, Layer
-from igl_slicer.partial import clip_curve, depth_of, halvings, interleave, threshold
+from igl_slicer.model import Curve, Layer, closest_on_polylines
+from igl_slicer.partial import (
+    LayerDistances, clip_curve, depth_of, gap_interpolant, halvings, interleave, plan_gaps, threshold,
+)
 from igl_slicer.slicer import Slicer
 from igl_slicer.slices import read_slices
 
@@ -181,3 +183,31 @@ def test_config_section_validation_toml_and_cli(tmp_path):
     _common.add_slice_arguments(q)
     assert not _common.config_from(q.parse_args(["--no-partial-layers"])).partial.enabled
     assert _common.config_from(q.parse_args([])).partial.enabled
+
+
+def test_layer_distances_answer_as_closest_on_polylines_however_they_are_asked(ladder_runs):
+    _, off, _, _ = ladder_runs
+    mesh, layers = off.mesh, off.layers
+    dist = LayerDistances(mesh)
+    rng = np.random.default_rng(0)
+    for k in (0, len(layers) // 2, len(layers) // 2, len(layers) - 1):  # one layer twice: cached answers
+        idx = rng.choice(mesh.n_vertices, 400, replace=False)
+        want = closest_on_polylines(mesh.V[idx], [c.points for c in layers[k]])[0]
+        assert np.array_equal(dist.at_vertices(layers[k], idx), want)
+        assert np.array_equal(dist.at_vertices(layers[k], idx[::-1]), want[::-1])
+        assert np.array_equal(dist.at(layers[k], mesh.V[idx]), want)
+        assert dist.index(layers[k]) is dist.index(layers[k])  # built once
+    empty = Layer(0, 0.0, ())
+    assert np.isinf(dist.at_vertices(empty, np.arange(3))).all() and np.isinf(dist.at(empty, mesh.V[:3])).all()
+
+
+def test_shared_layer_distances_change_no_plan_or_interpolant(ladder_runs):
+    _, off, _, _ = ladder_runs
+    mesh, layers, f = off.mesh, off.layers, off.field.values
+    cfg, h = PartialConfig(), mesh.to_units(H)
+    dist = LayerDistances(mesh)
+    plans = plan_gaps(mesh, f, layers, h, cfg, dist)
+    assert plans and plans == plan_gaps(mesh, f, layers, h, cfg)
+    for g in plans:
+        lower, upper = layers[g.gap], layers[g.gap + 1]
+        assert np.array_equal(gap_interpolant(mesh, f, lower, upper, dist), gap_interpolant(mesh, f, lower, upper))
