@@ -510,22 +510,30 @@ def _fill_holes(mesh, f, full_layers, plans, stacks, h, config, extract, min_len
     """
     added = 0
     f = np.asarray(f, dtype=np.float64)
-    tried: set[int] = set()
+    tried = np.zeros(mesh.n_vertices, dtype=bool)
+    bands = {g.gap: np.flatnonzero((f >= full_layers[g.gap].level) & (f <= full_layers[g.gap + 1].level)) for g in plans}
+    # gap -> (size of its stack, index of all its curves, distances of its band vertices to them):
+    # the stacks only grow, so a gap whose stack did not change since is not queried again
+    known: dict[int, tuple[int, PolylineIndex, np.ndarray]] = {}
     for _ in range(config.fill_passes):
         todo = []
         for g in plans:
-            lower, upper = full_layers[g.gap], full_layers[g.gap + 1]
-            band = np.flatnonzero((f >= lower.level) & (f <= upper.level))
+            band = bands[g.gap]
             if band.size == 0:
                 continue
-            curves = [c.points for c in lower] + [c.points for c in upper]
-            curves += [c.points for _, _, pieces in stacks[g.gap] for c in pieces]
-            d = closest_on_polylines(mesh.V[band], curves)[0]
-            d[np.isin(band, list(tried))] = 0.0  # a vertex whose curve gave nothing is not retried
+            cached = known.get(g.gap)
+            if cached is None or cached[0] != len(stacks[g.gap]):
+                lower, upper = full_layers[g.gap], full_layers[g.gap + 1]
+                curves = [c.points for c in lower] + [c.points for c in upper]
+                curves += [c.points for _, _, pieces in stacks[g.gap] for c in pieces]
+                index = PolylineIndex(curves)
+                cached = known[g.gap] = (len(stacks[g.gap]), index, index.distance(mesh.V[band]))
+            d = cached[2]
+            d[tried[band]] = 0.0  # a vertex whose curve gave nothing is not retried (tried only grows)
             worst = int(np.argmax(d))
             if d[worst] > config.cover_max * h:
                 todo.append((g, int(band[worst])))
-                tried.add(int(band[worst]))
+                tried[band[worst]] = True
         if not todo:
             break
         fresh = 0
@@ -537,13 +545,11 @@ def _fill_holes(mesh, f, full_layers, plans, stacks, h, config, extract, min_len
             dtau = upper.level - lower.level
             phi = float(np.clip((float(f[v]) - lower.level) / dtau, 1e-6, 1.0 - 1e-6))
             cs = got[0]
-            existing = [c.points for c in lower] + [c.points for c in upper]
-            existing += [c.points for _, _, pieces in stacks[g.gap] for c in pieces]
             pieces: list[Curve] = []
             if cs:
                 near = [float(np.min(np.linalg.norm(c.points - mesh.V[v], axis=1))) for c in cs]
                 c = cs[int(np.argmin(near))]
-                d = closest_on_polylines(c.points, existing)[0]
+                d = known[g.gap][1].distance(c.points)  # every curve of the gap (its stack is as queried above)
                 core = np.zeros(len(c.points), dtype=bool)
                 core[int(np.argmin(np.linalg.norm(c.points - mesh.V[v], axis=1)))] = True
                 pieces = clip_runs(c, d, np.inf, 0.5 * h, min(min_length, 0.25 * h), core=core)
