@@ -181,7 +181,7 @@ class LayerDistances:
             got = self._vertex[id(layer)] = (np.zeros(self.mesh.n_vertices, dtype=bool),
                                              np.full(self.mesh.n_vertices, np.inf))
         known, d = got
-        todo = np.unique(idx[~known[idx]])
+        todo = idx[~known[idx]]  # a repeated index is asked twice (same answer)
         if todo.size:
             d[todo] = self.at(layer, self.mesh.V[todo])
             known[todo] = True
@@ -256,11 +256,12 @@ def plan_gaps(
         below = order[bounds[k - 1] : bounds[k]] if k >= 1 else np.zeros(0, np.int64)  # gap k-1: layer k is its upper
         above = order[bounds[k] : bounds[k + 1]] if k <= L - 2 else np.zeros(0, np.int64)  # gap k: layer k is its lower
         idx = np.concatenate([below, above])
-        idx = idx[inside[idx]]
+        is_up = np.arange(idx.size) < below.size  # the two gaps' vertices are disjoint
+        keep = inside[idx]
+        idx, is_up = idx[keep], is_up[keep]
         if idx.size == 0:
             continue
         d = dist.at_vertices(full_layers[k], idx)
-        is_up = np.isin(idx, below)
         d_up[idx[is_up]] = d[is_up]
         d_lo[idx[~is_up]] = d[~is_up]
     s = d_lo + d_up
@@ -412,7 +413,7 @@ def gap_interpolant(
     t0, t1 = lower.level, upper.level
     band = (f >= t0) & (f <= t1)
     near = np.zeros(mesh.n_vertices, dtype=bool)
-    near[mesh.F[band[mesh.F].any(axis=1)].reshape(-1)] = True
+    near[mesh.F[_faces_at(mesh, np.flatnonzero(band))].reshape(-1)] = True
     u = np.where(f < t0, -1.0, 2.0)
     u[band] = 0.5
     idx = np.flatnonzero(near)
@@ -559,6 +560,14 @@ def _fill_holes(mesh, f, full_layers, plans, stacks, h, config, extract, min_len
         added += fresh
         log.debug("hole filling: %d of %d holes got a curve", fresh, len(todo))
     return added
+
+
+def _faces_at(mesh: Mesh, vertices: np.ndarray) -> np.ndarray:
+    """The faces around ``vertices`` (with repeats), from the mesh's vertex-face adjacency."""
+    ptr, faces = mesh.vertex_faces
+    start, count = ptr[vertices], ptr[vertices + 1] - ptr[vertices]
+    pos = np.repeat(start - (np.cumsum(count) - count), count) + np.arange(int(count.sum()))
+    return faces[pos]
 
 
 def _screen(lower: Layer, upper: Layer, limit: float, dist: LayerDistances):
