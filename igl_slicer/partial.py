@@ -571,13 +571,24 @@ def _faces_at(mesh: Mesh, vertices: np.ndarray) -> np.ndarray:
 
 
 def _screen(lower: Layer, upper: Layer, limit: float, dist: LayerDistances):
-    """``[points] -> [bool]``: which raw polylines have a point where the gap exceeds ``limit``?"""
+    """``[points] -> [bool]``: which raw polylines have a point where the gap exceeds ``limit``?
+
+    Every 8th point of each polyline is asked first; only the polylines without a hit there have
+    their other points asked (a polyline is kept on any one point, so the answer is the same).
+    """
 
     def wide(polylines) -> list[bool]:
+        sizes = np.array([len(P) for P in polylines], dtype=np.int64)
         X = np.concatenate(polylines)
-        s = dist.at(lower, X) + dist.at(upper, X)
-        hit = np.isfinite(s) & (s > limit)
-        return [bool(h.any()) for h in np.split(hit, np.cumsum([len(P) for P in polylines])[:-1])]
+        owner = np.repeat(np.arange(len(polylines)), sizes)
+        pos = np.arange(len(X)) - np.repeat(np.cumsum(sizes) - sizes, sizes)  # position along its polyline
+        hit = np.zeros(len(polylines), dtype=bool)
+        for idx in (np.flatnonzero(pos % 8 == 0), np.flatnonzero(pos % 8 != 0)):
+            idx = idx[~hit[owner[idx]]]
+            if idx.size:
+                s = dist.at(lower, X[idx]) + dist.at(upper, X[idx])
+                hit[owner[idx[np.isfinite(s) & (s > limit)]]] = True
+        return hit.tolist()
 
     return wide
 
