@@ -14,7 +14,8 @@ Gap measure
     whose value lies in ``[tau_k, tau_{k+1}]`` to decide which gaps need work, and at every point of
     every candidate curve to decide where to keep it. Measured between the curves rather than as
     ``(tau_{k+1} - tau_k) / |grad F|``, it stays finite at saddles and flat spots, where the gradient
-    vanishes.
+    vanishes. The stage indexes each full layer's polylines once and asks each (layer, vertex)
+    pair once (:class:`LayerDistances`); the answers are those of ``closest_on_polylines``.
 
 Placement (dyadic, so that finer levels nest in coarser ones)
     A gap is a candidate when its widest vertex spacing exceeds ``h_max * h`` minus one mean edge
@@ -512,7 +513,8 @@ def _fill_holes(mesh, f, full_layers, plans, stacks, h, config, extract, min_len
     added = 0
     f = np.asarray(f, dtype=np.float64)
     tried = np.zeros(mesh.n_vertices, dtype=bool)
-    bands = {g.gap: np.flatnonzero((f >= full_layers[g.gap].level) & (f <= full_layers[g.gap + 1].level)) for g in plans}
+    bands = {g.gap: np.flatnonzero((f >= full_layers[g.gap].level) & (f <= full_layers[g.gap + 1].level))
+             for g in plans}
     # gap -> (size of its stack, index of all its curves, distances of its band vertices to them):
     # the stacks only grow, so a gap whose stack did not change since is not queried again
     known: dict[int, tuple[int, PolylineIndex, np.ndarray]] = {}
