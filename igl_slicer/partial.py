@@ -493,7 +493,7 @@ def partial_layers(
             pieces = _clip_all(cs, lower, upper, depth_of(phi), h, config, min_length, dist)
             if pieces:
                 stacks[g.gap].append((tau, float(phi), pieces))
-    n_fill = _fill_holes(mesh, f, full_layers, plans, stacks, h, config, extract, min_length)
+    n_fill = _fill_holes(mesh, f, full_layers, plans, stacks, h, config, extract, min_length, dist)
     out = {k: tuple(Layer(-1, tau, pieces, partial=True) for tau, _, pieces in sorted(st, key=lambda x: x[0]))
            for k, st in sorted(stacks.items()) if st}
     plan = PartialPlan(plans, out, n_fill)
@@ -501,7 +501,7 @@ def partial_layers(
     return plan
 
 
-def _fill_holes(mesh, f, full_layers, plans, stacks, h, config, extract, min_length) -> int:
+def _fill_holes(mesh, f, full_layers, plans, stacks, h, config, extract, min_length, dist: LayerDistances) -> int:
     """Hole filling: curves through the vertices still farther than ``cover_max * h`` from every curve of their gap.
 
     Per pass and candidate gap, the worst such vertex v gets the field's iso-curve through it,
@@ -513,16 +513,25 @@ def _fill_holes(mesh, f, full_layers, plans, stacks, h, config, extract, min_len
     added = 0
     f = np.asarray(f, dtype=np.float64)
     tried = np.zeros(mesh.n_vertices, dtype=bool)
-    bands = {g.gap: np.flatnonzero((f >= full_layers[g.gap].level) & (f <= full_layers[g.gap + 1].level))
-             for g in plans}
+    limit = config.cover_max * h
+    bands = {}
+    for g in plans:
+        lower, upper = full_layers[g.gap], full_layers[g.gap + 1]
+        band = np.flatnonzero((f >= lower.level) & (f <= upper.level))
+        # the gap's curves include both full layers, so no band vertex is farther from them than
+        # from the nearer full layer (to rounding, far inside the 1e-9 margin): a gap whose band
+        # lies within the limit of its full layers never has a hole, whatever the passes add
+        near = np.minimum(dist.at_vertices(lower, band), dist.at_vertices(upper, band))
+        if band.size and float(near.max()) * (1.0 + 1e-9) > limit:
+            bands[g.gap] = band
     # gap -> (size of its stack, index of all its curves, distances of its band vertices to them):
     # the stacks only grow, so a gap whose stack did not change since is not queried again
     known: dict[int, tuple[int, PolylineIndex, np.ndarray]] = {}
     for _ in range(config.fill_passes):
         todo = []
         for g in plans:
-            band = bands[g.gap]
-            if band.size == 0:
+            band = bands.get(g.gap)
+            if band is None:
                 continue
             cached = known.get(g.gap)
             if cached is None or cached[0] != len(stacks[g.gap]):
@@ -534,7 +543,7 @@ def _fill_holes(mesh, f, full_layers, plans, stacks, h, config, extract, min_len
             d = cached[2]
             d[tried[band]] = 0.0  # a vertex whose curve gave nothing is not retried (tried only grows)
             worst = int(np.argmax(d))
-            if d[worst] > config.cover_max * h:
+            if d[worst] > limit:
                 todo.append((g, int(band[worst])))
                 tried[band[worst]] = True
         if not todo:

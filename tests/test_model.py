@@ -81,3 +81,15 @@ def test_index_with_no_query_points():
     d, which, C, seg = index.closest(np.zeros((0, 3)))
     assert d.shape == (0,) and which.shape == (0,) and C.shape == (0, 3) and seg.shape == (0,)
     assert index.distance(np.zeros((0, 3))).shape == (0,)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_an_index_over_more_polylines_is_never_farther(seed):
+    # partial.py skips a gap's hole search where its band lies near enough to a full layer alone:
+    # the answer over all the gap's curves is at most the answer over a subset (to rounding)
+    polys, X = _case(seed, grid=seed % 2 == 1)
+    extra = [p + 0.25 for p in polys[:2]]
+    sub, other = PolylineIndex(polys).distance(X), PolylineIndex(extra).distance(X)
+    full = PolylineIndex(polys + extra).distance(X)
+    assert np.all(full <= sub + 1e-12) and np.all(full <= other + 1e-12)
+    np.testing.assert_allclose(full, np.minimum(sub, other), rtol=0.0, atol=1e-12)
