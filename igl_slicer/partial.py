@@ -160,7 +160,9 @@ class LayerDistances:
     def __init__(self, mesh: Mesh):
         self.mesh = mesh
         self._index: dict[int, tuple[object, PolylineIndex]] = {}  # id(layer) -> (layer, index)
-        self._vertex: dict[int, tuple[np.ndarray, np.ndarray]] = {}  # id(layer) -> (known, distance) per vertex
+        # id(layer) -> (vertices asked so far, ascending; their distances): memory grows with the
+        # questions (about 2 n in all for the stage), not with n per layer
+        self._vertex: dict[int, tuple[np.ndarray, np.ndarray]] = {}
 
     def index(self, layer: Sequence[Curve]) -> PolylineIndex:
         """The index of ``layer``'s polylines (a Layer or any sequence of curves; by identity)."""
@@ -176,17 +178,20 @@ class LayerDistances:
     def at_vertices(self, layer: Sequence[Curve], idx: np.ndarray) -> np.ndarray:
         """(len(idx),) distances from the mesh vertices ``idx`` to ``layer``, each vertex queried once."""
         idx = np.asarray(idx, dtype=np.int64).reshape(-1)
-        self.index(layer)
-        got = self._vertex.get(id(layer))
-        if got is None:
-            got = self._vertex[id(layer)] = (np.zeros(self.mesh.n_vertices, dtype=bool),
-                                             np.full(self.mesh.n_vertices, np.inf))
-        known, d = got
-        todo = idx[~known[idx]]  # a repeated index is asked twice (same answer)
-        if todo.size:
-            d[todo] = self.at(layer, self.mesh.V[todo])
-            known[todo] = True
-        return d[idx]
+        ids, d = self._vertex.get(id(layer), (np.zeros(0, np.int64), np.zeros(0)))
+        pos = np.searchsorted(ids, idx)
+        if ids.size:
+            new = np.unique(idx[(pos == ids.size) | (ids[np.minimum(pos, ids.size - 1)] != idx)])
+        else:
+            new = np.unique(idx)
+        if new.size:
+            ids, d = np.concatenate([ids, new]), np.concatenate([d, self.at(layer, self.mesh.V[new])])
+            order = np.argsort(ids, kind="stable")
+            ids, d = ids[order], d[order]
+            self._vertex[id(layer)] = (ids, d)
+            self.index(layer)  # keeps the layer alive with its id
+            pos = np.searchsorted(ids, idx)
+        return d[pos]
 
 
 def halvings(spacing, h: float, h_max: float, h_split: float) -> np.ndarray:
