@@ -195,6 +195,10 @@ def test_layer_distances_answer_as_closest_on_polylines_however_they_are_asked(l
         want = closest_on_polylines(mesh.V[idx], [c.points for c in layers[k]])[0]
         assert np.array_equal(dist.at_vertices(layers[k], idx), want)
         assert np.array_equal(dist.at_vertices(layers[k], idx[::-1]), want[::-1])
+        more = rng.choice(mesh.n_vertices, 50)  # with repeats, partly asked before
+        both = np.r_[idx[:20], more, more]
+        assert np.array_equal(dist.at_vertices(layers[k], both),
+                              closest_on_polylines(mesh.V[both], [c.points for c in layers[k]])[0])
         assert np.array_equal(dist.at(layers[k], mesh.V[idx]), want)
         assert dist.index(layers[k]) is dist.index(layers[k])  # built once
     empty = Layer(0, 0.0, ())
