@@ -14,7 +14,8 @@ Gap measure
     whose value lies in ``[tau_k, tau_{k+1}]`` to decide which gaps need work, and at every point of
     every candidate curve to decide where to keep it. Measured between the curves rather than as
     ``(tau_{k+1} - tau_k) / |grad F|``, it stays finite at saddles and flat spots, where the gradient
-    vanishes.
+    vanishes. The stage indexes each full layer's polylines once and asks each (layer, vertex)
+    pair once (:class:`LayerDistances`); the answers are those of ``closest_on_polylines``.
 
 Placement (dyadic, so that finer levels nest in coarser ones)
     A gap is a candidate when its widest vertex spacing exceeds ``h_max * h`` minus one mean edge
@@ -83,12 +84,12 @@ import numpy as np
 
 from .config import PartialConfig
 from .mesh import Mesh
-from .model import Curve, Layer, closest_on_polylines
+from .model import Curve, Layer, PolylineIndex, closest_on_polylines
 
 log = logging.getLogger(__name__)
 
 __all__ = [
-    "GapPlan", "PartialPlan", "clip_curve", "clip_runs", "depth_of", "gap_interpolant", "halvings", "interleave", "partial_layers", "resolve_placement",
+    "GapPlan", "LayerDistances", "PartialPlan", "clip_curve", "clip_runs", "depth_of", "gap_interpolant", "halvings", "interleave", "partial_layers", "resolve_placement",
     "plan_gaps", "spacing_at", "threshold",
 ]
 
@@ -143,6 +144,56 @@ class PartialPlan:
         }
 
 
+class LayerDistances:
+    """Exact distances to layers' polylines, each layer's :class:`igl_slicer.model.PolylineIndex`
+    built once and each (layer, mesh vertex) pair queried once.
+
+    The answers are those of :func:`igl_slicer.model.closest_on_polylines` bit for bit; the stage
+    asks the same layers again and again (per gap, per level, per screen), so it keeps one of these.
+
+    Parameters
+    ----------
+    mesh : Mesh
+        The mesh whose vertices :meth:`at_vertices` takes by index.
+    """
+
+    def __init__(self, mesh: Mesh):
+        self.mesh = mesh
+        self._index: dict[int, tuple[object, PolylineIndex]] = {}  # id(layer) -> (layer, index)
+        # id(layer) -> (vertices asked so far, ascending; their distances): memory grows with the
+        # questions (about 2 n in all for the stage), not with n per layer
+        self._vertex: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+
+    def index(self, layer: Sequence[Curve]) -> PolylineIndex:
+        """The index of ``layer``'s polylines (a Layer or any sequence of curves; by identity)."""
+        got = self._index.get(id(layer))
+        if got is None:  # the layer is kept with its index, so its id is not reused while cached
+            got = self._index[id(layer)] = (layer, PolylineIndex([c.points for c in layer]))
+        return got[1]
+
+    def at(self, layer: Sequence[Curve], X: np.ndarray) -> np.ndarray:
+        """(q,) distances from points ``X`` (q, 3) to ``layer``; ``inf`` if it has no curve."""
+        return self.index(layer).distance(X)
+
+    def at_vertices(self, layer: Sequence[Curve], idx: np.ndarray) -> np.ndarray:
+        """(len(idx),) distances from the mesh vertices ``idx`` to ``layer``, each vertex queried once."""
+        idx = np.asarray(idx, dtype=np.int64).reshape(-1)
+        ids, d = self._vertex.get(id(layer), (np.zeros(0, np.int64), np.zeros(0)))
+        pos = np.searchsorted(ids, idx)
+        if ids.size:
+            new = np.unique(idx[(pos == ids.size) | (ids[np.minimum(pos, ids.size - 1)] != idx)])
+        else:
+            new = np.unique(idx)
+        if new.size:
+            ids, d = np.concatenate([ids, new]), np.concatenate([d, self.at(layer, self.mesh.V[new])])
+            order = np.argsort(ids, kind="stable")
+            ids, d = ids[order], d[order]
+            self._vertex[id(layer)] = (ids, d)
+            self.index(layer)  # keeps the layer alive with its id
+            pos = np.searchsorted(ids, idx)
+        return d[pos]
+
+
 def halvings(spacing, h: float, h_max: float, h_split: float) -> np.ndarray:
     """How often a gap ``s`` is halved: 0 where ``s <= h_max h``, else the largest d with
     ``s > threshold(d)`` (:func:`threshold`)."""
@@ -174,7 +225,8 @@ def spacing_at(X: np.ndarray, lower: Sequence[Curve], upper: Sequence[Curve]) ->
 
 
 def plan_gaps(
-    mesh: Mesh, f: np.ndarray, full_layers: Sequence[Layer], h: float, config: PartialConfig
+    mesh: Mesh, f: np.ndarray, full_layers: Sequence[Layer], h: float, config: PartialConfig,
+    distances: LayerDistances | None = None,
 ) -> tuple[GapPlan, ...]:
     """The gaps that may need partial layers and their candidate levels (see the module docstring).
 
@@ -188,12 +240,15 @@ def plan_gaps(
     h : float
         Target layer height in mesh units.
     config : PartialConfig
+    distances : LayerDistances, optional
+        Where to ask (and keep) the vertex distances; a fresh one if None.
     """
     L = len(full_layers)
     if L < 2:
         return ()
     taus = np.array([layer.level for layer in full_layers])
     f = np.asarray(f, dtype=np.float64)
+    dist = distances if distances is not None else LayerDistances(mesh)
     gap_of = np.clip(np.searchsorted(taus, f, side="right") - 1, 0, L - 2)
     inside = (f >= taus[0]) & (f <= taus[-1])
     # distances to each layer from the vertices of the gaps below and above it (each vertex is
@@ -207,11 +262,12 @@ def plan_gaps(
         below = order[bounds[k - 1] : bounds[k]] if k >= 1 else np.zeros(0, np.int64)  # gap k-1: layer k is its upper
         above = order[bounds[k] : bounds[k + 1]] if k <= L - 2 else np.zeros(0, np.int64)  # gap k: layer k is its lower
         idx = np.concatenate([below, above])
-        idx = idx[inside[idx]]
+        is_up = np.arange(idx.size) < below.size  # the two gaps' vertices are disjoint
+        keep = inside[idx]
+        idx, is_up = idx[keep], is_up[keep]
         if idx.size == 0:
             continue
-        d = closest_on_polylines(mesh.V[idx], [c.points for c in full_layers[k]])[0]
-        is_up = np.isin(idx, below)
+        d = dist.at_vertices(full_layers[k], idx)
         d_up[idx[is_up]] = d[is_up]
         d_lo[idx[~is_up]] = d[~is_up]
     s = d_lo + d_up
@@ -347,28 +403,31 @@ def resolve_placement(mesh: Mesh, h: float, config: PartialConfig) -> str:
     return "distance" if mesh.mean_edge_length <= h else "field"
 
 
-def gap_interpolant(mesh: Mesh, f: np.ndarray, lower: Layer, upper: Layer) -> np.ndarray:
+def gap_interpolant(
+    mesh: Mesh, f: np.ndarray, lower: Layer, upper: Layer, distances: LayerDistances | None = None
+) -> np.ndarray:
     """``u = d_lo / (d_lo + d_up)`` at the vertices of the gap between two full layers.
 
     ``d_lo``, ``d_up``: exact distances to the two layers' polylines. Vertices of faces that touch
     the band ``[tau_lo, tau_up]`` get it (extended as ``-d_lo / (d_lo + d_up)`` below the band and
     ``1 + d_up / (d_lo + d_up)`` above, so that a face straddling a full layer interpolates across
     it); every other vertex gets -1 below and 2 above. The iso-curve ``u = phi`` lies at the
-    fraction ``phi`` of the local distance from the lower layer to the upper one.
+    fraction ``phi`` of the local distance from the lower layer to the upper one. ``distances``
+    (:class:`LayerDistances`) keeps the vertex distances for other gaps of the same layers.
     """
     f = np.asarray(f, dtype=np.float64)
     t0, t1 = lower.level, upper.level
     band = (f >= t0) & (f <= t1)
     near = np.zeros(mesh.n_vertices, dtype=bool)
-    near[mesh.F[band[mesh.F].any(axis=1)].reshape(-1)] = True
+    near[mesh.F[_faces_at(mesh, np.flatnonzero(band))].reshape(-1)] = True
     u = np.where(f < t0, -1.0, 2.0)
     u[band] = 0.5
     idx = np.flatnonzero(near)
     if idx.size == 0:
         return u
-    X = mesh.V[idx]
-    d_lo = closest_on_polylines(X, [c.points for c in lower])[0]
-    d_up = closest_on_polylines(X, [c.points for c in upper])[0]
+    dist = distances if distances is not None else LayerDistances(mesh)
+    d_lo = dist.at_vertices(lower, idx)
+    d_up = dist.at_vertices(upper, idx)
     tot = d_lo + d_up
     ok = np.isfinite(tot) & (tot > 0)
     with np.errstate(invalid="ignore", divide="ignore"):
@@ -417,28 +476,29 @@ def partial_layers(
     """
     if not config.enabled:
         return PartialPlan((), {})
-    plans = plan_gaps(mesh, f, full_layers, h, config)
+    dist = LayerDistances(mesh)  # every full layer's tree is built once for the whole stage
+    plans = plan_gaps(mesh, f, full_layers, h, config, dist)
     if not plans:
         return PartialPlan((), {})
     min_length = config.min_length * h
     placement = resolve_placement(mesh, h, config)
     # raw polylines without a point where the gap needs any partial level are not finished
-    screens = [_screen(full_layers[g.gap], full_layers[g.gap + 1], 0.9 * threshold(1, h, config.h_max, config.h_split))
-               for g in plans]
+    screens = [_screen(full_layers[g.gap], full_layers[g.gap + 1], 0.9 * threshold(1, h, config.h_max, config.h_split),
+                       dist) for g in plans]
     if placement == "field":
         per_gap = extract([(f, list(g.levels), sc) for g, sc in zip(plans, screens)])
     else:
-        per_gap = extract([(gap_interpolant(mesh, f, full_layers[g.gap], full_layers[g.gap + 1]),
+        per_gap = extract([(gap_interpolant(mesh, f, full_layers[g.gap], full_layers[g.gap + 1], dist),
                             [float(p) for p in g.fractions], sc) for g, sc in zip(plans, screens)])
     stacks: dict[int, list[tuple[float, float, tuple[Curve, ...]]]] = {}  # gap -> (tau, phi, pieces)
     for g, level_curves in zip(plans, per_gap):
         lower, upper = full_layers[g.gap], full_layers[g.gap + 1]
         stacks[g.gap] = []
         for phi, tau, cs in zip(g.fractions, g.levels, level_curves):
-            pieces = _clip_all(cs, lower, upper, depth_of(phi), h, config, min_length)
+            pieces = _clip_all(cs, lower, upper, depth_of(phi), h, config, min_length, dist)
             if pieces:
                 stacks[g.gap].append((tau, float(phi), pieces))
-    n_fill = _fill_holes(mesh, f, full_layers, plans, stacks, h, config, extract, min_length)
+    n_fill = _fill_holes(mesh, f, full_layers, plans, stacks, h, config, extract, min_length, dist)
     out = {k: tuple(Layer(-1, tau, pieces, partial=True) for tau, _, pieces in sorted(st, key=lambda x: x[0]))
            for k, st in sorted(stacks.items()) if st}
     plan = PartialPlan(plans, out, n_fill)
@@ -446,7 +506,7 @@ def partial_layers(
     return plan
 
 
-def _fill_holes(mesh, f, full_layers, plans, stacks, h, config, extract, min_length) -> int:
+def _fill_holes(mesh, f, full_layers, plans, stacks, h, config, extract, min_length, dist: LayerDistances) -> int:
     """Hole filling: curves through the vertices still farther than ``cover_max * h`` from every curve of their gap.
 
     Per pass and candidate gap, the worst such vertex v gets the field's iso-curve through it,
@@ -457,22 +517,40 @@ def _fill_holes(mesh, f, full_layers, plans, stacks, h, config, extract, min_len
     """
     added = 0
     f = np.asarray(f, dtype=np.float64)
-    tried: set[int] = set()
+    tried = np.zeros(mesh.n_vertices, dtype=bool)
+    limit = config.cover_max * h
+    bands = {}
+    for g in plans:
+        lower, upper = full_layers[g.gap], full_layers[g.gap + 1]
+        band = np.flatnonzero((f >= lower.level) & (f <= upper.level))
+        # the gap's curves include both full layers, so no band vertex is farther from them than
+        # from the nearer full layer (to rounding, far inside the 1e-9 margin): a gap whose band
+        # lies within the limit of its full layers never has a hole, whatever the passes add
+        near = np.minimum(dist.at_vertices(lower, band), dist.at_vertices(upper, band))
+        if band.size and float(near.max()) * (1.0 + 1e-9) > limit:
+            bands[g.gap] = band
+    # gap -> (size of its stack, index of all its curves, distances of its band vertices to them):
+    # the stacks only grow, so a gap whose stack did not change since is not queried again
+    known: dict[int, tuple[int, PolylineIndex, np.ndarray]] = {}
     for _ in range(config.fill_passes):
         todo = []
         for g in plans:
-            lower, upper = full_layers[g.gap], full_layers[g.gap + 1]
-            band = np.flatnonzero((f >= lower.level) & (f <= upper.level))
-            if band.size == 0:
+            band = bands.get(g.gap)
+            if band is None:
                 continue
-            curves = [c.points for c in lower] + [c.points for c in upper]
-            curves += [c.points for _, _, pieces in stacks[g.gap] for c in pieces]
-            d = closest_on_polylines(mesh.V[band], curves)[0]
-            d[np.isin(band, list(tried))] = 0.0  # a vertex whose curve gave nothing is not retried
+            cached = known.get(g.gap)
+            if cached is None or cached[0] != len(stacks[g.gap]):
+                lower, upper = full_layers[g.gap], full_layers[g.gap + 1]
+                curves = [c.points for c in lower] + [c.points for c in upper]
+                curves += [c.points for _, _, pieces in stacks[g.gap] for c in pieces]
+                index = PolylineIndex(curves)
+                cached = known[g.gap] = (len(stacks[g.gap]), index, index.distance(mesh.V[band]))
+            d = cached[2]
+            d[tried[band]] = 0.0  # a vertex whose curve gave nothing is not retried (tried only grows)
             worst = int(np.argmax(d))
-            if d[worst] > config.cover_max * h:
+            if d[worst] > limit:
                 todo.append((g, int(band[worst])))
-                tried.add(int(band[worst]))
+                tried[band[worst]] = True
         if not todo:
             break
         fresh = 0
@@ -484,13 +562,11 @@ def _fill_holes(mesh, f, full_layers, plans, stacks, h, config, extract, min_len
             dtau = upper.level - lower.level
             phi = float(np.clip((float(f[v]) - lower.level) / dtau, 1e-6, 1.0 - 1e-6))
             cs = got[0]
-            existing = [c.points for c in lower] + [c.points for c in upper]
-            existing += [c.points for _, _, pieces in stacks[g.gap] for c in pieces]
             pieces: list[Curve] = []
             if cs:
                 near = [float(np.min(np.linalg.norm(c.points - mesh.V[v], axis=1))) for c in cs]
                 c = cs[int(np.argmin(near))]
-                d = closest_on_polylines(c.points, existing)[0]
+                d = known[g.gap][1].distance(c.points)  # every curve of the gap (its stack is as queried above)
                 core = np.zeros(len(c.points), dtype=bool)
                 core[int(np.argmin(np.linalg.norm(c.points - mesh.V[v], axis=1)))] = True
                 pieces = clip_runs(c, d, np.inf, 0.5 * h, min(min_length, 0.25 * h), core=core)
@@ -502,15 +578,33 @@ def _fill_holes(mesh, f, full_layers, plans, stacks, h, config, extract, min_len
     return added
 
 
-def _screen(lower: Layer, upper: Layer, limit: float):
-    """``[points] -> [bool]``: which raw polylines have a point where the gap exceeds ``limit``?"""
-    lo, up = [c.points for c in lower], [c.points for c in upper]
+def _faces_at(mesh: Mesh, vertices: np.ndarray) -> np.ndarray:
+    """The faces around ``vertices`` (with repeats), from the mesh's vertex-face adjacency."""
+    ptr, faces = mesh.vertex_faces
+    start, count = ptr[vertices], ptr[vertices + 1] - ptr[vertices]
+    pos = np.repeat(start - (np.cumsum(count) - count), count) + np.arange(int(count.sum()))
+    return faces[pos]
+
+
+def _screen(lower: Layer, upper: Layer, limit: float, dist: LayerDistances):
+    """``[points] -> [bool]``: which raw polylines have a point where the gap exceeds ``limit``?
+
+    Every 8th point of each polyline is asked first; only the polylines without a hit there have
+    their other points asked (a polyline is kept on any one point, so the answer is the same).
+    """
 
     def wide(polylines) -> list[bool]:
+        sizes = np.array([len(P) for P in polylines], dtype=np.int64)
         X = np.concatenate(polylines)
-        s = closest_on_polylines(X, lo)[0] + closest_on_polylines(X, up)[0]
-        hit = np.isfinite(s) & (s > limit)
-        return [bool(h.any()) for h in np.split(hit, np.cumsum([len(P) for P in polylines])[:-1])]
+        owner = np.repeat(np.arange(len(polylines)), sizes)
+        pos = np.arange(len(X)) - np.repeat(np.cumsum(sizes) - sizes, sizes)  # position along its polyline
+        hit = np.zeros(len(polylines), dtype=bool)
+        for idx in (np.flatnonzero(pos % 8 == 0), np.flatnonzero(pos % 8 != 0)):
+            idx = idx[~hit[owner[idx]]]
+            if idx.size:
+                s = dist.at(lower, X[idx]) + dist.at(upper, X[idx])
+                hit[owner[idx[np.isfinite(s) & (s > limit)]]] = True
+        return hit.tolist()
 
     return wide
 
@@ -520,14 +614,14 @@ def _near(x: np.ndarray, r: float):
     return lambda polylines: [bool(np.min(np.linalg.norm(P - x, axis=1)) <= r) for P in polylines]
 
 
-def _clip_all(cs, lower, upper, depth, h, config, min_length) -> tuple[Curve, ...]:
+def _clip_all(cs, lower, upper, depth, h, config, min_length, dist: LayerDistances) -> tuple[Curve, ...]:
     """Clip the curves ``cs`` of one level between the curve sets ``lower`` and ``upper``."""
     if not cs:
         return ()
     sizes = [len(c.points) for c in cs]
     X = np.concatenate([c.points for c in cs])
-    d_lo = closest_on_polylines(X, [c.points for c in lower])[0]
-    d_up = closest_on_polylines(X, [c.points for c in upper])[0]
+    d_lo = dist.at(lower, X)
+    d_up = dist.at(upper, X)
     # a point closer than min_spacing * h to either full layer would be a squashed bead (the
     # placement is off there, e.g. on faces much larger than h): it is dropped like a narrow gap
     s = np.where(np.minimum(d_lo, d_up) >= config.min_spacing * h, d_lo + d_up, 0.0)
