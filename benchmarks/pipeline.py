@@ -1,10 +1,11 @@
 """End-to-end pipeline benchmark: the command line as a user runs it, and load -> slice -> JSON per stage.
 
 Part 1 (whole processes, ``igl-slicer`` from this checkout): ``igl-slicer --help``; ``igl-slicer
-slice`` of a ~30k-vertex truss segment with the Dijkstra and the heat geodesics; the same with
+slice`` of a ~30k-vertex truss segment with the Dijkstra and the heat geodesics, with the default
+partial layers and with ``--no-partial-layers`` (the paper's full layers only); the same with
 Dijkstra at ~300k vertices (the ratio t(300k) / t(30k) shows how the pipeline scales); and
 ``igl-slicer evaluate`` of the shipped example sliced at 1800 samples per curve (the paper's
-setting). Each is the median of ``--repeat`` runs, in wall-clock seconds and in CPU seconds
+setting). Each is the median of ``--repeat`` runs after one warm-up run, in wall-clock seconds and in CPU seconds
 (user + system of the child): the machine is shared, so the load average is recorded too, and
 the CPU time is what the wall time would be on an idle machine for this mostly single-threaded
 code.
@@ -51,7 +52,10 @@ def _truss_file(size: int, workdir: Path) -> tuple[Path, int]:
 
 def _timed(cmd: list[str], cwd: Path) -> tuple[float, float]:
     """Wall and CPU (user + sys) seconds of one child process; raises if it fails."""
-    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")])}
+    # bytecode is cached as after an install (a PYTHONDONTWRITEBYTECODE in the caller's shell would
+    # make every run recompile the package: +0.13 s)
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
+    env["PYTHONPATH"] = os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")])
     t0 = time.perf_counter()
     proc = subprocess.Popen(cmd, cwd=cwd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     _, status, usage = os.wait4(proc.pid, 0)
@@ -66,6 +70,7 @@ def _timed(cmd: list[str], cwd: Path) -> tuple[float, float]:
 
 def _median_run(name: str, cmd: list[str], cwd: Path, repeat: int) -> dict:
     print(f"[pipeline] {name} x{repeat} ...", file=sys.stderr, flush=True)
+    _timed(cmd, cwd)  # warm-up, not counted: bytecode and the page cache as on a user's second run
     runs = [_timed(cmd, cwd) for _ in range(repeat)]
     return {
         "name": name,
@@ -93,6 +98,10 @@ def cli_benchmarks(repeat: int, large: int, small: int = 30_000) -> dict:
             _median_run("--help", cli + ["--help"], work, repeat),
             _median_run(f"slice {n_small} dijkstra", cli + ["slice", str(p_small), "--geodesic", "dijkstra", "-q", "--out", "d.json"], work, repeat),
             _median_run(f"slice {n_small} heat", cli + ["slice", str(p_small), "--geodesic", "heat", "-q", "--out", "h.json"], work, repeat),
+            _median_run(f"slice {n_small} dijkstra, full layers only",
+                        cli + ["slice", str(p_small), "--geodesic", "dijkstra", "--no-partial-layers", "-q", "--out", "d0.json"], work, repeat),
+            _median_run(f"slice {n_small} heat, full layers only",
+                        cli + ["slice", str(p_small), "--geodesic", "heat", "--no-partial-layers", "-q", "--out", "h0.json"], work, repeat),
             _median_run(f"slice {n_large} dijkstra", cli + ["slice", str(p_large), "--geodesic", "dijkstra", "-q", "--out", "D.json"], work, max(1, repeat // 3)),
         ]
         _timed(cli + ["slice", "--samples", "1800", "-q", "--out", "ex1800.json"], work)
@@ -100,7 +109,7 @@ def cli_benchmarks(repeat: int, large: int, small: int = 30_000) -> dict:
         out["slices_json_mb_small"] = (work / "d.json").stat().st_size / 1e6
         rows.append(_median_run("evaluate example 1800", cli + ["evaluate", "ex1800.json", str(example_path())], work, repeat))
     out["rows"] = rows
-    small_d, large_d = rows[1], rows[3]
+    small_d, large_d = rows[1], rows[5]
     out["dijkstra_ratio_wall"] = large_d["wall_s"] / small_d["wall_s"]
     out["dijkstra_ratio_cpu"] = large_d["cpu_s"] / small_d["cpu_s"]
     out["load_average_after"] = os.getloadavg()

@@ -785,8 +785,9 @@ class SurfaceProjector:
     def _face_spheres(self) -> tuple[np.ndarray, np.ndarray]:
         """Per face, the centroid (m, 3) and the largest corner distance from it (m,)."""
         X = self.mesh.V[self._ranked_faces]
-        centre = X.mean(axis=1)
-        radius = np.linalg.norm(X - centre[:, None, :], axis=2).max(axis=1) * (1.0 + 1e-12)
+        centre = (X[:, 0] + X[:, 1] + X[:, 2]) / 3.0
+        D = X - centre[:, None, :]
+        radius = np.sqrt(np.einsum("ijk,ijk->ij", D, D).max(axis=1)) * (1.0 + 1e-12)
         return centre, radius
 
     @cached_property

@@ -125,43 +125,47 @@ class Mesh:
 
     # ----------------------------------------------------------------- edges
     @cached_property
+    def _edge_map(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """:attr:`edges`, :attr:`face_edges` and :attr:`edge_faces` from one sort of the half-edges."""
+        n = np.int64(max(self.n_vertices, 1))
+        a, b = self.F.reshape(-1), self.F[:, [1, 2, 0]].reshape(-1)  # half-edge 3 f + k: F[f, k] -> F[f, k+1]
+        keys = np.minimum(a, b) * n + np.maximum(a, b)
+        order = np.argsort(keys, kind="stable")  # ties: the lower face first
+        sorted_keys = keys[order]
+        first = np.ones(sorted_keys.size, dtype=bool)
+        np.not_equal(sorted_keys[1:], sorted_keys[:-1], out=first[1:])
+        edge_of_sorted = np.cumsum(first) - 1
+        face_edges = np.empty_like(order)
+        face_edges[order] = edge_of_sorted
+        unique_keys = sorted_keys[first]
+        edges = np.stack([unique_keys // n, unique_keys % n], axis=1)
+        face_of_sorted = order // 3
+        edge_faces = np.full((unique_keys.size, 2), -1, dtype=np.int64)
+        edge_faces[edge_of_sorted[first], 0] = face_of_sorted[first]
+        edge_faces[edge_of_sorted[~first], 1] = face_of_sorted[~first]
+        out = edges, face_edges.reshape(-1, 3), edge_faces
+        for x in out:
+            x.setflags(write=False)
+        return out
+
+    @property
     def edges(self) -> np.ndarray:
         """(e, 2) int64 unique undirected edges, each row sorted ascending, rows sorted."""
-        E = np.sort(self.F[:, [1, 2, 2, 0, 0, 1]].reshape(-1, 2), axis=1)
-        n = np.int64(max(self.n_vertices, 1))
-        keys = np.unique(E[:, 0] * n + E[:, 1])  # 1-D unique on int keys: far faster than axis=0
-        E = np.stack([keys // n, keys % n], axis=1)
-        E.setflags(write=False)
-        return E
+        return self._edge_map[0]
 
-    @cached_property
+    @property
     def face_edges(self) -> np.ndarray:
         """(m, 3) int64 row of :attr:`edges` for face edge ``(F[f, k], F[f, (k+1) % 3])``."""
-        half = np.sort(self.F[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1)
-        n = np.int64(self.n_vertices)
-        keys = half[:, 0] * n + half[:, 1]
-        edge_keys = self.edges[:, 0] * n + self.edges[:, 1]
-        FE = np.searchsorted(edge_keys, keys).reshape(-1, 3).astype(np.int64)
-        FE.setflags(write=False)
-        return FE
+        return self._edge_map[1]
 
-    @cached_property
+    @property
     def edge_faces(self) -> np.ndarray:
-        """(e, 2) int64 the faces on each side of an edge; ``-1`` where the edge is on the boundary.
+        """(e, 2) int64 the faces on each side of an edge (the lower face index first); ``-1`` where
+        the edge is on the boundary.
 
         On a non-manifold edge only two of its faces are recorded (intake rejects such meshes).
         """
-        FE = self.face_edges.reshape(-1)
-        face_of = np.repeat(np.arange(self.n_faces, dtype=np.int64), 3)
-        order = np.argsort(FE, kind="stable")
-        FE_sorted, faces_sorted = FE[order], face_of[order]
-        first = np.ones(FE_sorted.size, dtype=bool)
-        first[1:] = FE_sorted[1:] != FE_sorted[:-1]
-        EF = np.full((len(self.edges), 2), -1, dtype=np.int64)
-        EF[FE_sorted[first], 0] = faces_sorted[first]
-        EF[FE_sorted[~first], 1] = faces_sorted[~first]
-        EF.setflags(write=False)
-        return EF
+        return self._edge_map[2]
 
     @cached_property
     def edge_lengths(self) -> np.ndarray:
