@@ -88,6 +88,10 @@ from .model import Curve, Layer, PolylineIndex, closest_on_polylines
 
 log = logging.getLogger(__name__)
 
+#: a raw polyline is finished only if the gap somewhere along it exceeds this fraction of its
+#: level's threshold (finishing moves the points a little, so the test keeps a margin)
+SCREEN_MARGIN = 0.9
+
 __all__ = [
     "GapPlan", "LayerDistances", "PartialPlan", "clip_curve", "clip_runs", "depth_of", "gap_interpolant", "halvings", "interleave", "partial_layers", "resolve_placement",
     "plan_gaps", "spacing_at", "threshold",
@@ -463,10 +467,12 @@ def partial_layers(
         ``extract([(values, levels, screen), ...]) -> per request, per level, the finished
         curves``: iso-curves of per-vertex ``values``, keeping only the raw polylines that
         ``screen([points, ...]) -> [bool]`` accepts (None: all); the slicer passes the curve stage and finishes every
-        kept polyline in one batch. The requests are, per candidate gap, ``f`` and the gap's field
-        levels (``placement = "field"``) or its :func:`gap_interpolant` and the fractions
-        (``"distance"``), screened for a point where the gap exceeds 0.9 ``h_max h``; hole filling
-        asks for the field level of each hole, screened for polylines within 2 h of it.
+        kept polyline in one batch. The requests are, per candidate gap and depth d, ``f`` and the
+        gap's field levels of that depth (``placement = "field"``) or its :func:`gap_interpolant`
+        and the fractions (``"distance"``), screened for a point where the gap exceeds
+        :data:`SCREEN_MARGIN` ``* threshold(d)`` (a level of depth d is kept only where the gap
+        exceeds ``threshold(d)``, so about half the finishing work is saved); hole filling asks
+        for the field level of each hole, screened for polylines within 2 h of it.
 
     Returns
     -------
@@ -482,14 +488,21 @@ def partial_layers(
         return PartialPlan((), {})
     min_length = config.min_length * h
     placement = resolve_placement(mesh, h, config)
-    # raw polylines without a point where the gap needs any partial level are not finished
-    screens = [_screen(full_layers[g.gap], full_layers[g.gap + 1], 0.9 * threshold(1, h, config.h_max, config.h_split),
-                       dist) for g in plans]
-    if placement == "field":
-        per_gap = extract([(f, list(g.levels), sc) for g, sc in zip(plans, screens)])
-    else:
-        per_gap = extract([(gap_interpolant(mesh, f, full_layers[g.gap], full_layers[g.gap + 1], dist),
-                            [float(p) for p in g.fractions], sc) for g, sc in zip(plans, screens)])
+    # raw polylines without a point where the gap needs their level (a level of depth d is needed
+    # where the gap exceeds threshold(d)) are not finished; one request per gap and depth
+    requests, where = [], []
+    for i, g in enumerate(plans):
+        values = f if placement == "field" else gap_interpolant(mesh, f, full_layers[g.gap], full_layers[g.gap + 1], dist)
+        for d in range(1, g.depth + 1):
+            at = [j for j, phi in enumerate(g.fractions) if depth_of(phi) == d]
+            levels = [g.levels[j] if placement == "field" else float(g.fractions[j]) for j in at]
+            limit = SCREEN_MARGIN * threshold(d, h, config.h_max, config.h_split)
+            requests.append((values, levels, _screen(full_layers[g.gap], full_layers[g.gap + 1], limit, dist)))
+            where.append((i, at))
+    per_gap = [[()] * len(g.fractions) for g in plans]
+    for (i, at), level_curves in zip(where, extract(requests)):
+        for j, cs in zip(at, level_curves):
+            per_gap[i][j] = cs
     stacks: dict[int, list[tuple[float, float, tuple[Curve, ...]]]] = {}  # gap -> (tau, phi, pieces)
     for g, level_curves in zip(plans, per_gap):
         lower, upper = full_layers[g.gap], full_layers[g.gap + 1]
