@@ -58,7 +58,6 @@ from pathlib import Path
 
 import igl
 import numpy as np
-import pymeshlab as ml
 
 from .errors import (
     BoundaryError,
@@ -813,7 +812,19 @@ def _check_raw(V: np.ndarray, F: np.ndarray, label: str) -> None:
 
 
 # ====================================================================== cleanup
-def _apply(ms: "ml.MeshSet", filt: str, label: str, **kwargs) -> None:
+def _meshset(V: np.ndarray, F: np.ndarray):
+    """A pymeshlab ``MeshSet`` holding ``(V, F)``."""
+    import pymeshlab as ml  # deferred: start-up time (see the igl_slicer.cli docstring)
+
+    ms = ml.MeshSet()
+    ms.add_mesh(ml.Mesh(vertex_matrix=V, face_matrix=F))
+    return ms
+
+
+def _apply(ms, filt: str, label: str, **kwargs) -> None:
+    """Run MeshLab filter ``filt`` on ``ms``; its failure is a :class:`DegenerateMeshError`."""
+    import pymeshlab as ml  # deferred: start-up time (see the igl_slicer.cli docstring)
+
     try:
         getattr(ms, filt)(**kwargs)
     except ml.PyMeshLabException as err:
@@ -858,8 +869,9 @@ def _clean(V, F, tol: float, report: dict, label: str):
     """pymeshlab cleanup, counting what each filter removed (skipped when :func:`_is_clean`)."""
     if _is_clean(V, F, tol):
         return V, F  # what the filters return when they remove nothing; the counts stay 0
-    ms = ml.MeshSet()
-    ms.add_mesh(ml.Mesh(vertex_matrix=V, face_matrix=F))
+    import pymeshlab as ml  # deferred: start-up time (see the igl_slicer.cli docstring)
+
+    ms = _meshset(V, F)
     steps = [("duplicate_vertices", "meshing_remove_duplicate_vertices", {})]
     if tol > 0:
         steps.append(("merged_close_vertices", "meshing_merge_close_vertices", {"threshold": ml.PureValue(tol)}))
@@ -979,8 +991,7 @@ def _orient(V, F, report: dict, label: str) -> np.ndarray:
     if _coherent(F, V.shape[0]):
         report["reoriented_faces"] = 0
         return F
-    ms = ml.MeshSet()
-    ms.add_mesh(ml.Mesh(vertex_matrix=V, face_matrix=F))
+    ms = _meshset(V, F)
     _apply(ms, "meshing_re_orient_faces_coherently", label)
     G = np.asarray(ms.current_mesh().face_matrix(), dtype=np.int64)
     if G.shape != F.shape or not np.array_equal(np.sort(G, axis=1), np.sort(F, axis=1)):
@@ -1081,8 +1092,7 @@ def _unwelded_seam(V: np.ndarray, F: np.ndarray, loops) -> tuple | None:
 
 
 def _report_self_intersections(V, F, report: dict, label: str) -> None:
-    ms = ml.MeshSet()
-    ms.add_mesh(ml.Mesh(vertex_matrix=V, face_matrix=F))
+    ms = _meshset(V, F)
     _apply(ms, "compute_selection_by_self_intersections_per_face", label)
     sel = np.asarray(ms.current_mesh().face_selection_array(), dtype=bool).reshape(-1)
     idx = np.flatnonzero(sel)
