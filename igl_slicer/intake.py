@@ -836,8 +836,8 @@ def _is_clean(V: np.ndarray, F: np.ndarray, tol: float) -> bool:
     """True when the cheap numpy tests show that :func:`_clean`'s filters would remove nothing.
 
     No exact duplicate vertices (``-0.0 == 0.0`` as in MeshLab), no unreferenced vertex, no face
-    with a repeated corner, no duplicate face (same corner set), no zero-area face (MeshLab removes
-    exactly zero areas; here any face whose doubled area is within 1e-12 of its longest edge
+    with a repeated corner, no duplicate face (same corner set), no zero-area (null) faces (MeshLab
+    removes exactly zero areas; here any face whose doubled area is within 1e-12 of its longest edge
     squared takes the full path, so that round-off cannot make the two tests disagree), and no
     welding requested. Any doubt returns False and the pymeshlab path decides.
     """
@@ -848,21 +848,51 @@ def _is_clean(V: np.ndarray, F: np.ndarray, tol: float) -> bool:
     used[F.reshape(-1)] = True
     if not used.all():
         return False
-    if ((F[:, 0] == F[:, 1]) | (F[:, 1] == F[:, 2]) | (F[:, 2] == F[:, 0])).any():
+    a, b, c = F[:, 0], F[:, 1], F[:, 2]
+    if ((a == b) | (b == c) | (c == a)).any():
         return False
-    S = np.sort(F, axis=1)
-    S = S[np.lexsort(S.T[::-1])]
-    if (S[1:] == S[:-1]).all(axis=1).any():
-        return False
-    W = V[np.lexsort(V.T[::-1])]
-    if (W[1:] == W[:-1]).all(axis=1).any():
+    if _has_duplicate_faces(F, n) or _has_duplicate_vertices(V):
         return False
     with np.errstate(over="ignore", invalid="ignore"):
-        P0, P1, P2 = V[F[:, 0]], V[F[:, 1]], V[F[:, 2]]
-        E1, E2 = P1 - P0, P2 - P0
-        area2 = np.linalg.norm(np.cross(E1, E2), axis=1)
-        longest = np.max([np.einsum("ij,ij->i", E, E) for E in (E1, E2, P2 - P1)], axis=0)
+        X, Y, Z = V[:, 0], V[:, 1], V[:, 2]
+        x0, y0, z0 = X[a], Y[a], Z[a]
+        ux, uy, uz = X[b] - x0, Y[b] - y0, Z[b] - z0  # edge 0 -> 1
+        vx, vy, vz = X[c] - x0, Y[c] - y0, Z[c] - z0  # edge 0 -> 2
+        cx, cy, cz = uy * vz - uz * vy, uz * vx - ux * vz, ux * vy - uy * vx
+        area2 = np.sqrt(cx * cx + cy * cy + cz * cz)
+        wx, wy, wz = vx - ux, vy - uy, vz - uz  # edge 1 -> 2
+        longest = np.maximum(ux * ux + uy * uy + uz * uz, vx * vx + vy * vy + vz * vz)
+        np.maximum(longest, wx * wx + wy * wy + wz * wz, out=longest)
         return bool(np.all(area2 > 1e-12 * longest))
+
+
+def _has_duplicate_faces(F: np.ndarray, n: int) -> bool:
+    """Two faces with the same corner set (in any order)."""
+    S = np.sort(F, axis=1)
+    if n <= 2_097_151:  # n**3 < 2**63: one integer key per face
+        key = np.sort((S[:, 0] * np.int64(n) + S[:, 1]) * np.int64(n) + S[:, 2])
+        return bool((key[1:] == key[:-1]).any())
+    S = S[np.lexsort(S.T[::-1])]
+    return bool((S[1:] == S[:-1]).all(axis=1).any())
+
+
+#: odd 64-bit multipliers mixing the coordinate bits of a vertex into one hash
+_HASH_MIX = (np.uint64(0x9E3779B97F4A7C15), np.uint64(0xC2B2AE3D27D4EB4F), np.uint64(0x165667B19E3779F9))
+
+
+def _has_duplicate_vertices(V: np.ndarray) -> bool:
+    """Two vertices at exactly the same position (``-0.0 == 0.0``; V is finite).
+
+    Equal positions have equal bit patterns once ``-0.0`` is made ``+0.0``, hence equal hashes;
+    only when two hashes collide are the rows compared exactly (a sort of all rows).
+    """
+    bits = np.ascontiguousarray(V + 0.0).view(np.uint64)  # + 0.0 turns -0.0 into +0.0
+    h = bits[:, 0] * _HASH_MIX[0] ^ bits[:, 1] * _HASH_MIX[1] ^ bits[:, 2] * _HASH_MIX[2]
+    h.sort()
+    if not (h[1:] == h[:-1]).any():
+        return False
+    W = V[np.lexsort(V.T[::-1])]
+    return bool((W[1:] == W[:-1]).all(axis=1).any())
 
 
 def _clean(V, F, tol: float, report: dict, label: str):

@@ -648,3 +648,19 @@ def test_fast_path_checks(monkeypatch):
     W = V.copy()
     W[3] = [0.5, 0.5, 0]  # face 1 collinear: zero area
     assert not _is_clean(W, F, 0.0)
+
+
+def test_fast_path_duplicate_tests_match_a_full_sort():
+    """The hashed duplicate-vertex and keyed duplicate-face tests agree with sorting whole rows."""
+    from igl_slicer.intake import _has_duplicate_faces, _has_duplicate_vertices
+
+    rng = np.random.default_rng(5)
+    for _ in range(300):
+        V = rng.integers(-2, 3, size=(int(rng.integers(2, 40)), 3)).astype(float)  # small grid: many repeats
+        V[rng.random(V.shape) < 0.2] *= -0.0  # signed zeros are equal to zeros
+        W = np.where(V == 0, 0.0, V)
+        assert _has_duplicate_vertices(V) == (len(np.unique(W, axis=0)) < len(W))
+        F = rng.integers(0, 9, size=(int(rng.integers(1, 30)), 3))
+        assert _has_duplicate_faces(F, 9) == (len(np.unique(np.sort(F, axis=1), axis=0)) < len(F))
+    F = np.array([[0, 1, 2], [2, 1, 3]])
+    assert not _has_duplicate_faces(F, 3_000_000) and _has_duplicate_faces(np.vstack([F, [[3, 2, 1]]]), 3_000_000)
