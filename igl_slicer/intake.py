@@ -58,6 +58,7 @@ from pathlib import Path
 
 import igl
 import numpy as np
+import scipy.sparse as sp
 
 from .errors import (
     BoundaryError,
@@ -180,11 +181,13 @@ def load_mesh(source, units: str = "mm", *, keep_largest: bool = False, weld_tol
         report[key] = 0
 
     V, F = _clean(V, F, tol, report, label)
-    _check_manifold(F, V.shape[0], label)
-    V, F = _single_component(V, F, keep_largest, report, label)
-    F = _orient(V, F, report, label)
-    _check_orientable(F, V.shape[0], label)
-    report["boundary_loops"] = _check_boundary(V, F, label)
+    he = _HalfEdges(F, V.shape[0])  # one sort of the half-edges for the topology checks
+    _check_manifold(F, V.shape[0], label, he)
+    V, G = _single_component(V, F, keep_largest, report, label, he)
+    G = _orient(V, G, report, label)
+    _check_orientable(G, V.shape[0], label)
+    report["boundary_loops"] = _check_boundary(V, G, label, he if G is F else None)
+    F = G
     _report_self_intersections(V, F, report, label)
 
     repairs = {k: report[k] for k in REPAIR_KEYS if report[k]}
@@ -938,8 +941,123 @@ def _clean(V, F, tol: float, report: dict, label: str):
 
 
 # ====================================================================== topology
-def _check_manifold(F: np.ndarray, n: int, label: str) -> None:
-    if not igl.is_edge_manifold(F)[0]:
+#: half-edge ``3 f + k`` is followed in its face by ``3 f + k + _NEXT_STEP[k]``
+_NEXT_STEP = np.array([1, 1, -2], dtype=np.int64)
+
+
+class _HalfEdges:
+    """The half-edges of ``F`` sorted once by undirected edge, shared by the topology checks.
+
+    Half-edge ``h = 3 f + k`` runs from ``F[f, k]`` to ``F[f, (k + 1) % 3]``; corner ``h`` is the
+    corner of face ``f`` at that start vertex. ``order`` lists the half-edges grouped by undirected
+    edge and ``same[i]`` says whether sorted positions ``i`` and ``i + 1`` hold the same edge, so an
+    edge with more than two faces shows as two consecutive ``same``. The checks below run on the
+    cleaned mesh: no face repeats a corner and no two faces have the same corner set.
+    """
+
+    def __init__(self, F: np.ndarray, n: int):
+        self.F = F
+        self.n = int(n)
+        self.src = F.reshape(-1)
+        self.dst = F[:, [1, 2, 0]].reshape(-1)
+        key = np.minimum(self.src, self.dst) * np.int64(n) + np.maximum(self.src, self.dst)
+        self.order = np.argsort(key)
+        self.same = key[self.order[1:]] == key[self.order[:-1]]
+
+    @staticmethod
+    def next(h: np.ndarray) -> np.ndarray:
+        """The half-edge (and corner) after ``h`` in its face."""
+        return h + _NEXT_STEP[h % 3]
+
+    def edge_manifold(self) -> bool:
+        """No undirected edge is used by more than two faces (``igl.is_edge_manifold``)."""
+        return not (self.same[1:] & self.same[:-1]).any()
+
+    def interior(self) -> tuple[np.ndarray, np.ndarray]:
+        """The two half-edges of every edge with two faces (on an edge-manifold ``F``)."""
+        at = np.flatnonzero(self.same)
+        return self.order[at], self.order[at + 1]
+
+    def boundary(self) -> np.ndarray:
+        """The half-edges whose edge has one face."""
+        alone = np.ones(self.order.size, dtype=bool)
+        alone[1:] &= ~self.same
+        alone[:-1] &= ~self.same
+        return self.order[alone]
+
+
+def _face_components(he: _HalfEdges) -> tuple[int, np.ndarray]:
+    """``(count, label per face)``: faces connected through shared edges, on an edge-manifold ``F``.
+
+    libigl's (C++) breadth-first labelling of the face adjacency matrix, built column by column
+    from the face across each half-edge (no sort needed: half-edges are numbered face by face).
+    """
+    m = he.F.shape[0]
+    h1, h2 = he.interior()
+    across = np.full(3 * m, -1, dtype=np.int64)
+    across[h1], across[h2] = h2 // 3, h1 // 3
+    has = across >= 0
+    indptr = np.zeros(m + 1, dtype=np.int64)
+    np.cumsum(has.reshape(-1, 3).sum(axis=1), out=indptr[1:])
+    A = sp.csc_matrix((np.ones(int(indptr[-1]), dtype=np.int64), across[has], indptr), shape=(m, m))
+    count, labels, _ = igl.connected_components(A)
+    return int(count), np.asarray(labels, dtype=np.int64)
+
+
+def _vertex_manifold(he: _HalfEdges) -> np.ndarray:
+    """(n,) bool ``igl.is_vertex_manifold(F)``, padded with True past ``F.max()``, on an edge-manifold ``F``.
+
+    A vertex is manifold iff the faces around it form one fan (a disk or a half-disk): its corners
+    are one component of the corner graph, where the corners of two faces sharing an edge are
+    joined at each end of the edge. (libigl floods the faces around the vertex across any shared
+    edge, which without duplicate faces is an edge containing the vertex; it also calls an
+    unreferenced vertex below ``F.max()`` non-manifold.) Each corner has two edges at its vertex,
+    so the components are cycles or paths: from one corner per vertex, walk around the vertex,
+    crossing an edge and leaving the next corner through its other edge, until the walk comes back
+    or meets the boundary (then walk the other way too), and compare the corners met with the
+    vertex's corners. All vertices walk at once, one vectorised step per corner of the largest fan.
+    """
+    N = he.src.size
+    h1, h2 = he.interior()
+    n1, n2 = he.next(h1), he.next(h2)
+    opposite = he.src[h1] != he.src[h2]  # h2 runs the other way (a consistently oriented pair)
+    # state 2c: at corner c, leaving across the edge of half-edge c; 2c + 1: across the one before c
+    out_start, in_start = 2 * h1, np.where(opposite, 2 * n2 + 1, 2 * h2)  # corners at the start of h1
+    out_end, in_end = 2 * n1 + 1, np.where(opposite, 2 * h2, 2 * n2 + 1)  # corners at its end
+    link = np.full(2 * N, -1, dtype=np.int64)
+    link[out_start], link[in_start], link[out_end], link[in_end] = in_start, out_start, in_end, out_end
+    step = link ^ 1  # cross the edge, then leave through the other one; the boundary (-1) stays negative
+    corners = np.bincount(he.src, minlength=he.n)
+    first = np.full(he.n, -1, dtype=np.int64)
+    first[he.src] = np.arange(N)  # a corner of each vertex (any one will do)
+    verts = np.flatnonzero(corners)
+    met = np.ones(verts.size, dtype=np.int64)
+    for side in (0, 1):
+        start = 2 * first[verts] + side
+        walker = np.arange(verts.size) if side == 0 else np.flatnonzero(open_)
+        state = step[start[walker]]
+        closed = np.zeros(verts.size, dtype=bool)
+        for _ in range(N):
+            if walker.size == 0:
+                break
+            ended = state < 0
+            back = state == start[walker]
+            closed[walker[back]] = True
+            go = ~(ended | back)
+            walker, state = walker[go], state[go]
+            met[walker] += 1
+            state = step[state]
+        if side == 0:
+            open_ = ~closed  # met the boundary: walk the other way from the first corner too
+    ok = np.zeros(he.n, dtype=bool)
+    ok[verts] = met == corners[verts]
+    ok[int(he.F.max()) + 1 :] = True  # vertices past the largest index are unreferenced; cleanup removed those
+    return ok
+
+
+def _check_manifold(F: np.ndarray, n: int, label: str, he: _HalfEdges | None = None) -> None:
+    he = he if he is not None else _HalfEdges(F, n)
+    if not he.edge_manifold():
         half = np.sort(F[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1)
         edges, inverse, counts = np.unique(half, axis=0, return_inverse=True, return_counts=True)
         bad = np.flatnonzero(counts > 2)
@@ -951,9 +1069,7 @@ def _check_manifold(F: np.ndarray, n: int, label: str) -> None:
             "extra faces or split the edge (MeshLab: Filters > Cleaning and Repairing > Repair non "
             "Manifold Edges)"
         )
-    ok = np.asarray(igl.is_vertex_manifold(F), dtype=bool).reshape(-1)
-    if ok.size < n:  # vertices past the largest index are unreferenced; cleanup removed those
-        ok = np.concatenate([ok, np.ones(n - ok.size, dtype=bool)])
+    ok = _vertex_manifold(he)
     if not ok.all():
         raise NonManifoldError(
             f"{label}: {int((~ok).sum())} non-manifold vertices, where sheets touch at a single point "
@@ -963,9 +1079,10 @@ def _check_manifold(F: np.ndarray, n: int, label: str) -> None:
         )
 
 
-def _single_component(V, F, keep_largest: bool, report: dict, label: str):
-    n_comp, labels = igl.facet_components(F)
-    labels = np.asarray(labels, dtype=np.int64).reshape(-1)
+def _single_component(V, F, keep_largest: bool, report: dict, label: str, he: _HalfEdges | None = None):
+    """Faces connected through shared edges (``igl.facet_components`` on an edge-manifold ``F``)."""
+    he = he if he is not None else _HalfEdges(F, V.shape[0])
+    n_comp, labels = _face_components(he)
     report["dropped_component_faces"] = []
     report["dropped_faces"] = 0
     report["dropped_vertices"] = 0
@@ -1055,17 +1172,48 @@ def _check_orientable(F: np.ndarray, n: int, label: str) -> None:
         )
 
 
-def _check_boundary(V: np.ndarray, F: np.ndarray, label: str) -> int:
-    loops = igl.boundary_loop_all(F)
-    if len(loops) == 0:
+def _boundary_loops(he: _HalfEdges) -> tuple[int, np.ndarray] | None:
+    """``(number of boundary loops, sorted boundary vertices)`` of a manifold, oriented ``F``.
+
+    Every boundary vertex then starts exactly one boundary half-edge, so "the boundary half-edge
+    starting where this one ends" is a permutation whose cycles are the loops; they are counted by
+    pointer jumping (each vertex learns the smallest vertex of its loop). ``None`` if ``F`` is not
+    such a mesh (the caller then asks libigl).
+    """
+    hb = he.boundary()
+    a, b = he.src[hb], he.dst[hb]
+    k = a.size
+    slot = np.full(he.n, -1, dtype=np.int64)
+    slot[a] = np.arange(k)
+    if k == 0:
+        return 0, a
+    succ = slot[b]
+    if (succ < 0).any() or (slot[a] != np.arange(k)).any() or np.bincount(succ, minlength=k).max() != 1:
+        return None
+    low = np.arange(k)
+    for _ in range(max(1, int(k - 1).bit_length())):
+        low = np.minimum(low, low[succ])
+        succ = succ[succ]
+    return int((low == np.arange(k)).sum()), np.sort(a)
+
+
+def _check_boundary(V: np.ndarray, F: np.ndarray, label: str, he: _HalfEdges | None = None) -> int:
+    he = he if he is not None else _HalfEdges(F, V.shape[0])
+    found = _boundary_loops(he)
+    if found is None:  # not a manifold oriented boundary (cannot happen after the checks above): ask libigl
+        loops = igl.boundary_loop_all(F)
+        b = np.unique(np.concatenate([np.asarray(lp, dtype=np.int64) for lp in loops] + [np.zeros(0, np.int64)]))
+        found = len(loops), b
+    n_loops, b = found
+    if n_loops == 0:
         raise BoundaryError(
             f"{label}: the mesh is closed (0 boundary edges, {F.shape[0]} faces); the method slices "
             "open surfaces: cut the part's interfaces open (delete the faces of the bottom and top "
             "caps where the part meets its neighbours or the print bed) and export again"
         )
-    seam = _unwelded_seam(V, F, loops)
-    if len(loops) == 1:
-        loop = np.asarray(loops[0], dtype=np.int64)
+    seam = _unwelded_seam(V, F, b)
+    if n_loops == 1:
+        loop = np.asarray(igl.boundary_loop_all(F)[0], dtype=np.int64)  # libigl's order, for the message
         if seam is not None:
             raise BoundaryError(
                 f"{label}: the surface has only one boundary loop ({loop.size} vertices, first vertices "
@@ -1087,26 +1235,34 @@ def _check_boundary(V: np.ndarray, F: np.ndarray, label: str) -> int:
             "unwelded seam adds boundary loops; weld it with weld_tolerance=%g (CLI: --weld-tolerance)",
             label, seam[0], seam[1], first_indices(seam[2]), seam[3],
         )  # fmt: skip
-    return len(loops)
+    return n_loops
 
 
-def _unwelded_seam(V: np.ndarray, F: np.ndarray, loops) -> tuple | None:
+def _unwelded_seam(V: np.ndarray, F: np.ndarray, b: np.ndarray) -> tuple | None:
     """Boundary vertices closer to another boundary vertex than 1 % of the median edge length.
 
-    Returns ``(count, largest gap, vertex indices, suggested weld_tolerance)`` or ``None``. Such
-    pairs are the two sides of a seam that was exported without welding (cleanup already merged
-    bit-identical ones); the suggestion is the largest gap doubled, rounded up to one digit.
+    ``b`` are the boundary vertices. Returns ``(count, largest gap, vertex indices, suggested
+    weld_tolerance)`` or ``None``. Such pairs are the two sides of a seam that was exported without
+    welding (cleanup already merged bit-identical ones); the suggestion is the largest gap doubled,
+    rounded up to one digit. A numpy sweep first rules out any pair within 1 % of an upper median
+    (a bound on the radius); only if it cannot is scipy's KD-tree asked (imported then).
     """
-    from scipy.spatial import cKDTree
-
-    if not loops:
+    if b.size < 2:
         return None
-    b = np.unique(np.concatenate([np.asarray(lp, dtype=np.int64) for lp in loops]))
-    E = F[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)
     with np.errstate(over="ignore", invalid="ignore"):  # coordinates near 1e308 overflow squared
-        scale = float(np.median(np.linalg.norm(V[E[:, 0]] - V[E[:, 1]], axis=1)))
-        if b.size < 2 or not (math.isfinite(scale) and scale > 0):
+        src, dst = F.reshape(-1), F[:, [1, 2, 0]].reshape(-1)
+        X, Y, Z = V[:, 0], V[:, 1], V[:, 2]
+        dx, dy, dz = X[src] - X[dst], Y[src] - Y[dst], Z[src] - Z[dst]
+        lengths = np.sqrt(dx * dx + dy * dy + dz * dz)
+        upper = float(np.partition(lengths, lengths.size // 2)[lengths.size // 2])  # >= the median
+        if math.isfinite(upper) and not _maybe_close(V[b], 0.01 * upper):
             return None
+        E = F[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)
+        scale = float(np.median(np.linalg.norm(V[E[:, 0]] - V[E[:, 1]], axis=1)))
+        if not (math.isfinite(scale) and scale > 0):
+            return None
+        from scipy.spatial import cKDTree  # deferred: start-up time (see the igl_slicer.cli docstring)
+
         try:
             pairs = cKDTree(V[b]).query_pairs(0.01 * scale, output_type="ndarray")
         except ValueError:  # scipy refuses distances that overflow; such a mesh has no welding hint
@@ -1119,6 +1275,30 @@ def _unwelded_seam(V: np.ndarray, F: np.ndarray, loops) -> tuple | None:
     digits = math.floor(math.log10(want))
     suggest = math.ceil(want / 10**digits) * 10**digits
     return int(close.size), gap, close, float(f"{suggest:.1g}")
+
+
+#: a direction for :func:`_maybe_close`'s sweep that no boundary plane of a real part is normal to
+_SWEEP = np.array([0.6133, 0.5309, 0.5847]) / np.linalg.norm([0.6133, 0.5309, 0.5847])
+
+
+def _maybe_close(P: np.ndarray, r: float) -> bool:
+    """False only if no two of the points ``P`` are within ``r`` (True: maybe, or too many to check).
+
+    Points within ``r`` are within ``r`` along any unit direction: sort along one, pair each point
+    with those ahead of it within ``r`` (plus a round-off margin), and measure those pairs.
+    """
+    s = P @ _SWEEP
+    order = np.argsort(s)
+    s = s[order]
+    reach = r * (1 + 1e-9) + 8 * np.finfo(float).eps * float(np.abs(P).max())
+    ahead = np.searchsorted(s, s + reach, side="right") - np.arange(1, s.size + 1)
+    total = int(ahead.sum())
+    if not math.isfinite(reach) or total > 16 * s.size:
+        return True
+    i = np.repeat(np.arange(s.size), ahead)
+    j = i + 1 + np.arange(total) - np.repeat(np.cumsum(ahead) - ahead, ahead)
+    D = P[order[i]] - P[order[j]]
+    return bool((np.einsum("ij,ij->i", D, D) <= (r * r) * (1 + 1e-6)).any())
 
 
 def _report_self_intersections(V, F, report: dict, label: str) -> None:

@@ -433,6 +433,86 @@ def test_moebius_strip_is_not_orientable():
         load_mesh((V, F))
 
 
+# ---------------------------------------------------------------- the topology checks give libigl's verdicts
+def pinched_tubes(rng):
+    """1-3 small tubes, apart, with 0-3 vertex pairs identified (pinches: bow-ties, fins, fused rims),
+    some faces flipped and the faces shuffled; unused vertices dropped, duplicate and degenerate
+    faces removed (what cleanup guarantees the topology checks)."""
+    from igl_slicer.examples import cylinder
+
+    Vs, Fs, off = [], [], 0
+    for i in range(int(rng.integers(1, 4))):
+        V, F, _, _ = cylinder(int(rng.integers(3, 9)), int(rng.integers(2, 5)), height=1.0)
+        Vs.append(V + [3.7 * i, 0.0, 0.0])
+        Fs.append(F + off)
+        off += len(V)
+    V, F = np.vstack(Vs), np.vstack(Fs)
+    for _ in range(int(rng.integers(0, 4))):
+        a, b = rng.integers(0, off, 2)
+        F[F == b] = a
+    flip = rng.random(len(F)) < 0.2
+    F[flip] = F[flip][:, ::-1]
+    F = F[rng.permutation(len(F))]
+    F = F[(F[:, 0] != F[:, 1]) & (F[:, 1] != F[:, 2]) & (F[:, 2] != F[:, 0])]
+    F = F[np.sort(np.unique(np.sort(F, axis=1), axis=0, return_index=True)[1])]
+    used = np.unique(F)
+    return V[used], np.searchsorted(used, F)
+
+
+def test_topology_checks_match_libigl():
+    """Edge- and vertex-manifold verdicts, face components and boundary loops equal libigl's."""
+    from igl_slicer.errors import first_indices
+    from igl_slicer.intake import _boundary_loops, _coherent, _face_components, _HalfEdges, _vertex_manifold
+
+    rng = np.random.default_rng(11)
+    seen = {"edge": 0, "vertex": 0, "components": 0, "loops": 0}
+    for _ in range(400):
+        V, F = pinched_tubes(rng)
+        he = _HalfEdges(F, len(V))
+        assert he.edge_manifold() == bool(igl.is_edge_manifold(F)[0])
+        if not he.edge_manifold():
+            seen["edge"] += 1
+            continue
+        ok, ref = _vertex_manifold(he), np.asarray(igl.is_vertex_manifold(F), dtype=bool).reshape(-1)
+        assert np.array_equal(ok, ref)
+        count, labels = _face_components(he)
+        ref_count, ref_labels = igl.facet_components(F)
+        assert count == ref_count and len(np.unique(np.c_[labels, ref_labels], axis=0)) == count  # same partition
+        seen["components"] += count > 1
+        if not ok.all():
+            seen["vertex"] += 1
+            with pytest.raises(NonManifoldError) as err:
+                load_mesh((V, F))
+            assert f"{(~ref).sum()} non-manifold vertices" in str(err.value)
+            assert f"(first vertices {first_indices(~ref)})" in str(err.value)
+            continue
+        G = np.asarray(igl.bfs_orient(F)[0], dtype=np.int64)
+        if not _coherent(G, len(V)):
+            continue  # not orientable (a twisted pinch): no loops to compare
+        found = _boundary_loops(_HalfEdges(G, len(V)))
+        loops = igl.boundary_loop_all(G)
+        if found is not None:
+            assert found[0] == len(loops)
+            assert np.array_equal(found[1], np.unique(np.concatenate([np.r_[-1], *loops]))[1:])
+            seen["loops"] += 1
+    assert min(seen.values()) > 10, seen  # every kind of case was met
+
+
+def test_vertex_manifold_special_fans():
+    """A closed fan and an open fan at one vertex (counting edges cannot tell), and two open fans."""
+    from igl_slicer.intake import _HalfEdges, _vertex_manifold
+
+    Va, Fa = fan(6, rim_z=1.0)  # closed fan at the apex 0: a cone
+    Vb, Fb = fan(6, rim_z=-1.0)
+    Fb = np.where(Fb == 0, 0, Fb + 6)[:-2, ::-1]  # the second cone opened: 4 faces, a half-disk
+    for G in (np.vstack([Fa, Fb]), np.vstack([Fa[:-2], Fb])):  # closed + open, open + open
+        used = np.unique(G)
+        G = np.searchsorted(used, G)
+        ok = _vertex_manifold(_HalfEdges(G, len(used)))
+        assert np.array_equal(ok, np.asarray(igl.is_vertex_manifold(G), dtype=bool).reshape(-1))
+        assert not ok[0] and ok[1:].all()
+
+
 def test_wrong_file_types(tmp_path, float32_tube):
     (tmp_path / "mesh.txt").write_text("v 0 0 0\n")
     with pytest.raises(MeshFileError, match=r"unsupported file type '\.txt'"):
