@@ -21,9 +21,20 @@ and non-manifold elements". :func:`load_mesh` turns a file or a ``(V, F)`` pair 
    with ``keep_largest=True``), coherent orientation (repaired with MeshLab's coherent
    re-orientation, keeping the majority orientation, then verified), at least one boundary and at
    least two boundary loops (lower and upper interfaces; which is which is decided later by
-   :mod:`igl_slicer.boundaries`).
-5. **Self-intersections** (pymeshlab) are counted in the report and logged as a warning, not
-   raised: they do not break the field computation, but the printed part will collide.
+   :mod:`igl_slicer.boundaries`). One sort of the half-edges serves all of them; the verdicts
+   and messages are libigl's (``is_edge_manifold``, ``is_vertex_manifold``, ``facet_components``,
+   ``boundary_loop_all``), which the tests compare.
+5. **Self-intersections**, as MeshLab's "Select Self Intersecting Faces" finds them, are counted in
+   the report and logged as a warning, not raised: they do not break the field computation, but
+   the printed part will collide. MeshLab runs only when numpy cannot prove that it would select
+   no face (:func:`_no_self_intersections`), so the report is always MeshLab's. MeshLab's tests are
+   floating point and not robust: near a degenerate configuration, notably on coplanar faces of a
+   flat region, it can report an intersection across a visible gap (or miss a touching one). The
+   proof therefore only clears configurations far (relative margins of 1e-9 and more) from any
+   such case, and leaves the others to MeshLab, which then reports what it always reported.
+
+pymeshlab (and scipy's KD-tree for the unwelded-seam hint) is imported only when a step needs it:
+a clean file is read, checked and reported without either.
 
 Every rejection is a named :class:`~igl_slicer.errors.SlicerInputError` whose message says what is
 wrong, where (counts, first indices) and how to fix it.
@@ -187,8 +198,8 @@ def load_mesh(source, units: str = "mm", *, keep_largest: bool = False, weld_tol
     G = _orient(V, G, report, label)
     _check_orientable(G, V.shape[0], label)
     report["boundary_loops"] = _check_boundary(V, G, label, he if G is F else None)
-    F = G
-    _report_self_intersections(V, F, report, label)
+    F, he = G, he if G is F else None
+    _report_self_intersections(V, F, report, label, he)
 
     repairs = {k: report[k] for k in REPAIR_KEYS if report[k]}
     log.info("%s: %d vertices, %d faces, repairs %s", label, V.shape[0], F.shape[0], repairs or "none")
@@ -1301,11 +1312,20 @@ def _maybe_close(P: np.ndarray, r: float) -> bool:
     return bool((np.einsum("ij,ij->i", D, D) <= (r * r) * (1 + 1e-6)).any())
 
 
-def _report_self_intersections(V, F, report: dict, label: str) -> None:
-    ms = _meshset(V, F)
-    _apply(ms, "compute_selection_by_self_intersections_per_face", label)
-    sel = np.asarray(ms.current_mesh().face_selection_array(), dtype=bool).reshape(-1)
-    idx = np.flatnonzero(sel)
+# ====================================================================== self-intersections
+def _report_self_intersections(V, F, report: dict, label: str, he: _HalfEdges | None = None) -> None:
+    """MeshLab's self-intersecting faces, counted in the report; pymeshlab runs only if needed.
+
+    :func:`_no_self_intersections` first tries to prove, in numpy, that MeshLab's test selects no
+    face; when it cannot (an intersection, or a configuration too close to one to be sure), MeshLab
+    itself decides, so the report is MeshLab's in every case.
+    """
+    if _no_self_intersections(V, F, he if he is not None else _HalfEdges(F, V.shape[0])):
+        idx = np.zeros(0, dtype=np.int64)
+    else:
+        ms = _meshset(V, F)
+        _apply(ms, "compute_selection_by_self_intersections_per_face", label)
+        idx = np.flatnonzero(np.asarray(ms.current_mesh().face_selection_array(), dtype=bool).reshape(-1))
     report["self_intersecting_faces"] = int(idx.size)
     report["self_intersecting_face_indices"] = [int(i) for i in idx[:MAX_REPORTED_INDICES]]
     if idx.size:
@@ -1314,3 +1334,237 @@ def _report_self_intersections(V, F, report: dict, label: str) -> None:
             "fix the model (MeshLab: Filters > Selection > Select Self Intersecting Faces)",
             label, idx.size, first_indices(idx),
         )  # fmt: skip
+
+
+#: the determinant below which MeshLab's line-triangle test calls a line parallel (vcglib
+#: ``IntersectionLineTriangle``'s ``EPSIL``), in mesh units squared
+_MESHLAB_EPSIL = 1e-6
+
+#: relative margin (to the coordinates' magnitude) of the numpy decisions in
+#: :func:`_no_self_intersections`, a million times the round-off of MeshLab's floating-point tests
+_MARGIN = 1e-9
+
+
+def _no_self_intersections(V: np.ndarray, F: np.ndarray, he: _HalfEdges) -> bool:
+    """True only if MeshLab's ``compute_selection_by_self_intersections_per_face`` selects no face.
+
+    For every pair of faces (vcglib ``Clean::SelfIntersections``) MeshLab reports: faces with the
+    same three vertices (cleanup removed those); never faces sharing an edge; for faces sharing one
+    vertex, whether the segment halfway between the shared vertex and the opposite edge of one
+    face crosses the other face strictly inside (a floating-point line-triangle test); for
+    vertex-disjoint faces, whether the triangles intersect (a floating-point triangle-triangle
+    test). Both conditions are proven false with margins far above the round-off of those tests,
+    by :func:`_fans_embedded` and :func:`_disjoint_faces_apart`; anything closer returns False.
+    """
+    with np.errstate(all="ignore"):
+        return _fans_embedded(V, F, he) and _disjoint_faces_apart(V, F)
+
+
+def _fans_embedded(V: np.ndarray, F: np.ndarray, he: _HalfEdges) -> bool:
+    """No two faces sharing only a vertex can pass MeshLab's shared-vertex test.
+
+    Around each vertex ``v``, project its faces along their mean normal ``w``: if every face keeps
+    its orientation and the projected corner angles add up to one turn (less than one at a
+    boundary vertex), the projected corners are disjoint sectors, so two faces around ``v`` that
+    do not share an edge meet only at ``v``, with an angular gap ``theta`` of at least the smallest
+    corner angle (at a boundary vertex also the open angle). Each face's halfway segment then lies
+    at least ``h / 2 * sin(theta)`` from the other face (``h``: the projected height of the face
+    over ``v``, at least twice its area over the opposite edge), and MeshLab's line-triangle test
+    cannot accept it while that distance exceeds the test's round-off (bounded with the largest
+    edge ``L`` around ``v``, the smallest opposite edge ``l``, the largest coordinate ``R`` and
+    MeshLab's determinant threshold).
+    """
+    n = V.shape[0]
+    X = [np.ascontiguousarray(V[:, i]) for i in range(3)]
+    P = [[X[i][F[:, k]] for i in range(3)] for k in range(3)]  # P[k][i]: coordinate i of corner k
+    E = [[P[(k + 1) % 3][i] - P[k][i] for i in range(3)] for k in range(3)]  # edge from corner k to k + 1
+    ell = [np.sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2]) for e in E]
+    u, v = E[0], [-x for x in E[2]]
+    N = [u[1] * v[2] - u[2] * v[1], u[2] * v[0] - u[0] * v[2], u[0] * v[1] - u[1] * v[0]]  # twice the area long
+    W = [sum(np.bincount(F[:, k], weights=N[i], minlength=n) for k in range(3)) for i in range(3)]
+    norm = np.sqrt(W[0] * W[0] + W[1] * W[1] + W[2] * W[2])
+    if not (norm > 0).all():
+        return False
+    W = [x / norm for x in W]
+    turn, faces = np.zeros(n), np.bincount(F.reshape(-1), minlength=n)
+    smallest, height, opposite = np.full(n, np.inf), np.full(n, np.inf), np.full(n, np.inf)
+    longest = np.zeros(n)
+    for k in range(3):  # corner k of every face: edges a (leaving) and b (arriving, reversed)
+        at = F[:, k]
+        w = [x[at] for x in W]
+        a, b = E[k], [-x for x in E[(k + 2) % 3]]
+        la, lb, lo = ell[k], ell[(k + 2) % 3], ell[(k + 1) % 3]
+        s = N[0] * w[0] + N[1] * w[1] + N[2] * w[2]  # w . (a x b): the projected orientation
+        if not (s > 1e-6 * la * lb).all():  # every face clearly keeps its orientation (and its angle is accurate)
+            return False
+        aw, bw = a[0] * w[0] + a[1] * w[1] + a[2] * w[2], b[0] * w[0] + b[1] * w[1] + b[2] * w[2]
+        alpha = np.arctan2(s, a[0] * b[0] + a[1] * b[1] + a[2] * b[2] - aw * bw)  # the projected angle
+        turn += np.bincount(at, weights=alpha, minlength=n)
+        np.minimum.at(smallest, at, alpha)
+        np.minimum.at(height, at, s / lo)
+        np.minimum.at(opposite, at, lo)
+        np.maximum.at(longest, at, np.maximum(np.maximum(la, lb), lo))
+    border = np.zeros(n, dtype=bool)
+    border[he.src[he.boundary()]] = True
+    gap = np.where(border, np.minimum(smallest, 2 * np.pi - turn), smallest)
+    fans = np.where(border, faces >= 3, faces >= 4)  # vertices with two faces sharing only the vertex
+    if not np.where(border, turn < 2 * np.pi - 1e-6, turn < 3 * np.pi)[fans].all():
+        return False  # a fan overlapping itself in projection, or nearly closing at the boundary
+    clearance = 0.25 * height * np.sin(np.minimum(gap, np.pi / 2))
+    R = float(np.abs(V).max())
+    roundoff = 1e4 * np.finfo(float).eps * (longest**3 / _MESHLAB_EPSIL + R * longest / opposite + R + longest)
+    return bool((clearance > roundoff)[fans].all())
+
+
+def _disjoint_faces_apart(V: np.ndarray, F: np.ndarray) -> bool:
+    """No two faces without a shared vertex can pass MeshLab's triangle-triangle test.
+
+    MeshLab tests such pairs, when their bounding boxes overlap, with Moller's interval test in
+    floating point (vcglib ``NoDivTriTriIsect``), which is reliable away from degenerate
+    configurations but not near them: on two coplanar faces it may report an intersection across
+    a visible gap. So a candidate pair (:func:`_candidate_pairs`) is cleared only if either all
+    three corners of one face lie on the same side of the other's plane by far more than the
+    round-off of the test's signed distances (it then stops at once), or the faces cross each
+    other's planes transversally (the planes clearly not parallel, no edge of one face within
+    round-off of the other's plane, so that the test's intervals on the planes' common line are
+    accurate) and one of the 17 axes that separate any two disjoint triangles separates them by a
+    gap that the test's interval arithmetic cannot close.
+    """
+    found = _candidate_pairs(V, F)
+    if found is None:
+        return False
+    f, g = found
+    if f.size == 0:
+        return True
+    X = [np.ascontiguousarray(V[:, i]) for i in range(3)]
+    corners = [[x[F[t, k]] for x in X] for t in (f, g) for k in range(3)]  # 6 corners, 3 coordinates each
+    R = np.zeros(f.size)  # the largest coordinate: the scale of the test's round-off
+    for c in corners:
+        R = np.maximum(R, np.maximum(np.maximum(np.abs(c[0]), np.abs(c[1])), np.abs(c[2])))
+    pts = [[c[i] - corners[0][i] for i in range(3)] for c in corners]  # relative to a corner of f
+
+    def dot(a, b):
+        return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+
+    def cross(a, b):
+        return [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+
+    def minus(a, b):
+        return [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
+
+    eP = [minus(pts[(k + 1) % 3], pts[k]) for k in range(3)]
+    eQ = [minus(pts[3 + (k + 1) % 3], pts[3 + k]) for k in range(3)]
+    nP, nQ = cross(eP[0], eP[1]), cross(eQ[0], eQ[1])
+    lP, lQ = np.sqrt(dot(nP, nP)), np.sqrt(dot(nQ, nQ))
+    dQ = [dot(nP, pts[3 + k]) / lP for k in range(3)]  # distances of g's corners to f's plane
+    dP = [dot(nQ, minus(pts[k], pts[3])) / lQ for k in range(3)]  # ... and of f's corners to g's plane
+    tiny = _MARGIN * R
+
+    def one_side(d, tol):
+        return ((d[0] > tol) & (d[1] > tol) & (d[2] > tol)) | ((d[0] < -tol) & (d[1] < -tol) & (d[2] < -tol))
+
+    cleared = one_side(dQ, tiny) | one_side(dP, tiny)
+    rest = np.flatnonzero(~cleared)
+    if rest.size == 0:
+        return True
+    pick = lambda vs: [[x[rest] for x in v] for v in vs]  # noqa: E731
+    pts, eP, eQ, (nP, nQ) = pick(pts), pick(eP), pick(eQ), pick([nP, nQ])
+    R, lP, lQ = R[rest], lP[rest], lQ[rest]
+    dQ, dP = [d[rest] for d in dQ], [d[rest] for d in dP]
+    D = cross(nP, nQ)
+    clear = 100 * tiny[rest]  # an edge with a corner this far from the other plane crosses it accurately
+    near_P = (np.abs(dP[0]) <= clear).astype(int) + (np.abs(dP[1]) <= clear) + (np.abs(dP[2]) <= clear)
+    near_Q = (np.abs(dQ[0]) <= clear).astype(int) + (np.abs(dQ[1]) <= clear) + (np.abs(dQ[2]) <= clear)
+    transversal = (near_P <= 1) & (near_Q <= 1)  # no edge (nearly) in the other plane
+    transversal &= np.maximum(np.maximum(np.abs(D[0]), np.abs(D[1])), np.abs(D[2])) > 1e-6 * lP * lQ
+    extent = np.zeros(rest.size)
+    for x in pts:
+        extent = np.maximum(extent, np.maximum(np.maximum(np.abs(x[0]), np.abs(x[1])), np.abs(x[2])))
+    need = 1e-5 * extent + tiny[rest]
+    apart = np.zeros(rest.size, dtype=bool)
+    axes = [nP, nQ] + [cross(a, b) for a in eP for b in eQ] + [cross(nP, a) for a in eP] + [cross(nQ, b) for b in eQ]
+    for ax in axes:  # separated along some axis by the gap ``need``
+        p0, p1, p2, q0, q1, q2 = (dot(x, ax) for x in pts)
+        p_lo, p_hi = np.minimum(np.minimum(p0, p1), p2), np.maximum(np.maximum(p0, p1), p2)
+        q_lo, q_hi = np.minimum(np.minimum(q0, q1), q2), np.maximum(np.maximum(q0, q1), q2)
+        gap = np.maximum(q_lo - p_hi, p_lo - q_hi)
+        apart |= gap > need * np.sqrt(dot(ax, ax))
+    return bool((transversal & apart).all())
+
+
+def _candidate_pairs(V: np.ndarray, F: np.ndarray, spread: float = 2.0):
+    """Faces ``(f, g)`` sharing no vertex whose bounding boxes overlap (some pairs repeated).
+
+    ``None`` if the grid would be too large for this mesh (a few huge faces among small ones).
+    Cells are sorted by decreasing size, so the pairs ``(i, i + d)`` of the cell-sorted face list
+    are tested for all ``d`` at once on array slices: those within one cell, with overlapping
+    boxes (rounded outwards to float32) and no common vertex.
+    """
+    m = F.shape[0]
+    X = [np.ascontiguousarray(V[:, i]) for i in range(3)]
+    P = [[x[F[:, k]] for k in range(3)] for x in X]
+    lo = [np.minimum(np.minimum(p[0], p[1]), p[2]) for p in P]
+    hi = [np.maximum(np.maximum(p[0], p[1]), p[2]) for p in P]
+    extent = np.maximum(np.maximum(hi[0] - lo[0], hi[1] - lo[1]), hi[2] - lo[2])
+    h = spread * float(np.partition(extent, m // 2)[m // 2])
+    if not (math.isfinite(h) and h > 0):
+        return None
+    c0 = [np.floor((lo[i] - lo[i].min()) / h).astype(np.int64) for i in range(3)]
+    span = [np.floor((hi[i] - lo[i].min()) / h).astype(np.int64) - c0[i] + 1 for i in range(3)]
+    dims = [int(c0[i].max() + span[i].max()) + 1 for i in range(3)]
+    if int((span[0] * span[1] * span[2]).sum()) > 16 * m or float(dims[0]) * dims[1] * dims[2] > 2.0**62:
+        return None
+    base = (c0[0] * dims[1] + c0[1]) * dims[2] + c0[2]
+    cells, faces = [], []
+    every = np.arange(m)
+    for dx in range(int(span[0].max())):  # the cells at offset (dx, dy, dz) from the box's first cell
+        fx = every[span[0] > dx] if dx else every
+        for dy in range(int(span[1][fx].max())):
+            fy = fx[span[1][fx] > dy] if dy else fx
+            for dz in range(int(span[2][fy].max())):
+                fz = fy[span[2][fy] > dz] if dz else fy
+                cells.append(base[fz] + (dx * dims[1] + dy) * dims[2] + dz)
+                faces.append(fz)
+    cell, face = np.concatenate(cells), np.concatenate(faces)
+    order = np.argsort(cell)
+    cell, face = cell[order], face[order]
+    total = cell.size
+    first = np.flatnonzero(np.r_[True, cell[1:] != cell[:-1]])
+    size = np.diff(np.r_[first, total])
+    if int((size.astype(np.int64) ** 2).sum()) > 128 * m:
+        return None
+    keep = size > 1
+    first, size = first[keep], size[keep]
+    by_size = np.argsort(-size, kind="stable")
+    first, size = first[by_size], size[by_size]
+    pos = np.repeat(first - np.cumsum(np.r_[0, size[:-1]]), size) + np.arange(int(size.sum()))
+    S = face[pos]  # faces, cell after cell, the largest cells first
+    group = np.repeat(np.arange(size.size, dtype=np.int32), size)
+    end = np.cumsum(size)
+    down, up = np.float32(-np.inf), np.float32(np.inf)
+    L = [np.nextafter(x.astype(np.float32), down)[S] for x in lo]  # float32 boxes, rounded outwards
+    H = [np.nextafter(x.astype(np.float32), up)[S] for x in hi]
+    C = [F[:, k].astype(np.int32)[S] for k in range(3)]
+    ok = np.empty(S.size, dtype=bool)
+    tmp = np.empty(S.size, dtype=bool)
+    out_f, out_g = [], []
+    for d in range(1, int(size[0]) if size.size else 0):
+        cells_left = int(np.searchsorted(-size, -d, side="left"))  # the cells with more than d faces
+        n = int(end[cells_left - 1]) - d
+        o, t = ok[:n], tmp[:n]
+        np.equal(group[:n], group[d : d + n], out=o)
+        for i in range(3):
+            np.less_equal(L[i][:n], H[i][d : d + n], out=t)
+            o &= t
+            np.less_equal(L[i][d : d + n], H[i][:n], out=t)
+            o &= t
+        at = np.flatnonzero(o)
+        A, B = [c[at] for c in C], [c[at + d] for c in C]
+        apart = (A[0] != B[0]) & (A[0] != B[1]) & (A[0] != B[2]) & (A[1] != B[0]) & (A[1] != B[1])
+        apart &= (A[1] != B[2]) & (A[2] != B[0]) & (A[2] != B[1]) & (A[2] != B[2])
+        at = at[apart]
+        out_f.append(S[at])
+        out_g.append(S[at + d])
+    if not out_f:
+        return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
+    return np.concatenate(out_f), np.concatenate(out_g)

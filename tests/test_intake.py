@@ -344,6 +344,129 @@ def test_self_intersections_are_reported_not_raised(caplog, float32_tube):
     assert load_mesh((V, F)).report["self_intersecting_faces"] == 0
 
 
+def meshlab_self_intersections(V, F):
+    ms = ml.MeshSet()
+    ms.add_mesh(ml.Mesh(vertex_matrix=V, face_matrix=F))
+    ms.compute_selection_by_self_intersections_per_face()
+    return np.flatnonzero(ms.current_mesh().face_selection_array())
+
+
+def strip_grid(nx, ny, rng):
+    """A flat ``nx`` x ``ny`` vertex grid in z = 0, each square split along a random diagonal."""
+    x, y = np.meshgrid(np.arange(nx), np.arange(ny), indexing="ij")
+    V = np.c_[x.ravel(), y.ravel(), np.zeros(x.size)].astype(float)
+    F = []
+    for i in range(nx - 1):
+        for j in range(ny - 1):
+            a, b, c, d = i * ny + j, (i + 1) * ny + j, (i + 1) * ny + j + 1, i * ny + j + 1
+            F += [[a, b, c], [a, c, d]] if rng.random() < 0.5 else [[a, b, d], [b, c, d]]
+    return V, np.array(F)
+
+
+def hostile_surfaces(rng):
+    """Oriented manifold surfaces near and past self-contact: noisy and squeezed tubes, a vertex
+    pushed through the wall, tilted flat grids (coplanar faces), fans with slivers, strips bent
+    through themselves; some moved far from the origin or rescaled."""
+    from igl_slicer.examples import cylinder
+
+    kind = rng.integers(6)
+    if kind == 0:
+        V, F, _, _ = cylinder(int(rng.integers(6, 20)), int(rng.integers(3, 10)), height=float(rng.uniform(0.5, 3)))
+        V = V + rng.normal(size=V.shape) * 10.0 ** rng.uniform(-13, -0.5)
+    elif kind == 1:
+        V, F, _, _ = cylinder(int(rng.integers(8, 20)), int(rng.integers(3, 8)), height=2.0)
+        V = V * [1.0, 10.0 ** rng.uniform(-9, 0), 1.0] + rng.normal(size=V.shape) * 10.0 ** rng.uniform(-14, -2)
+    elif kind == 2:
+        V, F, _, _ = cylinder(int(rng.integers(6, 14)), int(rng.integers(3, 8)), height=1.0)
+        i = rng.integers(len(V))
+        V[i] = V[i] * rng.uniform(-1.5, 1.0) + rng.normal(size=3) * 0.2
+    elif kind == 3:
+        V, F = strip_grid(int(rng.integers(3, 10)), int(rng.integers(3, 10)), rng)
+        q, _ = np.linalg.qr(rng.normal(size=(3, 3)))
+        V = (V * 10.0 ** rng.uniform(-2, 2)) @ q.T + rng.normal(size=V.shape) * 10.0 ** rng.uniform(-17, -3)
+    elif kind == 4:
+        k = int(rng.integers(5, 30))
+        t, r = np.sort(rng.uniform(0, 2 * np.pi, k)), rng.uniform(0.2, 2.0, k)
+        rim = np.c_[r * np.cos(t), r * np.sin(t), rng.normal(size=k) * 10.0 ** rng.uniform(-6, 0)]
+        V = np.vstack([[0, 0, rng.normal() * 0.3], rim])
+        F = np.array([[0, 1 + i, 1 + (i + 1) % k] for i in range(k)])
+    else:
+        V, F = strip_grid(int(rng.integers(6, 14)), 3, rng)
+        x = V[:, 0] / V[:, 0].max() * rng.uniform(3, 7)
+        V = np.c_[np.cos(x), np.sin(x) + V[:, 0] * rng.uniform(-0.05, 0.05), V[:, 1] * rng.uniform(0.1, 1)]
+    if rng.random() < 0.3:
+        V = V * 10.0 ** rng.uniform(-4, 4) + rng.normal(size=3) * 10.0 ** rng.uniform(0, 7)
+    return np.ascontiguousarray(V, dtype=float), np.ascontiguousarray(F, dtype=np.int64)
+
+
+def test_self_intersection_report_is_meshlabs():
+    """The report equals MeshLab's selection, whether numpy proved it empty or MeshLab ran."""
+    from igl_slicer.intake import _coherent, _HalfEdges, _no_self_intersections, _vertex_manifold
+    from igl_slicer.intake import _report_self_intersections
+
+    rng = np.random.default_rng(2)
+    seen = {"proved clean": 0, "meshlab clean": 0, "meshlab found some": 0}
+    for _ in range(150):
+        V, F = hostile_surfaces(rng)
+        he = _HalfEdges(F, len(V))
+        if not (he.edge_manifold() and _vertex_manifold(he).all() and _coherent(F, len(V))):
+            continue
+        ref = meshlab_self_intersections(V, F)
+        proved = _no_self_intersections(V, F, he)
+        assert not (proved and ref.size)
+        report = {}
+        _report_self_intersections(V, F, report, "x", he)
+        assert report["self_intersecting_faces"] == ref.size
+        assert report["self_intersecting_face_indices"] == ref[:10].tolist()
+        seen["proved clean" if proved else "meshlab found some" if ref.size else "meshlab clean"] += 1
+    assert min(seen.values()) >= 10, seen
+
+
+def test_clean_parts_are_proved_free_of_self_intersections():
+    """Real parts take the numpy proof (no MeshLab), and MeshLab agrees there is nothing."""
+    from igl_slicer.intake import _HalfEdges, _no_self_intersections
+
+    paths = [Path(__file__).resolve().parents[1] / "igl_slicer" / "examples" / "data" / "example_truss.npz"]
+    paths += sorted(DATA.glob("*.obj")) if DATA.is_dir() else []
+    for path in paths:
+        mesh = load_mesh(path, keep_largest=True)
+        assert _no_self_intersections(mesh.V, mesh.F, _HalfEdges(mesh.F, mesh.n_vertices)), path.name
+        assert mesh.report["self_intersecting_faces"] == 0 == meshlab_self_intersections(mesh.V, mesh.F).size
+
+
+def test_a_clean_file_loads_without_pymeshlab_or_scipy_spatial():
+    import subprocess
+    import sys
+
+    path = Path(__file__).resolve().parents[1] / "igl_slicer" / "examples" / "data" / "example_truss.npz"
+    code = (
+        "import sys; from igl_slicer.intake import load_mesh; m = load_mesh(sys.argv[1]); "
+        "assert m.report['self_intersecting_faces'] == 0; "
+        "print(sorted(k for k in ('pymeshlab', 'scipy.spatial', 'scipy.sparse.csgraph') if k in sys.modules))"
+    )
+    out = subprocess.run([sys.executable, "-c", code, str(path)], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "[]"
+
+
+def test_seam_sweep_never_misses_a_close_pair():
+    """``_maybe_close`` says no only when scipy's KD-tree finds no pair within the radius."""
+    from scipy.spatial import cKDTree
+
+    from igl_slicer.intake import _maybe_close
+
+    rng = np.random.default_rng(4)
+    for _ in range(300):
+        P = rng.normal(size=(int(rng.integers(2, 200)), 3)) * 10.0 ** rng.uniform(-3, 3)
+        if rng.random() < 0.5:  # a near-duplicate of some point
+            i, j = rng.integers(len(P), size=2)
+            P[i] = P[j] + rng.normal(size=3) * 10.0 ** rng.uniform(-12, 0)
+        if rng.random() < 0.2:  # all on a plane normal to an axis
+            P[:, rng.integers(3)] = 1.0
+        r = 10.0 ** rng.uniform(-6, 0) * np.abs(P).max()
+        if not _maybe_close(P, r):
+            assert cKDTree(P).query_pairs(r, output_type="ndarray").size == 0
+
+
 # ================================================================= malformed inputs, each named
 def test_empty_and_faceless_files(tmp_path):
     (tmp_path / "empty.obj").write_bytes(b"")
