@@ -195,8 +195,9 @@ def load_mesh(source, units: str = "mm", *, keep_largest: bool = False, weld_tol
     he = _HalfEdges(F, V.shape[0])  # one sort of the half-edges for the topology checks
     _check_manifold(F, V.shape[0], label, he)
     V, G = _single_component(V, F, keep_largest, report, label, he)
-    G = _orient(V, G, report, label)
-    _check_orientable(G, V.shape[0], label)
+    if not _orient_in_place(V, G, report):  # not coherent: MeshLab re-orients, then the result is checked
+        G = _orient(V, G, report, label)
+        _check_orientable(G, V.shape[0], label)
     report["boundary_loops"] = _check_boundary(V, G, label, he if G is F else None)
     F, he = G, he if G is F else None
     _report_self_intersections(V, F, report, label, he)
@@ -1005,12 +1006,12 @@ def _face_components(he: _HalfEdges) -> tuple[int, np.ndarray]:
     """
     m = he.F.shape[0]
     h1, h2 = he.interior()
-    across = np.full(3 * m, -1, dtype=np.int64)
+    across = np.full(3 * m, -1, dtype=np.int32)
     across[h1], across[h2] = h2 // 3, h1 // 3
     has = across >= 0
-    indptr = np.zeros(m + 1, dtype=np.int64)
+    indptr = np.zeros(m + 1, dtype=np.int32)
     np.cumsum(has.reshape(-1, 3).sum(axis=1), out=indptr[1:])
-    A = sp.csc_matrix((np.ones(int(indptr[-1]), dtype=np.int64), across[has], indptr), shape=(m, m))
+    A = sp.csc_matrix((np.ones(int(indptr[-1]), dtype=np.int32), across[has], indptr), shape=(m, m))
     count, labels, _ = igl.connected_components(A)
     return int(count), np.asarray(labels, dtype=np.int64)
 
@@ -1137,6 +1138,15 @@ def _coherent(F: np.ndarray, n: int) -> bool:
     half = F[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)
     key = np.sort(half[:, 0] * np.int64(n) + half[:, 1])
     return not (key[1:] == key[:-1]).any()
+
+
+def _orient_in_place(V, F, report: dict) -> bool:
+    """True (and no re-orientation counted) if ``F`` is already coherent: :func:`_orient` would
+    return it as it is, and it is orientable (every directed edge occurs once)."""
+    if not _coherent(F, V.shape[0]):
+        return False
+    report["reoriented_faces"] = 0
+    return True
 
 
 def _orient(V, F, report: dict, label: str) -> np.ndarray:
@@ -1369,10 +1379,10 @@ def _fans_embedded(V: np.ndarray, F: np.ndarray, he: _HalfEdges) -> bool:
     do not share an edge meet only at ``v``, with an angular gap ``theta`` of at least the smallest
     corner angle (at a boundary vertex also the open angle). Each face's halfway segment then lies
     at least ``h / 2 * sin(theta)`` from the other face (``h``: the projected height of the face
-    over ``v``, at least twice its area over the opposite edge), and MeshLab's line-triangle test
-    cannot accept it while that distance exceeds the test's round-off (bounded with the largest
-    edge ``L`` around ``v``, the smallest opposite edge ``l``, the largest coordinate ``R`` and
-    MeshLab's determinant threshold).
+    over ``v``, at least twice its projected area over the opposite edge), and MeshLab's
+    line-triangle test cannot accept it while that distance exceeds the test's round-off (bounded
+    with the largest edge around ``v``, the smallest opposite edge, the largest coordinate and
+    MeshLab's determinant threshold; a safety factor of 1e4 on top).
     """
     n = V.shape[0]
     X = [np.ascontiguousarray(V[:, i]) for i in range(3)]
@@ -1467,8 +1477,11 @@ def _disjoint_faces_apart(V: np.ndarray, F: np.ndarray) -> bool:
     rest = np.flatnonzero(~cleared)
     if rest.size == 0:
         return True
-    pick = lambda vs: [[x[rest] for x in v] for v in vs]  # noqa: E731
-    pts, eP, eQ, (nP, nQ) = pick(pts), pick(eP), pick(eQ), pick([nP, nQ])
+
+    def keep(vectors):
+        return [[x[rest] for x in v] for v in vectors]
+
+    pts, eP, eQ, (nP, nQ) = keep(pts), keep(eP), keep(eQ), keep([nP, nQ])
     R, lP, lQ = R[rest], lP[rest], lQ[rest]
     dQ, dP = [d[rest] for d in dQ], [d[rest] for d in dP]
     D = cross(nP, nQ)
