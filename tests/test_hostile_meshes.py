@@ -334,6 +334,45 @@ def test_hostile_input(tmp_path, name, build, expected, says):
             assert mesh.n_faces > 0 and len(mesh.boundary_loops) >= 2
 
 
+def test_corpus_topology_and_self_intersections_match_libigl_and_meshlab(tmp_path):
+    """On every corpus mesh that gets past the raw checks and cleanup, the numpy topology checks
+    give libigl's verdicts, and the self-intersection report (numpy proof or MeshLab) is MeshLab's."""
+    import pymeshlab as ml
+
+    from igl_slicer import intake
+
+    compared = 0
+    for i, (name, build, _, _) in enumerate(CORPUS):
+        folder = tmp_path / str(i)
+        folder.mkdir()
+        try:
+            path = build(folder)
+            V, F, _ = intake.read_mesh_file(path)
+            intake._check_raw(V, F, name)
+            V, F = intake._clean(V, F, 0.0, dict.fromkeys(REPAIR_KEYS, 0) | {"input_faces": len(F)}, name)
+        except (SlicerInputError, OSError):
+            continue
+        he = intake._HalfEdges(F, len(V))
+        assert he.edge_manifold() == bool(igl.is_edge_manifold(F)[0]), name
+        if not he.edge_manifold():
+            continue
+        ok = intake._vertex_manifold(he)
+        assert np.array_equal(ok[: F.max() + 1], np.asarray(igl.is_vertex_manifold(F), dtype=bool).reshape(-1)), name
+        count, labels = intake._face_components(he)
+        assert count == igl.facet_components(F)[0], name
+        compared += 1
+        if ok.all() and count == 1 and intake._coherent(F, len(V)):
+            found = intake._boundary_loops(he)
+            assert found is not None and found[0] == len(igl.boundary_loop_all(F)), name
+            report = {}
+            intake._report_self_intersections(V, F, report, name, he)
+            ms = ml.MeshSet()
+            ms.add_mesh(ml.Mesh(vertex_matrix=V, face_matrix=F))
+            ms.compute_selection_by_self_intersections_per_face()
+            assert report["self_intersecting_faces"] == int(ms.current_mesh().face_selection_array().sum()), name
+    assert compared >= 10
+
+
 def test_corpus_covers_every_format_and_many_cases():
     assert len(CORPUS) >= 40
     names = " ".join(row[0] for row in CORPUS)
