@@ -21,9 +21,20 @@ and non-manifold elements". :func:`load_mesh` turns a file or a ``(V, F)`` pair 
    with ``keep_largest=True``), coherent orientation (repaired with MeshLab's coherent
    re-orientation, keeping the majority orientation, then verified), at least one boundary and at
    least two boundary loops (lower and upper interfaces; which is which is decided later by
-   :mod:`igl_slicer.boundaries`).
-5. **Self-intersections** (pymeshlab) are counted in the report and logged as a warning, not
-   raised: they do not break the field computation, but the printed part will collide.
+   :mod:`igl_slicer.boundaries`). One sort of the half-edges serves all of them; the verdicts
+   and messages are libigl's (``is_edge_manifold``, ``is_vertex_manifold``, ``facet_components``,
+   ``boundary_loop_all``), which the tests compare.
+5. **Self-intersections**, as MeshLab's "Select Self Intersecting Faces" finds them, are counted in
+   the report and logged as a warning, not raised: they do not break the field computation, but
+   the printed part will collide. MeshLab runs only when numpy cannot prove that it would select
+   no face (:func:`_no_self_intersections`), so the report is always MeshLab's. MeshLab's tests are
+   floating point and not robust: near a degenerate configuration, notably on coplanar faces of a
+   flat region, it can report an intersection across a visible gap (or miss a touching one). The
+   proof therefore only clears configurations far (relative margins of 1e-9 and more) from any
+   such case, and leaves the others to MeshLab, which then reports what it always reported.
+
+pymeshlab (and scipy's KD-tree for the unwelded-seam hint) is imported only when a step needs it:
+a clean file is read, checked and reported without either.
 
 Every rejection is a named :class:`~igl_slicer.errors.SlicerInputError` whose message says what is
 wrong, where (counts, first indices) and how to fix it.
@@ -58,7 +69,7 @@ from pathlib import Path
 
 import igl
 import numpy as np
-import pymeshlab as ml
+import scipy.sparse as sp
 
 from .errors import (
     BoundaryError,
@@ -181,12 +192,15 @@ def load_mesh(source, units: str = "mm", *, keep_largest: bool = False, weld_tol
         report[key] = 0
 
     V, F = _clean(V, F, tol, report, label)
-    _check_manifold(F, V.shape[0], label)
-    V, F = _single_component(V, F, keep_largest, report, label)
-    F = _orient(V, F, report, label)
-    _check_orientable(F, V.shape[0], label)
-    report["boundary_loops"] = _check_boundary(V, F, label)
-    _report_self_intersections(V, F, report, label)
+    he = _HalfEdges(F, V.shape[0])  # one sort of the half-edges for the topology checks
+    _check_manifold(F, V.shape[0], label, he)
+    V, G = _single_component(V, F, keep_largest, report, label, he)
+    if not _orient_in_place(V, G, report):  # not coherent: MeshLab re-orients, then the result is checked
+        G = _orient(V, G, report, label)
+        _check_orientable(G, V.shape[0], label)
+    report["boundary_loops"] = _check_boundary(V, G, label, he if G is F else None)
+    F, he = G, he if G is F else None
+    _report_self_intersections(V, F, report, label, he)
 
     repairs = {k: report[k] for k in REPAIR_KEYS if report[k]}
     log.info("%s: %d vertices, %d faces, repairs %s", label, V.shape[0], F.shape[0], repairs or "none")
@@ -813,7 +827,19 @@ def _check_raw(V: np.ndarray, F: np.ndarray, label: str) -> None:
 
 
 # ====================================================================== cleanup
-def _apply(ms: "ml.MeshSet", filt: str, label: str, **kwargs) -> None:
+def _meshset(V: np.ndarray, F: np.ndarray):
+    """A pymeshlab ``MeshSet`` holding ``(V, F)``."""
+    import pymeshlab as ml  # deferred: start-up time (see the igl_slicer.cli docstring)
+
+    ms = ml.MeshSet()
+    ms.add_mesh(ml.Mesh(vertex_matrix=V, face_matrix=F))
+    return ms
+
+
+def _apply(ms, filt: str, label: str, **kwargs) -> None:
+    """Run MeshLab filter ``filt`` on ``ms``; its failure is a :class:`DegenerateMeshError`."""
+    import pymeshlab as ml  # deferred: start-up time (see the igl_slicer.cli docstring)
+
     try:
         getattr(ms, filt)(**kwargs)
     except ml.PyMeshLabException as err:
@@ -825,8 +851,8 @@ def _is_clean(V: np.ndarray, F: np.ndarray, tol: float) -> bool:
     """True when the cheap numpy tests show that :func:`_clean`'s filters would remove nothing.
 
     No exact duplicate vertices (``-0.0 == 0.0`` as in MeshLab), no unreferenced vertex, no face
-    with a repeated corner, no duplicate face (same corner set), no zero-area face (MeshLab removes
-    exactly zero areas; here any face whose doubled area is within 1e-12 of its longest edge
+    with a repeated corner, no duplicate face (same corner set), no zero-area (null) faces (MeshLab
+    removes exactly zero areas; here any face whose doubled area is within 1e-12 of its longest edge
     squared takes the full path, so that round-off cannot make the two tests disagree), and no
     welding requested. Any doubt returns False and the pymeshlab path decides.
     """
@@ -837,29 +863,60 @@ def _is_clean(V: np.ndarray, F: np.ndarray, tol: float) -> bool:
     used[F.reshape(-1)] = True
     if not used.all():
         return False
-    if ((F[:, 0] == F[:, 1]) | (F[:, 1] == F[:, 2]) | (F[:, 2] == F[:, 0])).any():
+    a, b, c = F[:, 0], F[:, 1], F[:, 2]
+    if ((a == b) | (b == c) | (c == a)).any():
         return False
-    S = np.sort(F, axis=1)
-    S = S[np.lexsort(S.T[::-1])]
-    if (S[1:] == S[:-1]).all(axis=1).any():
-        return False
-    W = V[np.lexsort(V.T[::-1])]
-    if (W[1:] == W[:-1]).all(axis=1).any():
+    if _has_duplicate_faces(F, n) or _has_duplicate_vertices(V):
         return False
     with np.errstate(over="ignore", invalid="ignore"):
-        P0, P1, P2 = V[F[:, 0]], V[F[:, 1]], V[F[:, 2]]
-        E1, E2 = P1 - P0, P2 - P0
-        area2 = np.linalg.norm(np.cross(E1, E2), axis=1)
-        longest = np.max([np.einsum("ij,ij->i", E, E) for E in (E1, E2, P2 - P1)], axis=0)
+        X, Y, Z = V[:, 0], V[:, 1], V[:, 2]
+        x0, y0, z0 = X[a], Y[a], Z[a]
+        ux, uy, uz = X[b] - x0, Y[b] - y0, Z[b] - z0  # edge 0 -> 1
+        vx, vy, vz = X[c] - x0, Y[c] - y0, Z[c] - z0  # edge 0 -> 2
+        cx, cy, cz = uy * vz - uz * vy, uz * vx - ux * vz, ux * vy - uy * vx
+        area2 = np.sqrt(cx * cx + cy * cy + cz * cz)
+        wx, wy, wz = vx - ux, vy - uy, vz - uz  # edge 1 -> 2
+        longest = np.maximum(ux * ux + uy * uy + uz * uz, vx * vx + vy * vy + vz * vz)
+        np.maximum(longest, wx * wx + wy * wy + wz * wz, out=longest)
         return bool(np.all(area2 > 1e-12 * longest))
+
+
+def _has_duplicate_faces(F: np.ndarray, n: int) -> bool:
+    """Two faces with the same corner set (in any order)."""
+    S = np.sort(F, axis=1)
+    if n <= 2_097_151:  # n**3 < 2**63: one integer key per face
+        key = np.sort((S[:, 0] * np.int64(n) + S[:, 1]) * np.int64(n) + S[:, 2])
+        return bool((key[1:] == key[:-1]).any())
+    S = S[np.lexsort(S.T[::-1])]
+    return bool((S[1:] == S[:-1]).all(axis=1).any())
+
+
+#: odd 64-bit multipliers mixing the coordinate bits of a vertex into one hash
+_HASH_MIX = (np.uint64(0x9E3779B97F4A7C15), np.uint64(0xC2B2AE3D27D4EB4F), np.uint64(0x165667B19E3779F9))
+
+
+def _has_duplicate_vertices(V: np.ndarray) -> bool:
+    """Two vertices at exactly the same position (``-0.0 == 0.0``; V is finite).
+
+    Equal positions have equal bit patterns once ``-0.0`` is made ``+0.0``, hence equal hashes;
+    only when two hashes collide are the rows compared exactly (a sort of all rows).
+    """
+    bits = np.ascontiguousarray(V + 0.0).view(np.uint64)  # + 0.0 turns -0.0 into +0.0
+    h = bits[:, 0] * _HASH_MIX[0] ^ bits[:, 1] * _HASH_MIX[1] ^ bits[:, 2] * _HASH_MIX[2]
+    h.sort()
+    if not (h[1:] == h[:-1]).any():
+        return False
+    W = V[np.lexsort(V.T[::-1])]
+    return bool((W[1:] == W[:-1]).all(axis=1).any())
 
 
 def _clean(V, F, tol: float, report: dict, label: str):
     """pymeshlab cleanup, counting what each filter removed (skipped when :func:`_is_clean`)."""
     if _is_clean(V, F, tol):
         return V, F  # what the filters return when they remove nothing; the counts stay 0
-    ms = ml.MeshSet()
-    ms.add_mesh(ml.Mesh(vertex_matrix=V, face_matrix=F))
+    import pymeshlab as ml  # deferred: start-up time (see the igl_slicer.cli docstring)
+
+    ms = _meshset(V, F)
     steps = [("duplicate_vertices", "meshing_remove_duplicate_vertices", {})]
     if tol > 0:
         steps.append(("merged_close_vertices", "meshing_merge_close_vertices", {"threshold": ml.PureValue(tol)}))
@@ -896,8 +953,123 @@ def _clean(V, F, tol: float, report: dict, label: str):
 
 
 # ====================================================================== topology
-def _check_manifold(F: np.ndarray, n: int, label: str) -> None:
-    if not igl.is_edge_manifold(F)[0]:
+#: half-edge ``3 f + k`` is followed in its face by ``3 f + k + _NEXT_STEP[k]``
+_NEXT_STEP = np.array([1, 1, -2], dtype=np.int64)
+
+
+class _HalfEdges:
+    """The half-edges of ``F`` sorted once by undirected edge, shared by the topology checks.
+
+    Half-edge ``h = 3 f + k`` runs from ``F[f, k]`` to ``F[f, (k + 1) % 3]``; corner ``h`` is the
+    corner of face ``f`` at that start vertex. ``order`` lists the half-edges grouped by undirected
+    edge and ``same[i]`` says whether sorted positions ``i`` and ``i + 1`` hold the same edge, so an
+    edge with more than two faces shows as two consecutive ``same``. The checks below run on the
+    cleaned mesh: no face repeats a corner and no two faces have the same corner set.
+    """
+
+    def __init__(self, F: np.ndarray, n: int):
+        self.F = F
+        self.n = int(n)
+        self.src = F.reshape(-1)
+        self.dst = F[:, [1, 2, 0]].reshape(-1)
+        key = np.minimum(self.src, self.dst) * np.int64(n) + np.maximum(self.src, self.dst)
+        self.order = np.argsort(key)
+        self.same = key[self.order[1:]] == key[self.order[:-1]]
+
+    @staticmethod
+    def next(h: np.ndarray) -> np.ndarray:
+        """The half-edge (and corner) after ``h`` in its face."""
+        return h + _NEXT_STEP[h % 3]
+
+    def edge_manifold(self) -> bool:
+        """No undirected edge is used by more than two faces (``igl.is_edge_manifold``)."""
+        return not (self.same[1:] & self.same[:-1]).any()
+
+    def interior(self) -> tuple[np.ndarray, np.ndarray]:
+        """The two half-edges of every edge with two faces (on an edge-manifold ``F``)."""
+        at = np.flatnonzero(self.same)
+        return self.order[at], self.order[at + 1]
+
+    def boundary(self) -> np.ndarray:
+        """The half-edges whose edge has one face."""
+        alone = np.ones(self.order.size, dtype=bool)
+        alone[1:] &= ~self.same
+        alone[:-1] &= ~self.same
+        return self.order[alone]
+
+
+def _face_components(he: _HalfEdges) -> tuple[int, np.ndarray]:
+    """``(count, label per face)``: faces connected through shared edges, on an edge-manifold ``F``.
+
+    libigl's (C++) breadth-first labelling of the face adjacency matrix, built column by column
+    from the face across each half-edge (no sort needed: half-edges are numbered face by face).
+    """
+    m = he.F.shape[0]
+    h1, h2 = he.interior()
+    across = np.full(3 * m, -1, dtype=np.int32)
+    across[h1], across[h2] = h2 // 3, h1 // 3
+    has = across >= 0
+    indptr = np.zeros(m + 1, dtype=np.int32)
+    np.cumsum(has.reshape(-1, 3).sum(axis=1), out=indptr[1:])
+    A = sp.csc_matrix((np.ones(int(indptr[-1]), dtype=np.int32), across[has], indptr), shape=(m, m))
+    count, labels, _ = igl.connected_components(A)
+    return int(count), np.asarray(labels, dtype=np.int64)
+
+
+def _vertex_manifold(he: _HalfEdges) -> np.ndarray:
+    """(n,) bool ``igl.is_vertex_manifold(F)``, padded with True past ``F.max()``, on an edge-manifold ``F``.
+
+    A vertex is manifold iff the faces around it form one fan (a disk or a half-disk): its corners
+    are one component of the corner graph, where the corners of two faces sharing an edge are
+    joined at each end of the edge. (libigl floods the faces around the vertex across any shared
+    edge, which without duplicate faces is an edge containing the vertex; it also calls an
+    unreferenced vertex below ``F.max()`` non-manifold.) Each corner has two edges at its vertex,
+    so the components are cycles or paths: from one corner per vertex, walk around the vertex,
+    crossing an edge and leaving the next corner through its other edge, until the walk comes back
+    or meets the boundary (then walk the other way too), and compare the corners met with the
+    vertex's corners. All vertices walk at once, one vectorised step per corner of the largest fan.
+    """
+    N = he.src.size
+    h1, h2 = he.interior()
+    n1, n2 = he.next(h1), he.next(h2)
+    opposite = he.src[h1] != he.src[h2]  # h2 runs the other way (a consistently oriented pair)
+    # state 2c: at corner c, leaving across the edge of half-edge c; 2c + 1: across the one before c
+    out_start, in_start = 2 * h1, np.where(opposite, 2 * n2 + 1, 2 * h2)  # corners at the start of h1
+    out_end, in_end = 2 * n1 + 1, np.where(opposite, 2 * h2, 2 * n2 + 1)  # corners at its end
+    link = np.full(2 * N, -1, dtype=np.int64)
+    link[out_start], link[in_start], link[out_end], link[in_end] = in_start, out_start, in_end, out_end
+    step = link ^ 1  # cross the edge, then leave through the other one; the boundary (-1) stays negative
+    corners = np.bincount(he.src, minlength=he.n)
+    first = np.full(he.n, -1, dtype=np.int64)
+    first[he.src] = np.arange(N)  # a corner of each vertex (any one will do)
+    verts = np.flatnonzero(corners)
+    met = np.ones(verts.size, dtype=np.int64)
+    for side in (0, 1):
+        start = 2 * first[verts] + side
+        walker = np.arange(verts.size) if side == 0 else np.flatnonzero(open_)
+        state = step[start[walker]]
+        closed = np.zeros(verts.size, dtype=bool)
+        for _ in range(N):
+            if walker.size == 0:
+                break
+            ended = state < 0
+            back = state == start[walker]
+            closed[walker[back]] = True
+            go = ~(ended | back)
+            walker, state = walker[go], state[go]
+            met[walker] += 1
+            state = step[state]
+        if side == 0:
+            open_ = ~closed  # met the boundary: walk the other way from the first corner too
+    ok = np.zeros(he.n, dtype=bool)
+    ok[verts] = met == corners[verts]
+    ok[int(he.F.max()) + 1 :] = True  # vertices past the largest index are unreferenced; cleanup removed those
+    return ok
+
+
+def _check_manifold(F: np.ndarray, n: int, label: str, he: _HalfEdges | None = None) -> None:
+    he = he if he is not None else _HalfEdges(F, n)
+    if not he.edge_manifold():
         half = np.sort(F[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1)
         edges, inverse, counts = np.unique(half, axis=0, return_inverse=True, return_counts=True)
         bad = np.flatnonzero(counts > 2)
@@ -909,9 +1081,7 @@ def _check_manifold(F: np.ndarray, n: int, label: str) -> None:
             "extra faces or split the edge (MeshLab: Filters > Cleaning and Repairing > Repair non "
             "Manifold Edges)"
         )
-    ok = np.asarray(igl.is_vertex_manifold(F), dtype=bool).reshape(-1)
-    if ok.size < n:  # vertices past the largest index are unreferenced; cleanup removed those
-        ok = np.concatenate([ok, np.ones(n - ok.size, dtype=bool)])
+    ok = _vertex_manifold(he)
     if not ok.all():
         raise NonManifoldError(
             f"{label}: {int((~ok).sum())} non-manifold vertices, where sheets touch at a single point "
@@ -921,9 +1091,10 @@ def _check_manifold(F: np.ndarray, n: int, label: str) -> None:
         )
 
 
-def _single_component(V, F, keep_largest: bool, report: dict, label: str):
-    n_comp, labels = igl.facet_components(F)
-    labels = np.asarray(labels, dtype=np.int64).reshape(-1)
+def _single_component(V, F, keep_largest: bool, report: dict, label: str, he: _HalfEdges | None = None):
+    """Faces connected through shared edges (``igl.facet_components`` on an edge-manifold ``F``)."""
+    he = he if he is not None else _HalfEdges(F, V.shape[0])
+    n_comp, labels = _face_components(he)
     report["dropped_component_faces"] = []
     report["dropped_faces"] = 0
     report["dropped_vertices"] = 0
@@ -969,6 +1140,15 @@ def _coherent(F: np.ndarray, n: int) -> bool:
     return not (key[1:] == key[:-1]).any()
 
 
+def _orient_in_place(V, F, report: dict) -> bool:
+    """True (and no re-orientation counted) if ``F`` is already coherent: :func:`_orient` would
+    return it as it is, and it is orientable (every directed edge occurs once)."""
+    if not _coherent(F, V.shape[0]):
+        return False
+    report["reoriented_faces"] = 0
+    return True
+
+
 def _orient(V, F, report: dict, label: str) -> np.ndarray:
     """MeshLab's coherent re-orientation, keeping the orientation most input faces already have.
 
@@ -979,8 +1159,7 @@ def _orient(V, F, report: dict, label: str) -> np.ndarray:
     if _coherent(F, V.shape[0]):
         report["reoriented_faces"] = 0
         return F
-    ms = ml.MeshSet()
-    ms.add_mesh(ml.Mesh(vertex_matrix=V, face_matrix=F))
+    ms = _meshset(V, F)
     _apply(ms, "meshing_re_orient_faces_coherently", label)
     G = np.asarray(ms.current_mesh().face_matrix(), dtype=np.int64)
     if G.shape != F.shape or not np.array_equal(np.sort(G, axis=1), np.sort(F, axis=1)):
@@ -1014,17 +1193,48 @@ def _check_orientable(F: np.ndarray, n: int, label: str) -> None:
         )
 
 
-def _check_boundary(V: np.ndarray, F: np.ndarray, label: str) -> int:
-    loops = igl.boundary_loop_all(F)
-    if len(loops) == 0:
+def _boundary_loops(he: _HalfEdges) -> tuple[int, np.ndarray] | None:
+    """``(number of boundary loops, sorted boundary vertices)`` of a manifold, oriented ``F``.
+
+    Every boundary vertex then starts exactly one boundary half-edge, so "the boundary half-edge
+    starting where this one ends" is a permutation whose cycles are the loops; they are counted by
+    pointer jumping (each vertex learns the smallest vertex of its loop). ``None`` if ``F`` is not
+    such a mesh (the caller then asks libigl).
+    """
+    hb = he.boundary()
+    a, b = he.src[hb], he.dst[hb]
+    k = a.size
+    slot = np.full(he.n, -1, dtype=np.int64)
+    slot[a] = np.arange(k)
+    if k == 0:
+        return 0, a
+    succ = slot[b]
+    if (succ < 0).any() or (slot[a] != np.arange(k)).any() or np.bincount(succ, minlength=k).max() != 1:
+        return None
+    low = np.arange(k)
+    for _ in range(max(1, int(k - 1).bit_length())):
+        low = np.minimum(low, low[succ])
+        succ = succ[succ]
+    return int((low == np.arange(k)).sum()), np.sort(a)
+
+
+def _check_boundary(V: np.ndarray, F: np.ndarray, label: str, he: _HalfEdges | None = None) -> int:
+    he = he if he is not None else _HalfEdges(F, V.shape[0])
+    found = _boundary_loops(he)
+    if found is None:  # not a manifold oriented boundary (cannot happen after the checks above): ask libigl
+        loops = igl.boundary_loop_all(F)
+        b = np.unique(np.concatenate([np.asarray(lp, dtype=np.int64) for lp in loops] + [np.zeros(0, np.int64)]))
+        found = len(loops), b
+    n_loops, b = found
+    if n_loops == 0:
         raise BoundaryError(
             f"{label}: the mesh is closed (0 boundary edges, {F.shape[0]} faces); the method slices "
             "open surfaces: cut the part's interfaces open (delete the faces of the bottom and top "
             "caps where the part meets its neighbours or the print bed) and export again"
         )
-    seam = _unwelded_seam(V, F, loops)
-    if len(loops) == 1:
-        loop = np.asarray(loops[0], dtype=np.int64)
+    seam = _unwelded_seam(V, F, b)
+    if n_loops == 1:
+        loop = np.asarray(igl.boundary_loop_all(F)[0], dtype=np.int64)  # libigl's order, for the message
         if seam is not None:
             raise BoundaryError(
                 f"{label}: the surface has only one boundary loop ({loop.size} vertices, first vertices "
@@ -1046,26 +1256,34 @@ def _check_boundary(V: np.ndarray, F: np.ndarray, label: str) -> int:
             "unwelded seam adds boundary loops; weld it with weld_tolerance=%g (CLI: --weld-tolerance)",
             label, seam[0], seam[1], first_indices(seam[2]), seam[3],
         )  # fmt: skip
-    return len(loops)
+    return n_loops
 
 
-def _unwelded_seam(V: np.ndarray, F: np.ndarray, loops) -> tuple | None:
+def _unwelded_seam(V: np.ndarray, F: np.ndarray, b: np.ndarray) -> tuple | None:
     """Boundary vertices closer to another boundary vertex than 1 % of the median edge length.
 
-    Returns ``(count, largest gap, vertex indices, suggested weld_tolerance)`` or ``None``. Such
-    pairs are the two sides of a seam that was exported without welding (cleanup already merged
-    bit-identical ones); the suggestion is the largest gap doubled, rounded up to one digit.
+    ``b`` are the boundary vertices. Returns ``(count, largest gap, vertex indices, suggested
+    weld_tolerance)`` or ``None``. Such pairs are the two sides of a seam that was exported without
+    welding (cleanup already merged bit-identical ones); the suggestion is the largest gap doubled,
+    rounded up to one digit. A numpy sweep first rules out any pair within 1 % of an upper median
+    (a bound on the radius); only if it cannot is scipy's KD-tree asked (imported then).
     """
-    from scipy.spatial import cKDTree
-
-    if not loops:
+    if b.size < 2:
         return None
-    b = np.unique(np.concatenate([np.asarray(lp, dtype=np.int64) for lp in loops]))
-    E = F[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)
     with np.errstate(over="ignore", invalid="ignore"):  # coordinates near 1e308 overflow squared
-        scale = float(np.median(np.linalg.norm(V[E[:, 0]] - V[E[:, 1]], axis=1)))
-        if b.size < 2 or not (math.isfinite(scale) and scale > 0):
+        src, dst = F.reshape(-1), F[:, [1, 2, 0]].reshape(-1)
+        X, Y, Z = V[:, 0], V[:, 1], V[:, 2]
+        dx, dy, dz = X[src] - X[dst], Y[src] - Y[dst], Z[src] - Z[dst]
+        lengths = np.sqrt(dx * dx + dy * dy + dz * dz)
+        upper = float(np.partition(lengths, lengths.size // 2)[lengths.size // 2])  # >= the median
+        if math.isfinite(upper) and not _maybe_close(V[b], 0.01 * upper):
             return None
+        E = F[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)
+        scale = float(np.median(np.linalg.norm(V[E[:, 0]] - V[E[:, 1]], axis=1)))
+        if not (math.isfinite(scale) and scale > 0):
+            return None
+        from scipy.spatial import cKDTree  # deferred: start-up time (see the igl_slicer.cli docstring)
+
         try:
             pairs = cKDTree(V[b]).query_pairs(0.01 * scale, output_type="ndarray")
         except ValueError:  # scipy refuses distances that overflow; such a mesh has no welding hint
@@ -1080,12 +1298,44 @@ def _unwelded_seam(V: np.ndarray, F: np.ndarray, loops) -> tuple | None:
     return int(close.size), gap, close, float(f"{suggest:.1g}")
 
 
-def _report_self_intersections(V, F, report: dict, label: str) -> None:
-    ms = ml.MeshSet()
-    ms.add_mesh(ml.Mesh(vertex_matrix=V, face_matrix=F))
-    _apply(ms, "compute_selection_by_self_intersections_per_face", label)
-    sel = np.asarray(ms.current_mesh().face_selection_array(), dtype=bool).reshape(-1)
-    idx = np.flatnonzero(sel)
+#: a direction for :func:`_maybe_close`'s sweep that no boundary plane of a real part is normal to
+_SWEEP = np.array([0.6133, 0.5309, 0.5847]) / np.linalg.norm([0.6133, 0.5309, 0.5847])
+
+
+def _maybe_close(P: np.ndarray, r: float) -> bool:
+    """False only if no two of the points ``P`` are within ``r`` (True: maybe, or too many to check).
+
+    Points within ``r`` are within ``r`` along any unit direction: sort along one, pair each point
+    with those ahead of it within ``r`` (plus a round-off margin), and measure those pairs.
+    """
+    s = P @ _SWEEP
+    order = np.argsort(s)
+    s = s[order]
+    reach = r * (1 + 1e-9) + 8 * np.finfo(float).eps * float(np.abs(P).max())
+    ahead = np.searchsorted(s, s + reach, side="right") - np.arange(1, s.size + 1)
+    total = int(ahead.sum())
+    if not math.isfinite(reach) or total > 16 * s.size:
+        return True
+    i = np.repeat(np.arange(s.size), ahead)
+    j = i + 1 + np.arange(total) - np.repeat(np.cumsum(ahead) - ahead, ahead)
+    D = P[order[i]] - P[order[j]]
+    return bool((np.einsum("ij,ij->i", D, D) <= (r * r) * (1 + 1e-6)).any())
+
+
+# ====================================================================== self-intersections
+def _report_self_intersections(V, F, report: dict, label: str, he: _HalfEdges | None = None) -> None:
+    """MeshLab's self-intersecting faces, counted in the report; pymeshlab runs only if needed.
+
+    :func:`_no_self_intersections` first tries to prove, in numpy, that MeshLab's test selects no
+    face; when it cannot (an intersection, or a configuration too close to one to be sure), MeshLab
+    itself decides, so the report is MeshLab's in every case.
+    """
+    if _no_self_intersections(V, F, he if he is not None else _HalfEdges(F, V.shape[0])):
+        idx = np.zeros(0, dtype=np.int64)
+    else:
+        ms = _meshset(V, F)
+        _apply(ms, "compute_selection_by_self_intersections_per_face", label)
+        idx = np.flatnonzero(np.asarray(ms.current_mesh().face_selection_array(), dtype=bool).reshape(-1))
     report["self_intersecting_faces"] = int(idx.size)
     report["self_intersecting_face_indices"] = [int(i) for i in idx[:MAX_REPORTED_INDICES]]
     if idx.size:
@@ -1094,3 +1344,240 @@ def _report_self_intersections(V, F, report: dict, label: str) -> None:
             "fix the model (MeshLab: Filters > Selection > Select Self Intersecting Faces)",
             label, idx.size, first_indices(idx),
         )  # fmt: skip
+
+
+#: the determinant below which MeshLab's line-triangle test calls a line parallel (vcglib
+#: ``IntersectionLineTriangle``'s ``EPSIL``), in mesh units squared
+_MESHLAB_EPSIL = 1e-6
+
+#: relative margin (to the coordinates' magnitude) of the numpy decisions in
+#: :func:`_no_self_intersections`, a million times the round-off of MeshLab's floating-point tests
+_MARGIN = 1e-9
+
+
+def _no_self_intersections(V: np.ndarray, F: np.ndarray, he: _HalfEdges) -> bool:
+    """True only if MeshLab's ``compute_selection_by_self_intersections_per_face`` selects no face.
+
+    For every pair of faces (vcglib ``Clean::SelfIntersections``) MeshLab reports: faces with the
+    same three vertices (cleanup removed those); never faces sharing an edge; for faces sharing one
+    vertex, whether the segment halfway between the shared vertex and the opposite edge of one
+    face crosses the other face strictly inside (a floating-point line-triangle test); for
+    vertex-disjoint faces, whether the triangles intersect (a floating-point triangle-triangle
+    test). Both conditions are proven false with margins far above the round-off of those tests,
+    by :func:`_fans_embedded` and :func:`_disjoint_faces_apart`; anything closer returns False.
+    """
+    with np.errstate(all="ignore"):
+        return _fans_embedded(V, F, he) and _disjoint_faces_apart(V, F)
+
+
+def _fans_embedded(V: np.ndarray, F: np.ndarray, he: _HalfEdges) -> bool:
+    """No two faces sharing only a vertex can pass MeshLab's shared-vertex test.
+
+    Around each vertex ``v``, project its faces along their mean normal ``w``: if every face keeps
+    its orientation and the projected corner angles add up to one turn (less than one at a
+    boundary vertex), the projected corners are disjoint sectors, so two faces around ``v`` that
+    do not share an edge meet only at ``v``, with an angular gap ``theta`` of at least the smallest
+    corner angle (at a boundary vertex also the open angle). Each face's halfway segment then lies
+    at least ``h / 2 * sin(theta)`` from the other face (``h``: the projected height of the face
+    over ``v``, at least twice its projected area over the opposite edge), and MeshLab's
+    line-triangle test cannot accept it while that distance exceeds the test's round-off (bounded
+    with the largest edge around ``v``, the smallest opposite edge, the largest coordinate and
+    MeshLab's determinant threshold; a safety factor of 1e4 on top).
+    """
+    n = V.shape[0]
+    X = [np.ascontiguousarray(V[:, i]) for i in range(3)]
+    P = [[X[i][F[:, k]] for i in range(3)] for k in range(3)]  # P[k][i]: coordinate i of corner k
+    E = [[P[(k + 1) % 3][i] - P[k][i] for i in range(3)] for k in range(3)]  # edge from corner k to k + 1
+    ell = [np.sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2]) for e in E]
+    u, v = E[0], [-x for x in E[2]]
+    N = [u[1] * v[2] - u[2] * v[1], u[2] * v[0] - u[0] * v[2], u[0] * v[1] - u[1] * v[0]]  # twice the area long
+    W = [sum(np.bincount(F[:, k], weights=N[i], minlength=n) for k in range(3)) for i in range(3)]
+    norm = np.sqrt(W[0] * W[0] + W[1] * W[1] + W[2] * W[2])
+    if not (norm > 0).all():
+        return False
+    W = [x / norm for x in W]
+    turn, faces = np.zeros(n), np.bincount(F.reshape(-1), minlength=n)
+    smallest, height, opposite = np.full(n, np.inf), np.full(n, np.inf), np.full(n, np.inf)
+    longest = np.zeros(n)
+    for k in range(3):  # corner k of every face: edges a (leaving) and b (arriving, reversed)
+        at = F[:, k]
+        w = [x[at] for x in W]
+        a, b = E[k], [-x for x in E[(k + 2) % 3]]
+        la, lb, lo = ell[k], ell[(k + 2) % 3], ell[(k + 1) % 3]
+        s = N[0] * w[0] + N[1] * w[1] + N[2] * w[2]  # w . (a x b): the projected orientation
+        if not (s > 1e-6 * la * lb).all():  # every face clearly keeps its orientation (and its angle is accurate)
+            return False
+        aw, bw = a[0] * w[0] + a[1] * w[1] + a[2] * w[2], b[0] * w[0] + b[1] * w[1] + b[2] * w[2]
+        alpha = np.arctan2(s, a[0] * b[0] + a[1] * b[1] + a[2] * b[2] - aw * bw)  # the projected angle
+        turn += np.bincount(at, weights=alpha, minlength=n)
+        np.minimum.at(smallest, at, alpha)
+        np.minimum.at(height, at, s / lo)
+        np.minimum.at(opposite, at, lo)
+        np.maximum.at(longest, at, np.maximum(np.maximum(la, lb), lo))
+    border = np.zeros(n, dtype=bool)
+    border[he.src[he.boundary()]] = True
+    gap = np.where(border, np.minimum(smallest, 2 * np.pi - turn), smallest)
+    fans = np.where(border, faces >= 3, faces >= 4)  # vertices with two faces sharing only the vertex
+    if not np.where(border, turn < 2 * np.pi - 1e-6, turn < 3 * np.pi)[fans].all():
+        return False  # a fan overlapping itself in projection, or nearly closing at the boundary
+    clearance = 0.25 * height * np.sin(np.minimum(gap, np.pi / 2))
+    R = float(np.abs(V).max())
+    roundoff = 1e4 * np.finfo(float).eps * (longest**3 / _MESHLAB_EPSIL + R * longest / opposite + R + longest)
+    return bool((clearance > roundoff)[fans].all())
+
+
+def _disjoint_faces_apart(V: np.ndarray, F: np.ndarray) -> bool:
+    """No two faces without a shared vertex can pass MeshLab's triangle-triangle test.
+
+    MeshLab tests such pairs, when their bounding boxes overlap, with Moller's interval test in
+    floating point (vcglib ``NoDivTriTriIsect``), which is reliable away from degenerate
+    configurations but not near them: on two coplanar faces it may report an intersection across
+    a visible gap. So a candidate pair (:func:`_candidate_pairs`) is cleared only if either all
+    three corners of one face lie on the same side of the other's plane by far more than the
+    round-off of the test's signed distances (it then stops at once), or the faces cross each
+    other's planes transversally (the planes clearly not parallel, no edge of one face within
+    round-off of the other's plane, so that the test's intervals on the planes' common line are
+    accurate) and one of the 17 axes that separate any two disjoint triangles separates them by a
+    gap that the test's interval arithmetic cannot close.
+    """
+    found = _candidate_pairs(V, F)
+    if found is None:
+        return False
+    f, g = found
+    if f.size == 0:
+        return True
+    X = [np.ascontiguousarray(V[:, i]) for i in range(3)]
+    corners = [[x[F[t, k]] for x in X] for t in (f, g) for k in range(3)]  # 6 corners, 3 coordinates each
+    R = np.zeros(f.size)  # the largest coordinate: the scale of the test's round-off
+    for c in corners:
+        R = np.maximum(R, np.maximum(np.maximum(np.abs(c[0]), np.abs(c[1])), np.abs(c[2])))
+    pts = [[c[i] - corners[0][i] for i in range(3)] for c in corners]  # relative to a corner of f
+
+    def dot(a, b):
+        return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+
+    def cross(a, b):
+        return [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+
+    def minus(a, b):
+        return [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
+
+    eP = [minus(pts[(k + 1) % 3], pts[k]) for k in range(3)]
+    eQ = [minus(pts[3 + (k + 1) % 3], pts[3 + k]) for k in range(3)]
+    nP, nQ = cross(eP[0], eP[1]), cross(eQ[0], eQ[1])
+    lP, lQ = np.sqrt(dot(nP, nP)), np.sqrt(dot(nQ, nQ))
+    dQ = [dot(nP, pts[3 + k]) / lP for k in range(3)]  # distances of g's corners to f's plane
+    dP = [dot(nQ, minus(pts[k], pts[3])) / lQ for k in range(3)]  # ... and of f's corners to g's plane
+    tiny = _MARGIN * R
+
+    def one_side(d, tol):
+        return ((d[0] > tol) & (d[1] > tol) & (d[2] > tol)) | ((d[0] < -tol) & (d[1] < -tol) & (d[2] < -tol))
+
+    cleared = one_side(dQ, tiny) | one_side(dP, tiny)
+    rest = np.flatnonzero(~cleared)
+    if rest.size == 0:
+        return True
+
+    def keep(vectors):
+        return [[x[rest] for x in v] for v in vectors]
+
+    pts, eP, eQ, (nP, nQ) = keep(pts), keep(eP), keep(eQ), keep([nP, nQ])
+    R, lP, lQ = R[rest], lP[rest], lQ[rest]
+    dQ, dP = [d[rest] for d in dQ], [d[rest] for d in dP]
+    D = cross(nP, nQ)
+    clear = 100 * tiny[rest]  # an edge with a corner this far from the other plane crosses it accurately
+    near_P = (np.abs(dP[0]) <= clear).astype(int) + (np.abs(dP[1]) <= clear) + (np.abs(dP[2]) <= clear)
+    near_Q = (np.abs(dQ[0]) <= clear).astype(int) + (np.abs(dQ[1]) <= clear) + (np.abs(dQ[2]) <= clear)
+    transversal = (near_P <= 1) & (near_Q <= 1)  # no edge (nearly) in the other plane
+    transversal &= np.maximum(np.maximum(np.abs(D[0]), np.abs(D[1])), np.abs(D[2])) > 1e-6 * lP * lQ
+    extent = np.zeros(rest.size)
+    for x in pts:
+        extent = np.maximum(extent, np.maximum(np.maximum(np.abs(x[0]), np.abs(x[1])), np.abs(x[2])))
+    need = 1e-5 * extent + tiny[rest]
+    apart = np.zeros(rest.size, dtype=bool)
+    axes = [nP, nQ] + [cross(a, b) for a in eP for b in eQ] + [cross(nP, a) for a in eP] + [cross(nQ, b) for b in eQ]
+    for ax in axes:  # separated along some axis by the gap ``need``
+        p0, p1, p2, q0, q1, q2 = (dot(x, ax) for x in pts)
+        p_lo, p_hi = np.minimum(np.minimum(p0, p1), p2), np.maximum(np.maximum(p0, p1), p2)
+        q_lo, q_hi = np.minimum(np.minimum(q0, q1), q2), np.maximum(np.maximum(q0, q1), q2)
+        gap = np.maximum(q_lo - p_hi, p_lo - q_hi)
+        apart |= gap > need * np.sqrt(dot(ax, ax))
+    return bool((transversal & apart).all())
+
+
+def _candidate_pairs(V: np.ndarray, F: np.ndarray, spread: float = 2.0):
+    """Faces ``(f, g)`` sharing no vertex whose bounding boxes overlap (some pairs repeated).
+
+    ``None`` if the grid would be too large for this mesh (a few huge faces among small ones).
+    Cells are sorted by decreasing size, so the pairs ``(i, i + d)`` of the cell-sorted face list
+    are tested for all ``d`` at once on array slices: those within one cell, with overlapping
+    boxes (rounded outwards to float32) and no common vertex.
+    """
+    m = F.shape[0]
+    X = [np.ascontiguousarray(V[:, i]) for i in range(3)]
+    P = [[x[F[:, k]] for k in range(3)] for x in X]
+    lo = [np.minimum(np.minimum(p[0], p[1]), p[2]) for p in P]
+    hi = [np.maximum(np.maximum(p[0], p[1]), p[2]) for p in P]
+    extent = np.maximum(np.maximum(hi[0] - lo[0], hi[1] - lo[1]), hi[2] - lo[2])
+    h = spread * float(np.partition(extent, m // 2)[m // 2])
+    if not (math.isfinite(h) and h > 0):
+        return None
+    c0 = [np.floor((lo[i] - lo[i].min()) / h).astype(np.int64) for i in range(3)]
+    span = [np.floor((hi[i] - lo[i].min()) / h).astype(np.int64) - c0[i] + 1 for i in range(3)]
+    dims = [int(c0[i].max() + span[i].max()) + 1 for i in range(3)]
+    if int((span[0] * span[1] * span[2]).sum()) > 16 * m or float(dims[0]) * dims[1] * dims[2] > 2.0**62:
+        return None
+    base = (c0[0] * dims[1] + c0[1]) * dims[2] + c0[2]
+    cells, faces = [], []
+    every = np.arange(m)
+    for dx in range(int(span[0].max())):  # the cells at offset (dx, dy, dz) from the box's first cell
+        fx = every[span[0] > dx] if dx else every
+        for dy in range(int(span[1][fx].max())):
+            fy = fx[span[1][fx] > dy] if dy else fx
+            for dz in range(int(span[2][fy].max())):
+                fz = fy[span[2][fy] > dz] if dz else fy
+                cells.append(base[fz] + (dx * dims[1] + dy) * dims[2] + dz)
+                faces.append(fz)
+    cell, face = np.concatenate(cells), np.concatenate(faces)
+    order = np.argsort(cell)
+    cell, face = cell[order], face[order]
+    total = cell.size
+    first = np.flatnonzero(np.r_[True, cell[1:] != cell[:-1]])
+    size = np.diff(np.r_[first, total])
+    if int((size.astype(np.int64) ** 2).sum()) > 128 * m:
+        return None
+    keep = size > 1
+    first, size = first[keep], size[keep]
+    by_size = np.argsort(-size, kind="stable")
+    first, size = first[by_size], size[by_size]
+    pos = np.repeat(first - np.cumsum(np.r_[0, size[:-1]]), size) + np.arange(int(size.sum()))
+    S = face[pos]  # faces, cell after cell, the largest cells first
+    group = np.repeat(np.arange(size.size, dtype=np.int32), size)
+    end = np.cumsum(size)
+    down, up = np.float32(-np.inf), np.float32(np.inf)
+    L = [np.nextafter(x.astype(np.float32), down)[S] for x in lo]  # float32 boxes, rounded outwards
+    H = [np.nextafter(x.astype(np.float32), up)[S] for x in hi]
+    C = [F[:, k].astype(np.int32)[S] for k in range(3)]
+    ok = np.empty(S.size, dtype=bool)
+    tmp = np.empty(S.size, dtype=bool)
+    out_f, out_g = [], []
+    for d in range(1, int(size[0]) if size.size else 0):
+        cells_left = int(np.searchsorted(-size, -d, side="left"))  # the cells with more than d faces
+        n = int(end[cells_left - 1]) - d
+        o, t = ok[:n], tmp[:n]
+        np.equal(group[:n], group[d : d + n], out=o)
+        for i in range(3):
+            np.less_equal(L[i][:n], H[i][d : d + n], out=t)
+            o &= t
+            np.less_equal(L[i][d : d + n], H[i][:n], out=t)
+            o &= t
+        at = np.flatnonzero(o)
+        A, B = [c[at] for c in C], [c[at + d] for c in C]
+        apart = (A[0] != B[0]) & (A[0] != B[1]) & (A[0] != B[2]) & (A[1] != B[0]) & (A[1] != B[1])
+        apart &= (A[1] != B[2]) & (A[2] != B[0]) & (A[2] != B[1]) & (A[2] != B[2])
+        at = at[apart]
+        out_f.append(S[at])
+        out_g.append(S[at + d])
+    if not out_f:
+        return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
+    return np.concatenate(out_f), np.concatenate(out_g)
