@@ -757,14 +757,20 @@ class SurfaceProjector:
         V = mesh.V
         C = _closest_on_triangles(P[query], V[Fr[cand, 0]], V[Fr[cand, 1]], V[Fr[cand, 2]])
         d = np.linalg.norm(C - P[query], axis=1)
-        best = np.full(P.shape[0], np.inf)
-        np.minimum.at(best, query, d)
+        # query is ascending and every point keeps its AABB face: per-point minima by segments
+        starts = np.flatnonzero(np.r_[True, query[1:] != query[:-1]])
+        best = np.minimum.reduceat(d, starts)
         near = d <= best[query] + tol
         q, cand, C = query[near], cand[near], C[near]
-        G = np.round(C / tol)
-        R = mesh.vertex_rank[Fr[cand]]
-        pick = np.lexsort((R[:, 2], R[:, 1], R[:, 0], G[:, 2], G[:, 1], G[:, 0], q))
-        first = pick[np.r_[True, q[pick][1:] != q[pick][:-1]]]
+        # a point with one candidate left takes it; the ties go through the geometric order
+        first = np.flatnonzero(np.r_[True, q[1:] != q[:-1]])
+        tied = np.flatnonzero(np.diff(np.r_[first, q.size]) > 1)
+        if tied.size:
+            rows = np.flatnonzero(np.isin(q, q[first[tied]]))
+            G = np.round(C[rows] / tol)
+            R = mesh.vertex_rank[Fr[cand[rows]]]
+            pick = rows[np.lexsort((R[:, 2], R[:, 1], R[:, 0], G[:, 2], G[:, 1], G[:, 0], q[rows]))]
+            first[tied] = pick[np.r_[True, q[pick][1:] != q[pick][:-1]]]
         Q, faces = C[first], cand[first]
         return Q, faces, self.barycentric(Q, faces)
 
