@@ -195,11 +195,12 @@ def load_mesh(source, units: str = "mm", *, keep_largest: bool = False, weld_tol
     he = _HalfEdges(F, V.shape[0])  # one sort of the half-edges for the topology checks
     _check_manifold(F, V.shape[0], label, he)
     V, G = _single_component(V, F, keep_largest, report, label, he)
-    if not _orient_in_place(V, G, report):  # not coherent: MeshLab re-orients, then the result is checked
+    if not _already_coherent(V, G, report):  # MeshLab re-orients, then the result is checked
         G = _orient(V, G, report, label)
         _check_orientable(G, V.shape[0], label)
-    report["boundary_loops"] = _check_boundary(V, G, label, he if G is F else None)
-    F, he = G, he if G is F else None
+    if G is not F:  # components dropped or faces flipped: the sorted half-edges are stale
+        F, he = G, None
+    report["boundary_loops"] = _check_boundary(V, F, label, he)
     _report_self_intersections(V, F, report, label, he)
 
     repairs = {k: report[k] for k in REPAIR_KEYS if report[k]}
@@ -1140,7 +1141,7 @@ def _coherent(F: np.ndarray, n: int) -> bool:
     return not (key[1:] == key[:-1]).any()
 
 
-def _orient_in_place(V, F, report: dict) -> bool:
+def _already_coherent(V, F, report: dict) -> bool:
     """True (and no re-orientation counted) if ``F`` is already coherent: :func:`_orient` would
     return it as it is, and it is orientable (every directed edge occurs once)."""
     if not _coherent(F, V.shape[0]):

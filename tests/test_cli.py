@@ -1,6 +1,7 @@
 """The igl-slicer command line: info, slice, errors."""
 
 import json
+import re
 import subprocess
 import sys
 
@@ -47,6 +48,17 @@ def test_slice_writes_a_valid_file(branch_file, tmp_path, capsys):
     jsonschema.validate(data, schema())
     assert data["layer_height"] == 25.0 and all(c["closed"] for layer in data["layers"] for c in layer["curves"])
     assert "wrote" in capsys.readouterr().out
+
+
+def test_slice_shows_the_setup_and_the_levels_unless_quiet(branch_file, tmp_path, capsys):
+    """Without -q the heat method's factorisations and the levels each have a progress bar on stderr."""
+    argv = ["slice", str(branch_file), "--geodesic", "heat", "--layer-height", "25", "--samples", "40",
+            "--out", str(tmp_path / "s.json")]
+    assert main(argv) == 0
+    err = capsys.readouterr().err
+    assert re.search(r"geodesic setup \(\w[\w ]* done\): 100%", err) and "layers: 100%" in err
+    assert main(argv + ["-q"]) == 0
+    assert "geodesic setup" not in capsys.readouterr().err
 
 
 @pytest.mark.parametrize(

@@ -49,22 +49,39 @@ def collect_outputs(args, result, outputs: Outputs, out: Path) -> None:
             outputs.add(args.plot, png_bytes(result.slices, result.mesh, **pictures))
 
 
-class LevelBar:
-    """The progress bar of the field levels on stderr (``show(index, tau)`` after each level)."""
+class ProgressBars:
+    """Progress on stderr: the geodesic solver's setup (the heat method's factorisations, seconds
+    on a large part), then the field levels."""
 
     def __init__(self):
         from tqdm import tqdm  # deferred: start-up time (-q does not import it)
 
-        self._bar = tqdm(total=1.0, desc="layers", unit="field", file=sys.stderr,
-                         bar_format="{l_bar}{bar}| tau {n:.3f}/1 [{elapsed}]")
+        self._tqdm = tqdm
+        self._setup = None
+        self._levels = None
 
-    def show(self, index: int, tau: float) -> None:
-        self._bar.n = tau
-        self._bar.set_postfix_str(f"layer {index}", refresh=False)
-        self._bar.refresh()
+    def setup(self, stage: str, fraction: float) -> None:
+        if self._setup is None:
+            self._setup = self._tqdm(total=1.0, desc="geodesic setup", file=sys.stderr,
+                                     bar_format="{l_bar}{bar}| [{elapsed}]")
+        self._setup.n = fraction
+        self._setup.set_description_str(f"geodesic setup ({stage} done)", refresh=False)
+        self._setup.refresh()
+
+    def level(self, index: int, tau: float) -> None:
+        if self._levels is None:
+            if self._setup is not None:
+                self._setup.close()
+            self._levels = self._tqdm(total=1.0, desc="layers", unit="field", file=sys.stderr,
+                                      bar_format="{l_bar}{bar}| tau {n:.3f}/1 [{elapsed}]")
+        self._levels.n = tau
+        self._levels.set_postfix_str(f"layer {index}", refresh=False)
+        self._levels.refresh()
 
     def close(self) -> None:
-        self._bar.close()
+        for bar in (self._setup, self._levels):
+            if bar is not None:
+                bar.close()  # closing twice is harmless
 
 
 def run(args) -> int:
@@ -88,12 +105,13 @@ def run(args) -> int:
     if repairs:
         print(f"{mesh.name}: intake repaired {', '.join(f'{v} {k}' for k, v in repairs.items())}; "
               "counts and face indices in the output refer to the repaired mesh", file=say)
-    bar = None if args.quiet else LevelBar()
+    bars = None if args.quiet else ProgressBars()
     try:
-        result = Slicer(mesh, cfg).slice(on_level=None if bar is None else bar.show, force=args.force)
+        slicer = Slicer(mesh, cfg, on_setup=None if bars is None else bars.setup)
+        result = slicer.slice(on_level=None if bars is None else bars.level, force=args.force)
     finally:
-        if bar is not None:
-            bar.close()
+        if bars is not None:
+            bars.close()
     collect_outputs(args, result, outputs, out)
     outputs.commit()
     for loop in result.boundaries.loops:
