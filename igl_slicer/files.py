@@ -64,7 +64,8 @@ and the temporary files are removed; the previous handlers are restored when the
 2 to 4 and the cleanup are a critical section: a signal that arrives there is recorded, not raised,
 so it cannot split the renames, and it is raised again (``signal.raise_signal``) after the set
 closed, for the restored handler. Only ``SIGKILL`` (or a power cut) can stop a commit midway; then
-:func:`recover` completes it.
+:func:`recover` completes it. A signal the process ignores (a job started with ``nohup`` or in the
+background of a script ignores SIGINT) stays ignored.
 """
 
 from __future__ import annotations
@@ -452,7 +453,8 @@ class OutputSet:
         self._open = True
         if self.handle_signals and threading.current_thread() is threading.main_thread():
             for sig in _SIGNALS:
-                self._old_handlers[sig] = signal.signal(sig, self._on_signal)
+                if signal.getsignal(sig) is not signal.SIG_IGN:  # an ignored signal stays ignored
+                    self._old_handlers[sig] = signal.signal(sig, self._on_signal)
         if self.folder is not None:
             self._recover_once(Path(self.folder) if Path(self.folder).is_dir() else Path(self.folder).parent)
         return self

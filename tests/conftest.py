@@ -19,6 +19,8 @@ itself.
 
 from __future__ import annotations
 
+import signal
+
 import numpy as np
 import pytest
 
@@ -56,3 +58,16 @@ def irregular_cylinder() -> Cylinder:
 def float32_tube() -> tuple[np.ndarray, np.ndarray]:
     """A fresh 8 x 4 tube of height 1 (32 vertices, 48 triangles), float32-exact, writable."""
     return float32_cylinder(8, 4, 1.0)
+
+
+def _default_signals() -> None:
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+
+
+@pytest.fixture
+def as_from_a_terminal():
+    """``preexec_fn`` for a child that is sent signals: SIGINT and SIGTERM at their defaults, as for
+    a command typed in a terminal (a test run started in the background ignores SIGINT, and its
+    children would inherit that)."""
+    return _default_signals

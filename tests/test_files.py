@@ -176,6 +176,21 @@ def test_signal_handlers_are_restored(tmp_path):
     assert {s: signal.getsignal(s) for s in before} == before
 
 
+@posix_only
+def test_an_ignored_signal_stays_ignored_in_an_output_set(tmp_path):
+    """A run started with nohup or in a script's background ignores SIGINT: the set must not turn it
+    into KeyboardInterrupt."""
+    before = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        with OutputSet() as out:
+            assert signal.getsignal(signal.SIGINT) is signal.SIG_IGN
+            os.kill(os.getpid(), signal.SIGINT)
+            out.add(tmp_path / "a", b"x")
+        assert (tmp_path / "a").read_bytes() == b"x"
+    finally:
+        signal.signal(signal.SIGINT, before)
+
+
 def test_recover_rolls_a_journal_forward_and_removes_dead_temps(tmp_path):
     """A journal left by a killed process: two of three renames were done."""
     for name in "abc":
@@ -244,14 +259,14 @@ SEEDS = range(4)
 @posix_only
 @pytest.mark.parametrize("seed", SEEDS)
 @pytest.mark.parametrize("signame", ["SIGTERM", "SIGINT", "SIGKILL"])
-def test_interrupted_output_set_leaves_old_or_new_set(tmp_path, signame, seed):
+def test_interrupted_output_set_leaves_old_or_new_set(tmp_path, signame, seed, as_from_a_terminal):
     for k in range(3):  # the good old set: generation 0
         payload = f"gen 0 file {k}\n".encode() + bytes([65 + k % 26]) * SIZE + b"\nend 0\n"
         (tmp_path / f"out{k}.dat").write_bytes(payload)
     env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(Path(atomic.__file__).parents[1])] + sys.path))
     child = subprocess.Popen(
         [sys.executable, "-c", CHILD, str(tmp_path), str(SIZE)],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=env,
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=env, preexec_fn=as_from_a_terminal,
     )  # fmt: skip
     try:
         assert child.stdout.readline() == b"ready\n"

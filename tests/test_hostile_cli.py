@@ -427,12 +427,12 @@ def test_evaluate_rejects_a_bad_layer_height(files, capsys):
 
 
 # ----------------------------------------------------------------------------- 6. signals
-def _run_and_signal(argv, sig, trigger: str, delay: float, cwd: Path):
+def _run_and_signal(argv, sig, trigger: str, delay: float, cwd: Path, preexec):
     """Start the CLI (-v, so progress lines show it is running), send ``sig`` ``delay`` s after the
     first stderr line containing ``trigger``; return (exit code, stderr lines that are not log lines)."""
     env = {**os.environ, "PYTHONPATH": str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", "")}
     proc = subprocess.Popen([sys.executable, "-m", "igl_slicer.cli", "-v", *argv], cwd=cwd, env=env,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, preexec_fn=preexec)
     lines = []
     deadline = time.monotonic() + 120
     try:
@@ -466,12 +466,12 @@ def _run_and_signal(argv, sig, trigger: str, delay: float, cwd: Path):
         (signal.SIGINT, "sliced", 2.5),
     ],
 )
-def test_signals_exit_cleanly_and_keep_a_whole_output_set(tmp_path, sig, trigger, delay):
+def test_signals_exit_cleanly_and_keep_a_whole_output_set(tmp_path, sig, trigger, delay, as_from_a_terminal):
     out, pp = tmp_path / "s.json", tmp_path / "p.csv"
     out.write_text("old json")
     pp.write_text("old csv")
     code, err = _run_and_signal(["slice", "-q", "--out", str(out), "--robot-csv", str(pp)], sig, trigger,
-                                delay, tmp_path)
+                                delay, tmp_path, as_from_a_terminal)
     assert "Traceback" not in "\n".join(err)
     if code == 0 or (code == -sig and not out.read_text().startswith("old")):
         # the signal came after the commit began (or after main returned and restored the default

@@ -63,7 +63,8 @@ def main(argv=None) -> int:
     logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING, stream=sys.stderr,
                         format="%(levelname)s %(name)s: %(message)s")
     old = None
-    if threading.current_thread() is threading.main_thread() and hasattr(signal, "SIGTERM"):
+    if (threading.current_thread() is threading.main_thread() and hasattr(signal, "SIGTERM")
+            and signal.getsignal(signal.SIGTERM) is not signal.SIG_IGN):  # an ignored SIGTERM stays ignored
         old = signal.signal(signal.SIGTERM, _on_sigterm)  # SIGTERM -> SystemExit(143): finally blocks run
     try:
         return args.func(args)
