@@ -742,21 +742,23 @@ class SurfaceProjector:
         I = np.asarray(I, dtype=np.int64).reshape(-1)
         tol = TIE_TOL * max(mesh.bbox_diagonal, 1e-300)
         reach = np.sqrt(np.maximum(np.asarray(sqrD, dtype=np.float64).reshape(-1), 0.0)) + 2.0 * tol
-        # candidates: the faces sharing a vertex with the AABB's face
+        # candidates: the faces sharing a vertex with the AABB's face, point after point
         ptr, ring = self._face_rings
         count = ptr[I + 1] - ptr[I]
         query = np.repeat(np.arange(P.shape[0], dtype=np.int64), count)
-        offset = np.arange(int(count.sum()), dtype=np.int64) - np.repeat(np.cumsum(count) - count, count)
-        cand = ring[np.repeat(ptr[I], count) + offset]
-        # skip the faces whose bounding sphere lies beyond the AABB's distance (they cannot tie)
+        cand = ring[np.arange(query.size, dtype=np.int64) + np.repeat(ptr[I] - (np.cumsum(count) - count), count)]
+        # skip the faces whose bounding sphere lies beyond the AABB's distance (they cannot tie);
+        # one coordinate at a time, squared: these gathers are the largest arrays of the query
         centre, radius = self._face_spheres
-        delta = P[query] - centre[cand]
-        keep = np.sqrt(np.einsum("ij,ij->i", delta, delta)) - radius[cand] <= reach[query]
+        far = np.square(np.repeat(reach, count) + radius[cand])
+        for j in range(3):
+            far -= np.square(np.repeat(P[:, j], count) - centre[j][cand])
+        keep = np.flatnonzero(far >= 0.0)
         query, cand = query[keep], cand[keep]
         Fr = self._ranked_faces
-        V = mesh.V
-        C = _closest_on_triangles(P[query], V[Fr[cand, 0]], V[Fr[cand, 1]], V[Fr[cand, 2]])
-        d = np.linalg.norm(C - P[query], axis=1)
+        V, Pq = mesh.V, np.take(P, query, axis=0)
+        C = _closest_on_triangles(Pq, *(np.take(V, Fr[cand, i], axis=0) for i in range(3)))
+        d = np.linalg.norm(C - Pq, axis=1)
         # query is ascending and every point keeps its AABB face: per-point minima by segments
         starts = np.flatnonzero(np.r_[True, query[1:] != query[:-1]])
         best = np.minimum.reduceat(d, starts)
@@ -789,12 +791,13 @@ class SurfaceProjector:
 
     @cached_property
     def _face_spheres(self) -> tuple[np.ndarray, np.ndarray]:
-        """Per face, the centroid (m, 3) and the largest corner distance from it (m,)."""
+        """Per face, the centroid as three contiguous coordinate rows (3, m) and the largest corner
+        distance from it, enlarged by 1e-12 relative (m,): a sphere holding the face despite round-off."""
         X = self.mesh.V[self._ranked_faces]
         centre = (X[:, 0] + X[:, 1] + X[:, 2]) / 3.0
         D = X - centre[:, None, :]
         radius = np.sqrt(np.einsum("ijk,ijk->ij", D, D).max(axis=1)) * (1.0 + 1e-12)
-        return centre, radius
+        return np.ascontiguousarray(centre.T), radius
 
     @cached_property
     def _ranked_faces(self) -> np.ndarray:
@@ -834,7 +837,11 @@ class SurfaceProjector:
 
 
 def _closest_on_triangles(P: np.ndarray, A: np.ndarray, B: np.ndarray, C: np.ndarray) -> np.ndarray:
-    """Closest points of ``P`` (k, 3) on the triangles ``(A, B, C)`` (k, 3 each), by Voronoi region."""
+    """Closest points of ``P`` (k, 3) on the triangles ``(A, B, C)`` (k, 3 each), by Voronoi region.
+
+    Each point's region is the first of (vertex A, vertex B, edge AB, vertex C, edge AC, edge BC,
+    interior) whose test it passes; its closest point is computed for the rows of that region only.
+    """
 
     def dot(x, y):
         return np.einsum("ij,ij->i", x, y)
@@ -842,16 +849,7 @@ def _closest_on_triangles(P: np.ndarray, A: np.ndarray, B: np.ndarray, C: np.nda
     ab, ac, ap, bp, cp = B - A, C - A, P - A, P - B, P - C
     d1, d2, d3, d4, d5, d6 = dot(ab, ap), dot(ac, ap), dot(ab, bp), dot(ac, bp), dot(ab, cp), dot(ac, cp)
     va, vb, vc = d3 * d6 - d5 * d4, d5 * d2 - d1 * d6, d1 * d4 - d3 * d2
-
-    def ratio(num, den):
-        return np.clip(np.divide(num, den, out=np.zeros_like(num), where=den != 0), 0.0, 1.0)
-
-    t_ab = ratio(d1, d1 - d3)
-    t_ac = ratio(d2, d2 - d6)
-    t_bc = ratio(d4 - d3, (d4 - d3) + (d5 - d6))
-    den = va + vb + vc
-    v, w = ratio(vb, den), ratio(vc, den)
-    regions = [
+    tests = [
         (d1 <= 0) & (d2 <= 0),  # vertex A
         (d3 >= 0) & (d4 <= d3),  # vertex B
         (vc <= 0) & (d1 >= 0) & (d3 <= 0),  # edge AB
@@ -859,10 +857,27 @@ def _closest_on_triangles(P: np.ndarray, A: np.ndarray, B: np.ndarray, C: np.nda
         (vb <= 0) & (d2 >= 0) & (d6 <= 0),  # edge AC
         (va <= 0) & (d4 - d3 >= 0) & (d5 - d6 >= 0),  # edge BC
     ]
-    points = [A, B, A + t_ab[:, None] * ab, C, A + t_ac[:, None] * ac, B + t_bc[:, None] * (C - B)]
-    Q = A + v[:, None] * ab + w[:, None] * ac  # interior
-    for r, x in zip(regions[::-1], points[::-1]):  # the first region that applies wins
-        Q = np.where(r[:, None], x, Q)
+    region = np.full(P.shape[0], len(tests), dtype=np.int8)  # interior unless a test applies
+    for i in range(len(tests) - 1, -1, -1):  # the first test that applies wins
+        region[tests[i]] = i
+
+    def ratio(num, den):
+        return np.clip(np.divide(num, den, out=np.zeros_like(num), where=den != 0), 0.0, 1.0)
+
+    Q = np.empty_like(P)
+    for i, corner in ((0, A), (1, B), (3, C)):
+        r = region == i
+        Q[r] = corner[r]
+    r = np.flatnonzero(region == 2)
+    Q[r] = A[r] + ratio(d1[r], d1[r] - d3[r])[:, None] * ab[r]
+    r = np.flatnonzero(region == 4)
+    Q[r] = A[r] + ratio(d2[r], d2[r] - d6[r])[:, None] * ac[r]
+    r = np.flatnonzero(region == 5)
+    e4, e5 = d4[r] - d3[r], d5[r] - d6[r]
+    Q[r] = B[r] + ratio(e4, e4 + e5)[:, None] * (C[r] - B[r])
+    r = np.flatnonzero(region == 6)
+    den = va[r] + vb[r] + vc[r]
+    Q[r] = A[r] + ratio(vb[r], den)[:, None] * ab[r] + ratio(vc[r], den)[:, None] * ac[r]
     return Q
 
 
