@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 from importlib import resources
 from itertools import chain
 from pathlib import Path
@@ -70,6 +71,29 @@ def point_decimals(slices: Slices) -> int:
 def slices_to_dict(slices: Slices) -> dict:
     """The JSON-ready dict of a layer set (points and normals rounded: see the module docstring)."""
     d = point_decimals(slices)
+    layers = [
+        {
+            "index": layer.index,
+            "level": layer.level,
+            "partial": layer.partial,
+            "curves": [
+                {
+                    "closed": c.closed,
+                    "component": c.component,
+                    "points": np.round(c.points, d).tolist(),
+                    "normals": np.round(c.normals, NORMAL_DECIMALS).tolist(),
+                    **({"faces": c.faces.tolist()} if c.faces is not None else {}),
+                }
+                for c in layer.curves
+            ],
+        }
+        for layer in slices.layers
+    ]
+    return {**_header(slices), "layers": layers}
+
+
+def _header(slices: Slices) -> dict:
+    """Everything of a slices file but its layers (keys whose value is None left out)."""
     out = {
         "format": FORMAT,
         "units": slices.units,
@@ -80,35 +104,73 @@ def slices_to_dict(slices: Slices) -> dict:
         "config": slices.config,
         "mesh": slices.mesh,
         "summary": slices.summary(),
-        "layers": [
-            {
-                "index": layer.index,
-                "level": layer.level,
-                "partial": layer.partial,
-                "curves": [
-                    {
-                        "closed": c.closed,
-                        "component": c.component,
-                        "points": np.round(c.points, d).tolist(),
-                        "normals": np.round(c.normals, NORMAL_DECIMALS).tolist(),
-                        **({"faces": c.faces.tolist()} if c.faces is not None else {}),
-                    }
-                    for c in layer.curves
-                ],
-            }
-            for layer in slices.layers
-        ],
     }
     return {k: v for k, v in out.items() if v is not None}
 
 
 def slices_json(slices: Slices) -> bytes:
-    """The bytes of the slices file of ``slices`` (compact JSON, never ``NaN``/``Infinity``)."""
+    """The bytes of the slices file of ``slices`` (compact JSON, never ``NaN``/``Infinity``).
+
+    The same text as ``json.dumps(slices_to_dict(slices), separators=(",", ":"))``, written
+    without the nested lists: the header and the scalars go through :mod:`json`, the point and
+    normal arrays through :func:`_rows_json`.
+    """
+    d = point_decimals(slices)
     try:
-        text = json.dumps(slices_to_dict(slices), separators=(",", ":"), allow_nan=False)
+        head = json.dumps(_header(slices), separators=_COMPACT, allow_nan=False)
+        layers = ",".join(_layer_json(layer, d) for layer in slices.layers)
     except ValueError as err:  # a non-finite value: a bug upstream, never written as NaN/Infinity
         raise SlicesFileError(f"the slices hold a non-finite value ({err}); nothing was written") from None
+    text = f'{head[:-1]},"layers":[{layers}]}}' if head != "{}" else f'{{"layers":[{layers}]}}'
     return (text + "\n").encode("utf-8")
+
+
+_COMPACT = (",", ":")
+#: trailing zeros of a number in a row list, and a decimal point left bare by their removal
+_TRAILING_ZEROS = re.compile(r"0+(?=[,\]])")
+_BARE_POINT = re.compile(r"\.(?=[,\]])")
+
+
+def _layer_json(layer: Layer, d: int) -> str:
+    """The JSON text of one layer of :func:`slices_to_dict`."""
+
+    def dump(x) -> str:
+        return json.dumps(x, allow_nan=False)
+
+    curves = ",".join(
+        f'{{"closed":{dump(c.closed)},"component":{dump(c.component)},'
+        f'"points":{_rows_json(c.points, d)},"normals":{_rows_json(c.normals, NORMAL_DECIMALS)}'
+        + (f',"faces":{json.dumps(c.faces.tolist(), separators=_COMPACT)}' if c.faces is not None else "")
+        + "}"
+        for c in layer.curves
+    )
+    return f'{{"index":{dump(layer.index)},"level":{dump(layer.level)},"partial":{dump(layer.partial)},"curves":[{curves}]}}'
+
+
+def _rows_json(A: np.ndarray, d: int) -> str:
+    """``json.dumps(np.round(A, d).tolist())`` (compact) for a 2-D float array, written fast.
+
+    Python writes a float as the shortest decimal that reads back as it (``repr``). For
+    ``x = np.round(a, d)`` with ``1 <= d`` and ``|x| * 10**d < 1e15`` that decimal is ``k / 10**d``
+    (``k`` the rounded integer) with its trailing zeros removed: ``x`` is the double nearest to
+    ``k / 10**d``, and any shorter decimal lies at least ``10**-d`` away from it, more than a unit
+    in the last place of ``x``. ``"%.{d}f"`` prints exactly ``k / 10**d``; ``repr`` uses that
+    positional form for zero and ``1e-4 <= |x| < 1e16``, so the few non-zero values below 1e-4 are
+    written with ``%r`` (their exponents, -5 to -d, end in no zero the trailing-zero removal could
+    take while d <= 9). Other arrays (huge values, ``d = 0``, tiny values with d >= 10, non-finite
+    values) go through :mod:`json` itself.
+    """
+    X = np.round(A, d)
+    mag = np.abs(X)
+    tiny = (mag < 1e-4) & (mag > 0)
+    if X.ndim != 2 or d < 1 or not np.all(mag * 10.0**d < 1e15) or (d >= 10 and tiny.any()):
+        return json.dumps(X.tolist(), separators=_COMPACT, allow_nan=False)  # also rejects NaN, inf
+    fixed = f"%.{d}f"
+    rows = ["[" + ",".join([fixed] * X.shape[1]) + "]"] * X.shape[0]
+    for i in np.flatnonzero(tiny.any(axis=1)).tolist():  # rows with a value written in exponent form
+        rows[i] = "[" + ",".join(["%r" if t else fixed for t in tiny[i].tolist()]) + "]"
+    text = "[" + ",".join(rows) % tuple(X.ravel().tolist()) + "]"
+    return _BARE_POINT.sub(".0", _TRAILING_ZEROS.sub("", text))
 
 
 def as_written(slices: Slices) -> Slices:

@@ -9,7 +9,9 @@ import pytest
 from igl_slicer.config import SliceConfig
 from igl_slicer.errors import SlicesFileError
 from igl_slicer.model import Layer
-from igl_slicer.slices import NORMAL_DECIMALS, point_decimals, read_slices, schema, write_slices
+from igl_slicer.slices import (
+    NORMAL_DECIMALS, _rows_json, point_decimals, read_slices, schema, slices_json, slices_to_dict, write_slices,
+)
 from igl_slicer.mesh import Mesh
 from igl_slicer.examples import tube
 from igl_slicer.slicer import slice_mesh
@@ -180,3 +182,36 @@ def test_files_of_other_slicers_need_only_points(tmp_path):
     path.write_text(json.dumps({"layers": [{"curves": [{"points": [[0, 0, 0], [1, 0, 0], [1, 1, 0]]}]}]}))
     s = read_slices(path)
     assert len(s.layers) == 1 and s.units == "mm" and s.mesh is None
+
+
+# --------------------------------------------------------------------------- the fast writer
+def _json_of(X, d):
+    return json.dumps(np.round(X, d).tolist(), separators=(",", ":"), allow_nan=False)
+
+
+@pytest.mark.parametrize("d", [0, 1, 4, 6, 9, 10, 12, 17])
+def test_rows_are_written_as_json_writes_them(d):
+    """The fixed-point writer gives json's bytes: shortest decimals, exponent form below 1e-4,
+    -0.0, integral values, huge values, every decimal count."""
+    rng = np.random.default_rng(d)
+    X = np.concatenate([
+        rng.normal(scale=100.0, size=(200, 3)),
+        rng.normal(scale=1e-5, size=(50, 3)),  # exponent form (or 0.0, -0.0 once rounded)
+        np.round(rng.normal(scale=50.0, size=(50, 3))),  # integral values: "3.0"
+        [[-0.0, 0.0, 1e-4], [-1e-4, 9.99e-5, 0.5], [123456.0, -7.25, 1e13], [1e16, -3e15, 2.0]],
+    ])
+    for rows in (X, X[:, :2], X[:0], X[:1]):
+        assert _rows_json(rows, d) == _json_of(rows, d)
+
+
+def test_rows_with_a_non_finite_value_are_refused():
+    X = np.array([[0.5, np.nan, 1.0]])
+    with pytest.raises(ValueError):
+        _rows_json(X, 4)
+    with pytest.raises(ValueError):
+        _rows_json(np.array([[np.inf, 0.0, 0.0]]), 4)
+
+
+def test_slices_file_is_the_json_of_its_dict(result):
+    text = json.dumps(slices_to_dict(result.slices), separators=(",", ":"), allow_nan=False) + "\n"
+    assert slices_json(result.slices) == text.encode("utf-8")
