@@ -61,7 +61,7 @@ from __future__ import annotations
 
 import logging
 from dataclasses import dataclass
-from functools import cached_property
+from functools import cached_property, lru_cache
 
 import numpy as np
 import scipy.sparse as sp
@@ -662,13 +662,17 @@ def smooth_polyline(points, closed: bool, window: int = 7, order: int = 2) -> np
     return S
 
 
+@lru_cache(maxsize=64)
 def _savgol_weights(window: int, order: int) -> np.ndarray:
     """(w,) weights of the Savitzky-Golay smoother: the value at the window's centre of the
-    least-squares polynomial of degree ``order`` through ``window`` equally spaced samples."""
+    least-squares polynomial of degree ``order`` through ``window`` equally spaced samples
+    (computed once per window and order; read-only)."""
     h = window // 2
     x = np.arange(-h, h + 1, dtype=np.float64)
     A = x[:, None] ** np.arange(order + 1)  # (w, p+1) Vandermonde matrix
-    return np.linalg.pinv(A)[0]
+    c = np.linalg.pinv(A)[0]
+    c.setflags(write=False)
+    return c
 
 
 def _savgol_valid(Y: np.ndarray, window: int, order: int) -> np.ndarray:
@@ -1003,6 +1007,9 @@ def _make_curve(poly: Polyline, Q: np.ndarray, faces: np.ndarray, N: np.ndarray)
 
 def _on_boundary(mesh: Mesh, poly: Polyline) -> bool:
     """True if every point of ``poly`` is a boundary vertex (crossing at t = 0 or 1)."""
+    e0 = mesh.edges[poly.edge_ids[0]]
+    if not any(mesh.boundary_vertices[v] and np.array_equal(poly.points[0], mesh.V[v]) for v in e0):
+        return False  # the first point already is not (the usual case: one test, not the whole curve)
     E = mesh.edges[poly.edge_ids]
     P = poly.points
     at_a = np.all(P == mesh.V[E[:, 0]], axis=1)
