@@ -60,6 +60,7 @@ rotation about the build axis; :mod:`igl_slicer.export` re-seams closed curves a
 from __future__ import annotations
 
 import logging
+from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import cached_property
 
@@ -237,7 +238,7 @@ class SegmentExtractor:
         """The :class:`Segments` of level ``tau`` (see :func:`extract_segments`)."""
         tau = _as_level(tau)
         strict = tau <= self.fmin
-        return _segments_of_faces(self.mesh, self.f, tau, self.candidates(tau, strict), strict)
+        return _segments_of_levels(self.mesh, self.f, [tau], [strict], [self.candidates(tau, strict)])[0]
 
 
 def extract_segments(mesh: Mesh, f, tau: float) -> Segments:
@@ -272,20 +273,65 @@ def extract_segments(mesh: Mesh, f, tau: float) -> Segments:
     lo = np.minimum(np.minimum(fF[:, 0], fF[:, 1]), fF[:, 2])
     hi = np.maximum(np.maximum(fF[:, 0], fF[:, 1]), fF[:, 2])
     hit = (lo <= tau) & (tau < hi) if strict else (lo < tau) & (tau <= hi)
-    return _segments_of_faces(mesh, f, tau, np.flatnonzero(hit), strict)
+    return _segments_of_levels(mesh, f, [tau], [strict], [np.flatnonzero(hit)])[0]
 
 
-def extract_segments_batch(mesh: Mesh, f, taus) -> list[Segments]:
-    """:func:`extract_segments` for several levels; one face sort shared by all of them."""
-    ex = SegmentExtractor(mesh, f)
-    return [ex.extract(t) for t in np.asarray(taus, dtype=np.float64).reshape(-1)]
+def extract_segments_batch(mesh: Mesh, f, taus, faces=None) -> list[Segments]:
+    """:func:`extract_segments` for several levels of one field, bit for bit, in one vectorised pass.
+
+    The faces' value ranges are computed once for all the levels, and each level looks only at
+    the faces whose range meets ``[min(taus), max(taus)]``.
+
+    Parameters
+    ----------
+    mesh : Mesh
+    f : (n,) float64
+        Per-vertex field.
+    taus : sequence of float
+        The levels, in any order (the result follows it).
+    faces : (j,) int64, optional
+        Ascending face indices that hold every face crossed by one of the levels (the caller knows
+        it from how ``f`` was made): only these are looked at. Default: all faces.
+
+    Returns
+    -------
+    list of Segments
+        One per level, each equal to ``extract_segments(mesh, f, tau)``.
+    """
+    f = _as_field(mesh, f)
+    taus = np.asarray(taus, dtype=np.float64).reshape(-1)
+    finite = np.isfinite(taus)
+    if not finite.all():  # as level by level: the levels before the first bad one may raise first
+        first_bad = int(np.argmin(finite))
+        extract_segments_batch(mesh, f, taus[:first_bad], faces)
+        _as_level(taus[first_bad])
+    if taus.size == 0:
+        return []
+    cand = np.arange(mesh.n_faces) if faces is None else np.asarray(faces, dtype=np.int64).reshape(-1)
+    fF = f[mesh.F] if faces is None else f[mesh.F[cand]]
+    lo = np.minimum(np.minimum(fF[:, 0], fF[:, 1]), fF[:, 2])
+    hi = np.maximum(np.maximum(fF[:, 0], fF[:, 1]), fF[:, 2])
+    meets = (lo <= taus.max()) & (hi >= taus.min())  # holds every face one of the levels crosses
+    cand, lo, hi = cand[meets], lo[meets], hi[meets]
+    strict = taus <= float(f.min()) if f.size else np.zeros(taus.size, dtype=bool)
+    crossed = [cand[(lo <= t) & (t < hi)] if s else cand[(lo < t) & (t <= hi)] for t, s in zip(taus.tolist(), strict)]
+    return _segments_of_levels(mesh, f, taus, strict, crossed)
 
 
-def _segments_of_faces(mesh: Mesh, f: np.ndarray, tau: float, faces: np.ndarray, strict: bool) -> Segments:
-    """Segments in ``faces`` (sorted, all crossed under the side rule)."""
+def _segments_of_levels(mesh: Mesh, f: np.ndarray, taus, strict, faces) -> list[Segments]:
+    """The :class:`Segments` of each level ``taus[i]`` in its faces ``faces[i]`` (ascending, all
+    crossed under the side rule ``strict[i]``), all levels computed together."""
+    n_levels = len(taus)
+    taus = np.asarray(taus, dtype=np.float64).reshape(-1)
+    strict = np.asarray(strict, dtype=bool).reshape(-1)
+    counts = np.array([len(fc) for fc in faces], dtype=np.int64)
+    seg_off = _starts(counts)
+    faces = np.concatenate([np.asarray(fc, dtype=np.int64).reshape(-1) for fc in faces])
     k = faces.size
+    level = np.repeat(np.arange(n_levels), counts)  # the level of each segment
     fv = f[mesh.F[faces]]
-    up = fv > tau if strict else fv >= tau
+    tau_s = taus[level][:, None]
+    up = np.where(strict[level][:, None], fv > tau_s, fv >= tau_s)
     lone_up = up.sum(axis=1) == 1  # the lone vertex is above (else: it is the one below)
     lone = np.where(lone_up, np.argmax(up, axis=1), np.argmin(up, axis=1))
     FE = mesh.face_edges[faces]
@@ -295,17 +341,22 @@ def _segments_of_faces(mesh: Mesh, f: np.ndarray, tau: float, faces: np.ndarray,
     # boundary orientation of {f < tau}: below-lone corner runs out -> in, above-lone in -> out
     tail = np.where(lone_up, in_e, out_e)
     head = np.where(lone_up, out_e, in_e)
-    edge_ids, inv = np.unique(np.concatenate([tail, head]), return_inverse=True)
-    ends = inv.reshape(2, k).T.astype(np.int64)
-    for col, what in ((0, "tail"), (1, "head")):
-        count = np.bincount(ends[:, col], minlength=edge_ids.size)
-        if k and count.max() > 1:
-            bad = edge_ids[count > 1]
-            raise NonOrientableError(
-                f"level {tau:g}: {bad.size} crossed edges are the {what} of two segments (edges "
-                f"{first_indices(bad)}): the faces around them are not consistently oriented or the edge "
-                "is non-manifold; load the mesh through igl_slicer.intake.load_mesh to repair it"
-            )
+    # the crossed edges of every level: keys (level, edge id), ascending
+    n_edges = np.int64(len(mesh.edges))
+    keys, inv = np.unique(np.concatenate([tail, head]) + np.tile(level, 2) * n_edges, return_inverse=True)
+    ends = inv.reshape(2, k).T.astype(np.int64)  # rows of the per-edge arrays of all levels
+    edge_level = keys // n_edges
+    edge_ids = keys - edge_level * n_edges
+    twice = [np.bincount(ends[:, col], minlength=keys.size) > 1 for col in (0, 1)]
+    if twice[0].any() or twice[1].any():  # the first level with a problem, its tails first
+        first = int(edge_level[twice[0] | twice[1]].min())
+        col = 0 if twice[0][edge_level == first].any() else 1
+        bad = edge_ids[twice[col] & (edge_level == first)]
+        raise NonOrientableError(
+            f"level {taus[first]:g}: {bad.size} crossed edges are the {('tail', 'head')[col]} of two segments (edges "
+            f"{first_indices(bad)}): the faces around them are not consistently oriented or the edge "
+            "is non-manifold; load the mesh through igl_slicer.intake.load_mesh to repair it"
+        )
     E = mesh.edges[edge_ids]
     # the point is interpolated from the edge's geometrically lower end (Mesh.vertex_rank), so it
     # is the same bit for bit however the vertices are numbered
@@ -314,19 +365,24 @@ def _segments_of_faces(mesh: Mesh, f: np.ndarray, tau: float, faces: np.ndarray,
     lo_v = np.where(swap, E[:, 1], E[:, 0])
     hi_v = np.where(swap, E[:, 0], E[:, 1])
     fa, fb = f[lo_v], f[hi_v]
-    u = np.clip((tau - fa) / (fb - fa), 0.0, 1.0)  # fa != fb: the two ends lie on opposite sides
+    u = np.clip((taus[edge_level] - fa) / (fb - fa), 0.0, 1.0)  # fa != fb: the two ends lie on opposite sides
     P = (1.0 - u)[:, None] * mesh.V[lo_v] + u[:, None] * mesh.V[hi_v]
     t = np.where(swap, 1.0 - u, u)
     lengths = np.linalg.norm(P[ends[:, 1]] - P[ends[:, 0]], axis=1)
-    return Segments(
-        tau=tau,
-        edge_ids=edge_ids.astype(np.int64),
-        edge_t=t,
-        edge_points=P,
-        faces=faces.astype(np.int64),
-        ends=ends,
-        lengths=lengths,
-    )
+    edge_off = np.searchsorted(edge_level, np.arange(n_levels + 1))
+    out = []
+    for i in range(n_levels):
+        s, e = slice(seg_off[i], seg_off[i] + counts[i]), slice(edge_off[i], edge_off[i + 1])
+        out.append(Segments(
+            tau=float(taus[i]),
+            edge_ids=edge_ids[e],
+            edge_t=t[e],
+            edge_points=P[e],
+            faces=faces[s],
+            ends=ends[s] - edge_off[i],
+            lengths=lengths[s],
+        ))
+    return out
 
 
 # ==================================================================================== phases 2-3
@@ -335,9 +391,9 @@ def assemble(mesh: Mesh, segments: Segments, dedupe: bool = True) -> list[Polyli
 
     Each segment's head edge is the tail edge of the segment in the face across it, so the
     successor of every segment is known without geometry; a chain that ends on a boundary edge
-    (``edge_faces == -1``) is an open curve, every other component is a cycle. Components come
-    from :func:`scipy.sparse.csgraph.connected_components` and the order within each from list
-    ranking (pointer jumping), both vectorised.
+    (``edge_faces == -1``) is an open curve, every other component is a cycle. The successor map
+    is a set of chains and cycles: pointer jumping on it gives both the components and the order
+    within each (list ranking), vectorised (:func:`assemble_batch`).
 
     Deterministic order, from geometry only (the same for any numbering of vertices and faces):
     components by segment count (descending), then by the coordinates of their start point and of
@@ -360,112 +416,182 @@ def assemble(mesh: Mesh, segments: Segments, dedupe: bool = True) -> list[Polyli
     list of Polyline
         Closed polylines repeat their first point at the end.
     """
-    k = segments.n_segments
+    return assemble_batch(mesh, [segments], dedupe)[0]
+
+
+def assemble_batch(mesh: Mesh, segments: Sequence[Segments], dedupe: bool = True) -> list[list[Polyline]]:
+    """:func:`assemble` for several levels at once (they may come from different fields).
+
+    The levels' segments form one successor map, so the pointer jumping, the removal of repeated
+    points and the choice of the closed curves' starts run once for all of them; per level, the
+    result is that of :func:`assemble`, bit for bit.
+    """
+    n_levels = len(segments)
+    out: list[list[Polyline]] = [[] for _ in range(n_levels)]
+    counts = np.array([s.n_segments for s in segments], dtype=np.int64)
+    k = int(counts.sum())
     if k == 0:
-        return []
-    c = segments.edge_ids.size
-    tails, heads = segments.ends[:, 0], segments.ends[:, 1]
-    tail_seg = np.full(c, -1, dtype=np.int64)
-    tail_seg[tails] = np.arange(k)
-    head_seg = np.full(c, -1, dtype=np.int64)
-    head_seg[heads] = np.arange(k)
+        return out
+    n_edges = np.array([s.edge_ids.size for s in segments], dtype=np.int64)
+    level = np.repeat(np.arange(n_levels), counts)
+    ends = np.concatenate([s.ends for s in segments]) + np.repeat(_starts(n_edges), counts)[:, None]
+    edge_points = np.concatenate([s.edge_points for s in segments])
+    edge_ids = np.concatenate([s.edge_ids for s in segments])
+    seg_faces = np.concatenate([s.faces for s in segments])
+    tails, heads = ends[:, 0], ends[:, 1]
+    segs = np.arange(k)
+    tail_seg = np.full(edge_ids.size, -1, dtype=np.int64)
+    tail_seg[tails] = segs
+    head_seg = np.full(edge_ids.size, -1, dtype=np.int64)
+    head_seg[heads] = segs
     succ = tail_seg[heads]
     pred = head_seg[tails]
-    if segments.edge_ids[-1] >= len(mesh.edges) or segments.faces[-1] >= mesh.n_faces:
+    _check_links(mesh, segments, edge_ids, tails, heads, succ, pred)
+
+    # pointer jumping over the successor map, a chain's last segment pointing to itself: after r
+    # rounds, jump is 2^r segments ahead (or the chain's last), dist the steps to it, low the
+    # smallest segment on the way there and ahead the steps to that one
+    jump = np.where(succ >= 0, succ, segs)
+    dist = (succ >= 0).astype(np.int64)
+    low, ahead = segs, np.zeros(k, dtype=np.int64)
+    steps, longest = 1, int(counts.max())
+    while steps < longest:
+        low_there = low[jump]
+        smaller = low_there < low
+        low = np.where(smaller, low_there, low)
+        ahead = np.where(smaller, dist + ahead[jump], ahead)
+        dist = dist + dist[jump]
+        jump = jump[jump]
+        steps *= 2
+    in_chain = succ[jump] < 0  # else in a cycle, whose smallest segment is low
+    # components, ordered by their smallest segment (so level by level); the start of an open one
+    # is its chain head, that of a closed one its smallest segment (its point is chosen below)
+    chain_heads = np.flatnonzero(pred < 0)
+    cycle_mins = np.flatnonzero(~in_chain & (low == segs))
+    smallest = np.concatenate([low[chain_heads], cycle_mins])
+    by = np.argsort(smallest)
+    start = np.concatenate([chain_heads, cycle_mins])[by]
+    is_open = by < chain_heads.size
+    n_comp = start.size
+    comp_of = np.empty(k, dtype=np.int64)  # component of each chain's last segment and cycle's smallest
+    comp_of[np.where(is_open, jump[start], start)] = np.arange(n_comp)
+    label = comp_of[np.where(in_chain, jump, low)]
+    size = np.bincount(label, minlength=n_comp)
+    # position from the start: chains count back from their end, cycles on from their smallest
+    pos = np.where(in_chain, size[label] - 1 - dist, (size[label] - ahead) % size[label])
+
+    # the points of a component: the tail edge of its start, then the head edge of each segment
+    comp_seg = _starts(size)
+    seq = np.empty(k, dtype=np.int64)  # the segments in component order
+    seq[comp_seg[label] + pos] = segs
+    comp_pt = comp_seg + np.arange(n_comp)
+    idx = np.empty(k + n_comp, dtype=np.int64)  # rows of the per-edge arrays
+    idx[comp_pt] = tails[start]
+    idx[comp_pt[label[seq]] + 1 + pos[seq]] = heads[seq]
+    pts, eids = edge_points[idx], edge_ids[idx]
+    faces = seg_faces[seq]  # the face from each point to the next, the components' last points excepted
+    n_pts = size + 1
+    if dedupe:
+        # points equal to their predecessor go; each kept piece keeps the face it lies in; a run of
+        # equal points keeps its first edge id, except the last run, which keeps its last one
+        keep = np.ones(idx.size, dtype=bool)
+        keep[1:] = np.any(pts[1:] != pts[:-1], axis=1)
+        keep[comp_pt] = True
+        if not keep.all():
+            kept = np.flatnonzero(keep)
+            owner = np.repeat(np.arange(n_comp), n_pts)
+            last_eid = eids[comp_pt + size]
+            n_pts = np.bincount(owner[kept], minlength=n_comp)
+            pts, eids = pts[kept], eids[kept]
+            eids[_starts(n_pts) + n_pts - 1] = last_eid
+            keep[comp_pt] = False
+            later = np.flatnonzero(keep)  # kept points after their component's first
+            faces = faces[later - owner[later] - 1]
+    first_pt = _starts(n_pts)
+    first_face = first_pt - np.arange(n_comp)
+
+    # a closed curve of 3 points or more starts at its smallest point (_canonical_start): point j
+    # becomes its point (j + shift) mod m (m distinct points; the last repeats the first)
+    m = n_pts - 1
+    turn = np.flatnonzero(~is_open & (n_pts > 2))
+    if turn.size:
+        rows = _ranges(first_pt[turn], m[turn])
+        owner = np.repeat(turn, m[turn])
+        P = pts[rows]
+        N = pts[np.where(np.r_[owner[1:] != owner[:-1], True], rows - m[owner] + 1, rows + 1)]
+        order = np.lexsort((N[:, 2], N[:, 1], N[:, 0], P[:, 2], P[:, 1], P[:, 0], owner))
+        firsts = order[np.flatnonzero(np.r_[True, np.diff(owner[order]) != 0])]
+        shift = rows[firsts] - first_pt[owner[firsts]]
+        turn = turn[shift > 0]
+        shift = shift[shift > 0]
+    if turn.size:
+        s = np.zeros(n_comp, dtype=np.int64)
+        s[turn] = shift
+        rows = _ranges(first_pt[turn], m[turn] + 1)
+        owner = np.repeat(turn, m[turn] + 1)
+        src = first_pt[owner] + (rows - first_pt[owner] + s[owner]) % m[owner]
+        pts[rows], eids[rows] = pts[src], eids[src]
+        rows = _ranges(first_face[turn], m[turn])
+        owner = np.repeat(turn, m[turn])
+        faces[rows] = faces[first_face[owner] + (rows - first_face[owner] + s[owner]) % m[owner]]
+
+    # per level: segment count (descending), then start point, then the point after it
+    p0 = pts[first_pt]
+    p1 = pts[np.where(~is_open & (n_pts > 1), first_pt + 1, first_pt + n_pts - 1)]
+    comp_level = level[start]
+    order = np.lexsort((p1[:, 2], p1[:, 1], p1[:, 0], p0[:, 2], p0[:, 1], p0[:, 0], -size, comp_level))
+    for c in order.tolist():
+        polys = out[comp_level[c]]
+        a, b = first_pt[c], first_pt[c] + n_pts[c]
+        fa = first_face[c]
+        polys.append(Polyline(pts[a:b], bool(not is_open[c]), len(polys), eids[a:b], faces[fa : fa + n_pts[c] - 1]))
+    return out
+
+
+def _check_links(mesh: Mesh, segments: Sequence[Segments], edge_ids, tails, heads, succ, pred) -> None:
+    """Raise :class:`FieldError` for the first level whose segments were not extracted from ``mesh``.
+
+    Per level, as :func:`assemble` checks it: its edges and faces must exist in the mesh, and a
+    segment without a successor (predecessor) must end (start) on a boundary edge.
+    """
+    n_levels = len(segments)
+    counts = np.array([s.n_segments for s in segments], dtype=np.int64)
+    level = np.repeat(np.arange(n_levels), counts)
+    outside = np.array([s.n_segments > 0 and (s.edge_ids[-1] >= len(mesh.edges) or s.faces[-1] >= mesh.n_faces)
+                        for s in segments], dtype=bool)
+    known = edge_ids < len(mesh.edges)  # the levels with unknown edges are reported as such
+    on_boundary = np.ones(edge_ids.size, dtype=bool)
+    on_boundary[known] = mesh.edge_faces[edge_ids[known], 1] < 0
+    dangling = ((succ < 0) & ~on_boundary[heads]) | ((pred < 0) & ~on_boundary[tails])
+    wrong = outside | (np.bincount(level[dangling], minlength=n_levels) > 0)
+    if not wrong.any():
+        return
+    i = int(np.argmax(wrong))
+    s = segments[i]
+    if outside[i]:
         raise FieldError(
-            f"level {segments.tau:g}: the segments use edge {int(segments.edge_ids[-1])} and face "
-            f"{int(segments.faces[-1])} but the mesh has {len(mesh.edges)} edges and {mesh.n_faces} faces: "
+            f"level {s.tau:g}: the segments use edge {int(s.edge_ids[-1])} and face "
+            f"{int(s.faces[-1])} but the mesh has {len(mesh.edges)} edges and {mesh.n_faces} faces: "
             "they were not extracted from this mesh; pass the Segments that extract_segments returned for it"
         )
-    on_boundary = mesh.edge_faces[segments.edge_ids, 1] < 0
-    dangling = ((succ < 0) & ~on_boundary[heads]) | ((pred < 0) & ~on_boundary[tails])
-    if dangling.any():
-        raise FieldError(
-            f"level {segments.tau:g}: {int(dangling.sum())} segments end on interior edges (faces "
-            f"{first_indices(segments.faces[dangling])}): these segments were not extracted from this mesh; "
-            "pass the Segments that extract_segments returned for the same mesh"
-        )
-
-    has = np.flatnonzero(succ >= 0)
-    G = sp.csr_matrix((np.ones(has.size, dtype=np.int8), (has, succ[has])), shape=(k, k))
-    n_comp, label = connected_components(G, directed=True, connection="weak")
-    size = np.bincount(label, minlength=n_comp)
-    is_open = np.zeros(n_comp, dtype=bool)
-    is_open[label[succ < 0]] = True
-
-    # start: the chain head of an open component, any segment of a closed one (its start is
-    # chosen by geometry below)
-    key = np.where(pred < 0, -1, 0)
-    by = np.lexsort((key, label))
-    first = by[np.r_[0, np.flatnonzero(np.diff(label[by])) + 1]]
-    start = np.empty(n_comp, dtype=np.int64)
-    start[label[first]] = first
-
-    # cut every cycle before its start, then rank by pointer jumping (distance to chain end)
-    nxt = succ.copy()
-    closed_c = np.flatnonzero(~is_open)
-    nxt[pred[start[closed_c]]] = -1
-    dist = (nxt >= 0).astype(np.int64)
-    live = np.flatnonzero(nxt >= 0)
-    while live.size:
-        dist[live] += dist[nxt[live]]
-        nxt[live] = nxt[nxt[live]]
-        live = live[nxt[live] >= 0]
-    pos = size[label] - 1 - dist
-
-    seq = np.lexsort((pos, label))
-    bounds = np.r_[0, np.cumsum(size)]
-
-    built, keys = [], []
-    for c in range(n_comp):
-        s = seq[bounds[c] : bounds[c + 1]]
-        idx = np.r_[tails[s[0]], heads[s]]
-        pts = segments.edge_points[idx]
-        eids = segments.edge_ids[idx]
-        fcs = segments.faces[s]
-        if dedupe:
-            pts, eids, fcs = _dedupe(pts, eids, fcs)
-        closed = bool(not is_open[c])
-        if closed and pts.shape[0] > 2:
-            pts, eids, fcs = _rotate_closed(pts, eids, fcs, _canonical_start(pts[:-1]))
-        second = pts[1] if closed and pts.shape[0] > 1 else pts[-1]
-        built.append((pts, closed, eids, fcs))
-        keys.append((-int(size[c]), *pts[0].tolist(), *second.tolist()))
-    order = sorted(range(n_comp), key=keys.__getitem__)
-    return [Polyline(built[c][0], built[c][1], r, built[c][2], built[c][3]) for r, c in enumerate(order)]
+    bad = dangling[level == i]
+    raise FieldError(
+        f"level {s.tau:g}: {int(bad.sum())} segments end on interior edges (faces "
+        f"{first_indices(s.faces[bad])}): these segments were not extracted from this mesh; "
+        "pass the Segments that extract_segments returned for the same mesh"
+    )
 
 
-def _canonical_start(P: np.ndarray) -> int:
-    """Start of a closed curve with distinct points ``P`` (m, 3): its lexicographically smallest
-    point in ``(x, y, z)``; if the curve visits that point twice, the visit whose next point is
-    smaller."""
-    N = np.roll(P, -1, axis=0)
-    return int(np.lexsort((N[:, 2], N[:, 1], N[:, 0], P[:, 2], P[:, 1], P[:, 0]))[0])
+def _starts(counts: np.ndarray) -> np.ndarray:
+    """Where each of consecutive runs of ``counts`` items starts: the exclusive cumulative sum."""
+    return np.cumsum(counts) - counts
 
 
-def _rotate_closed(pts: np.ndarray, eids: np.ndarray, faces: np.ndarray, i: int):
-    """A closed polyline (first point repeated at the end) restarted at its point ``i``."""
-    if i == 0:
-        return pts, eids, faces
-    P = np.roll(pts[:-1], -i, axis=0)
-    E = np.roll(eids[:-1], -i)
-    return np.vstack([P, P[:1]]), np.r_[E, E[:1]], np.roll(faces, -i)
-
-
-def _dedupe(pts: np.ndarray, eids: np.ndarray, faces: np.ndarray):
-    """Drop points equal to their predecessor; each kept piece keeps the face it lies in.
-
-    A run of equal points keeps its first edge id, except the last run, which keeps its last
-    one: an open polyline then still starts and ends on its boundary edges, and a closed one
-    ends on the edge it starts on.
-    """
-    keep = np.r_[True, np.any(pts[1:] != pts[:-1], axis=1)]
-    if keep.all():
-        return pts, eids, faces
-    K = np.flatnonzero(keep)
-    kept_eids = eids[K]
-    kept_eids[-1] = eids[-1]
-    return pts[K], kept_eids, faces[K[1:] - 1]
+def _ranges(starts: np.ndarray, lengths: np.ndarray) -> np.ndarray:
+    """The concatenated ``arange(start, start + length)`` of every (start, length) pair."""
+    lengths = np.asarray(lengths, dtype=np.int64)
+    base = np.repeat(np.asarray(starts, dtype=np.int64) - _starts(lengths), lengths)
+    return base + np.arange(int(lengths.sum()))
 
 
 def assemble_soup(points_a, points_b, eps_round: float = EPS_ROUND, k_theta: float = K_THETA) -> list[Polyline]:
@@ -1056,13 +1182,22 @@ def level_polylines(
         segments = extractor.extract(tau)
     else:
         segments = extract_segments(mesh, f, tau)
-    polys = assemble(mesh, segments)
+    return segments, kept_polylines(mesh, [segments], config)[0]
+
+
+def kept_polylines(mesh: Mesh, segments: Sequence[Segments], config: CurvesConfig | None = None) -> list[list[Polyline]]:
+    """Phases 2-4 for several levels (of any fields): per level, the polylines of :func:`assemble`
+    that pass eq. 41, in its order (assembled together, :func:`assemble_batch`)."""
+    config = config if config is not None else CurvesConfig()
     eps = mesh.to_units(config.min_length_mm)
-    kept = [p for p in polys if passes_filters(p, config.min_points, eps)]
-    if len(kept) < len(polys):
-        dropped = len(polys) - len(kept)
-        log.debug("level %g: %d of %d components below eq. 41 thresholds", segments.tau, dropped, len(polys))
-    return segments, kept
+    out = []
+    for seg, polys in zip(segments, assemble_batch(mesh, segments)):
+        kept = [p for p in polys if passes_filters(p, config.min_points, eps)]
+        if len(kept) < len(polys):
+            dropped = len(polys) - len(kept)
+            log.debug("level %g: %d of %d components below eq. 41 thresholds", seg.tau, dropped, len(polys))
+        out.append(kept)
+    return out
 
 
 def length_weighted_gradient(segments: Segments, face_gradient_norm) -> float:

@@ -15,6 +15,7 @@ from igl_slicer.curves import (
     SegmentExtractor,
     SurfaceProjector,
     assemble,
+    assemble_batch,
     assemble_soup,
     curves_at_level,
     extract_segments,
@@ -177,6 +178,81 @@ def test_extractor_matches_one_off_extraction():
         for name in ("edge_ids", "edge_t", "edge_points", "faces", "ends", "lengths"):
             assert np.array_equal(getattr(a, name), getattr(b, name)), (tau, name)
             assert np.array_equal(getattr(a, name), getattr(c, name)), (tau, name)
+
+
+def _same_segments(a, b):
+    assert a.tau == b.tau
+    for name in ("edge_ids", "edge_t", "edge_points", "faces", "ends", "lengths"):
+        x, y = getattr(a, name), getattr(b, name)
+        assert x.dtype == y.dtype and x.shape == y.shape and x.tobytes() == y.tobytes(), name
+
+
+def _same_polylines(A, B):
+    assert len(A) == len(B)
+    for p, q in zip(A, B):
+        assert (p.closed, p.component) == (q.closed, q.component)
+        for name in ("points", "edge_ids", "faces"):
+            x, y = getattr(p, name), getattr(q, name)
+            assert x.dtype == y.dtype and x.shape == y.shape and x.tobytes() == y.tobytes(), name
+
+
+def _walk(mesh, seg):
+    """The components of a level by walking the successor map segment by segment (reference)."""
+    tail_of = {int(e): s for s, e in enumerate(seg.ends[:, 0])}
+    succ = [tail_of.get(int(e), -1) for e in seg.ends[:, 1]]
+    pred = {t: s for s, t in enumerate(succ) if t >= 0}
+    seen, comps = set(), []
+    for s0 in range(seg.n_segments):
+        if s0 in seen:
+            continue
+        s = s0
+        while s in pred and pred[s] != s0:  # back to the chain head, or once round the cycle
+            s = pred[s]
+        closed = s in pred
+        start = s0 if closed else s  # a cycle starts at its smallest segment: s0
+        comp = [start]
+        while succ[comp[-1]] >= 0 and succ[comp[-1]] != start:
+            comp.append(succ[comp[-1]])
+        seen.update(comp)
+        comps.append((closed, comp))
+    return comps
+
+
+@pytest.mark.parametrize("which", ["cylinder", "quantised", "grid"])
+def test_batched_extraction_and_assembly_equal_the_level_by_level_ones(which):
+    rng = np.random.default_rng(5)
+    if which == "grid":
+        V, F = grid(25, 25, height=lambda x, y: 0.3 * (x**2 - y**2), flip_seed=1)
+        mesh = Mesh(V, F)
+        f = np.round(4 * (np.sin(3 * V[:, 0]) + np.cos(2 * V[:, 1])), 0) / 4  # plateaus, saddles, open curves
+    else:
+        V, F = cylinder(24, 9, wave=0.05)
+        mesh = Mesh(V, F)
+        f = V[:, 2] + 0.2 * V[:, 0] if which == "cylinder" else np.round(V[:, 2] * 8) / 8
+    # levels through vertices, the terminal levels, levels outside the range, repeats, any order
+    taus = np.r_[f[rng.integers(0, len(f), 6)], f.min(), f.max(), rng.uniform(f.min(), f.max(), 5), -5.0, 5.0, f[0]]
+    rng.shuffle(taus)
+    single = [extract_segments(mesh, f, t) for t in taus]
+    for a, b in zip(single, extract_segments_batch(mesh, f, taus)):
+        _same_segments(a, b)
+    crossed = np.unique(np.concatenate([s.faces for s in single]))
+    hint = np.union1d(crossed, rng.choice(mesh.n_faces, 20, replace=False))  # a superset of the crossed faces
+    for a, b in zip(single, extract_segments_batch(mesh, f, taus, faces=hint)):
+        _same_segments(a, b)
+    for dedupe in (True, False):
+        for A, B in zip([assemble(mesh, s, dedupe) for s in single], assemble_batch(mesh, single, dedupe)):
+            _same_polylines(A, B)
+    # the points of each component are those of a plain walk of the successor map
+    for seg in single:
+        polys = assemble(mesh, seg, dedupe=False)
+        comps = _walk(mesh, seg)
+        assert len(polys) == len(comps)
+        got = sorted((p.closed, np.sort(p.faces).tolist()) for p in polys)
+        assert got == sorted((c, np.sort(seg.faces[s]).tolist()) for c, s in comps)
+        for p in polys:
+            if not p.closed:  # an open curve starts at its chain's tail, in chain order
+                ((_, s),) = [(c, s) for c, s in comps if not c and seg.faces[s[0]] == p.faces[0]]
+                assert np.array_equal(p.faces, seg.faces[s])
 
 
 def test_levels_outside_the_range_are_empty(cyl):
