@@ -42,7 +42,7 @@ Placement (dyadic, so that finer levels nest in coarser ones)
       "intermediate levels"; measured worse on the trusses, better on coarse meshes
       (benchmarks/results/partial_layers.md).
 
-    The curves come from the existing curve machinery through an ``extract([(values, levels, screen), ...])``
+    The curves come from the existing curve machinery through an ``extract([(values, levels, screen[, faces]), ...])``
     callable that the caller passes (the stage does not import :mod:`igl_slicer.curves`).
 
 Clipping
@@ -418,6 +418,9 @@ def gap_interpolant(
     it); every other vertex gets -1 below and 2 above. The iso-curve ``u = phi`` lies at the
     fraction ``phi`` of the local distance from the lower layer to the upper one. ``distances``
     (:class:`LayerDistances`) keeps the vertex distances for other gaps of the same layers.
+
+    A level ``0 < phi < 1`` crosses only faces on which ``f`` meets ``[tau_lo, tau_up]``: on a
+    face below the band every vertex has ``u <= 0``, on one above it ``u >= 1``.
     """
     f = np.asarray(f, dtype=np.float64)
     t0, t1 = lower.level, upper.level
@@ -464,12 +467,13 @@ def partial_layers(
         Target layer height, mesh units.
     config : PartialConfig
     extract : callable
-        ``extract([(values, levels, screen), ...]) -> per request, per level, the finished
+        ``extract([(values, levels, screen[, faces]), ...]) -> per request, per level, the finished
         curves``: iso-curves of per-vertex ``values``, keeping only the raw polylines that
-        ``screen([points, ...]) -> [bool]`` accepts (None: all); the slicer passes the curve stage and finishes every
+        ``screen([points, ...]) -> [bool]`` accepts (None: all); ``faces`` (ascending), when
+        given, holds every face the levels cross. The slicer passes the curve stage and finishes every
         kept polyline in one batch. The requests are, per candidate gap and depth d, ``f`` and the
-        gap's field levels of that depth (``placement = "field"``) or its :func:`gap_interpolant`
-        and the fractions (``"distance"``), screened for a point where the gap exceeds
+        gap's field levels of that depth (``placement = "field"``) or its :func:`gap_interpolant`,
+        the fractions and the faces on which ``f`` meets the gap (``"distance"``), screened for a point where the gap exceeds
         :data:`SCREEN_MARGIN` ``* threshold(d)`` (a level of depth d is kept only where the gap
         exceeds ``threshold(d)``, so about half the finishing work is saved); hole filling asks
         for the field level of each hole, screened for polylines within 2 h of it.
@@ -491,13 +495,20 @@ def partial_layers(
     # raw polylines without a point where the gap needs their level (a level of depth d is needed
     # where the gap exceeds threshold(d)) are not finished; one request per gap and depth
     requests, where = [], []
+    if placement == "distance":
+        face_lo, face_hi = _face_ranges(mesh, f)
     for i, g in enumerate(plans):
-        values = f if placement == "field" else gap_interpolant(mesh, f, full_layers[g.gap], full_layers[g.gap + 1], dist)
+        lower, upper = full_layers[g.gap], full_layers[g.gap + 1]
+        if placement == "field":
+            values, faces = f, ()
+        else:  # the interpolant's levels in (0, 1) cross only faces on which f meets the gap
+            values = gap_interpolant(mesh, f, lower, upper, dist)
+            faces = (np.flatnonzero((face_lo <= upper.level) & (face_hi >= lower.level)),)
         for d in range(1, g.depth + 1):
             at = [j for j, phi in enumerate(g.fractions) if depth_of(phi) == d]
             levels = [g.levels[j] if placement == "field" else float(g.fractions[j]) for j in at]
             limit = SCREEN_MARGIN * threshold(d, h, config.h_max, config.h_split)
-            requests.append((values, levels, _screen(full_layers[g.gap], full_layers[g.gap + 1], limit, dist)))
+            requests.append((values, levels, _screen(lower, upper, limit, dist), *faces))
             where.append((i, at))
     per_gap = [[()] * len(g.fractions) for g in plans]
     for (i, at), level_curves in zip(where, extract(requests)):
@@ -589,6 +600,13 @@ def _fill_holes(mesh, f, full_layers, plans, stacks, h, config, extract, min_len
         added += fresh
         log.debug("hole filling: %d of %d holes got a curve", fresh, len(todo))
     return added
+
+
+def _face_ranges(mesh: Mesh, f: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(m,) smallest and largest value of ``f`` on each face."""
+    fF = f[mesh.F]
+    return (np.minimum(np.minimum(fF[:, 0], fF[:, 1]), fF[:, 2]),
+            np.maximum(np.maximum(fF[:, 0], fF[:, 1]), fF[:, 2]))
 
 
 def _faces_at(mesh: Mesh, vertices: np.ndarray) -> np.ndarray:

@@ -33,7 +33,15 @@ import numpy as np
 from .boundaries import Boundaries, classify_boundaries
 from .config import CurvesConfig, SliceConfig
 from .critical import CriticalPoints, find_critical_points
-from .curves import SegmentExtractor, SurfaceProjector, finish_polylines, length_weighted_gradient, level_polylines
+from .curves import (
+    SegmentExtractor,
+    SurfaceProjector,
+    extract_segments_batch,
+    finish_polylines,
+    kept_polylines,
+    length_weighted_gradient,
+    level_polylines,
+)
 from .field import ScalarField, build_field
 from .geodesics import make_solver
 from .intake import REPAIR_KEYS, load_mesh
@@ -353,13 +361,32 @@ class Slicer:
         t = time.perf_counter()
 
         def extract(requests):
-            # requests: [(per-vertex values, levels, screen)]; the raw polylines that pass screen
-            # ([points] -> [bool] over all the request's polylines; None keeps all) are finished
-            # in one batch
+            # requests: [(per-vertex values, levels, screen[, faces])]. The levels of requests that
+            # share their values (and faces: ascending, holding every face the levels cross) are
+            # extracted together, all of them assembled together; the raw polylines that pass
+            # screen ([points] -> [bool] over all the request's polylines; None keeps all) are
+            # finished in one batch
+            sizes = [len(r[1]) for r in requests]
+            first = np.cumsum([0] + sizes).tolist()
+            segments: list = [None] * first[-1]
+            shared: dict = {}  # (id(values), id(faces)) -> the requests that share them
+            for i, (values, _, _, *faces) in enumerate(requests):
+                shared.setdefault((id(values), id(faces[0]) if faces else None), []).append(i)
+            for group in shared.values():
+                values, _, _, *faces = requests[group[0]]
+                taus = [tau for i in group for tau in requests[i][1]]
+                if values is fld.values:  # the field's own levels: its face sort
+                    got = [extractor.extract(tau) for tau in taus]
+                else:
+                    got = extract_segments_batch(mesh, values, taus, faces[0] if faces else None)
+                at = 0
+                for i in group:
+                    segments[first[i] : first[i + 1]] = got[at : at + sizes[i]]
+                    at += sizes[i]
+            kept = kept_polylines(mesh, segments, config.curves)
             per_level = []
-            for values, taus, screen in requests:
-                ex = extractor if values is fld.values else None  # a few levels of another field: no face sort
-                polys = [level_polylines(mesh, values, tau, config.curves, ex)[1] for tau in taus]
+            for (_, _, screen, *_), a, b in zip(requests, first, first[1:]):
+                polys = kept[a:b]
                 flat = [p for ps in polys for p in ps]
                 ok = iter(screen([p.points for p in flat]) if screen is not None and flat else [True] * len(flat))
                 per_level.append([[p for p in ps if next(ok)] for ps in polys])

@@ -10,6 +10,7 @@ import pytest
 from igl_slicer import examples
 from igl_slicer.cli import _common
 from igl_slicer.config import PartialConfig, SliceConfig
+from igl_slicer.curves import extract_segments
 from igl_slicer.errors import ConfigError
 from igl_slicer.mesh import Mesh
 from igl_slicer.metrics import effective_layer_height
@@ -215,3 +216,15 @@ def test_shared_layer_distances_change_no_plan_or_interpolant(ladder_runs):
     for g in plans:
         lower, upper = layers[g.gap], layers[g.gap + 1]
         assert np.array_equal(gap_interpolant(mesh, f, lower, upper, dist), gap_interpolant(mesh, f, lower, upper))
+
+
+def test_interpolant_levels_cross_only_faces_where_the_field_meets_the_gap(ladder_runs):
+    _, off, _, _ = ladder_runs
+    mesh, layers, f = off.mesh, off.layers, off.field.values
+    fF = f[mesh.F]
+    for k in range(len(layers) - 1):
+        lower, upper = layers[k], layers[k + 1]
+        u = gap_interpolant(mesh, f, lower, upper)
+        meets = (fF.min(axis=1) <= upper.level) & (fF.max(axis=1) >= lower.level)
+        for phi in (1e-9, 0.125, 0.5, 0.875, 1 - 1e-9):
+            assert meets[extract_segments(mesh, u, phi).faces].all()
