@@ -331,7 +331,10 @@ def _segments_of_levels(mesh: Mesh, f: np.ndarray, taus, strict, faces) -> list[
     level = np.repeat(np.arange(n_levels), counts)  # the level of each segment
     fv = f[mesh.F[faces]]
     tau_s = taus[level][:, None]
-    up = np.where(strict[level][:, None], fv > tau_s, fv >= tau_s)
+    if strict.all() or not strict.any():  # one side rule for all (always so for one level)
+        up = fv > tau_s if strict[0] else fv >= tau_s
+    else:
+        up = np.where(strict[level][:, None], fv > tau_s, fv >= tau_s)
     lone_up = up.sum(axis=1) == 1  # the lone vertex is above (else: it is the one below)
     lone = np.where(lone_up, np.argmax(up, axis=1), np.argmin(up, axis=1))
     FE = mesh.face_edges[faces]
@@ -343,9 +346,13 @@ def _segments_of_levels(mesh: Mesh, f: np.ndarray, taus, strict, faces) -> list[
     head = np.where(lone_up, out_e, in_e)
     # the crossed edges of every level: keys (level, edge id), ascending
     n_edges = np.int64(len(mesh.edges))
-    keys, inv = np.unique(np.concatenate([tail, head]) + np.tile(level, 2) * n_edges, return_inverse=True)
+    if n_levels == 1:  # the keys are the edge ids (the call per TAGAS level: kept lean)
+        keys, inv = np.unique(np.concatenate([tail, head]), return_inverse=True)
+        edge_level = np.zeros(keys.size, dtype=np.int64)
+    else:
+        keys, inv = np.unique(np.concatenate([tail, head]) + np.tile(level, 2) * n_edges, return_inverse=True)
+        edge_level = keys // n_edges
     ends = inv.reshape(2, k).T.astype(np.int64)  # rows of the per-edge arrays of all levels
-    edge_level = keys // n_edges
     edge_ids = keys - edge_level * n_edges
     twice = [np.bincount(ends[:, col], minlength=keys.size) > 1 for col in (0, 1)]
     if twice[0].any() or twice[1].any():  # the first level with a problem, its tails first
