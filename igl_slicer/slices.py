@@ -126,9 +126,8 @@ def slices_json(slices: Slices) -> bytes:
 
 
 _COMPACT = (",", ":")
-#: trailing zeros of a number in a row list, and a decimal point left bare by their removal
-_TRAILING_ZEROS = re.compile(r"0+(?=[,\]])")
-_BARE_POINT = re.compile(r"\.(?=[,\]])")
+#: printf formats by number of decimals (index 0: ``%r``, the exponent form of tiny values)
+_FORMATS = np.array(["%r"] + [f"%.{i}f" for i in range(1, 18)], dtype=object)
 
 
 def _layer_json(layer: Layer, d: int) -> str:
@@ -154,23 +153,31 @@ def _rows_json(A: np.ndarray, d: int) -> str:
     ``x = np.round(a, d)`` with ``1 <= d`` and ``|x| * 10**d < 1e15`` that decimal is ``k / 10**d``
     (``k`` the rounded integer) with its trailing zeros removed: ``x`` is the double nearest to
     ``k / 10**d``, and any shorter decimal lies at least ``10**-d`` away from it, more than a unit
-    in the last place of ``x``. ``"%.{d}f"`` prints exactly ``k / 10**d``; ``repr`` uses that
-    positional form for zero and ``1e-4 <= |x| < 1e16``, so the few non-zero values below 1e-4 are
-    written with ``%r`` (their exponents, -5 to -d, end in no zero the trailing-zero removal could
-    take while d <= 9). Other arrays (huge values, ``d = 0``, tiny values with d >= 10, non-finite
-    values) go through :mod:`json` itself.
+    in the last place of ``x``. So each number is printed with ``"%.{e}f"``, ``e`` the decimals of
+    ``k / 10**d`` without its trailing zeros (at least one: ``3.0``); ``repr`` uses that positional
+    form for zero and ``1e-4 <= |x| < 1e16``, and the few non-zero values below 1e-4 are written
+    with ``%r``. Other arrays (empty, huge values, ``d = 0``, non-finite values) go through
+    :mod:`json` itself.
     """
     X = np.round(A, d)
     mag = np.abs(X)
-    tiny = (mag < 1e-4) & (mag > 0)
-    if X.ndim != 2 or d < 1 or not np.all(mag * 10.0**d < 1e15) or (d >= 10 and tiny.any()):
+    if X.ndim != 2 or X.size == 0 or d < 1 or not np.all(mag * 10.0**d < 1e15):
         return json.dumps(X.tolist(), separators=_COMPACT, allow_nan=False)  # also rejects NaN, inf
-    fixed = f"%.{d}f"
-    rows = ["[" + ",".join([fixed] * X.shape[1]) + "]"] * X.shape[0]
-    for i in np.flatnonzero(tiny.any(axis=1)).tolist():  # rows with a value written in exponent form
-        rows[i] = "[" + ",".join(["%r" if t else fixed for t in tiny[i].tolist()]) + "]"
-    text = "[" + ",".join(rows) % tuple(X.ravel().tolist()) + "]"
-    return _BARE_POINT.sub(".0", _TRAILING_ZEROS.sub("", text))
+    k = np.rint(mag * 10.0**d).astype(np.int64)  # exact: the rounding recovers the integer
+    decimals = np.full(X.shape, d, dtype=np.int64)
+    for _ in range(d - 1):  # strip trailing zeros, keeping one decimal
+        zero = (k % 10 == 0) & (decimals > 1)
+        if not zero.any():
+            break
+        k[zero] //= 10
+        decimals[zero] -= 1
+    decimals[(mag < 1e-4) & (mag > 0)] = 0  # exponent form
+    cells = np.empty(X.shape + (2,), dtype=object)
+    cells[..., 0] = _FORMATS[decimals]
+    cells[..., 1] = ","
+    cells[:, -1, 1] = "],["
+    cells[-1, -1, 1] = "]]"
+    return ("[[" + "".join(cells.ravel().tolist())) % tuple(X.ravel().tolist())
 
 
 def as_written(slices: Slices) -> Slices:
