@@ -233,12 +233,19 @@ class Mesh:
     # ----------------------------------------------------------------- global topology
     @cached_property
     def boundary_loops(self) -> list[np.ndarray]:
-        """Every boundary loop as an ordered int64 array of vertex indices (libigl)."""
-        loops = igl.boundary_loop_all(self.F)
-        out = [np.asarray(loop, dtype=np.int64) for loop in loops]
-        for loop in out:
+        """Every boundary loop as an ordered int64 array of vertex indices.
+
+        ``igl.boundary_loop_all``'s loops: each starts at its smallest vertex index and runs along
+        the faces' orientation, the loops ordered by that start. On a manifold boundary they are
+        the cycles of the boundary half-edges, found here from :attr:`edge_faces` (no second
+        adjacency build); libigl itself walks any other boundary.
+        """
+        loops = _boundary_cycles(self.F, self.face_edges, self.edge_faces, self.n_vertices)
+        if loops is None:
+            loops = [np.asarray(loop, dtype=np.int64) for loop in igl.boundary_loop_all(self.F)]
+        for loop in loops:
             loop.setflags(write=False)
-        return out
+        return loops
 
     @cached_property
     def boundary_vertices(self) -> np.ndarray:
@@ -315,3 +322,42 @@ class Mesh:
             f"Mesh({self.name!r}, V={self.n_vertices}, F={self.n_faces}, units={self.units!r}, "
             f"loops={len(self.boundary_loops)}, genus={self.genus})"
         )
+
+
+def _boundary_cycles(F: np.ndarray, face_edges: np.ndarray, edge_faces: np.ndarray, n: int) -> list[np.ndarray] | None:
+    """The boundary loops of a surface whose boundary vertices each have one boundary edge out and
+    one in (``None`` otherwise, or if an edge has more than two faces): the cycles of ``v -> w``
+    over the boundary half-edges ``(v, w)`` of ``F``, each from its smallest vertex, ordered by it."""
+    if F.size == 0:
+        return []
+    if np.bincount(face_edges.reshape(-1), minlength=len(edge_faces)).max() > 2:
+        return None
+    on = edge_faces[face_edges, 1] < 0  # (m, 3): half-edge F[f, k] -> F[f, k+1] is a boundary edge
+    src, dst = F[on], F[:, [1, 2, 0]][on]
+    if src.size == 0:
+        return []
+    if np.bincount(src, minlength=n).max() > 1 or np.bincount(dst, minlength=n).max() > 1:
+        return None
+    B = np.sort(src)  # the boundary vertices, ascending; each is the tail of one half-edge
+    nxt = np.empty(B.size, dtype=np.int64)
+    nxt[np.searchsorted(B, src)] = np.searchsorted(B, dst)
+    # every cycle's smallest member (pointer doubling), then the cycles cut before it and ranked
+    label, jump = np.arange(B.size), nxt.copy()
+    for _ in range(int(B.size).bit_length()):
+        label = np.minimum(label, label[jump])
+        jump = jump[jump]
+    start = label == np.arange(B.size)
+    prev = np.empty_like(nxt)
+    prev[nxt] = np.arange(B.size)
+    step = nxt.copy()
+    step[prev[start]] = -1  # the chain of a cycle ends at the member before its start
+    rest = (step >= 0).astype(np.int64)  # members after each one, to the chain's end
+    live = np.flatnonzero(step >= 0)
+    while live.size:
+        rest[live] += rest[step[live]]
+        step[live] = step[step[live]]
+        live = live[step[live] >= 0]
+    order = np.lexsort((-rest, label))  # by cycle (its start ascending), then along it
+    ends = np.flatnonzero(np.diff(label[order])) + 1
+    return [B[part] for part in np.split(order, ends)]
+

@@ -73,3 +73,58 @@ def test_axis_vector():
 def test_bad_shapes():
     with pytest.raises(MeshFormatError, match=r"\(n,3\)"):
         Mesh(np.zeros((4, 2)), np.zeros((2, 3), dtype=int))
+
+
+# --------------------------------------------------------------------------- boundary loops
+def _libigl_loops(F):
+    return [np.asarray(loop, dtype=np.int64) for loop in igl.boundary_loop_all(F)]
+
+
+@pytest.fixture(scope="module")
+def holed_shapes():
+    from igl_slicer.examples import t_pipe, truss_segment, tube
+
+    return [tube(), t_pipe(), truss_segment(genus=2, seed=0, target_vertices=4000)]
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_boundary_loops_are_libigls(holed_shapes, seed):
+    """The loops from the edge map are libigl's: same loops, same order, same start and direction,
+    under any numbering, with holes punched in (manifold ones from the edge map, bow-tie vertices
+    through libigl)."""
+    rng = np.random.default_rng(seed)
+    shape = holed_shapes[seed % 3]
+    V, F = shape.V, np.asarray(shape.F, dtype=np.int64)
+    perm = rng.permutation(len(V))
+    inv = np.empty_like(perm)
+    inv[perm] = np.arange(len(V))
+    V, F = V[perm], np.roll(inv[F][rng.permutation(len(F))], int(rng.integers(3)), axis=1)
+    F = F[rng.random(len(F)) > 0.002 * seed]  # a few faces removed: holes, some with bow-tie corners
+    loops = Mesh(V, F).boundary_loops
+    assert len(loops) == len(_libigl_loops(F))
+    for mine, theirs in zip(loops, _libigl_loops(F)):
+        np.testing.assert_array_equal(mine, theirs)
+        assert not mine.flags.writeable
+
+
+def test_boundary_loops_of_a_closed_surface_and_of_a_bow_tie():
+    V = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]], dtype=float)
+    tet = np.array([[0, 2, 1], [0, 1, 3], [1, 2, 3], [0, 3, 2]])
+    assert Mesh(V, tet).boundary_loops == []
+    # two triangles sharing only vertex 0: one boundary vertex with two edges out (libigl's walk)
+    V = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [-1, 0, 0], [-1, -1, 0]], dtype=float)
+    F = np.array([[0, 1, 2], [0, 3, 4]])
+    loops = Mesh(V, F).boundary_loops
+    assert [loop.tolist() for loop in loops] == [loop.tolist() for loop in _libigl_loops(F)]
+
+
+def test_boundary_loops_of_a_manifold_hole_come_from_the_edge_map(holed_shapes):
+    from igl_slicer.mesh import _boundary_cycles
+
+    shape = holed_shapes[2]
+    F = np.delete(np.asarray(shape.F, dtype=np.int64), [100, 2000], axis=0)  # two separate triangle holes
+    m = Mesh(shape.V, F)
+    cycles = _boundary_cycles(m.F, m.face_edges, m.edge_faces, m.n_vertices)
+    assert cycles is not None and len(cycles) == len(_libigl_loops(F)) == len(Mesh(shape.V, shape.F).boundary_loops) + 2
+    for mine, theirs in zip(m.boundary_loops, _libigl_loops(F)):
+        np.testing.assert_array_equal(mine, theirs)
