@@ -111,7 +111,7 @@ def _header(slices: Slices) -> dict:
 def slices_json(slices: Slices) -> bytes:
     """The bytes of the slices file of ``slices`` (compact JSON, never ``NaN``/``Infinity``).
 
-    The same text as ``json.dumps(slices_to_dict(slices), separators=(",", ":"))``, written
+    The same text as :mod:`json` writes for :func:`slices_to_dict` (compact separators), written
     without the nested lists: the header and the scalars go through :mod:`json`, the point and
     normal arrays through :func:`_rows_json`.
     """
@@ -139,7 +139,7 @@ def _layer_json(layer: Layer, d: int) -> str:
     curves = ",".join(
         f'{{"closed":{dump(c.closed)},"component":{dump(c.component)},'
         f'"points":{_rows_json(c.points, d)},"normals":{_rows_json(c.normals, NORMAL_DECIMALS)}'
-        + (f',"faces":{json.dumps(c.faces.tolist(), separators=_COMPACT)}' if c.faces is not None else "")
+        + (f',"faces":{json.dumps(c.faces.tolist(), separators=_COMPACT, allow_nan=False)}' if c.faces is not None else "")
         + "}"
         for c in layer.curves
     )
@@ -147,7 +147,7 @@ def _layer_json(layer: Layer, d: int) -> str:
 
 
 def _rows_json(A: np.ndarray, d: int) -> str:
-    """``json.dumps(np.round(A, d).tolist())`` (compact) for a 2-D float array, written fast.
+    """The compact JSON of ``np.round(A, d).tolist()`` for a 2-D float array, as :mod:`json` writes it, fast.
 
     Python writes a float as the shortest decimal that reads back as it (``repr``). For
     ``x = np.round(a, d)`` with ``1 <= d`` and ``|x| * 10**d < 1e15`` that decimal is ``k / 10**d``
