@@ -1491,19 +1491,28 @@ def _disjoint_faces_apart(V: np.ndarray, F: np.ndarray) -> bool:
     near_Q = (np.abs(dQ[0]) <= clear).astype(int) + (np.abs(dQ[1]) <= clear) + (np.abs(dQ[2]) <= clear)
     transversal = (near_P <= 1) & (near_Q <= 1)  # no edge (nearly) in the other plane
     transversal &= np.maximum(np.maximum(np.abs(D[0]), np.abs(D[1])), np.abs(D[2])) > 1e-6 * lP * lQ
+    if not transversal.all():
+        return False  # a pair (nearly) in one plane, or with an edge in the other's plane: MeshLab decides
     extent = np.zeros(rest.size)
     for x in pts:
         extent = np.maximum(extent, np.maximum(np.maximum(np.abs(x[0]), np.abs(x[1])), np.abs(x[2])))
     need = 1e-5 * extent + tiny[rest]
-    apart = np.zeros(rest.size, dtype=bool)
-    axes = [nP, nQ] + [cross(a, b) for a in eP for b in eQ] + [cross(nP, a) for a in eP] + [cross(nQ, b) for b in eQ]
-    for ax in axes:  # separated along some axis by the gap ``need``
+    # the candidate separating axes, tried in turn on the pairs no axis has separated yet
+    axes = ([lambda: nP, lambda: nQ] + [lambda i=i, j=j: cross(eP[i], eQ[j]) for i in range(3) for j in range(3)]
+            + [lambda i=i: cross(nP, eP[i]) for i in range(3)] + [lambda j=j: cross(nQ, eQ[j]) for j in range(3)])
+    for axis in axes:  # separated along some axis by the gap ``need``
+        ax = axis()
         p0, p1, p2, q0, q1, q2 = (dot(x, ax) for x in pts)
         p_lo, p_hi = np.minimum(np.minimum(p0, p1), p2), np.maximum(np.maximum(p0, p1), p2)
         q_lo, q_hi = np.minimum(np.minimum(q0, q1), q2), np.maximum(np.maximum(q0, q1), q2)
         gap = np.maximum(q_lo - p_hi, p_lo - q_hi)
-        apart |= gap > need * np.sqrt(dot(ax, ax))
-    return bool((transversal & apart).all())
+        left = np.flatnonzero(~(gap > need * np.sqrt(dot(ax, ax))))
+        if left.size == 0:
+            return True
+        if left.size < need.size:
+            pts, eP, eQ, (nP, nQ) = ([[x[left] for x in v] for v in group] for group in (pts, eP, eQ, [nP, nQ]))
+            need = need[left]
+    return False
 
 
 def _candidate_pairs(V: np.ndarray, F: np.ndarray, spread: float = 2.0):
