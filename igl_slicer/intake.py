@@ -1445,9 +1445,15 @@ def _disjoint_faces_apart(V: np.ndarray, F: np.ndarray) -> bool:
     if found is None:
         return False
     f, g = found
+    X = [np.ascontiguousarray(V[:, i]) for i in range(3)]
+    # every 16th pair first: a mesh with (nearly) coplanar pairs, which go to MeshLab, fails fast
+    return _pairs_apart(X, F, f[::16], g[::16]) and _pairs_apart(X, F, f, g)
+
+
+def _pairs_apart(X: list, F: np.ndarray, f: np.ndarray, g: np.ndarray) -> bool:
+    """:func:`_disjoint_faces_apart` for the candidate pairs ``(f, g)`` (``X``: the coordinate columns)."""
     if f.size == 0:
         return True
-    X = [np.ascontiguousarray(V[:, i]) for i in range(3)]
     corners = [[x[F[t, k]] for x in X] for t in (f, g) for k in range(3)]  # 6 corners, 3 coordinates each
     R = np.zeros(f.size)  # the largest coordinate: the scale of the test's round-off
     for c in corners:
