@@ -837,6 +837,8 @@ class SurfaceProjector:
     def __init__(self, mesh: Mesh):
         self.mesh = mesh
         self._tree = mesh.aabb
+        self._mu: np.ndarray | None = None  # face clearances, filled as faces are hit (see _clearance)
+        self._hits: np.ndarray | None = None  # queries per face so far
 
     def serves(self, mesh: Mesh) -> bool:
         """True if this projector was built for ``mesh`` (same object or same arrays)."""
@@ -857,6 +859,9 @@ class SurfaceProjector:
         tolerance), then the smallest sorted corner ranks (a geometric face key). A point on an
         edge or vertex shared by several faces therefore always reports the same face, and a point
         equidistant from two facets (on a symmetry plane over a concave crease) the same side.
+        A point whose closest point lies deeper inside the AABB's face than that face's clearance
+        allows a tie (:func:`face_clearance`: ``mu b > 2 d + 4 tol``) takes the face without the
+        search; it gets the search's answer, which most points of a slicing curve do.
 
         Parameters
         ----------
@@ -877,8 +882,34 @@ class SurfaceProjector:
         mesh = self.mesh
         sqrD, I, _ = self._tree.squared_distance(mesh.V, mesh.F, P)
         I = np.asarray(I, dtype=np.int64).reshape(-1)
+        sqrD = np.asarray(sqrD, dtype=np.float64).reshape(-1)
         tol = TIE_TOL * max(mesh.bbox_diagonal, 1e-300)
-        reach = np.sqrt(np.maximum(np.asarray(sqrD, dtype=np.float64).reshape(-1), 0.0)) + 2.0 * tol
+        # most points lie so far inside their AABB face, for its clearance, that no other face
+        # sharing a vertex with it can come within the tie tolerance: they take that face at once
+        # (closest point q at d, any other face g: dist(p, g) >= dist(q, g) - d >= mu b(q) - d,
+        # which exceeds d + 4 tol, more than the search's best + tol)
+        Q, faces = np.empty_like(P), I.copy()
+        mu = self._clearance(I)
+        quick = np.flatnonzero(mu > 0.0)
+        if quick.size:
+            V, corners = mesh.V, self._ranked_faces[I[quick]]
+            A, B, C = (np.take(V, corners[:, i], axis=0) for i in range(3))
+            Q[quick] = _closest_on_triangles(P[quick], A, B, C)
+            d = np.linalg.norm(Q[quick] - P[quick], axis=1)
+            deep = mu[quick] * _distance_to_boundary(Q[quick], A, B, C) > 2.0 * d + 4.0 * tol
+            quick = quick[deep]
+        slow = np.ones(P.shape[0], dtype=bool)
+        slow[quick] = False
+        slow = np.flatnonzero(slow)
+        if slow.size:
+            Q[slow], faces[slow] = self._nearest_in_rings(P[slow], I[slow], sqrD[slow], tol)
+        return Q, faces, self.barycentric(Q, faces)
+
+    def _nearest_in_rings(self, P: np.ndarray, I: np.ndarray, sqrD: np.ndarray, tol: float):
+        """Closest points and faces of ``P`` among the faces sharing a vertex with their AABB faces
+        ``I`` (squared distances ``sqrD``), near ties in the geometric order (see :meth:`project`)."""
+        mesh = self.mesh
+        reach = np.sqrt(np.maximum(sqrD, 0.0)) + 2.0 * tol
         # candidates: the faces sharing a vertex with the AABB's face, point after point
         ptr, ring = self._face_rings
         count = ptr[I + 1] - ptr[I]
@@ -910,8 +941,27 @@ class SurfaceProjector:
             R = mesh.vertex_rank[Fr[cand[rows]]]
             pick = rows[np.lexsort((R[:, 2], R[:, 1], R[:, 0], G[:, 2], G[:, 1], G[:, 0], q[rows]))]
             first[tied] = pick[np.r_[True, q[pick][1:] != q[pick][:-1]]]
-        Q, faces = C[first], cand[first]
-        return Q, faces, self.barycentric(Q, faces)
+        return C[first], cand[first]
+
+    def _clearance(self, faces: np.ndarray) -> np.ndarray:
+        """Per face of ``faces``, a factor ``mu`` in [0, 1] such that every other face sharing a
+        vertex with it lies at least ``mu * b(x)`` from each of its points x, ``b(x)`` being x's
+        distance to the face's boundary (:func:`face_clearance`, shrunk by 1e-6 against
+        round-off); 0 (no shortcut) for a face asked about fewer than three times so far.
+
+        A face's factor costs about what two or three searches over its neighbours do, so it is
+        computed, once, for the faces that queries keep landing on (three times or more over all
+        calls: curves at many samples per face, repeated passes).
+        """
+        m = self.mesh.n_faces
+        if self._mu is None:
+            self._mu, self._hits = np.full(m, np.nan), np.zeros(m, dtype=np.int64)
+        self._hits += np.bincount(faces, minlength=m)
+        todo = np.unique(faces[np.isnan(self._mu[faces]) & (self._hits[faces] >= 3)])
+        if todo.size:
+            self._mu[todo] = face_clearance(self.mesh, todo) * (1.0 - 1e-6)
+        mu = self._mu[faces]
+        return np.where(np.isnan(mu), 0.0, mu)
 
     @cached_property
     def _face_rings(self) -> tuple[np.ndarray, np.ndarray]:
@@ -1016,6 +1066,113 @@ def _closest_on_triangles(P: np.ndarray, A: np.ndarray, B: np.ndarray, C: np.nda
     den = va[r] + vb[r] + vc[r]
     Q[r] = A[r] + ratio(vb[r], den)[:, None] * ab[r] + ratio(vc[r], den)[:, None] * ac[r]
     return Q
+
+
+def _distance_to_boundary(Q: np.ndarray, A: np.ndarray, B: np.ndarray, C: np.ndarray) -> np.ndarray:
+    """(k,) distances of points ``Q`` in the planes of the triangles ``(A, B, C)`` to the lines of
+    their edges, the smallest of the three: a point's distance to its triangle's boundary (0 on it)."""
+
+    def to_line(a, b):
+        e = b - a
+        return np.linalg.norm(np.cross(Q - a, e), axis=1) / np.maximum(np.linalg.norm(e, axis=1), 1e-300)
+
+    return np.minimum(np.minimum(to_line(A, B), to_line(B, C)), to_line(C, A))
+
+
+def face_clearance(mesh: Mesh, faces=None) -> np.ndarray:
+    """Per face f (of ``faces``, default all) a factor ``c`` in [0, 1] with
+    ``dist(x, g) >= c * b(x)`` for every point x of f and every other face g sharing a vertex with
+    f, ``b(x)`` being x's distance to f's boundary.
+
+    * g shares an edge with f: g lies in the half-plane bounded by the edge's line that makes
+      the angle ``theta`` with f's. For x in f the nearest point of that half-plane is on the line
+      when ``theta >= 90 deg``, else at ``dist(x, line) sin(theta)``, and ``dist(x, line) >= b(x)``:
+      the factor is 1 for ``theta >= 90 deg``, else ``sin(theta)``.
+    * g shares only the vertex v: seen along the unit mean normal w at v, the fan of v is
+      embedded (every face keeps its orientation and the projected corner angles add up to one
+      turn, less at a boundary vertex), so the projected sectors of f and g lie at least
+      ``gap`` apart (the smallest projected corner angle at v; at a boundary vertex also the open
+      angle). Every direction from v into f or g lies within ``alpha`` of the plane normal to w
+      (``alpha``: the largest angle between w and a normal of v's faces), so two such
+      directions are at least ``gamma = 2 asin(cos(alpha) sin(gap / 2))`` apart. Then x lies at
+      least ``|x - v| sin(min(gamma, 90 deg)) >= b(x) sin(min(gamma, 90 deg))`` from g's wedge
+      at v, which holds g.
+
+    A factor is 0 where the argument does not apply: a fan that is not embedded or not
+    manifold, an edge with more than two faces, degenerate faces. Only the fans of the faces'
+    vertices and their edges are looked at.
+    """
+    F, FE = mesh.F, mesh.face_edges
+    faces = np.arange(mesh.n_faces) if faces is None else np.asarray(faces, dtype=np.int64).reshape(-1)
+    if faces.size == 0:
+        return np.zeros(0)
+    verts, local = np.unique(F[faces], return_inverse=True)
+    at_vertex = _fan_clearance(mesh, verts)[local.reshape(-1, 3)]
+    edges, local = np.unique(FE[faces], return_inverse=True)
+    at_edge = _edge_clearance(mesh, edges)[local.reshape(-1, 3)]
+    return np.minimum(at_vertex.min(axis=1), at_edge.min(axis=1))
+
+
+def _fan_clearance(mesh: Mesh, verts: np.ndarray) -> np.ndarray:
+    """(len(verts),) ``sin(min(gamma, 90 deg))`` of :func:`face_clearance` for the fans of ``verts``
+    (ascending), 0 where the fan is not an embedded manifold fan."""
+    V, F = mesh.V, mesh.F
+    ptr, vf = mesh.vertex_faces
+    count = ptr[verts + 1] - ptr[verts]
+    owner = np.repeat(np.arange(verts.size), count)  # the corners around each vertex
+    f = vf[np.arange(int(count.sum())) + np.repeat(ptr[verts] - (np.cumsum(count) - count), count)]
+    k = np.argmax(F[f] == verts[owner][:, None], axis=1)
+    p0 = V[verts[owner]]
+    a, b = V[F[f, (k + 1) % 3]] - p0, V[F[f, (k + 2) % 3]] - p0
+    N = np.cross(a, b)
+    area2 = np.sqrt(np.einsum("ij,ij->i", N, N))
+    w = np.stack([np.bincount(owner, weights=N[:, j], minlength=verts.size) for j in range(3)], axis=1)
+    w_len = np.sqrt(np.einsum("ij,ij->i", w, w))
+    w = np.divide(w, w_len[:, None], out=np.zeros_like(w), where=w_len[:, None] > 0)[owner]
+    s = np.einsum("ij,ij->i", N, w)  # (a x b) . w: the projected orientation of the corner
+    lab = np.sqrt(np.einsum("ij,ij->i", a, a) * np.einsum("ij,ij->i", b, b))
+    ok = (s > 1e-9 * lab) & (area2 > 0)
+    angle = np.arctan2(s, np.einsum("ij,ij->i", a, b) - np.einsum("ij,ij->i", a, w) * np.einsum("ij,ij->i", b, w))
+    cos_tilt = np.divide(s, area2, out=np.zeros_like(s), where=area2 > 0)
+    n = verts.size
+    turn = np.bincount(owner, weights=angle, minlength=n)
+    starts = np.flatnonzero(np.r_[True, owner[1:] != owner[:-1]])  # every vertex has a face
+    smallest = np.minimum.reduceat(angle, starts)
+    tilt = np.arccos(np.clip(np.minimum.reduceat(cos_tilt, starts), -1.0, 1.0))
+    valid = np.logical_and.reduceat(ok, starts)
+    border = mesh.boundary_edge_count[verts]  # a manifold fan: 0 boundary edges inside, 2 at the boundary
+    interior = border == 0
+    embedded = valid & np.where(interior, np.abs(turn - 2 * np.pi) <= 1e-6, (border == 2) & (turn <= 2 * np.pi - 1e-6))
+    gap = np.where(interior, smallest, np.minimum(smallest, 2 * np.pi - turn))
+    gamma = 2.0 * np.arcsin(np.clip(np.cos(tilt) * np.sin(np.clip(gap, 0.0, np.pi) / 2.0), 0.0, 1.0))
+    return np.where(embedded & (tilt < np.pi / 2 - 1e-6), np.sin(np.minimum(gamma, np.pi / 2)), 0.0)
+
+
+def _edge_clearance(mesh: Mesh, edges: np.ndarray) -> np.ndarray:
+    """(len(edges),) the edge factor of :func:`face_clearance`: 1 on a boundary edge or where the
+    half-planes of its two faces meet at 90 deg or more, else the sine of their angle; 0 on an
+    edge with more than two faces or a degenerate one."""
+    V, F, E, EF, FE = mesh.V, mesh.F, mesh.edges, mesh.edge_faces, mesh.face_edges
+    out = np.ones(edges.size)
+    many = mesh.faces_per_edge[edges] > 2
+    inner = np.flatnonzero((EF[edges, 1] >= 0) & ~many)
+    e_id = edges[inner]
+    a, e = V[E[e_id, 0]], V[E[e_id, 1]] - V[E[e_id, 0]]
+    e_len = np.sqrt(np.einsum("ij,ij->i", e, e))
+    e = np.divide(e, e_len[:, None], out=np.zeros_like(e), where=e_len[:, None] > 0)
+    t = []
+    for side in (0, 1):
+        f = EF[e_id, side]
+        opposite = F[f, (np.argmax(FE[f] == e_id[:, None], axis=1) + 2) % 3]  # the corner off the edge
+        x = V[opposite] - a
+        x = x - np.einsum("ij,ij->i", x, e)[:, None] * e
+        x_len = np.sqrt(np.einsum("ij,ij->i", x, x))
+        t.append(np.divide(x, x_len[:, None], out=np.zeros_like(x), where=x_len[:, None] > 0))
+    cos = np.einsum("ij,ij->i", t[0], t[1])
+    fine = (e_len > 0) & (np.einsum("ij,ij->i", t[0], t[0]) > 0) & (np.einsum("ij,ij->i", t[1], t[1]) > 0)
+    out[inner] = np.where(fine, np.where(cos <= 0.0, 1.0, np.sqrt(np.clip(1.0 - cos * cos, 0.0, 1.0))), 0.0)
+    out[many] = 0.0
+    return out
 
 
 # ==================================================================================== one level

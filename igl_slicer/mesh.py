@@ -168,6 +168,22 @@ class Mesh:
         return self._edge_map[2]
 
     @cached_property
+    def faces_per_edge(self) -> np.ndarray:
+        """(e,) int64 number of faces on each row of :attr:`edges` (1 on the boundary, 2 inside;
+        more on a non-manifold edge, which :attr:`edge_faces` records only two of)."""
+        c = np.bincount(self.face_edges.reshape(-1), minlength=len(self.edges)).astype(np.int64)
+        c.setflags(write=False)
+        return c
+
+    @cached_property
+    def boundary_edge_count(self) -> np.ndarray:
+        """(n,) int64 number of boundary edges at each vertex (2 on a manifold boundary, 0 inside)."""
+        ends = self.edges[self.edge_faces[:, 1] < 0].reshape(-1)
+        c = np.bincount(ends, minlength=self.n_vertices).astype(np.int64)
+        c.setflags(write=False)
+        return c
+
+    @cached_property
     def edge_lengths(self) -> np.ndarray:
         """(e,) float64 length of each row of :attr:`edges`."""
         L = np.linalg.norm(self.V[self.edges[:, 1]] - self.V[self.edges[:, 0]], axis=1)

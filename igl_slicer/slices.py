@@ -23,7 +23,6 @@ from __future__ import annotations
 
 import json
 import math
-import re
 from importlib import resources
 from itertools import chain
 from pathlib import Path

@@ -11,6 +11,7 @@ from scipy.spatial import cKDTree
 
 from igl_slicer.curves import (
     K_THETA,
+    TIE_TOL,
     Polyline,
     SegmentExtractor,
     SurfaceProjector,
@@ -700,6 +701,173 @@ def test_projection_ties_broken_by_geometry():
         assert np.array_equal(got[0], ref[0]) and np.array_equal(got[1], ref[1])
     # the symmetric point lands on the facet whose closest point is lexicographically smaller
     assert ref[0][0, 0] < 0 and ref[1][0] in (2, 3)
+
+
+def _zigzag(angle_deg: float, n: int = 12, rows: int = 5) -> Mesh:
+    """A folded sheet: V-grooves and ridges of opening ``angle_deg`` along y."""
+    x = np.arange(n, dtype=float)
+    z = np.where(np.arange(n) % 2 == 0, 0.0, 0.5 / np.tan(np.radians(angle_deg / 2)))
+    y = np.linspace(0.0, 3.0, rows + 1)
+    V = np.array([[xi, yj, zi] for yj in y for xi, zi in zip(x, z)])
+    a = (np.arange(rows)[:, None] * n + np.arange(n - 1)[None, :]).ravel()
+    F = np.r_[np.c_[a, a + 1, a + n + 1], np.c_[a, a + n + 1, a + n]]
+    return Mesh(V, F)
+
+
+def _clearance_meshes():
+    rng = np.random.default_rng(3)
+    V, F = cylinder(24, 9, wave=0.15)
+    bumpy = Mesh(V + rng.normal(scale=0.02, size=V.shape), F)
+    return [Mesh(*cylinder(24, 9, wave=0.15)), bumpy] + [_zigzag(a) for a in (15.0, 60.0, 120.0)]
+
+
+@pytest.mark.parametrize("k", range(5))
+def test_face_clearance_bounds_the_distance_to_every_neighbour(k):
+    """dist(x, g) >= c_f * b(x) for points x of f and every other face g sharing a vertex with f
+    (b(x): x's distance to f's boundary), checked by brute force on flat, bumpy and folded surfaces."""
+    from igl_slicer.curves import _closest_on_triangles, _distance_to_boundary, face_clearance
+
+    mesh = _clearance_meshes()[k]
+    c = face_clearance(mesh)
+    assert np.all((c >= 0.0) & (c <= 1.0)) and np.median(c) > 0.0
+    rng = np.random.default_rng(k)
+    ptr, ring = SurfaceProjector(mesh)._face_rings
+    f = np.repeat(np.arange(mesh.n_faces), np.diff(ptr))
+    g = ring
+    f, g = f[f != g], g[f != g]
+    b = rng.dirichlet([1.0, 1.0, 1.0], size=(f.size, 8))  # 8 points in f per pair
+    X = np.einsum("pkc,pcd->pkd", b, mesh.V[mesh.F[f]]).reshape(-1, 3)
+    ff, gg = np.repeat(f, 8), np.repeat(g, 8)
+    A, B, C = (mesh.V[mesh.F[gg, i]] for i in range(3))
+    dist_g = np.linalg.norm(_closest_on_triangles(X, A, B, C) - X, axis=1)
+    inset = _distance_to_boundary(X, *(mesh.V[mesh.F[ff, i]] for i in range(3)))
+    assert np.all(dist_g >= c[ff] * inset - 1e-12)
+    assert np.array_equal(face_clearance(mesh, np.arange(0, mesh.n_faces, 3)), c[::3])  # a subset alike
+
+
+def test_face_clearance_is_zero_where_the_fan_argument_fails():
+    from igl_slicer.curves import face_clearance
+
+    # two fans meeting at vertex 0 (a bow tie): not a manifold fan
+    V = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [-1, 0, 0], [-1, -1, 0]], float)
+    assert np.all(face_clearance(Mesh(V, np.array([[0, 1, 2], [0, 3, 4]]))) == 0.0)
+    # a sheet folded flat onto itself along an edge (half-plane angle 0)
+    V = np.array([[0, 0, 0], [1, 0, 0], [0.5, 1, 0], [0.5, 1, 1e-9]], float)
+    assert np.all(face_clearance(Mesh(V, np.array([[0, 1, 2], [1, 0, 3]]))) < 1e-6)
+
+
+@pytest.mark.parametrize("theta", [10.0, 45.0, 89.0, 120.0])
+def test_edge_clearance_is_the_sine_of_the_fold(theta):
+    """Two faces on one edge, their half-planes theta apart: the factor is sin(theta) below 90 deg
+    and 1 above, and it is tight: points of f near the edge are sin(theta) b(x) from g."""
+    from igl_slicer.curves import _closest_on_triangles, _edge_clearance
+
+    t = np.radians(theta)
+    V = np.array([[0, 0, 0], [4, 0, 0], [2, 1, 0], [2, 3 * np.cos(t), 3 * np.sin(t)]], float)
+    mesh = Mesh(V, np.array([[0, 1, 2], [1, 0, 3]]))
+    shared = int(np.flatnonzero(mesh.edge_faces[:, 1] >= 0)[0])
+    c = float(_edge_clearance(mesh, np.array([shared]))[0])
+    assert c == pytest.approx(np.sin(t) if theta < 90 else 1.0, rel=1e-12)
+    X = np.c_[np.linspace(1.5, 2.5, 50), np.full(50, 0.05), np.zeros(50)]  # in f, nearest to the edge
+    A, B, C = (np.repeat(V[[1, 0, 3][i]][None], 50, axis=0) for i in range(3))
+    ratio = np.linalg.norm(_closest_on_triangles(X, A, B, C) - X, axis=1) / 0.05
+    assert ratio.min() >= c - 1e-12 and ratio.min() <= c * (1 + 1e-9)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_face_clearance_holds_on_random_fans(seed):
+    """Fans of 4-9 faces around a vertex with random angles and heights (from flat to steep
+    cones and saddles): no point of a face comes closer to another fan face than the bound."""
+    from igl_slicer.curves import _closest_on_triangles, _distance_to_boundary, face_clearance
+
+    rng = np.random.default_rng(seed)
+    for _ in range(25):
+        k = int(rng.integers(4, 10))
+        az = np.sort(rng.random(k)) * 2 * np.pi
+        r = rng.uniform(0.3, 2.0, k)
+        ring = np.c_[r * np.cos(az), r * np.sin(az), rng.normal(scale=rng.choice([0.01, 0.5, 2.0]), size=k)]
+        V = np.r_[[[0.0, 0.0, 0.0]], ring]
+        F = np.array([[0, 1 + i, 1 + (i + 1) % k] for i in range(k)])
+        mesh = Mesh(V, F)
+        c = face_clearance(mesh)
+        for f in range(k):
+            X = np.einsum("pc,cd->pd", rng.dirichlet([1.0, 1.0, 1.0], 200), V[F[f]])
+            inset = _distance_to_boundary(X, *(np.repeat(V[F[f, i]][None], 200, axis=0) for i in range(3)))
+            for g in range(k):
+                if g != f:
+                    G = [np.repeat(V[F[g, i]][None], 200, axis=0) for i in range(3)]
+                    d = np.linalg.norm(_closest_on_triangles(X, *G) - X, axis=1)
+                    assert np.all(d >= c[f] * inset - 1e-12), (seed, k, f, g)
+
+
+def _fan(az, heights, radii=None):
+    k = len(az)
+    r = np.ones(k) if radii is None else radii
+    V = np.r_[[[0.0, 0.0, 0.0]], np.c_[r * np.cos(az), r * np.sin(az), heights]]
+    return Mesh(V, np.array([[0, 1 + i, 1 + (i + 1) % k] for i in range(k)]))
+
+
+def test_fan_clearance_of_a_flat_fan_is_the_sine_of_its_smallest_corner():
+    """Flat, the directions into two faces that are not neighbours are at least the smallest corner
+    angle apart, and exactly so for the two faces beside the smallest corner."""
+    from igl_slicer.curves import _fan_clearance
+
+    corners = np.radians([40.0, 75.0, 55.0, 90.0, 100.0])
+    az = np.r_[0.0, np.cumsum(corners)[:-1]]
+    c = float(_fan_clearance(_fan(az, np.zeros(5)), np.array([0]))[0])
+    assert c == pytest.approx(np.sin(np.radians(40.0)), rel=1e-9)
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_fan_clearance_is_below_the_angle_between_faces_that_are_not_neighbours(seed):
+    """On tilted, cone-like and saddle-like fans the factor never exceeds sin(min(angle, 90 deg))
+    of the true angle between the directions into two faces that share only the vertex (sampled
+    finely along both faces' corner arcs)."""
+    from igl_slicer.curves import _fan_clearance
+
+    rng = np.random.default_rng(seed)
+    checked = 0
+    for _ in range(40):
+        k = int(rng.integers(4, 9))
+        az = np.sort(rng.random(k)) * 2 * np.pi
+        h = rng.normal(scale=rng.choice([0.05, 0.4, 1.0]), size=k) + rng.choice([0.0, 0.8]) * np.ones(k)
+        mesh = _fan(az, h, rng.uniform(0.5, 1.5, k))
+        c = float(_fan_clearance(mesh, np.array([0]))[0])
+        if c == 0.0:
+            continue
+        checked += 1
+        t = np.linspace(0.0, 1.0, 400)[:, None]
+        arcs = []
+        for f in range(k):
+            a, b = mesh.V[mesh.F[f, 1]], mesh.V[mesh.F[f, 2]]
+            d = (1 - t) * a + t * b
+            arcs.append(d / np.linalg.norm(d, axis=1, keepdims=True))
+        for f in range(k):
+            for g in range(k):
+                if (g - f) % k not in (0, 1, k - 1):
+                    angle = np.arccos(np.clip((arcs[f] @ arcs[g].T).max(), -1.0, 1.0))
+                    assert c <= np.sin(min(angle, np.pi / 2)) + 1e-9, (seed, k, f, g)
+    assert checked >= 10
+
+
+@pytest.mark.parametrize("k", range(5))
+def test_projection_shortcut_gives_the_ring_search_answer(k):
+    """Points that take their AABB face at once (deep inside it for its clearance) get what the
+    search over every face sharing a vertex with it gives, bit for bit, ties included."""
+    mesh = _clearance_meshes()[k]
+    proj = SurfaceProjector(mesh)
+    rng = np.random.default_rng(10 + k)
+    fi = rng.integers(0, mesh.n_faces, 4000)
+    X = np.einsum("pc,pcd->pd", rng.dirichlet([1.0, 1.0, 1.0], 4000), mesh.V[mesh.F[fi]])
+    lo, hi = mesh.V.min(axis=0), mesh.V.max(axis=0)
+    P = np.r_[X + rng.normal(scale=0.01 * mesh.mean_edge_length, size=X.shape),
+              X + rng.normal(scale=0.5 * mesh.mean_edge_length, size=X.shape),
+              lo + rng.random((2000, 3)) * (hi - lo), mesh.V]
+    Q, faces, _ = proj.project(P)
+    sqrD, I, _ = proj._tree.squared_distance(mesh.V, mesh.F, P)
+    tol = TIE_TOL * mesh.bbox_diagonal
+    Q_ring, faces_ring = proj._nearest_in_rings(P, np.asarray(I, np.int64).reshape(-1), np.asarray(sqrD).reshape(-1), tol)
+    assert np.array_equal(Q, Q_ring) and np.array_equal(faces, faces_ring)
 
 
 # ============================================================================ g_m (eq. 28)
