@@ -4,8 +4,8 @@ Part 1 (whole processes, ``igl-slicer`` from this checkout): ``igl-slicer --help
 slice`` of a ~30k-vertex truss segment with the Dijkstra and the heat geodesics, with the default
 partial layers and with ``--no-partial-layers`` (the paper's full layers only); the same with
 Dijkstra at ~300k vertices (the ratio t(300k) / t(30k) shows how the pipeline scales); and
-``igl-slicer evaluate`` of the shipped example sliced at 1800 samples per curve (the paper's
-setting). Each is the median of ``--repeat`` runs after one warm-up run, in wall-clock seconds and in CPU seconds
+``igl-slicer slice`` of the shipped example at 1800 samples per curve and ``igl-slicer evaluate``
+of its slices (the paper's setting). Each is the median of ``--repeat`` runs after one warm-up run, in wall-clock seconds and in CPU seconds
 (user + system of the child): the machine is shared, so the load average is recorded too, and
 the CPU time is what the wall time would be on an idle machine for this mostly single-threaded
 code.
@@ -104,7 +104,8 @@ def cli_benchmarks(repeat: int, large: int, small: int = 30_000) -> dict:
                         cli + ["slice", str(p_small), "--geodesic", "heat", "--no-partial-layers", "-q", "--out", "h0.json"], work, repeat),
             _median_run(f"slice {n_large} dijkstra", cli + ["slice", str(p_large), "--geodesic", "dijkstra", "-q", "--out", "D.json"], work, max(1, repeat // 3)),
         ]
-        _timed(cli + ["slice", "--samples", "1800", "-q", "--out", "ex1800.json"], work)
+        rows.append(_median_run("slice example 1800", cli + ["slice", "--samples", "1800", "-q", "--out", "ex1800.json"],
+                                work, repeat))
         out["example_1800_json_mb"] = (work / "ex1800.json").stat().st_size / 1e6
         out["slices_json_mb_small"] = (work / "d.json").stat().st_size / 1e6
         rows.append(_median_run("evaluate example 1800", cli + ["evaluate", "ex1800.json", str(example_path())], work, repeat))
