@@ -29,6 +29,7 @@ __version__ = "0.1.0"
 #: public name -> module that defines it
 _PUBLIC = {
     "load_mesh": "intake",
+    "load_sliced_mesh": "intake",
     "Mesh": "mesh",
     "Curve": "model",
     "Layer": "model",

@@ -188,6 +188,8 @@ def load_mesh(source, units: str = "mm", *, keep_largest: bool = False, weld_tol
     _check_raw(V, F, label)
     report["input_vertices"] = int(V.shape[0])
     report["input_faces"] = int(F.shape[0])
+    report["keep_largest"] = bool(keep_largest)  # the options, so a slices file can say how it read the mesh
+    report["weld_tolerance"] = tol
     for key in REPAIR_KEYS:
         report[key] = 0
 
@@ -206,6 +208,52 @@ def load_mesh(source, units: str = "mm", *, keep_largest: bool = False, weld_tol
     repairs = {k: report[k] for k in REPAIR_KEYS if report[k]}
     log.info("%s: %d vertices, %d faces, repairs %s", label, V.shape[0], F.shape[0], repairs or "none")
     return Mesh(V, F, units=units, report=report, name=label)
+
+
+def intake_options(mesh: Mesh) -> dict:
+    """The load options of ``mesh`` that are not the defaults: ``{"keep_largest": True}`` and/or
+    ``{"weld_tolerance": t}`` (mesh units); empty for a mesh read with the defaults or built
+    from arrays without :func:`load_mesh`."""
+    report = mesh.report
+    out: dict = {}
+    if report.get("keep_largest"):
+        out["keep_largest"] = True
+    if report.get("weld_tolerance"):
+        out["weld_tolerance"] = float(report["weld_tolerance"])
+    return out
+
+
+def load_sliced_mesh(source, slices, *, keep_largest: bool | None = None, weld_tolerance=None, name=None) -> Mesh:
+    """The mesh that ``slices`` were made from, read the way the slicing run read it.
+
+    :func:`load_mesh` in the slices' units, with the slices file's record of the run's load
+    options (``mesh.intake``: ``keep_largest``, ``weld_tolerance``) unless given here. A file
+    that records dropped components but no options (written before the record existed) is read
+    with ``keep_largest``: without it the mesh would not load. So after
+    ``igl-slicer slice part.obj --keep-largest``, evaluating, exporting or drawing the slices on
+    ``part.obj`` needs no flags.
+
+    Parameters
+    ----------
+    source : str, os.PathLike or (V, F)
+        What :func:`load_mesh` takes.
+    slices : igl_slicer.model.Slices
+        The slices (``units`` and the ``mesh`` record are used).
+    keep_largest : bool, optional
+        Overrides the record (None: as recorded).
+    weld_tolerance : float, optional
+        Overrides the record (None: as recorded), in mesh units.
+    name : str, optional
+        See :func:`load_mesh`.
+    """
+    record = slices.mesh if isinstance(slices.mesh, dict) else {}
+    recorded = record.get("intake") if isinstance(record.get("intake"), dict) else {}
+    repairs = record.get("repairs") if isinstance(record.get("repairs"), dict) else {}
+    if keep_largest is None:
+        keep_largest = bool(recorded.get("keep_largest")) or bool(repairs.get("dropped_components"))
+    if weld_tolerance is None:
+        weld_tolerance = recorded.get("weld_tolerance")
+    return load_mesh(source, units=slices.units, keep_largest=keep_largest, weld_tolerance=weld_tolerance, name=name)
 
 
 def read_mesh_file(path) -> tuple[np.ndarray, np.ndarray, dict]:

@@ -44,7 +44,7 @@ from .curves import (
 )
 from .field import ScalarField, build_field
 from .geodesics import make_solver
-from .intake import REPAIR_KEYS, load_mesh
+from .intake import REPAIR_KEYS, intake_options, load_mesh
 from .errors import EmptyResultError, LayerCountError
 from .levels import LevelPlan, effective_gradient, face_gradient_norm, level_cap, tagas_levels
 from .mesh import UNIT_MM, Mesh, axis_vector
@@ -420,13 +420,18 @@ def mesh_record(mesh: Mesh) -> dict:
     """What a slices file records of its mesh: :meth:`Mesh.identity` and the intake repairs.
 
     ``repairs`` holds the non-zero repair counts (empty for a clean input); when there are any,
-    ``note`` says that counts, fingerprint and face indices refer to the repaired mesh.
+    ``note`` says that counts, fingerprint and face indices refer to the repaired mesh. ``intake``
+    (only when set) holds the load options that are not the defaults (``keep_largest``,
+    ``weld_tolerance``), so :func:`igl_slicer.intake.load_sliced_mesh` reads the mesh the same way.
     """
     out = mesh.identity()
     repairs = {k: int(mesh.report.get(k, 0)) for k in REPAIR_KEYS if mesh.report.get(k, 0)}
     out["repairs"] = repairs
     if repairs:
         out["note"] = REPAIRED_NOTE
+    intake = intake_options(mesh)
+    if intake:
+        out["intake"] = intake
     return out
 
 

@@ -271,9 +271,10 @@ def test_signed_axis_is_accepted_as_a_value(files, capsys):
     assert info["vertices"] > 0
 
 
-def test_weld_tolerance_reaches_the_loader(files, tube_part, tmp_path, capsys):
+def unwelded_seam(tube_part, path: Path) -> tuple[Path, int]:
+    """The tube split along one seam (the vertices of one column duplicated, 1e-6 apart), written
+    to ``path``; and how many vertices were duplicated."""
     V, F = tube_part
-    # split the tube along one seam: duplicate the vertices of one column, 1e-6 apart
     col = np.flatnonzero((np.abs(np.arctan2(V[:, 1], V[:, 0])) < 1e-9) & (V[:, 0] > 0))
     assert col.size
     V2 = np.vstack([V, V[col] + [0.0, 1e-6, 0.0]])
@@ -282,14 +283,57 @@ def test_weld_tolerance_reaches_the_loader(files, tube_part, tmp_path, capsys):
     F2 = F.copy()
     for j in np.flatnonzero(cen[:, 1] > 0):  # faces on one side of the seam use the copies
         F2[j] = [remap.get(int(v), int(v)) for v in F[j]]
-    seam = write_obj(tmp_path / "seam.obj", V2, F2)
+    return write_obj(path, V2, F2), int(col.size)
+
+
+def test_weld_tolerance_reaches_the_loader(files, tube_part, tmp_path, capsys):
+    seam, n_col = unwelded_seam(tube_part, tmp_path / "seam.obj")
     assert main(["info", str(seam), "--json"]) == 2
     one_error_line(capsys, "weld")
     assert main(["info", str(seam), "--json", "--weld-tolerance", "1e-3"]) == 0
-    assert json.loads(capsys.readouterr().out)["repairs"]["merged_close_vertices"] == col.size
+    assert json.loads(capsys.readouterr().out)["repairs"]["merged_close_vertices"] == n_col
     assert main(["info", str(files["mesh"]), "--weld-tolerance", "-1"]) == 2
     one_error_line(capsys, "weld")
     assert main(["evaluate", str(files["slices"]), str(files["mesh"]), "--weld-tolerance", "1e-9"]) == 0
+
+
+def test_commands_on_a_slices_file_read_its_mesh_as_the_slice_run_did(files, tube_part, tmp_path, capsys):
+    """After ``slice --keep-largest`` or ``--weld-tolerance``, ``evaluate``, ``export`` and ``report``
+    read the same mesh file the same way without the flags: the slices file records them."""
+    V, F = tube_part
+    small = tube(n_around=8)  # a second, smaller component beside the tube
+    two = write_obj(tmp_path / "two.obj", np.vstack([V, np.asarray(small.V) + [1000.0, 0.0, 0.0]]),
+                    np.vstack([F, np.asarray(small.F) + len(V)]))
+    seam, _ = unwelded_seam(tube_part, tmp_path / "seam.obj")
+    common = ["-q", "--samples", "40", "--layer-height", "30"]
+    for part, flags, record in ((two, ["--keep-largest"], {"keep_largest": True}),
+                                (seam, ["--weld-tolerance", "1e-3"], {"weld_tolerance": 1e-3})):
+        sl = tmp_path / f"{part.stem}.json"
+        assert main(["slice", str(part), *common, *flags, "--out", str(sl)]) == 0
+        data = json.loads(sl.read_text())
+        assert data["mesh"]["intake"] == record
+        jsonschema.validate(data, schema())
+        capsys.readouterr()
+        assert main(["evaluate", str(sl), str(part)]) == 0
+        assert "warning" not in capsys.readouterr().err  # the fingerprints match: the same mesh
+        g, html = tmp_path / f"{part.stem}.gcode", tmp_path / f"{part.stem}.html"
+        assert main(["export", str(sl), str(part), "--gcode", str(g)]) == 0 and g.stat().st_size > 0
+        assert main(["report", str(sl), str(part), "--out", str(html)]) == 0 and html.stat().st_size > 0
+        slices = igl_slicer.read_slices(sl)
+        assert igl_slicer.load_sliced_mesh(part, slices).fingerprint == data["mesh"]["fingerprint"]
+    # a flag given still wins over the record: without welding the seam does not load
+    capsys.readouterr()
+    assert main(["evaluate", str(tmp_path / "seam.json"), str(seam), "--weld-tolerance", "0"]) == 2
+    one_error_line(capsys, "unwelded seam")
+    # a file written before the record: its dropped components say keep_largest
+    data = json.loads((tmp_path / "two.json").read_text())
+    del data["mesh"]["intake"]
+    old = tmp_path / "old.json"
+    old.write_text(json.dumps(data, allow_nan=False))
+    assert main(["evaluate", str(old), str(two)]) == 0
+    assert "warning" not in capsys.readouterr().err
+    # a default load records nothing
+    assert "intake" not in json.loads(files["slices"].read_text())["mesh"]
 
 
 # ----------------------------------------------------------------------------- 4. evaluate

@@ -87,10 +87,25 @@ def add_mesh_arguments(q: argparse.ArgumentParser, axis_default: str | None) -> 
     add_weld_argument(q)
 
 
-def add_weld_argument(q: argparse.ArgumentParser) -> None:
+def add_weld_argument(q: argparse.ArgumentParser, default: str = "exact duplicates only") -> None:
     """``--weld-tolerance T``: merge vertices closer than T (mesh units) on load."""
     q.add_argument("--weld-tolerance", type=float, default=None, metavar="T",
-                   help="merge vertices closer than T mesh units (an unwelded seam); default: exact duplicates only")
+                   help=f"merge vertices closer than T mesh units (an unwelded seam); default: {default}")
+
+
+def add_sliced_mesh_arguments(q: argparse.ArgumentParser) -> None:
+    """How a command that reads a slices file reads its mesh: ``--keep-largest`` and
+    ``--weld-tolerance`` as the slice run had them (the file records them) unless given."""
+    q.add_argument("--keep-largest", action="store_true", default=None,
+                   help="keep the largest connected component (default: as the slices file records)")
+    add_weld_argument(q, "as the slices file records")
+
+
+def load_sliced(args, slices) -> Mesh:
+    """The mesh ``args.mesh`` read the way ``slices`` were made (:func:`igl_slicer.intake.load_sliced_mesh`)."""
+    from ..intake import load_sliced_mesh  # deferred: start-up time (see the igl_slicer.cli docstring)
+
+    return load_sliced_mesh(args.mesh, slices, keep_largest=args.keep_largest, weld_tolerance=args.weld_tolerance)
 
 
 def add_boundary_arguments(q: argparse.ArgumentParser) -> None:

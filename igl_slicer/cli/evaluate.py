@@ -6,7 +6,7 @@ import sys
 
 from ..errors import ConfigError, SlicesFileError
 from ..files import recover
-from ._common import Outputs, add_weld_argument, json_bytes, parse_axis
+from ._common import Outputs, add_sliced_mesh_arguments, json_bytes, load_sliced, parse_axis
 
 
 def add_parser(sub):
@@ -19,13 +19,12 @@ def add_parser(sub):
     q.add_argument("--json", metavar="OUT", help="also write the summary as JSON (atomically; - for stdout)")
     q.add_argument("--force", action="store_true",
                    help="evaluate even when the slices' points do not lie on this mesh (another part, moved)")
-    add_weld_argument(q)
+    add_sliced_mesh_arguments(q)
     return q
 
 
 def run(args) -> int:
     # deferred: start-up time (see the igl_slicer.cli docstring)
-    from ..intake import load_mesh
     from ..metrics import check_pairing, evaluate, format_table
     from ..slices import read_slices
 
@@ -48,7 +47,7 @@ def run(args) -> int:
         raise SlicesFileError(f"{args.slices!r} has {len(slices.layers)} layer(s) but no curves: nothing to evaluate")
     if args.layer_height is None and not slices.layer_height_mm == slices.layer_height_mm:  # NaN: not in the file
         raise ConfigError(f"{args.slices!r} does not give its layer height; pass --layer-height (mm)")
-    mesh = load_mesh(args.mesh, units=units, weld_tolerance=args.weld_tolerance)
+    mesh = load_sliced(args, slices)
     axis = parse_axis(args.axis) if args.axis is not None else None
     for note in check_pairing(slices, mesh, args.layer_height, force=args.force):
         print(f"igl-slicer: warning: {note}", file=sys.stderr)

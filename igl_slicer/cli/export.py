@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 from ..errors import ConfigError
-from ._common import Outputs, add_export_arguments, collect_exports, export_targets, wants_export
+from ._common import (
+    Outputs, add_export_arguments, add_sliced_mesh_arguments, collect_exports, export_targets, load_sliced, wants_export,
+)
 
 
 def add_parser(sub):
@@ -11,13 +13,13 @@ def add_parser(sub):
     q.add_argument("slices", help="slices JSON (igl-slicer slice)")
     q.add_argument("mesh", nargs="?", help="the sliced mesh (needed when curves carry no normals)")
     q.add_argument("--units", default=None, help="units of the mesh (default: the slices file's units)")
+    add_sliced_mesh_arguments(q)
     add_export_arguments(q)
     return q
 
 
 def run(args) -> int:
     # deferred: start-up time (see the igl_slicer.cli docstring)
-    from ..intake import load_mesh
     from ..slices import read_slices
 
     if not wants_export(args):
@@ -28,7 +30,7 @@ def run(args) -> int:
         raise ConfigError(f"{args.slices!r} is in {slices.units!r} but --units says {units!r}; omit --units")
     outputs = Outputs()
     outputs.expect(*export_targets(args))  # refused targets fail before any work
-    mesh = load_mesh(args.mesh, units=units) if args.mesh else None
+    mesh = load_sliced(args, slices) if args.mesh else None
     collect_exports(slices, mesh, args, outputs)
     outputs.commit()
     print("wrote " + ", ".join(outputs.paths))

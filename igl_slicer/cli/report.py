@@ -6,7 +6,7 @@ from pathlib import Path
 
 from ..config import SliceConfig
 from ..errors import ConfigError
-from ._common import parse_axis
+from ._common import add_sliced_mesh_arguments, load_sliced, parse_axis
 
 
 def add_parser(sub):
@@ -19,6 +19,7 @@ def add_parser(sub):
                    help="colour the layers by print order or by h_eff / h (default order; the HTML page has a toggle)")
     q.add_argument("--units", default=None, help="units of the mesh (default: the slices file's units)")
     q.add_argument("--axis", default=None, help="build axis for the interface loops (default: the file's)")
+    add_sliced_mesh_arguments(q)
     return q
 
 
@@ -32,7 +33,6 @@ def _config(slices) -> SliceConfig:
 
 def run(args) -> int:
     # deferred: start-up time (see the igl_slicer.cli docstring)
-    from ..intake import load_mesh
     from ..metrics import evaluate
     from ..report import require_matplotlib, require_plotly, write_html_report, write_png
     from ..slicer import Slicer
@@ -48,7 +48,7 @@ def run(args) -> int:
     if units != slices.units:
         raise ConfigError(f"{args.slices!r} is in {slices.units!r} but --units says {units!r}; omit --units to use "
                           "the slices file's units")
-    mesh = load_mesh(args.mesh, units=units)
+    mesh = load_sliced(args, slices)
     axis = parse_axis(args.axis) if args.axis is not None else slices.axis
     cfg = _config(slices).replace(axis=axis)
     boundaries, critical = Slicer(mesh, cfg).features()  # the loops and saddles the pipeline uses
