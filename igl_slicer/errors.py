@@ -114,4 +114,4 @@ class EmptyResultError(SlicerInputError):
 
 class PairingError(SlicesFileError):
     """A slices file does not belong to the mesh it is evaluated on: another part, or the same part
-    moved (its points do not lie on the mesh surface); ``--force`` evaluates anyway."""
+    moved (its points do not lie on the mesh surface); ``--force`` goes on anyway."""

@@ -777,8 +777,8 @@ def check_pairing(slices: Slices, mesh: Mesh, layer_height_mm: float | None = No
                f"{tol:.3g} {u} ({what}) from its surface, up to {d.max():.4g} {u}; they were {made_from}, "
                f"this mesh has fingerprint {mesh.fingerprint}: another part, or the part moved?")
         if not force:
-            raise PairingError(msg + "; --force (force=True) evaluates anyway")
-        return [msg + " (evaluated anyway: force)"]
+            raise PairingError(msg + "; --force (force=True) goes on anyway")
+        return [msg + " (going on anyway: force)"]
     if recorded is not None:
         return [f"the slices were {made_from}, not from {mesh.name!r} (fingerprint {mesh.fingerprint}), but "
                 f"their points lie on its surface (within {d.max():.3g} {u}): a re-exported mesh? evaluating"]

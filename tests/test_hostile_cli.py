@@ -410,9 +410,16 @@ def test_evaluate_on_a_missing_slices_file(files, tmp_path, capsys, what):
     one_error_line(capsys)
 
 
-def test_evaluate_refuses_another_part(files, capsys):
-    assert main(["evaluate", str(files["slices"]), str(files["other"])]) == 2
+@pytest.mark.parametrize("command, out", [("evaluate", None), ("export", "--gcode"), ("report", "--out")])
+def test_commands_refuse_another_part(files, tmp_path, capsys, command, out):
+    target = tmp_path / "out.file"
+    argv = [command, str(files["slices"]), str(files["other"])] + ([out, str(target)] if out else [])
+    assert main(argv) == 2
     one_error_line(capsys, "do not lie on", "--force")
+    assert not target.exists() and leftovers(tmp_path) == []
+    if out:  # --force goes on, with the warning
+        assert main(argv + ["--force"]) == 0 and target.stat().st_size > 0
+        assert "going on anyway" in capsys.readouterr().err
 
 
 def test_evaluate_refuses_the_part_moved(files, tube_part, tmp_path, capsys):
@@ -422,7 +429,7 @@ def test_evaluate_refuses_the_part_moved(files, tube_part, tmp_path, capsys):
     one_error_line(capsys, "do not lie on", "moved")
     assert main(["evaluate", str(files["slices"]), str(moved), "--force"]) == 0
     err = capsys.readouterr().err
-    assert "igl-slicer: warning:" in err and "evaluated anyway" in err
+    assert "igl-slicer: warning:" in err and "going on anyway" in err
 
 
 def test_evaluate_warns_on_a_reexported_mesh(files, tube_part, tmp_path, capsys):

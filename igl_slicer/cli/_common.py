@@ -6,6 +6,7 @@ import argparse
 import json
 import math
 import re
+import sys
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -95,17 +96,27 @@ def add_weld_argument(q: argparse.ArgumentParser, default: str = "exact duplicat
 
 def add_sliced_mesh_arguments(q: argparse.ArgumentParser) -> None:
     """How a command that reads a slices file reads its mesh: ``--keep-largest`` and
-    ``--weld-tolerance`` as the slice run had them (the file records them) unless given."""
+    ``--weld-tolerance`` as the slice run had them (the file records them) unless given, and
+    ``--force`` to use a mesh the slices do not lie on."""
     q.add_argument("--keep-largest", action="store_true", default=None,
                    help="keep the largest connected component (default: as the slices file records)")
     add_weld_argument(q, "as the slices file records")
+    q.add_argument("--force", action="store_true",
+                   help="go on even when the slices' points do not lie on this mesh (another part, moved)")
 
 
 def load_sliced(args, slices) -> Mesh:
-    """The mesh ``args.mesh`` read the way ``slices`` were made (:func:`igl_slicer.intake.load_sliced_mesh`)."""
-    from ..intake import load_sliced_mesh  # deferred: start-up time (see the igl_slicer.cli docstring)
+    """The mesh ``args.mesh`` read the way ``slices`` were made (:func:`igl_slicer.intake.load_sliced_mesh`),
+    checked to be the sliced one (:func:`igl_slicer.metrics.check_pairing`: a
+    :class:`~igl_slicer.errors.PairingError` unless ``--force``; its warnings go to stderr)."""
+    # deferred: start-up time (see the igl_slicer.cli docstring)
+    from ..intake import load_sliced_mesh
+    from ..metrics import check_pairing
 
-    return load_sliced_mesh(args.mesh, slices, keep_largest=args.keep_largest, weld_tolerance=args.weld_tolerance)
+    mesh = load_sliced_mesh(args.mesh, slices, keep_largest=args.keep_largest, weld_tolerance=args.weld_tolerance)
+    for note in check_pairing(slices, mesh, getattr(args, "layer_height", None), force=args.force):
+        print(f"igl-slicer: warning: {note}", file=sys.stderr)
+    return mesh
 
 
 def add_boundary_arguments(q: argparse.ArgumentParser) -> None:

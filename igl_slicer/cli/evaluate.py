@@ -17,15 +17,13 @@ def add_parser(sub):
     q.add_argument("--axis", default=None, help="build axis for classifying the interface loops (default: the file's)")
     q.add_argument("--layer-height", type=float, default=None, help="target layer height in mm (default: the file's)")
     q.add_argument("--json", metavar="OUT", help="also write the summary as JSON (atomically; - for stdout)")
-    q.add_argument("--force", action="store_true",
-                   help="evaluate even when the slices' points do not lie on this mesh (another part, moved)")
     add_sliced_mesh_arguments(q)
     return q
 
 
 def run(args) -> int:
     # deferred: start-up time (see the igl_slicer.cli docstring)
-    from ..metrics import check_pairing, evaluate, format_table
+    from ..metrics import evaluate, format_table
     from ..slices import read_slices
 
     outputs = Outputs()
@@ -49,8 +47,6 @@ def run(args) -> int:
         raise ConfigError(f"{args.slices!r} does not give its layer height; pass --layer-height (mm)")
     mesh = load_sliced(args, slices)
     axis = parse_axis(args.axis) if args.axis is not None else None
-    for note in check_pairing(slices, mesh, args.layer_height, force=args.force):
-        print(f"igl-slicer: warning: {note}", file=sys.stderr)
     summary = evaluate(slices, mesh, args.layer_height, axis=axis).summary()
     print(format_table(summary))
     if args.json == "-":
