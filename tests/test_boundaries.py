@@ -329,6 +329,23 @@ def test_cli_info_and_slice_show_rules_overrides_and_warnings(tmp_path, capsys, 
     assert main(["slice", str(path), "--layer-height", "40", "--samples", "24", "-q", "--out", str(out_file)]) == 0
     err = capsys.readouterr().err
     assert "warning: loop 1 lies in the middle of the build range; the printable rule made it upper" in err
+    # the warning's advice works on slice: the override reaches the slices file, and no warning
+    assert "--lower/--upper 1" in err
+    assert main(["slice", str(path), "--layer-height", "40", "--samples", "24", "-q", "--lower", "1",
+                 "--out", str(out_file)]) == 0
+    assert "warning: loop 1" not in capsys.readouterr().err
+    data = json.loads(out_file.read_text())
+    assert data["config"]["boundaries"]["lower_ids"] == [1]
+    # layer 0 runs along loop 1 now: every vertex of the loop lies near a point of the first layer
+    first = np.concatenate([c["points"] for c in data["layers"][0]["curves"]])
+    m = mesh_of(s)
+    loop1 = s.V[next(d.vertices for d in classify_boundaries(m).loops if d.id == 1)]
+    assert np.linalg.norm(loop1[:, None] - first[None], axis=2).min(axis=1).max() < m.mean_edge_length
+    assert main(["slice", str(path), "--layer-height", "40", "--samples", "24", "-q",
+                 "--boundaries", str(low), str(high), "--out", str(out_file)]) == 0
+    assert json.loads(out_file.read_text())["config"]["boundaries"]["boundary_files"] == [str(low), str(high)]
+    assert main(["slice", str(path), "-q", "--upper", "0,1", "--out", str(out_file)]) == 2
+    assert "leave no lower loop" in capsys.readouterr().err
 
 
 @pytest.mark.skipif(not (SHARED / "y_shape.obj").exists(), reason="../shared/data is not present")

@@ -5,13 +5,14 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from ._common import (Outputs, add_export_arguments, add_mesh_arguments, add_slice_arguments, collect_exports,
-                      config_from, export_targets, load, shipped_example, wants_export)
+from ._common import (Outputs, add_boundary_arguments, add_export_arguments, add_mesh_arguments, add_slice_arguments,
+                      collect_exports, config_from, export_targets, load, shipped_example, wants_export)
 
 
 def add_parser(sub):
     q = sub.add_parser("slice", help="slice a mesh into non-planar layers (JSON)")
     add_mesh_arguments(q, None)
+    add_boundary_arguments(q)
     add_slice_arguments(q)
     q.add_argument("--out", help="output slices JSON (default <mesh>_slices.json)")
     q.add_argument("--report", metavar="HTML", help="also write the self-contained HTML report (needs plotly)")
