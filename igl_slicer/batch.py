@@ -158,6 +158,9 @@ class Part:
         :meth:`SliceConfig.replace` takes them); sweep values still win.
     keep_largest : bool
         Keep the largest connected component (as ``--keep-largest``).
+    weld_tolerance : float, optional
+        Merge vertices closer than this, in ``units`` (as ``--weld-tolerance``); None: exact
+        duplicates only.
     """
 
     path: Path
@@ -165,6 +168,7 @@ class Part:
     name: str = ""
     config: Mapping[str, Any] = field(default_factory=dict)
     keep_largest: bool = False
+    weld_tolerance: float | None = None
 
     def __post_init__(self):
         object.__setattr__(self, "path", Path(os.path.abspath(self.path)))  # workers have another cwd
@@ -176,6 +180,13 @@ class Part:
         _check_name(self.name, self.path)
         if not isinstance(self.config, Mapping):
             raise ConfigError(f"part {self.name!r}: config must be a table of settings, got {type(self.config).__name__}")
+        if not isinstance(self.keep_largest, bool):
+            raise ConfigError(f"part {self.name!r}: keep_largest must be true or false, got {self.keep_largest!r}")
+        tol = self.weld_tolerance
+        if tol is not None and not (isinstance(tol, (int, float)) and not isinstance(tol, bool)
+                                    and math.isfinite(tol) and tol >= 0):
+            raise ConfigError(f"part {self.name!r}: weld_tolerance must be a finite distance >= 0 in its units, "
+                              f"got {tol!r}")
 
 
 def _check_name(name: str, path) -> None:
@@ -200,7 +211,7 @@ class Manifest:
 
 
 _MANIFEST_KEYS = {"name", "units", "config", "sweep", "joint_tolerance_mm", "segment"}
-_SEGMENT_KEYS = {"path", "name", "units", "config", "keep_largest"}
+_SEGMENT_KEYS = {"path", "name", "units", "config", "keep_largest", "weld_tolerance"}
 
 
 def read_manifest(path) -> Manifest:
@@ -224,6 +235,7 @@ def read_manifest(path) -> Manifest:
         name = "s02"                    # optional (default the file stem)
         units = "m"                     # optional
         keep_largest = true             # optional
+        weld_tolerance = 0.01           # optional, in the segment's units
         config = { curves = { samples = 400 } }   # optional overrides of this segment
 
     Raises
@@ -259,8 +271,11 @@ def read_manifest(path) -> Manifest:
         if bad:
             raise ConfigError(f"{at}: unknown key(s) {', '.join(bad)}; known: {', '.join(sorted(_SEGMENT_KEYS))}")
         p = Path(seg["path"])
-        parts.append(Part(p if p.is_absolute() else home / p, seg.get("units", units), seg.get("name", ""),
-                          seg.get("config", {}), bool(seg.get("keep_largest", False))))
+        try:
+            parts.append(Part(p if p.is_absolute() else home / p, seg.get("units", units), seg.get("name", ""),
+                              seg.get("config", {}), seg.get("keep_largest", False), seg.get("weld_tolerance")))
+        except ConfigError as err:
+            raise ConfigError(f"{at}: {err}") from None
     cfg = data.get("config")
     if cfg is not None and not isinstance(cfg, str):
         raise ConfigError(f"{where}: config must be the path of a configuration TOML file, got {type(cfg).__name__}")
@@ -368,6 +383,7 @@ def _stamp_key(part: Part, config: SliceConfig, exports: Sequence[tuple[str, Exp
         "input": _input_stat(part.path),
         "units": part.units,
         "keep_largest": part.keep_largest,
+        "weld_tolerance": part.weld_tolerance,
         "config": config.to_dict(),
         "exports": [[suffix, f"{getattr(w, '__module__', '')}.{getattr(w, '__qualname__', repr(w))}"]
                     for suffix, w in exports],
@@ -419,7 +435,8 @@ def run_part(task: _Task) -> dict:
     rec = _base_record(task)
     try:
         key = _stamp_key(task.part, task.config, task.exports)  # stat before reading: a later change re-runs
-        mesh = load_mesh(task.part.path, units=task.part.units, keep_largest=task.part.keep_largest)
+        mesh = load_mesh(task.part.path, units=task.part.units, keep_largest=task.part.keep_largest,
+                         weld_tolerance=task.part.weld_tolerance)
         t1 = time.perf_counter()
         result = Slicer(mesh, task.config).slice()
         rec["slice_s"] = time.perf_counter() - t1

@@ -221,6 +221,31 @@ def test_cli_batch_on_a_scheduler(client, inputs, tmp_path, capsys):
         ("h15", "tube", "ok"), ("h15", "garbage", "failed"), ("h20", "tube", "ok"), ("h20", "garbage", "failed")]
 
 
+def test_weld_tolerance_reaches_each_part(client, inputs, tmp_path, capsys):
+    """An unwelded seam fails without --weld-tolerance and slices with it (flag and manifest key)."""
+    t = tube(radius=40.0, height=200.0, n_around=32)
+    V, F = np.asarray(t.V, np.float64), np.asarray(t.F, np.int64)
+    col = np.flatnonzero((np.abs(np.arctan2(V[:, 1], V[:, 0])) < 1e-9) & (V[:, 0] > 0))
+    remap = dict(zip(col.tolist(), range(len(V), len(V) + col.size)))
+    F2 = F.copy()
+    for j in np.flatnonzero(V[F].mean(axis=1)[:, 1] > 0):  # one side of the seam uses the copies, 1e-6 away
+        F2[j] = [remap.get(int(v), int(v)) for v in F[j]]
+    seam = tmp_path / "seam.obj"
+    _write_obj(seam, np.vstack([V, V[col] + [0.0, 1e-6, 0.0]]), F2)
+    address = client.scheduler.address
+    common = ["--samples", "40", "--scheduler", address, "-q", "--export", "none"]
+    assert main(["batch", str(seam), "--out", str(tmp_path / "a"), *common]) == 1
+    assert "seam failed" in capsys.readouterr().err
+    assert main(["batch", str(seam), "--out", str(tmp_path / "b"), "--weld-tolerance", "1e-3", *common]) == 0
+    assert read_slices(tmp_path / "b" / "seam" / "seam.json").mesh["intake"] == {"weld_tolerance": 1e-3}
+    (tmp_path / "m.toml").write_text('[[segment]]\npath = "seam.obj"\nweld_tolerance = 1e-3\n')
+    assert main(["batch", "--manifest", str(tmp_path / "m.toml"), "--out", str(tmp_path / "c"), *common]) == 0
+    for bad, message in (("weld_tolerance = -1", "weld_tolerance must be"), ('keep_largest = "no"', "true or false")):
+        (tmp_path / "m.toml").write_text(f'[[segment]]\npath = "seam.obj"\n{bad}\n')
+        with pytest.raises(ConfigError, match=f"segment 1: .*{message}"):
+            batch.read_manifest(tmp_path / "m.toml")
+
+
 def test_cli_options_take_lists(capsys):
     args = build_parser().parse_args(["batch", "a.obj", "--out", "d", "--layer-height", "10,15", "--method", "both,conformal"])
     assert args.layer_height == [10.0, 15.0] and args.method == ["both", "conformal"]

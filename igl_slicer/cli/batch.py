@@ -23,7 +23,7 @@ from pathlib import Path
 
 from ..config import cli_options
 from ..errors import ConfigError
-from ._common import add_slice_arguments, config_from
+from ._common import add_slice_arguments, add_weld_argument, config_from
 
 EXTRA_HINT = "pip install 'igl_slicer[batch]'"
 
@@ -74,6 +74,7 @@ def add_parser(sub):
     q.add_argument("--units", default="mm", help="units of the PART files' coordinates (default mm)")
     q.add_argument("--axis", default=None, help="build axis: x, y, z or a vector 0,0,1")
     q.add_argument("--keep-largest", action="store_true", help="keep the largest connected component of each part")
+    add_weld_argument(q)
     add_slice_arguments(_Listing(q))
     q.add_argument("--export", default="printpoints",
                    help="exports besides the slices JSON, comma-separated: printpoints (compas_slicer JSON), gcode, robot (CSV), or none (default printpoints)")
@@ -119,14 +120,16 @@ def run(args) -> int:
         manifest = engine.read_manifest(args.manifest)
         if args.config is None and manifest.config_path is not None:
             args.config = str(manifest.config_path)
-        parts = list(manifest.parts) + engine.as_parts([engine.Part(p, args.units, keep_largest=args.keep_largest)
+        parts = list(manifest.parts) + engine.as_parts([engine.Part(p, args.units, keep_largest=args.keep_largest,
+                                                                    weld_tolerance=args.weld_tolerance)
                                                         for p in args.parts])
         source = engine.Manifest(tuple(engine.as_parts(parts)), manifest.name, None, manifest.sweep,
                                  manifest.joint_tolerance_mm, manifest.path)
     else:
         if not args.parts:
             raise ConfigError("igl-slicer batch: give mesh files (PART...) or --manifest beam.toml")
-        source = [engine.Part(p, args.units, keep_largest=args.keep_largest) for p in args.parts]
+        source = [engine.Part(p, args.units, keep_largest=args.keep_largest, weld_tolerance=args.weld_tolerance)
+                  for p in args.parts]
     cfg = config_from(args)
     exports = [] if args.export.strip() in ("", "none") else [e.strip() for e in args.export.split(",") if e.strip()]
     bar = tqdm(total=None, desc="parts", unit="part", file=sys.stderr, disable=args.quiet)
