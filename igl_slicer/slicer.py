@@ -45,7 +45,7 @@ from .curves import (
 from .field import ScalarField, build_field
 from .geodesics import make_solver
 from .intake import REPAIR_KEYS, intake_options, load_mesh
-from .errors import EmptyResultError, LayerCountError
+from .errors import ConfigError, EmptyResultError, LayerCountError
 from .levels import LevelPlan, effective_gradient, face_gradient_norm, level_cap, tagas_levels
 from .mesh import UNIT_MM, Mesh, axis_vector
 from .model import Layer, Slices
@@ -547,6 +547,8 @@ def slice_mesh(
     config: SliceConfig | None = None,
     on_level: Callable[[int, float], None] | None = None,
     force: bool = False,
+    keep_largest: bool = False,
+    weld_tolerance: float | None = None,
 ) -> SliceResult:
     """Load (if needed) and slice a part in one call.
 
@@ -565,12 +567,21 @@ def slice_mesh(
         See :meth:`Slicer.slice`.
     force : bool
         See :meth:`Slicer.slice`.
+    keep_largest, weld_tolerance : optional
+        How a path or arrays are loaded (see :func:`igl_slicer.intake.load_mesh`; a Mesh is
+        already loaded, so giving them with one is a :class:`ConfigError`).
 
     Returns
     -------
     SliceResult
     """
-    mesh = source if isinstance(source, Mesh) else load_mesh(source, units=units)
+    if isinstance(source, Mesh):
+        if keep_largest or weld_tolerance is not None:
+            raise ConfigError("slice_mesh: keep_largest and weld_tolerance apply when loading; the Mesh given is "
+                              "loaded already: pass them to load_mesh, or give slice_mesh the path")
+        mesh = source
+    else:
+        mesh = load_mesh(source, units=units, keep_largest=keep_largest, weld_tolerance=weld_tolerance)
     return Slicer(mesh, config).slice(on_level=on_level, layer_height_mm=layer_height_mm, method=method,
                                       geodesic=geodesic, axis=axis, force=force)
 

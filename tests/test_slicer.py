@@ -166,3 +166,21 @@ def test_result_exports_its_toolpath(tmp_path):
     written = r.export(printpoints=tmp_path / "p.json", gcode=tmp_path / "p.gcode")
     assert [p.name for p in written] == ["p.json", "p.gcode"]
     assert len(json.loads((tmp_path / "p.json").read_text())) == tp.n_points
+
+
+def test_slice_mesh_loads_with_keep_largest_and_weld_tolerance():
+    """The load options the intake errors suggest (keep_largest=True, weld_tolerance=T) work on slice_mesh."""
+    from igl_slicer.errors import ComponentsError, ConfigError
+
+    t, small = tube(n_around=16), tube(n_around=8)
+    V = np.vstack([t.V, np.asarray(small.V) + [1000.0, 0.0, 0.0]])
+    F = np.vstack([t.F, np.asarray(small.F) + len(t.V)])
+    with pytest.raises(ComponentsError, match="keep_largest=True"):
+        slice_mesh((V, F), layer_height_mm=30)
+    r = slice_mesh((V, F), layer_height_mm=30, keep_largest=True)
+    assert r.mesh.n_vertices == len(t.V) and r.slices.mesh["intake"] == {"keep_largest": True}
+    r = slice_mesh((t.V, t.F), layer_height_mm=30, weld_tolerance=1e-9)
+    assert r.slices.mesh["intake"] == {"weld_tolerance": 1e-9}
+    assert "intake" not in slice_mesh((t.V, t.F), layer_height_mm=30).slices.mesh
+    with pytest.raises(ConfigError, match="loaded already"):
+        slice_mesh(r.mesh, keep_largest=True)
