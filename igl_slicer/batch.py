@@ -251,6 +251,9 @@ def read_manifest(path) -> Manifest:
         raise ConfigError(f"manifest {str(path)!r} does not exist") from None
     except IsADirectoryError:
         raise ConfigError(f"manifest {str(path)!r} is a directory; give a .toml file") from None
+    except UnicodeDecodeError as err:
+        raise ConfigError(f"manifest {str(path)!r} is not UTF-8 text (byte {err.start}: {err.reason}); "
+                          "TOML files are UTF-8: save it as UTF-8") from None
     except tomllib.TOMLDecodeError as err:
         raise ConfigError(f"manifest {str(path)!r} is not valid TOML: {err}") from None
     where = f"manifest {str(path)!r}"

@@ -443,7 +443,7 @@ class CurvesConfig(_Section):
     """Curve extraction and clean-up (paper sec. 2.3, eq. 36-41)."""
 
     _key: ClassVar[str] = "curves"
-    samples: int = setting(200, "points per resampled curve (paper's study: 1800)", lo=4, flag="--samples")
+    samples: int = setting(200, "points per resampled curve (paper's study: 1800)", lo=4, hi=100_000, flag="--samples")
     savgol_window: int = setting(7, "Savitzky-Golay window w (odd)", unit="points", lo=3)
     savgol_order: int = setting(2, "Savitzky-Golay polynomial degree p (< savgol_window)", lo=0)
     min_points: int = setting(3, "n_min of eq. 41: shorter curves are dropped", unit="points", lo=2)
@@ -594,6 +594,11 @@ class SliceConfig(_Section):
                 data = tomllib.load(fh)
         except FileNotFoundError:
             raise ConfigError(f"config file {str(path)!r} does not exist") from None
+        except IsADirectoryError:
+            raise ConfigError(f"config file {str(path)!r} is a directory; give a .toml file") from None
+        except UnicodeDecodeError as err:
+            raise ConfigError(f"config file {str(path)!r} is not UTF-8 text (byte {err.start}: {err.reason}); "
+                              "TOML files are UTF-8: save it as UTF-8") from None
         except tomllib.TOMLDecodeError as err:
             raise ConfigError(f"config file {str(path)!r} is not valid TOML: {err}") from None
         return cls.from_dict(data)

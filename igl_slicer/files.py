@@ -135,6 +135,8 @@ def resolve_target(path) -> Path:
     user = Path(path)
     if str(path) == "":
         raise OutputPathError("the output path is empty; give a file name (or - for standard output)")
+    if str(path).endswith(("/", os.sep)):  # Path() drops the slash: 'new/' would become a file 'new'
+        raise OutputPathError(f"{path}: names a folder (it ends with a slash); give a file name in it")
     try:
         st = os.stat(user)  # follows symlinks
     except FileNotFoundError:
@@ -155,6 +157,25 @@ def resolve_target(path) -> Path:
     if parent.exists() and not parent.is_dir():
         raise OutputPathError(f"{user}: its folder {parent} is a file, not a folder; choose another path")
     return real
+
+
+def check_writable(folder) -> None:
+    """Raise :class:`OutputPathError` unless a file can be created in ``folder``: probed by
+    creating (and at once removing) an empty temporary file there, which also catches what
+    permission bits do not tell (a read-only mount, ``/proc``, running as root)."""
+    folder = Path(folder)
+    try:
+        fd, probe = tempfile.mkstemp(dir=folder, prefix=f".igl_slicer-probe.{os.getpid()}.", suffix=TMP_SUFFIX)
+    except FileNotFoundError:
+        if not folder.is_dir():
+            raise OutputPathError(f"the output folder {folder} does not exist; create it, or choose another") from None
+        raise OutputPathError(f"the output folder {folder} is not writable (it takes no new files, like /proc); "
+                              "choose a writable folder") from None
+    except OSError as err:
+        raise OutputPathError(f"the output folder {folder} is not writable ({err.strerror}); choose a writable "
+                              "folder") from None
+    os.close(fd)
+    _unlink(Path(probe))
 
 
 def _user_error(err: OSError, user) -> OSError:

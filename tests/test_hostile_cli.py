@@ -10,6 +10,7 @@ from __future__ import annotations
 import errno
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -141,6 +142,92 @@ def test_refused_targets_fail_before_slicing(files, tmp_path, capsys, target):
     assert main(argv) == 2
     one_error_line(capsys)
     assert time.perf_counter() - t0 < 5  # nothing was sliced (no timing assertion on the slicer itself)
+
+
+@pytest.mark.parametrize("command", [
+    "slice {mesh} -q --out {mesh}",
+    "slice {mesh} -q --out {dir}/s.json --gcode {mesh}",
+    "slice {mesh} -q --out {dir}/s.json --config {dir}/c.toml --report {dir}/c.toml",
+    "evaluate {slices} {mesh} --json {slices}",
+    "export {slices} {mesh} --gcode {slices}",
+    "report {slices} {mesh} --out {mesh}",
+])
+def test_an_output_never_replaces_an_input(files, tmp_path, capsys, command):
+    """An output path naming one of the run's own input files (also through a symlink) is refused
+    before any work, and the input is left as it was."""
+    mesh, slices = tmp_path / "part.obj", tmp_path / "part.json"
+    shutil.copy(files["mesh"], mesh)
+    shutil.copy(files["slices"], slices)
+    (tmp_path / "c.toml").write_text("[curves]\nsamples = 40\n")
+    (tmp_path / "link.obj").symlink_to(mesh)
+    before = {p.name: p.read_bytes() for p in (mesh, slices, tmp_path / "c.toml")}
+    for argv in (command, command.replace("--out {mesh}", "--out {dir}/link.obj")):
+        assert main(argv.format(mesh=mesh, slices=slices, dir=tmp_path).split()) == 2
+        one_error_line(capsys, "is also an input")
+    assert {p.name: p.read_bytes() for p in (mesh, slices, tmp_path / "c.toml")} == before
+    assert leftovers(tmp_path) == []
+
+
+@pytest.mark.parametrize("out, needle", [("/proc/x.json", "not writable"), ("{dir}/missing/x.json", "does not exist"),
+                                         ("{dir}/new/", "ends with a slash"), ("", "empty")])
+def test_an_unusable_output_folder_is_refused_before_slicing(files, tmp_path, capsys, out, needle):
+    t0 = time.perf_counter()
+    assert main(["slice", str(files["mesh"]), "-q", "--out", out.format(dir=tmp_path)]) == 2
+    one_error_line(capsys, needle)
+    assert time.perf_counter() - t0 < 5  # refused before slicing (no timing assertion on the slicer itself)
+    assert not (tmp_path / "new").exists() and leftovers(tmp_path) == []
+
+
+def test_report_writes_its_page_and_picture_together_or_not_at_all(files, tmp_path, capsys):
+    page = tmp_path / "r.html"
+    page.write_text("the old good report")
+    assert main(["report", str(files["slices"]), str(files["mesh"]), "--out", str(page), "--plot", str(tmp_path)]) == 2
+    one_error_line(capsys, "not a regular file")
+    assert page.read_text() == "the old good report"
+    assert main(["report", str(files["slices"]), str(files["mesh"]), "--out", str(page), "--plot", str(page)]) == 2
+    one_error_line(capsys, "same file")
+    png = tmp_path / "r.png"
+    assert main(["report", str(files["slices"]), str(files["mesh"]), "--out", str(page), "--plot", str(png)]) == 0
+    assert page.read_text().startswith("<!DOCTYPE html>") and png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert leftovers(tmp_path) == []
+
+
+def test_report_of_another_slicers_layers_takes_a_layer_height(files, tmp_path, capsys):
+    other = tmp_path / "other.json"
+    other.write_text(json.dumps(_layers_only(json.loads(files["slices"].read_text()), normals=True)))
+    assert main(["report", str(other), str(files["mesh"]), "--out", str(tmp_path / "r.html")]) == 2
+    one_error_line(capsys, "--layer-height")
+    assert main(["report", str(other), str(files["mesh"]), "--out", str(tmp_path / "r.html"),
+                 "--layer-height", "30"]) == 0
+
+
+@pytest.mark.parametrize("argv, needle", [
+    ("slice --layer-height abc", "invalid float value: 'abc'"),
+    ("slice --method bogus", "invalid choice: 'bogus'"),
+    ("slice --no-such-option", "unrecognized arguments: --no-such-option"),
+    ("evaluate", "the following arguments are required: slices, mesh"),
+    ("frobnicate", "invalid choice: 'frobnicate'"),
+])
+def test_command_line_mistakes_are_one_line(argv, needle, capsys):
+    with pytest.raises(SystemExit) as stop:
+        main(argv.split())
+    assert stop.value.code == 2
+    line = one_error_line(capsys, needle)
+    assert "--help" in line
+
+
+def test_text_files_that_are_not_utf8_are_named_errors(files, tmp_path, capsys):
+    bad = tmp_path / "latin1.toml"
+    bad.write_bytes("[curves]\n# r\xe9glages\nsamples = 40\n".encode("latin-1"))
+    assert main(["slice", str(files["mesh"]), "-q", "--config", str(bad), "--out", str(tmp_path / "s.json")]) == 2
+    one_error_line(capsys, "not UTF-8")
+    assert main(["slice", str(files["mesh"]), "-q", "--config", str(tmp_path), "--out", str(tmp_path / "s.json")]) == 2
+    one_error_line(capsys, "is a directory")
+
+
+def test_samples_are_bounded(files, tmp_path, capsys):
+    assert main(["slice", str(files["mesh"]), "-q", "--samples", "100001", "--out", str(tmp_path / "s.json")]) == 2
+    one_error_line(capsys, "curves.samples must lie in [4, 100000]")
 
 
 def test_slices_to_standard_output_alone(files, capsys):

@@ -30,8 +30,16 @@ from ._common import normalise_argv, value_options
 COMMANDS = (info, slicing, evaluate, export, report, batch)
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse with the command line's error form: one line on stderr, exit status 2 (argparse
+    prints its whole usage block first; the usage stays one ``--help`` away)."""
+
+    def error(self, message: str):
+        self.exit(2, f"igl-slicer: error: {message} (see `{self.prog} --help`)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="igl-slicer", description="Non-planar slicing of high-genus surface meshes.")
+    p = _Parser(prog="igl-slicer", description="Non-planar slicing of high-genus surface meshes.")
     p.add_argument("-v", "--verbose", action="store_true", help="log progress of the library")
     sub = p.add_subparsers(dest="command", required=True)
     for command in COMMANDS:

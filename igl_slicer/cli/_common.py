@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import re
 import sys
 from pathlib import Path
@@ -14,7 +15,7 @@ import numpy as np
 
 from ..config import SliceConfig, cli_options
 from ..errors import ConfigError, OutputPathError
-from ..files import STDOUT, OutputSet, Writer, atomic_write_bytes, recover, resolve_target
+from ..files import STDOUT, OutputSet, Writer, atomic_write_bytes, check_writable, recover, resolve_target
 
 if TYPE_CHECKING:
     from ..mesh import Mesh
@@ -227,6 +228,19 @@ def json_bytes(obj, *, indent: int | None = 1) -> bytes:
     return (json.dumps(finite_json(obj), indent=indent, allow_nan=False) + "\n").encode("utf-8")
 
 
+def check_layer_height(h: float | None) -> float | None:
+    """``--layer-height`` of the commands that read a slices file: None (the file's) or a positive finite number of mm."""
+    if h is not None and not (math.isfinite(h) and h > 0):
+        raise ConfigError(f"--layer-height must be a positive finite number of mm, got {h!r}")
+    return h
+
+
+def input_files(args) -> list:
+    """The files a command's arguments name for reading (mesh, slices, config, printer, boundary files)."""
+    named = [getattr(args, k, None) for k in ("mesh", "slices", "config", "printer")]
+    return named + list(getattr(args, "boundaries", None) or ())
+
+
 class Outputs:
     """The files one command run writes, installed together or not at all (one :class:`OutputSet`).
 
@@ -254,13 +268,35 @@ class Outputs:
     def __init__(self) -> None:
         self._items: list[tuple[str, bytes | Writer]] = []
         self._targets: dict[Path, str] = {}
+        self._inputs: dict[Path, str] = {}
+
+    def inputs(self, *paths) -> None:
+        """The files the run reads (``None`` skipped): no output may replace one of them."""
+        for path in paths:
+            if path is None or str(path) in ("", STDOUT):
+                continue
+            real = Path(os.path.realpath(path))
+            self._inputs.setdefault(real, str(path))
+            user = self._targets.get(real)
+            if user is not None:
+                self._refuse_input(user, str(path))
+
+    @staticmethod
+    def _refuse_input(user: str, source: str) -> None:
+        raise OutputPathError(f"{user}: is also an input of this run ({source}); writing it would destroy the "
+                              "input: give the output another path")
 
     def expect(self, *paths) -> None:
-        """Check targets early (before slicing): special files, ``-``, duplicates, folders;
-        and :func:`~igl_slicer.files.recover` their folders (an interrupted earlier run)."""
+        """Check targets early (before slicing): special files, ``-``, duplicates, inputs, folders
+        (that they exist and are writable); and :func:`~igl_slicer.files.recover` their folders (an
+        interrupted earlier run)."""
+        seen: dict[Path | str, str] = {}
         for path in paths:
             if path is not None:
-                self._target(path)
+                target = self._target(path)
+                if target in seen and target != STDOUT:
+                    raise OutputPathError(f"{path} and {seen[target]} are the same file; give each output its own path")
+                seen[target] = str(path)
 
     def _target(self, path) -> Path | str:
         user = str(path)
@@ -275,11 +311,15 @@ class Outputs:
         other = self._targets.get(target)
         if other is not None and other != user:
             raise OutputPathError(f"{user} and {other} are the same file; give each output its own path")
+        if target in self._inputs:
+            self._refuse_input(user, self._inputs[target])
         folders = {t.parent for t in self._targets if t != STDOUT}
         if folders and target.parent not in folders:
             (home,) = folders
             raise OutputPathError(f"{user}: the outputs of one run are written side by side, in {home}, "
                                   f"but this file is in {target.parent}; put them in one folder")
+        if not folders:
+            check_writable(target.parent)
         if target not in self._targets:
             recover(target.parent)
         self._targets[target] = user

@@ -6,7 +6,9 @@ import sys
 
 from ..errors import ConfigError, SlicesFileError
 from ..files import recover
-from ._common import Outputs, add_sliced_mesh_arguments, json_bytes, load_sliced, parse_axis
+from ._common import (
+    Outputs, add_sliced_mesh_arguments, check_layer_height, input_files, json_bytes, load_sliced, parse_axis,
+)
 
 
 def add_parser(sub):
@@ -27,6 +29,7 @@ def run(args) -> int:
     from ..slices import read_slices
 
     outputs = Outputs()
+    outputs.inputs(*input_files(args))
     if args.json and args.json != "-":
         outputs.expect(args.json)
     recover(args.slices)  # an interrupted slice run may have left its set half installed
@@ -37,10 +40,7 @@ def run(args) -> int:
             f"{args.slices!r} is in {slices.units!r} but --units says {units!r}; omit --units to use the "
             "slices file's units"
         )
-    if args.layer_height is not None:
-        h = args.layer_height
-        if not (h == h and abs(h) != float("inf") and h > 0):
-            raise ConfigError(f"--layer-height must be a positive finite number of mm, got {h!r}")
+    check_layer_height(args.layer_height)
     if not slices.curves:
         raise SlicesFileError(f"{args.slices!r} has {len(slices.layers)} layer(s) but no curves: nothing to evaluate")
     if args.layer_height is None and not slices.layer_height_mm == slices.layer_height_mm:  # NaN: not in the file

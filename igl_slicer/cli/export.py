@@ -4,7 +4,8 @@ from __future__ import annotations
 
 from ..errors import ConfigError
 from ._common import (
-    Outputs, add_export_arguments, add_sliced_mesh_arguments, collect_exports, export_targets, load_sliced, wants_export,
+    Outputs, add_export_arguments, add_sliced_mesh_arguments, collect_exports, export_targets, input_files, load_sliced,
+    wants_export,
 )
 
 
@@ -29,6 +30,7 @@ def run(args) -> int:
     if units != slices.units:
         raise ConfigError(f"{args.slices!r} is in {slices.units!r} but --units says {units!r}; omit --units")
     outputs = Outputs()
+    outputs.inputs(*input_files(args))
     outputs.expect(*export_targets(args))  # refused targets fail before any work
     mesh = load_sliced(args, slices) if args.mesh else None
     collect_exports(slices, mesh, args, outputs)

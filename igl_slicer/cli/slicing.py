@@ -6,7 +6,7 @@ import sys
 from pathlib import Path
 
 from ._common import (Outputs, add_boundary_arguments, add_export_arguments, add_mesh_arguments, add_slice_arguments,
-                      collect_exports, config_from, export_targets, load, shipped_example, wants_export)
+                      collect_exports, config_from, export_targets, input_files, load, shipped_example, wants_export)
 
 
 def add_parser(sub):
@@ -30,7 +30,7 @@ def default_out(args) -> Path:
     return Path(f"{source.stem}_slices.json")
 
 
-def collect_outputs(args, result, outputs: Outputs, out: Path) -> None:
+def collect_outputs(args, result, outputs: Outputs, out: str) -> None:
     """Every file of this run, in one set (add an output here: ``outputs.add(path, bytes or writer)``)."""
     # deferred: start-up time (see the igl_slicer.cli docstring)
     from ..slices import slices_json, slices_from_json
@@ -97,8 +97,9 @@ def run(args) -> int:
             require_plotly()  # fail before the slicing, not after it
         if args.plot:
             require_matplotlib()
-    out = Path(args.out) if args.out else default_out(args)
+    out = args.out if args.out is not None else str(default_out(args))  # as given: a trailing slash is refused
     outputs = Outputs()
+    outputs.inputs(*input_files(args), args.mesh if args.mesh is not None else shipped_example())
     outputs.expect(out, *export_targets(args), args.report, args.plot)  # refused targets fail before slicing
     say = sys.stderr if str(out) == "-" else sys.stdout  # the slices JSON may go to standard output
     mesh = load(args)
