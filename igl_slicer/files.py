@@ -160,19 +160,22 @@ def resolve_target(path) -> Path:
 
 
 def check_writable(folder) -> None:
-    """Raise :class:`OutputPathError` unless a file can be created in ``folder``: probed by
-    creating (and at once removing) an empty temporary file there, which also catches what
-    permission bits do not tell (a read-only mount, ``/proc``, running as root)."""
+    """Raise :class:`OutputPathError` unless files can be created in ``folder``, or, if it does not
+    exist yet (writing creates it), in its nearest existing ancestor. Probed by creating (and at
+    once removing) an empty temporary file, which also catches what permission bits do not tell
+    (a read-only mount, ``/proc``, running as root)."""
     folder = Path(folder)
+    home = folder
+    while not home.is_dir() and home != home.parent:
+        if home.exists():  # a file where a folder should be
+            raise OutputPathError(f"the output folder {folder} cannot be created: {home} is a file")
+        home = home.parent
     try:
-        fd, probe = tempfile.mkstemp(dir=folder, prefix=f".igl_slicer-probe.{os.getpid()}.", suffix=TMP_SUFFIX)
-    except FileNotFoundError:
-        if not folder.is_dir():
-            raise OutputPathError(f"the output folder {folder} does not exist; create it, or choose another") from None
-        raise OutputPathError(f"the output folder {folder} is not writable (it takes no new files, like /proc); "
-                              "choose a writable folder") from None
+        fd, probe = tempfile.mkstemp(dir=home, prefix=f".igl_slicer-probe.{os.getpid()}.", suffix=TMP_SUFFIX)
     except OSError as err:
-        raise OutputPathError(f"the output folder {folder} is not writable ({err.strerror}); choose a writable "
+        why = err.strerror if not isinstance(err, FileNotFoundError) else "it takes no new files, like /proc"
+        made = "" if home == folder else f" (the folder {home}, where {folder} would be created)"
+        raise OutputPathError(f"the output folder {folder} is not writable{made}: {why}; choose a writable "
                               "folder") from None
     os.close(fd)
     _unlink(Path(probe))

@@ -168,7 +168,7 @@ def test_an_output_never_replaces_an_input(files, tmp_path, capsys, command):
     assert leftovers(tmp_path) == []
 
 
-@pytest.mark.parametrize("out, needle", [("/proc/x.json", "not writable"), ("{dir}/missing/x.json", "does not exist"),
+@pytest.mark.parametrize("out, needle", [("/proc/x.json", "not writable"), ("/proc/new/x.json", "not writable"),
                                          ("{dir}/new/", "ends with a slash"), ("", "empty")])
 def test_an_unusable_output_folder_is_refused_before_slicing(files, tmp_path, capsys, out, needle):
     t0 = time.perf_counter()
@@ -176,6 +176,12 @@ def test_an_unusable_output_folder_is_refused_before_slicing(files, tmp_path, ca
     one_error_line(capsys, needle)
     assert time.perf_counter() - t0 < 5  # refused before slicing (no timing assertion on the slicer itself)
     assert not (tmp_path / "new").exists() and leftovers(tmp_path) == []
+
+
+def test_a_missing_output_folder_is_created(files, tmp_path):
+    out = tmp_path / "results" / "run1" / "s.json"
+    assert main(["slice", str(files["mesh"]), "-q", "--samples", "40", "--layer-height", "30", "--out", str(out)]) == 0
+    assert json.loads(out.read_text())["format"] == "igl_slicer.slices/1"
 
 
 def test_report_writes_its_page_and_picture_together_or_not_at_all(files, tmp_path, capsys):
