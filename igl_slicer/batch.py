@@ -722,6 +722,8 @@ def slice_many(
     """
     t_start = time.perf_counter()
     manifest = parts if isinstance(parts, Manifest) else None
+    if jobs is not None and (isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1):
+        raise ConfigError(f"jobs must be a whole number of worker processes >= 1 (CLI: --jobs), got {jobs!r}")
     plist = as_parts(parts)
     if not plist:
         raise ConfigError("no parts to slice: give mesh files or a manifest")

@@ -658,7 +658,10 @@ def evaluate(
     h_eff = effective_layer_height(layers, h, search_radius=search_radius, max_angle_deg=max_angle_deg,
                                    partial=[layer.partial for layer in layers])
     h_eff_mm = tuple(tuple(a * mpu for a in arrs) for arrs in h_eff)
-    grad, norm, means = layer_height_gradient(layers, h_eff_mm)
+    # eq. 44 over the points' own units (dimensionless); eq. 45 and the means then in mm
+    grad, norm, means = layer_height_gradient(layers, h_eff)
+    norm = tuple(tuple(a / mpu for a in arrs) for arrs in norm)
+    means = means * mpu
     score, open_ids = interface_conformance(full)
     all_curves = [c for layer in layers for c in layer]
     coverage = polyline_distance(mesh.V, all_curves) * mpu

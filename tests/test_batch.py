@@ -309,6 +309,10 @@ def test_parts_and_manifest_errors(tmp_path):
         batch.read_manifest(tmp_path / "missing.toml")
     with pytest.raises(ConfigError, match="unknown export"):
         batch._resolve_exports(["gcode-x"])
+    for jobs in (0, -1, 1.5, True):
+        with pytest.raises(ConfigError, match="jobs must be a whole number"):
+            batch.slice_many(["a.obj"], tmp_path / "out", jobs=jobs)
+    assert not (tmp_path / "out").exists()
 
 
 def test_variant_labels():

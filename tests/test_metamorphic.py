@@ -138,6 +138,11 @@ def test_units_and_renumbering(parts, name):
         for layer in b.layers
     ]
     assert_same_layers(a, _with_layers(b, scaled), REL_TOL * Mesh(V, F).bbox_diagonal, face_map=pf)
+    # the evaluation reads in mm and dimensionless numbers: the same in either unit (eq. 44-45 too)
+    ea, eb = a.evaluate().summary(), b.evaluate().summary()
+    for key in ("gradient_median", "gradient_p95", "normalised_gradient_median_per_mm", "h_eff_median_mm",
+                "coverage_max_mm", "path_length_mm"):
+        assert eb[key] == pytest.approx(ea[key], rel=1e-6), key
 
 
 def _with_layers(result, layers):
