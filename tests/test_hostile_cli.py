@@ -362,6 +362,17 @@ def test_signed_axis_is_accepted_as_a_value(files, capsys):
     assert main(["info", str(files["mesh"]), "--axis", "-z", "--json"]) == 0
     info = json.loads(capsys.readouterr().out)
     assert info["vertices"] > 0
+    # a vector whose first component is negative is a value too
+    assert normalise_argv(["slice", "--axis", "-0.5,0,0.87"]) == ["slice", "--axis=-0.5,0,0.87"]
+    assert main(["info", str(files["mesh"]), "--axis", "-1e-3,0,1", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["vertices"] > 0
+
+
+def test_the_schema_loads_in_older_jsonschema_resolvers():
+    """An absolute ``$id``: jsonschema 4.17 (the one compas<2 pins) resolves local $refs against it."""
+    from urllib.parse import urlparse
+
+    assert urlparse(schema()["$id"]).scheme
 
 
 def unwelded_seam(tube_part, path: Path) -> tuple[Path, int]:

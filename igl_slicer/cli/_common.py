@@ -20,8 +20,8 @@ from ..files import STDOUT, OutputSet, Writer, atomic_write_bytes, check_writabl
 if TYPE_CHECKING:
     from ..mesh import Mesh
 
-#: ``--axis -z`` (a value that looks like a flag): rewritten to ``--axis=-z`` before parsing
-_SIGNED_AXIS = re.compile(r"^-[xyzXYZ]$")
+#: ``--axis -z`` or ``--axis -0.5,0,0.87`` (values that look like flags): rewritten to ``--axis=...`` before parsing
+_SIGNED_AXIS = re.compile(r"^-([xyzXYZ]|[^,]*,[^,]*,[^,]*)$")
 
 
 def _is_negative_number(text: str) -> bool:
