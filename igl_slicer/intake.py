@@ -729,45 +729,128 @@ def _read_ply_ascii(data, offset, elements, _endian, path):
 
 
 def _read_ply_binary(data, offset, elements, endian, path):
-    V = np.zeros((0, 3))
-    F = np.zeros((0, 3), dtype=np.int64)
+    """Vertices and faces of a binary PLY body, its elements in any order.
+
+    The other elements (edges, materials...) are skipped by their declared sizes, list properties
+    included (:func:`_ply_skip`); elements after both the vertices and the faces are not read.
+    """
+    V = F = None
     for el in elements:
-        props, count = el["props"], el["count"]
-        if el["name"] == "face":
-            at = _ply_face_layout(el, path)
-            fields = [(f"s{i}", endian + p[2]) for i, p in enumerate(props[:at])]
-            fields += [("n", endian + props[at][2]), ("idx", endian + props[at][3], (3,))]
-            fields += [(f"t{i}", endian + p[2]) for i, p in enumerate(props[at + 1 :])]
-            rec = np.dtype(fields)
-            fit = min(count, (len(data) - offset) // rec.itemsize)
-            faces = np.frombuffer(data, dtype=rec, count=fit, offset=offset)
-            bad = faces["n"] != 3
-            if bad.any():  # records up to the first non-triangle are aligned, so its index is exact
-                first = int(np.argmax(bad))
-                raise NonTriangleFaceError(
-                    f"{path}: PLY face {first} has {int(faces['n'][first])} corners, not 3 "
-                    f"(faces after it were not examined); {_TRIANGULATE_HINT}"
-                )
-            if fit < count:
-                raise MeshFileError(
-                    f"{path}: the header declares {count} faces but the file holds {fit}: "
-                    "it is truncated, export it again"
-                )
-            F = faces["idx"].astype(np.int64)
-            break  # elements after the faces are not needed
-        if any(p[1] == "list" for p in props):
-            raise MeshFileError(f"{path}: unsupported PLY element {el['name']!r} with list properties before the faces")
-        rec = np.dtype([(f"p{i}", endian + p[2]) for i, p in enumerate(props)])
-        if len(data) - offset < count * rec.itemsize:
+        if V is not None and F is not None:
+            break  # elements after the vertices and the faces are not needed
+        if el["name"] == "face" and F is None:
+            F, offset = _ply_binary_faces(data, offset, el, endian, path)
+        elif el["name"] == "vertex" and V is None:
+            cols = _xyz_columns(el, path)  # refuses vertex list properties
+            block, offset = _ply_fixed_block(data, offset, el, endian, path)
+            V = np.stack([block[f"p{c}"].astype(np.float64) for c in cols], axis=1)
+        else:
+            offset = _ply_skip(data, offset, el, endian, path)
+    V = np.zeros((0, 3)) if V is None else V
+    F = np.zeros((0, 3), dtype=np.int64) if F is None else F
+    return V, F
+
+
+def _ply_fixed_block(data, offset, el, endian, path):
+    """The records of an element without list properties, and the offset after them."""
+    props, count = el["props"], el["count"]
+    rec = np.dtype([(f"p{i}", endian + p[2]) for i, p in enumerate(props)])
+    if len(data) - offset < count * rec.itemsize:
+        raise MeshFileError(
+            f"{path}: the header declares {count} {el['name']} records ({count * rec.itemsize} bytes) "
+            f"but only {len(data) - offset} bytes follow: it is truncated, export it again"
+        )
+    block = np.frombuffer(data, dtype=rec, count=count, offset=offset)
+    return block, offset + count * rec.itemsize
+
+
+def _ply_binary_faces(data, offset, el, endian, path):
+    """``(F, offset after the faces)``: every face must have 3 corners, so the records have one size."""
+    props, count = el["props"], el["count"]
+    at = _ply_face_layout(el, path)
+    fields = [(f"s{i}", endian + p[2]) for i, p in enumerate(props[:at])]
+    fields += [("n", endian + props[at][2]), ("idx", endian + props[at][3], (3,))]
+    fields += [(f"t{i}", endian + p[2]) for i, p in enumerate(props[at + 1 :])]
+    rec = np.dtype(fields)
+    fit = min(count, (len(data) - offset) // rec.itemsize)
+    faces = np.frombuffer(data, dtype=rec, count=fit, offset=offset)
+    bad = faces["n"] != 3
+    if bad.any():  # records up to the first non-triangle are aligned, so its index is exact
+        first = int(np.argmax(bad))
+        raise NonTriangleFaceError(
+            f"{path}: PLY face {first} has {int(faces['n'][first])} corners, not 3 "
+            f"(faces after it were not examined); {_TRIANGULATE_HINT}"
+        )
+    if fit < count:
+        raise MeshFileError(
+            f"{path}: the header declares {count} faces but the file holds {fit}: "
+            "it is truncated, export it again"
+        )
+    return faces["idx"].astype(np.int64), offset + count * rec.itemsize
+
+
+def _ply_skip(data, offset, el, endian, path) -> int:
+    """The offset after the records of an element that is not read (any properties).
+
+    Without list properties the size is the count times the record size. With lists, the first
+    record's list lengths give a record layout; if every record has those lengths (the usual
+    case, e.g. edges or two-index lists) the block is checked in one vectorised read, otherwise
+    the records are walked one by one (an element this reader ignores, so no hot path).
+    """
+    props, count, name = el["props"], el["count"], el["name"]
+    if not any(p[1] == "list" for p in props):
+        return _ply_fixed_block(data, offset, el, endian, path)[1]
+    if count == 0:
+        return offset
+    rec, lengths = _ply_record_layout(data, offset, props, endian, path, name, 0)
+    fit = min(count, (len(data) - offset) // rec.itemsize)
+    block = np.frombuffer(data, dtype=rec, count=fit, offset=offset)
+    same = np.ones(fit, dtype=bool)
+    for i, k in lengths.items():
+        same &= block[f"n{i}"] == k
+    if same.all():
+        if fit < count:
             raise MeshFileError(
-                f"{path}: the header declares {count} {el['name']} records ({count * rec.itemsize} bytes) "
+                f"{path}: the header declares {count} {name} records ({count * rec.itemsize} bytes) "
                 f"but only {len(data) - offset} bytes follow: it is truncated, export it again"
             )
-        block = np.frombuffer(data, dtype=rec, count=count, offset=offset)
-        offset += count * rec.itemsize
-        if el["name"] == "vertex":
-            V = np.stack([block[f"p{c}"].astype(np.float64) for c in _xyz_columns(el, path)], axis=1)
-    return V, F
+        return offset + count * rec.itemsize
+    first = int(np.argmin(same))  # records before it are aligned
+    offset += first * rec.itemsize
+    for r in range(first, count):
+        rec, _ = _ply_record_layout(data, offset, props, endian, path, name, r)
+        offset += rec.itemsize
+    return offset
+
+
+def _ply_record_layout(data, offset, props, endian, path, name, index):
+    """The dtype of the record at ``offset`` (its list lengths read from the data) and the lengths."""
+    fields, lengths, pos = [], {}, offset
+    for i, p in enumerate(props):
+        if p[1] == "scalar":
+            fields.append((f"p{i}", endian + p[2]))
+            pos += np.dtype(p[2]).itemsize
+            continue
+        size = np.dtype(p[2]).itemsize
+        if pos + size > len(data):
+            raise MeshFileError(
+                f"{path}: the file ends inside {name} record {index}: it is truncated, export it again"
+            )
+        k = np.frombuffer(data, dtype=endian + p[2], count=1, offset=pos)[0]
+        if not (np.isfinite(k) and k >= 0 and k == int(k)):
+            raise MeshFileError(
+                f"{path}: {name} record {index} has a list of {k} entries; the file is corrupt: export it again"
+            )
+        k = int(k)
+        pos += size + k * np.dtype(p[3]).itemsize
+        if pos > len(data):
+            raise MeshFileError(
+                f"{path}: {name} record {index} declares a list of {k} entries, past the end of the file: "
+                "it is truncated or corrupt, export it again"
+            )
+        fields += [(f"n{i}", endian + p[2]), (f"l{i}", endian + p[3], (k,))]
+        lengths[i] = k
+    return np.dtype(fields), lengths
 
 
 def _read_npz(data: bytes, path: Path):

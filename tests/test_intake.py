@@ -210,6 +210,95 @@ def test_library_writers_are_read_too(tmp_path):
             assert_identical(mesh, V0, F0)
 
 
+def write_ply_elements(path, V, F, order, endian="<"):
+    """A binary PLY whose elements come in ``order``: "vertex", "face", and extra elements the reader
+    must skip by their sizes: "edge" (two int scalars), "material" (scalars around a list whose
+    length is the same in every record), "ragged" (lists of 0, 1, 2, ... entries)."""
+    e = endian
+    n_extra = 5
+    heads, bodies = [], []
+    for name in order:
+        if name == "vertex":
+            heads.append(f"element vertex {len(V)}\nproperty double x\nproperty double y\nproperty double z\n")
+            bodies.append(np.asarray(V, dtype=e + "f8").tobytes())
+        elif name == "face":
+            heads.append(f"element face {len(F)}\nproperty uchar flags\nproperty list uchar int vertex_indices\n")
+            rec = np.zeros(len(F), dtype=[("s", "u1"), ("n", "u1"), ("i", e + "i4", (3,))])
+            rec["s"], rec["n"], rec["i"] = 7, 3, F
+            bodies.append(rec.tobytes())
+        elif name == "edge":
+            heads.append(f"element edge {n_extra}\nproperty int vertex1\nproperty int vertex2\n")
+            bodies.append(np.arange(2 * n_extra, dtype=e + "i4").tobytes())
+        elif name == "material":
+            heads.append(f"element material {n_extra}\nproperty float shine\nproperty list ushort double rgb\n"
+                         "property uchar alpha\n")
+            rec = np.zeros(n_extra, dtype=[("a", e + "f4"), ("n", e + "u2"), ("c", e + "f8", (3,)), ("b", "u1")])
+            rec["n"] = 3
+            bodies.append(rec.tobytes())
+        elif name == "ragged":
+            heads.append(f"element ragged {n_extra}\nproperty list int short ids\nproperty list uchar float w\n")
+            bodies.append(b"".join(
+                np.array([k], e + "i4").tobytes() + np.arange(k, dtype=e + "i2").tobytes()
+                + np.array([k % 2], "u1").tobytes() + np.ones(k % 2, e + "f4").tobytes()
+                for k in range(n_extra)
+            ))
+    fmt = "binary_little_endian" if endian == "<" else "binary_big_endian"
+    head = f"ply\nformat {fmt} 1.0\n" + "".join(heads) + "end_header\n"
+    path.write_bytes(head.encode() + b"".join(bodies))
+    return path
+
+
+@pytest.mark.parametrize("endian", ["<", ">"])
+@pytest.mark.parametrize(
+    "order",
+    [
+        ("vertex", "face"),
+        ("face", "vertex"),
+        ("edge", "face", "vertex"),
+        ("face", "edge", "material", "vertex", "ragged"),
+        ("ragged", "vertex", "material", "face", "edge"),
+        ("material", "ragged", "face", "edge", "vertex"),
+    ],
+    ids=lambda o: "-".join(o),
+)
+def test_binary_ply_elements_in_any_order(tmp_path, float32_tube, order, endian):
+    """Faces before vertices, and other elements (fixed or list properties) anywhere, load the same mesh."""
+    V, F = float32_tube
+    mesh = load_mesh(write_ply_elements(tmp_path / "tube.ply", V, F, order, endian))
+    assert_identical(mesh, V, F)
+    assert_clean(mesh)
+    assert mesh.report["format"] == "ply-binary"
+    # the same file in ASCII (whose reader always took any order) gives the same mesh
+    ascii_head = [f"element {n} {len(V)}\nproperty double x\nproperty double y\nproperty double z\n" if n == "vertex"
+                  else f"element face {len(F)}\nproperty list uchar int vertex_indices\n" for n in order
+                  if n in ("vertex", "face")]
+    rows = {"vertex": [f"{x!r} {y!r} {z!r}" for x, y, z in V.tolist()], "face": [f"3 {a} {b} {c}" for a, b, c in F.tolist()]}
+    text = "ply\nformat ascii 1.0\n" + "".join(ascii_head) + "end_header\n"
+    text += "".join("\n".join(rows[n]) + "\n" for n in order if n in rows)
+    (tmp_path / "tube_ascii.ply").write_text(text)
+    other = load_mesh(tmp_path / "tube_ascii.ply")
+    assert other.V.tobytes() == mesh.V.tobytes() and other.F.tobytes() == mesh.F.tobytes()
+
+
+def test_binary_ply_skipped_elements_are_checked(tmp_path, float32_tube):
+    """An element that is skipped still has to fit in the file: truncation is named, not misread."""
+    V, F = float32_tube
+    data = write_ply_elements(tmp_path / "tube.ply", V, F, ("face", "ragged", "vertex")).read_bytes()
+    head_end = data.index(b"end_header\n") + len(b"end_header\n")
+    ragged_at = head_end + len(F) * 14  # 1 flag + 1 count + 3 int32 per face
+    (tmp_path / "cut.ply").write_bytes(data[: ragged_at + 10])
+    with pytest.raises(MeshFileError, match=r"cut.ply: ragged record 1 declares a list of 1 entries, past the end"):
+        load_mesh(tmp_path / "cut.ply")
+    (tmp_path / "cut2.ply").write_bytes(data[: ragged_at + 130])  # inside the vertices
+    with pytest.raises(MeshFileError, match=r"declares 32 vertex records \(768 bytes\) but only .* bytes follow"):
+        load_mesh(tmp_path / "cut2.ply")
+    bad = bytearray(data)
+    bad[ragged_at : ragged_at + 4] = np.array([-5], "<i4").tobytes()  # a negative list length
+    (tmp_path / "neg.ply").write_bytes(bytes(bad))
+    with pytest.raises(MeshFileError, match=r"ragged record 0 has a list of -5 entries"):
+        load_mesh(tmp_path / "neg.ply")
+
+
 def test_obj_negative_indices_are_relative(tmp_path, float32_tube):
     V, F = float32_tube
     # the first 8 faces are written before the last ring of vertices exists: -k counts back from
