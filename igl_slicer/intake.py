@@ -484,8 +484,28 @@ def _reject_polygons(arity: np.ndarray, path, fmt: str) -> None:
         )
 
 
+def _reject_short_rows(rows, bad: np.ndarray, indices, path, fmt: str, form: str) -> None:
+    """A :class:`MeshFileError` naming the face rows ``bad``, whose number of tokens is wrong: the
+    count says 3 corners but the row holds fewer (or, in a PLY, more) indices. ``indices``: the
+    number of indices in each row, if known; ``form``: what a face row holds."""
+    if not bad.any():
+        return
+    at = np.flatnonzero(bad)
+    first = int(at[0])
+    row = " ".join(rows[first])
+    held = "" if indices is None else f", {max(int(indices[first]), 0)} indices where its count says 3"
+    raise MeshFileError(
+        f"{path}: {at.size} of {bad.size} {fmt} face rows have the wrong number of values: face {first} is "
+        f"{row[:60]!r}{held} (first faces {first_indices(at)}); a face row holds {form}: "
+        "the file is corrupt or was cut, export it again"
+    )
+
+
 def _read_obj(data: bytes, path: Path):
-    lines = [ln.strip() for ln in _lines(data)]
+    if b"#" in data:  # a comment runs to the end of its line, also after a 'v' or 'f' record
+        lines = [ln.split("#", 1)[0].strip() for ln in _lines(data)]
+    else:
+        lines = [ln.strip() for ln in _lines(data)]
     kind = np.fromiter(
         (1 if ln[:2] in ("v ", "v\t") else 2 if ln[:2] in ("f ", "f\t") else 0 for ln in lines),
         dtype=np.int8,
@@ -536,6 +556,8 @@ def _read_off(data: bytes, path: Path):
     faces = body[nv : nv + nf]
     arity = _to_int([t[0] for t in faces], path, "face corner counts")
     _reject_polygons(arity, path, "OFF")
+    tokens = np.fromiter(map(len, faces), dtype=np.int64, count=len(faces))
+    _reject_short_rows(faces, tokens < 4, tokens - 1, path, "OFF", "the count 3, three indices and optional colour values")
     F = _to_int([tok for t in faces for tok in t[1:4]], path, "faces").reshape(-1, 3)
     return V, F, {"format": "off"}
 
@@ -722,8 +744,15 @@ def _read_ply_ascii(data, offset, elements, _endian, path):
             V = _to_float([[r[c] for c in cols] if len(r) > max(cols) else r[:0] for r in block], "vertex", path)
         elif el["name"] == "face":
             at = _ply_face_layout(el, path)  # scalars before the list take one token each
+            if any(len(r) <= at for r in block):
+                short = np.fromiter((len(r) <= at for r in block), dtype=bool, count=len(block))
+                _reject_short_rows(block, short, None, path, "PLY", f"{len(el['props']) + 3} numbers")  # no count
             arity = _to_int([r[at] for r in block], path, "face corner counts")
             _reject_polygons(arity, path, "PLY")
+            want = len(el["props"]) + 3  # one token per scalar, the count and three indices
+            tokens = np.fromiter(map(len, block), dtype=np.int64, count=len(block))
+            form = f"{want} numbers: the count 3 and three indices" + (", and one per other face property" if want > 4 else "")
+            _reject_short_rows(block, tokens != want, tokens - len(el["props"]), path, "PLY", form)
             F = _to_int([tok for r in block for tok in r[at + 1 : at + 4]], path, "faces").reshape(-1, 3)
     return V, F
 
@@ -935,6 +964,12 @@ def _check_raw(V: np.ndarray, F: np.ndarray, label: str) -> None:
     if m == 0:
         raise DegenerateMeshError(
             f"{label}: the mesh has {n} vertices and no faces; export the surface, not a point cloud"
+        )
+    if n == 0:
+        raise DegenerateMeshError(
+            f"{label}: the mesh has {m} faces but no vertices (faces {first_indices(np.arange(m))} index "
+            f"vertices that are not there, e.g. {F[0].tolist()}); the file is truncated or lost its vertex "
+            "records: export the mesh again with its vertices"
         )
     bad_v = ~np.isfinite(V).all(axis=1)
     if bad_v.any():

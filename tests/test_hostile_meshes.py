@@ -35,6 +35,7 @@ from test_intake import (
     write_off,
     write_ply_ascii,
     write_ply_binary,
+    write_ply_elements,
     write_stl_ascii,
     write_stl_binary,
 )
@@ -275,6 +276,9 @@ CORPUS = [
     ("off huge declared counts", put("huge.off", off_text(V0, F0, counts=f"32 {10**12} 0")), MeshFileError, "1000000000000 faces but the file holds only 80"),
     ("ply-binary huge declared count", edited(write_ply_binary, "huge.ply", lambda b: b.replace(b"vertex 32", b"vertex 1000000000000000000")), MeshFileError, "only 1392 bytes follow"),
     ("stl-binary count 2**32-1", put("huge.stl", b"\0" * 80 + struct.pack("<I", 2**32 - 1) + b"\0" * 50), MeshFileError, "declaring 4294967295 triangles"),
+    ("off face row with 2 indices", put("short.off", replace_line(off_text(V0, F0), 34 + 5, "3 5 6")), MeshFileError, r"face 5 is '3 5 6', 2 indices where its count says 3 \(first faces \[5\]\)"),
+    ("ply-ascii face row with 4 indices", put("long.ply", ply_ascii_text(V0, F0).replace(b"\n3 0 1 9\n", b"\n3 0 1 9 8\n")), MeshFileError, r"face 0 is '3 0 1 9 8', 4 indices where its count says 3"),
+    ("obj faces without vertices", put("noverts.obj", "f 1 2 3\n"), DegenerateMeshError, r"1 faces but no vertices"),
     ("obj ragged vertex row", put("ragged.obj", replace_line(TUBE_OBJ, 4, "v 0.5 0.5")), MeshFileError, "vertex 4 is not three numbers"),
     ("off ragged vertex row", put("ragged.off", replace_line(off_text(V0, F0), 3, "0.5 0.25")), MeshFileError, "vertex 1 is not three numbers"),
     ("ply unknown property type", put("type.ply", ply_ascii_text(V0, F0).replace(b"double x", b"quad x")), MeshFileError, "unknown type 'quad'"),
@@ -297,6 +301,8 @@ CORPUS = [
     ("non-UTF-8 OBJ (latin-1 comment, group, material)", put("latin1.obj", b"# caf\xe9 \xff\xfe\ng pi\xe8ce\nusemtl m\xe9tal\n" + TUBE_OBJ.encode()), "clean", None),
     ("CRLF and byte-order mark", put("dos.obj", b"\xef\xbb\xbf" + TUBE_OBJ.replace("\n", "\r\n").encode()), "clean", None),
     ("binary STL whose header starts with 'solid'", stl_header_solid, "clean", None),
+    ("obj comments after every record", put("comment.obj", TUBE_OBJ.replace("\n", "  # from CAD\n")), "clean", None),
+    ("ply-binary faces before vertices, an edge element between", lambda d: write_ply_elements(d / "order.ply", V0, F0, ("face", "edge", "vertex")), "clean", None),
     # --- not a mesh file
     ("text file named .stl", put("notes.stl", "hello, these are my notes\n" * 30), MeshFileError, r"the file is text \(it starts with 'hello, these"),
     ("PNG renamed .ply", put("image.ply", PNG), MeshFileError, "PNG image"),

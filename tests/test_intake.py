@@ -571,6 +571,57 @@ def test_empty_and_faceless_files(tmp_path):
         load_mesh(tmp_path / "missing.obj")
 
 
+def test_obj_comments_after_records(tmp_path, float32_tube):
+    """A '# comment' after a 'v' or 'f' record is not a corner or a coordinate."""
+    V, F = float32_tube
+    plain = write_obj(tmp_path / "plain.obj", V, F).read_text().splitlines()
+    commented = [ln + (" # tri 7" if ln.startswith("f ") else " #x" if ln.startswith("v ") else "") for ln in plain]
+    (tmp_path / "commented.obj").write_text("\n".join(commented) + "\n")
+    mesh = load_mesh(tmp_path / "commented.obj")
+    assert_identical(mesh, V, F)
+    assert_clean(mesh)
+    # a real quad with a comment is still a quad (4 corners, not 6)
+    commented[-1] = "f 1 2 3 4 # quad"
+    (tmp_path / "quad.obj").write_text("\n".join(commented) + "\n")
+    with pytest.raises(NonTriangleFaceError, match=r"1 of 48 OBJ faces .*faces \[47\] have 4 corners"):
+        load_mesh(tmp_path / "quad.obj")
+
+
+@pytest.mark.parametrize("fmt", ["off", "ply"])
+def test_face_row_with_too_few_indices(tmp_path, float32_tube, fmt):
+    """A face row whose count says 3 but that holds 2 indices names the face and what it holds."""
+    V, F = float32_tube
+    rows = [f"3 {a} {b} {c}" for a, b, c in F.tolist()]
+    rows[5] = "3 5 6"
+    rows[9] = "3 1"
+    verts = [f"{x!r} {y!r} {z!r}" for x, y, z in V.tolist()]
+    if fmt == "off":
+        text = f"OFF\n{len(V)} {len(F)} 0\n" + "\n".join(verts + rows) + "\n"
+    else:
+        text = ply_header("ascii", len(V), len(F)).decode() + "\n".join(verts + rows) + "\n"
+    path = tmp_path / f"short.{fmt}"
+    path.write_text(text)
+    name = fmt.upper()
+    with pytest.raises(MeshFileError, match=rf"short.{fmt}: 2 of 48 {name} face rows have the wrong number of values: "
+                       r"face 5 is '3 5 6', 2 indices where its count says 3 \(first faces \[5, 9\]\)"):
+        load_mesh(path)
+    if fmt == "ply":  # a PLY row is exact: a fourth index is wrong too
+        rows = [f"3 {a} {b} {c}" for a, b, c in F.tolist()]
+        rows[3] += " 17"
+        path.write_text(ply_header("ascii", len(V), len(F)).decode() + "\n".join(verts + rows) + "\n")
+        with pytest.raises(MeshFileError, match=r"face 3 is '3 \d+ \d+ \d+ 17', 4 indices .*holds 4 numbers: "
+                           r"the count 3 and three indices"):
+            load_mesh(path)
+
+
+def test_faces_without_vertices(tmp_path):
+    (tmp_path / "noverts.obj").write_text("f 1 2 3\nf 2 3 4\n")
+    with pytest.raises(DegenerateMeshError, match=r"noverts.obj: the mesh has 2 faces but no vertices \(faces \[0, 1\]"):
+        load_mesh(tmp_path / "noverts.obj")
+    with pytest.raises(DegenerateMeshError, match=r"mesh: the mesh has 1 faces but no vertices"):
+        load_mesh((np.zeros((0, 3)), [[0, 1, 2]]))
+
+
 def test_nan_vertex(tmp_path, float32_tube):
     V, F = float32_tube
     V[3] = [np.nan, 0, 0]
