@@ -44,10 +44,27 @@ def axis_vector(axis) -> np.ndarray:
         a = np.zeros(3)
         a["xyz".index(key)] = sign
         return a
-    a = np.asarray(axis, dtype=np.float64).reshape(-1)
-    if a.shape != (3,) or not np.all(np.isfinite(a)) or np.linalg.norm(a) == 0:
-        raise ConfigError(f"build axis {axis!r} must be a non-zero finite 3-vector")
+    try:
+        a = np.asarray(axis, dtype=np.float64).reshape(-1)
+    except (TypeError, ValueError, OverflowError):
+        a = None
+    if a is None or a.shape != (3,) or not np.all(np.isfinite(a)) or not np.any(a):
+        raise ConfigError(f"build axis {_show_axis(axis)} must be a non-zero finite 3-vector, such as 0,0,1")
+    m = float(np.abs(a).max())
+    if not 1e-150 < m < 1e150:  # the squared norm would overflow or lose its digits: scale first
+        a = a / m
     return a / np.linalg.norm(a)
+
+
+def _show_axis(axis) -> str:
+    """An axis as the user gave it, for messages: ``(1e+200, 0.0, 1e+200)``, not an array repr."""
+    try:
+        values = np.asarray(axis, dtype=np.float64).reshape(-1)
+    except (TypeError, ValueError, OverflowError):
+        return repr(axis)
+    if isinstance(axis, str) or values.size > 8:
+        return repr(axis)
+    return "(" + ", ".join(repr(float(x)) for x in values) + ")"
 
 
 @dataclass(frozen=True, eq=False)

@@ -70,6 +70,23 @@ def test_axis_vector():
             axis_vector(bad)
 
 
+def test_axis_vector_huge_and_tiny_components(recwarn):
+    """Huge or tiny components are scaled before normalising: no overflow, no underflow, no warning."""
+    np.testing.assert_allclose(axis_vector((1e200, 0, 1e200)), [2**-0.5, 0, 2**-0.5], rtol=1e-15)
+    np.testing.assert_array_equal(axis_vector((1e-300, 0, 0)), [1, 0, 0])
+    np.testing.assert_array_equal(axis_vector((0, -5e-324, 0)), [0, -1, 0])  # the smallest subnormal
+    np.testing.assert_allclose(axis_vector(np.full(3, 1.7e308)), np.full(3, 3**-0.5), rtol=1e-15)
+    # ordinary vectors are normalised exactly as before (a / |a|, no scaling)
+    a = np.array([0.3, -1.7, 2.9])
+    assert axis_vector(a).tobytes() == (a / np.linalg.norm(a)).tobytes()
+    assert not [w for w in recwarn if issubclass(w.category, RuntimeWarning)]
+    # the message shows the vector as given, never an array repr or a vector normalised to zero
+    for bad, shown in [((0, 0, 0), r"\(0\.0, 0\.0, 0\.0\)"), (np.array([np.nan, 0, 1]), r"\(nan, 0\.0, 1\.0\)"),
+                       ((1e400, 0, 0), r"\(inf, 0\.0, 0\.0\)"), (("a", "b", "c"), r"\('a', 'b', 'c'\)")]:
+        with pytest.raises(ConfigError, match=rf"build axis {shown} must be a non-zero finite 3-vector"):
+            axis_vector(bad)
+
+
 def test_bad_shapes():
     with pytest.raises(MeshFormatError, match=r"\(n,3\)"):
         Mesh(np.zeros((4, 2)), np.zeros((2, 3), dtype=int))
