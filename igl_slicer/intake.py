@@ -1427,7 +1427,8 @@ def _check_boundary(V: np.ndarray, F: np.ndarray, label: str, he: _HalfEdges | N
 
 
 def _unwelded_seam(V: np.ndarray, F: np.ndarray, b: np.ndarray) -> tuple | None:
-    """Boundary vertices closer to another boundary vertex than 1 % of the median edge length.
+    """Boundary vertices closer to another boundary vertex than 1 % of the median edge length and
+    than 1 % of the shortest edge at either vertex.
 
     ``b`` are the boundary vertices. Returns ``(count, largest gap, vertex indices, suggested
     weld_tolerance)`` or ``None``. Such pairs are the two sides of a seam that was exported without
@@ -1457,7 +1458,17 @@ def _unwelded_seam(V: np.ndarray, F: np.ndarray, b: np.ndarray) -> tuple | None:
             return None
         if pairs.size == 0:
             return None
-        gap = float(np.linalg.norm(V[b[pairs[:, 0]]] - V[b[pairs[:, 1]]], axis=1).max())
+        # a seam's two sides are close compared with the edges at them; vertices of a part that is
+        # thin there (a squashed tube's rims) are as close as their own edges are long: no seam
+        u, v = b[pairs[:, 0]], b[pairs[:, 1]]
+        gaps = np.linalg.norm(V[u] - V[v], axis=1)
+        shortest = np.full(V.shape[0], np.inf)
+        np.minimum.at(shortest, src, lengths)
+        np.minimum.at(shortest, dst, lengths)
+        seam = gaps < 0.01 * np.minimum(shortest[u], shortest[v])
+        if not seam.any():
+            return None
+        pairs, gap = pairs[seam], float(gaps[seam].max())
     close = np.unique(b[pairs.reshape(-1)])
     want = max(2 * gap, np.finfo(float).tiny)
     digits = math.floor(math.log10(want))

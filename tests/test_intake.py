@@ -537,6 +537,22 @@ def test_a_clean_file_loads_without_pymeshlab_or_scipy_spatial():
     assert out.stdout.strip() == "[]"
 
 
+def test_seam_hint_needs_pairs_close_for_their_own_edges(caplog, float32_tube):
+    """A tube squashed to 1e-4 of its height has rims 1e-4 apart, far less than 1 % of its median
+    edge, but its vertical edges are shorter still: that is a thin part, not an unwelded seam."""
+    V, F = float32_tube
+    V[:, 2] *= 1e-4
+    with caplog.at_level(logging.WARNING, logger="igl_slicer.intake"):
+        mesh = load_mesh((V, F))
+    assert mesh.report["boundary_loops"] == 2
+    assert "seam" not in caplog.text
+    # a real seam on the same thin part is still found: its sides are close for their edges
+    F2, seam = cut_seam(F)
+    with pytest.raises(BoundaryError, match=r"only one boundary loop .*8 of its vertices lie within 1\.73e-07 .*"
+                       r"unwelded seam.*weld_tolerance=4e-07"):
+        load_mesh((np.vstack([V, V[seam] + 1e-7]), F2))
+
+
 def test_seam_sweep_never_misses_a_close_pair():
     """``_maybe_close`` says no only when scipy's KD-tree finds no pair within the radius."""
     from scipy.spatial import cKDTree
