@@ -110,6 +110,13 @@ REPAIR_KEYS: tuple[str, ...] = (
 #: about 1e154) or float64 spacing exceeds 0.1 (from about 1e15): no real part is that large.
 MAX_COORDINATE = 1e15
 
+#: Smallest accepted mean width of the faces relative to their length (the faces' doubled areas
+#: over their longest edges squared, summed over the mesh). Below it the surface has collapsed to a
+#: curve (e.g. a tube squashed along its axis): on the 16 x 16 tube squashed to this ratio the heat
+#: method is 10 % off, at 3e-8 30-40 %, and at 1e-8 libigl's setup fails while scipy's returns
+#: distances 8 times too long. The ratio does not depend on the scale, so tiny parts are not affected.
+MIN_FACE_WIDTH = 1e-7
+
 #: How many offending indices a report list keeps.
 MAX_REPORTED_INDICES = 10
 
@@ -194,6 +201,7 @@ def load_mesh(source, units: str = "mm", *, keep_largest: bool = False, weld_tol
         report[key] = 0
 
     V, F = _clean(V, F, tol, report, label)
+    _check_collapsed(V, F, label)
     he = _HalfEdges(F, V.shape[0])  # one sort of the half-edges for the topology checks
     _check_manifold(F, V.shape[0], label, he)
     V, G = _single_component(V, F, keep_largest, report, label, he)
@@ -991,6 +999,34 @@ def _check_raw(V: np.ndarray, F: np.ndarray, label: str) -> None:
             f"(first faces {first_indices(bad_f)}, e.g. {F[bad_f][0].tolist()}); "
             "the file is corrupt or truncated: export it again"
         )
+
+
+def _check_collapsed(V: np.ndarray, F: np.ndarray, label: str) -> None:
+    """A :class:`DegenerateMeshError` if the surface has collapsed to a curve or a point: its faces
+    are on the whole narrower than :data:`MIN_FACE_WIDTH` of their length (each face's doubled area
+    over its longest edge squared, summed over the mesh). A few slivers in a sound mesh pass."""
+    top = float(np.abs(V).max())
+    scale = 2.0 ** -math.frexp(top)[1] if 0 < top < math.inf else 1.0  # exact: keeps tiny parts' squares normal
+    with np.errstate(over="ignore", invalid="ignore"):
+        a, b, c = V[F[:, 0]] * scale, V[F[:, 1]] * scale, V[F[:, 2]] * scale
+        u, v, w = b - a, c - a, c - b
+        area2 = np.linalg.norm(np.cross(u, v), axis=1)
+        longest = np.maximum(np.maximum(np.einsum("ij,ij->i", u, u), np.einsum("ij,ij->i", v, v)),
+                             np.einsum("ij,ij->i", w, w))
+        total = float(longest.sum())
+        ratio = float(area2.sum()) / total if total > 0 else 0.0
+    if not math.isfinite(ratio) or ratio >= MIN_FACE_WIDTH:
+        return
+    with np.errstate(divide="ignore", invalid="ignore"):
+        thin = ~(area2 >= MIN_FACE_WIDTH * longest)
+    extent = ", ".join(f"{x:.3g}" for x in np.ptp(V, axis=0))
+    raise DegenerateMeshError(
+        f"{label}: the surface has collapsed to a curve or a point: its faces are on average {ratio:.2g} times "
+        f"as wide as they are long ({int(thin.sum())} of {F.shape[0]} faces are narrower than "
+        f"{MIN_FACE_WIDTH:g} of their longest edge, first faces {first_indices(thin)}); the part spans "
+        f"({extent}) mesh units along x, y, z. Check that it was not scaled along one axis or exported with "
+        "one coordinate in other units, and export it again"
+    )
 
 
 # ====================================================================== cleanup

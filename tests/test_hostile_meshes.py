@@ -291,6 +291,7 @@ CORPUS = [
     ("single boundary loop (disk)", via(write_obj, "disk.obj", FAN_V, FAN_F), BoundaryError, "only one boundary loop.*--weld-tolerance"),
     ("unwelded seam", via(write_off, "seam.off", SEAM_V, SEAM_F), BoundaryError, r"8 of its vertices lie within 0\.000173 .*unwelded seam.*weld_tolerance=0\.0004 \(CLI: --weld-tolerance 0\.0004"),
     ("two components", via(write_ply_binary, "two.ply", TWO_V, TWO_F), ComponentsError, r"2 connected components \(48, 24\).*faces \[48\].*--keep-largest"),
+    ("tube squashed to 1e-9 of its height (a circle)", via(write_obj, "squashed.obj", V0 * [1, 1, 1e-9], F0), DegenerateMeshError, r"collapsed to a curve or a point.*48 of 48 faces .*spans \(2, 2, 1e-09\)"),
     ("all faces zero-area", put("line.obj", "v 0 0 0\nv 1 0 0\nv 2 0 0\nf 1 2 3\nf 1 1 2\n"), DegenerateMeshError, "no faces are left"),
     # --- repaired, and counted
     ("duplicate faces", via(write_obj, "dupf.obj", V0, np.vstack([F0, F0[3][[1, 2, 0]], F0[10][::-1]])), "duplicate_faces", None),

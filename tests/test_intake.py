@@ -553,6 +553,32 @@ def test_seam_hint_needs_pairs_close_for_their_own_edges(caplog, float32_tube):
         load_mesh((np.vstack([V, V[seam] + 1e-7]), F2))
 
 
+def test_collapsed_surface_is_degenerate(float32_tube):
+    """A tube squashed to 1e-9 of its height is a circle: refused at intake, with its extent."""
+    V, F = float32_tube
+    squashed = V * [1, 1, 1e-9]
+    with pytest.raises(DegenerateMeshError, match=r"squashed: the surface has collapsed to a curve or a point: its "
+                       r"faces are on average 4\.4e-10 times as wide as they are long \(48 of 48 faces are narrower "
+                       r"than 1e-07 of their longest edge, first faces \[0, 1, 2, 3, 4, \.\.\.\]\); the part spans "
+                       r"\(2, 2, 1e-09\) mesh units"):
+        load_mesh((squashed, F), name="squashed")
+    # thin but sound: squashed to 1e-5, or a sound tube with one needle face, loads as it is
+    for W in (V * [1, 1, 1e-5], V):
+        assert_identical(load_mesh((W, F)), W, F)
+    needle = np.vstack([V, 0.5 * (V[0] + V[1]) + [0, 0, -1e-10]])  # just below boundary edge (0, 1)
+    G = np.vstack([F, [[1, 0, 32]]])
+    assert_identical(load_mesh((needle, G)), needle, G)
+
+
+@pytest.mark.parametrize("scale, units", [(1e-3, "um"), (1e-12, "um"), (1e-60, "um"), (1e9, "um")])
+def test_tiny_and_huge_parts_are_not_collapsed(float32_tube, scale, units):
+    """The collapse test is relative: a micrometre part (or a far smaller or larger one) is sound."""
+    V, F = float32_tube
+    mesh = load_mesh((V * scale, F), units=units)
+    assert_identical(mesh, V * scale, F)
+    assert_clean(mesh)
+
+
 def test_seam_sweep_never_misses_a_close_pair():
     """``_maybe_close`` says no only when scipy's KD-tree finds no pair within the radius."""
     from scipy.spatial import cKDTree
