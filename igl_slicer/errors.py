@@ -115,3 +115,9 @@ class EmptyResultError(SlicerInputError):
 class PairingError(SlicesFileError):
     """A slices file does not belong to the mesh it is evaluated on: another part, or the same part
     moved (its points do not lie on the mesh surface); ``--force`` goes on anyway."""
+
+
+class GeodesicSetupError(DegenerateMeshError):
+    """A geodesic solver could not be set up on a part of the mesh: a factorisation failed or was
+    singular, almost always because of degenerate geometry (zero-area, needle or sliver faces, a
+    part collapsed to a curve); the message names the part and suggests ``--geodesic dijkstra``."""

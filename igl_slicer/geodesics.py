@@ -87,7 +87,15 @@ import scipy.sparse as sp
 from scipy.sparse import csgraph
 
 from .config import GeodesicBackend, as_enum, solver_options
-from .errors import ConfigError, DegenerateMeshError, GeodesicSourceError, MeshFormatError, first_indices
+from .errors import (
+    ConfigError,
+    DegenerateMeshError,
+    GeodesicSetupError,
+    GeodesicSourceError,
+    MeshFormatError,
+    SlicerInputError,
+    first_indices,
+)
 from .mesh import Mesh
 
 log = logging.getLogger(__name__)
@@ -197,7 +205,7 @@ def _as_limits(max_distance, k: int) -> list[float | None]:
 class _Part:
     """One connected component that has faces, in compact local indices."""
 
-    __slots__ = ("vertices", "V", "F", "max_edge", "solver")
+    __slots__ = ("vertices", "V", "F", "max_edge", "solver", "library")
 
     def __init__(self, vertices: np.ndarray | None, V: np.ndarray, F: np.ndarray):
         self.vertices = vertices  # (p,) global indices, or None when the part is the whole mesh
@@ -206,6 +214,7 @@ class _Part:
         E = np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]])
         self.max_edge = float(np.linalg.norm(V[E[:, 0]] - V[E[:, 1]], axis=1).max()) if len(F) else 0.0
         self.solver: Any = None
+        self.library: str | None = None  # the heat library that serves the part, once set up
 
 
 def _split_parts(mesh: Mesh) -> tuple[list[_Part], np.ndarray, np.ndarray]:
@@ -398,6 +407,63 @@ class DijkstraSolver(_SolverBase):
         for i in np.flatnonzero(~single):
             D[i] = self._query(sets[i], limits[i])
         return D
+
+
+# --------------------------------------------------------------------------- setup failures
+#: a face narrower than this fraction of its longest edge (doubled area / longest edge squared) is
+#: a needle or sliver for the diagnosis of a failed setup
+_SLIVER = 1e-6
+
+
+def _diagnose(V: np.ndarray, F: np.ndarray) -> list[str]:
+    """What is degenerate about one part, for the message of a failed setup (may be empty)."""
+    facts = []
+    with np.errstate(all="ignore"):
+        a, b, c = V[F[:, 0]], V[F[:, 1]], V[F[:, 2]]
+        area2 = np.linalg.norm(np.cross(b - a, c - a), axis=1)
+        longest = np.max([np.einsum("ij,ij->i", e, e) for e in (b - a, c - b, a - c)], axis=0)
+        width = area2 / longest
+    zero = ~(area2 > 0)
+    thin = ~zero & ~(width >= _SLIVER)
+    if zero.any():
+        facts.append(f"{int(zero.sum())} of {len(F)} faces have zero area (first faces {first_indices(zero)})")
+    if thin.any():
+        facts.append(
+            f"{int(thin.sum())} of {len(F)} faces are needles or slivers, narrower than {_SLIVER:g} of their "
+            f"longest edge (first faces {first_indices(thin)})"
+        )
+    half = np.sort(F[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1)
+    _, inverse, counts = np.unique(half, axis=0, return_inverse=True, return_counts=True)
+    on_boundary = np.zeros(len(V), dtype=bool)
+    on_boundary[half[(counts[inverse.reshape(-1)] == 1)].reshape(-1)] = True
+    if on_boundary.all():
+        facts.append(f"every one of its {len(V)} vertices lies on the boundary (no interior vertex)")
+    X = V - V.mean(axis=0)
+    with np.errstate(all="ignore"):
+        sv = np.linalg.svd(X, compute_uv=False) if len(V) >= 3 and np.isfinite(X).all() else None
+    if sv is not None and sv[0] > 0:
+        if sv[1] <= 1e-9 * sv[0]:
+            facts.append("its vertices lie on a line")
+        elif sv[2] <= 1e-12 * sv[0]:
+            facts.append("it is flat (its vertices lie in one plane)")
+    return facts
+
+
+def _setup_error(mesh: Mesh, backend: str, part: _Part, index: int, parts: int, err: Exception) -> GeodesicSetupError:
+    """The :class:`GeodesicSetupError` for a failed solver setup on one part of ``mesh``."""
+    detail = " ".join(str(err).split()).rstrip(".") or "no detail"
+    where = f"part {index} of {parts}" if parts > 1 else "the part"
+    facts = _diagnose(part.V, part.F)
+    why = ("; ".join(facts) + ": " if facts else "") + (
+        "the solver's matrices are singular on zero-area, needle or sliver faces, or on a part collapsed to a curve"
+    )
+    return GeodesicSetupError(
+        f"{mesh.name}: the {backend} geodesic solver could not be set up on {where} ({len(part.V)} vertices, "
+        f"{len(part.F)} faces): {type(err).__name__}: {detail}. Likely cause: {why}. Use the Dijkstra backend, "
+        "which needs no factorisation (slice --geodesic dijkstra; config geodesic = \"dijkstra\"; Python "
+        "geodesic=\"dijkstra\"), or clean the mesh (remove or remesh the degenerate faces, e.g. MeshLab: "
+        "Filters > Remeshing > Isotropic Explicit Remeshing)"
+    )
 
 
 # --------------------------------------------------------------------------- heat
@@ -631,19 +697,47 @@ class HeatSolver(_PartwiseSolver):
         total = max(sum(len(p.V) for p in self._parts), 1)
         done = 0
         for i, part in enumerate(self._parts):
-            part.solver = self._factor(part, i, done / total, len(part.V) / total, t)
+            part.solver, part.library = self._set_up(part, i, done / total, len(part.V) / total, t)
             done += len(part.V)
         self.setup_seconds = time.perf_counter() - t
         log.info("heat: %d part(s), %d vertices, set up in %.2f s", len(self._parts), total, self.setup_seconds)
 
     def part_library(self, part: _Part) -> str:
-        """The library that serves ``part`` (resolves ``"auto"`` by its vertex count)."""
+        """The library that serves ``part`` (resolves ``"auto"`` by its vertex count, or the library
+        it fell back to)."""
+        if part.library is not None:
+            return part.library
         if self.library != "auto":
             return self.library
         return "scipy" if len(part.V) >= self.auto_vertices else "igl"
 
-    def _factor(self, part: _Part, index: int, before: float, share: float, t0: float):
+    def _set_up(self, part: _Part, index: int, before: float, share: float, t0: float):
+        """``(solver, library)`` for one part; a failed setup is a :class:`GeodesicSetupError`.
+
+        With ``library="auto"``, a part on which libigl's precomputation fails is set up with the
+        scipy implementation instead (same method and operators; on the meshes where both work
+        they agree to 1e-3). libigl fails on some valid but coarse flat parts, e.g. a planar
+        two-ring annulus whose every vertex lies on the boundary.
+        """
         library = self.part_library(part)
+        try:
+            return self._factor(part, library, index, before, share, t0), library
+        except SlicerInputError:
+            raise
+        except (RuntimeError, ValueError, ArithmeticError, np.linalg.LinAlgError) as err:
+            failure = err
+        if self.library == "auto" and library == "igl":
+            log.info("heat setup, part %d (%d vertices): libigl failed (%s); using the scipy implementation",
+                     index, len(part.V), " ".join(str(failure).split()))
+            try:
+                return self._factor(part, "scipy", index, before, share, t0), "scipy"
+            except SlicerInputError:
+                raise
+            except (RuntimeError, ValueError, ArithmeticError, np.linalg.LinAlgError) as err:
+                failure, library = err, "igl, then scipy"
+        raise _setup_error(self.mesh, f"heat (library {library})", part, index, len(self._parts), failure)
+
+    def _factor(self, part: _Part, library: str, index: int, before: float, share: float, t0: float):
         weights = {"operators": 0.2, "heat factorisation": 0.6}  # of a part's setup, roughly as measured
 
         def stage(what: str, end: float | None = None):
@@ -684,9 +778,9 @@ class HeatSolver(_PartwiseSolver):
         if not np.all(np.isfinite(d)):
             bad = ~np.isfinite(d)
             raise DegenerateMeshError(
-                f"heat method returned {int(bad.sum())} non-finite distances (first local vertices "
-                f"{first_indices(bad)}); the mesh likely has zero-area or sliver faces: clean it with "
-                "igl_slicer.intake.load_mesh, or use the 'dijkstra' or 'exact' backend"
+                f"{self.mesh.name}: the heat method (library {library}) returned {int(bad.sum())} non-finite "
+                f"distances (first local vertices {first_indices(bad)}); the mesh likely has zero-area or sliver "
+                "faces: clean it with igl_slicer.intake.load_mesh, or use --geodesic dijkstra (or 'exact')"
             )
         np.maximum(d, 0.0, out=d)
         d[src] = 0.0
@@ -794,8 +888,11 @@ class ExactSolver(_PartwiseSolver):
         self.min_parallel_work = int(min_parallel_work)
         self.truncate_fraction = float(truncate_fraction)
         t = time.perf_counter()
-        for part in self._parts:
-            part.solver = _exact_algorithm(part.V, part.F)
+        for i, part in enumerate(self._parts):
+            try:
+                part.solver = _exact_algorithm(part.V, part.F)
+            except (RuntimeError, ValueError, ArithmeticError) as err:
+                raise _setup_error(mesh, "exact (pygeodesic)", part, i, len(self._parts), err) from None
         self.setup_seconds = time.perf_counter() - t
 
     def _part_query(self, part, src, limit):

@@ -463,3 +463,106 @@ def test_nested_dissection_is_a_permutation(irregular):
     mesh = irregular[0]
     perm = nested_dissection(mesh.edge_graph, mesh.V, leaf=16)
     np.testing.assert_array_equal(np.sort(perm), np.arange(mesh.n_vertices))
+
+
+# ------------------------------------------------------------------ setup failures (hostile meshes)
+def flat_annulus(n=16):
+    """Two coplanar rings (radii 50, 100): every vertex on the boundary; libigl's heat setup fails."""
+    th = np.linspace(0, 2 * np.pi, n, endpoint=False)
+    V = np.vstack([np.c_[50 * np.cos(th), 50 * np.sin(th), np.zeros(n)], np.c_[100 * np.cos(th), 100 * np.sin(th), np.zeros(n)]])
+    F = np.array([f for j in range(n) for f in ([j, (j + 1) % n, n + (j + 1) % n], [j, n + (j + 1) % n, n + j])])
+    return Mesh(V, F, name="annulus.obj")
+
+
+def squashed_tube(factor=1e-12):
+    """The 16 x 16 example tube squashed along z to ``factor`` of its height: every face a needle.
+    Built as a Mesh directly (intake refuses it as collapsed)."""
+    from igl_slicer.examples import tube
+
+    s = tube(n_around=16)
+    V = np.asarray(s.V, dtype=float).copy()
+    V[:, 2] *= factor
+    return Mesh(V, np.asarray(s.F), name="squashed.obj")
+
+
+def test_flat_annulus_heat_auto_falls_back_to_scipy(caplog):
+    """libigl cannot set up this valid flat part; 'auto' then uses the scipy implementation, which
+    gives what library='scipy' gives (and agrees with libigl where both work)."""
+    import logging
+
+    mesh = flat_annulus()
+    with caplog.at_level(logging.INFO, logger="igl_slicer.geodesics"):
+        auto = make_solver(mesh, "heat")
+    assert "libigl failed (heat_geodesics: Precomputation failed.); using the scipy implementation" in caplog.text
+    assert auto.part_library(auto._parts[0]) == "scipy"
+    d = auto.distance([0])
+    np.testing.assert_array_equal(d, make_solver(mesh, "heat", library="scipy").distance([0]))
+    exact = make_solver(mesh, "exact").distance([0])
+    assert np.isfinite(d).all() and np.abs(d - exact).max() < 0.3 * exact.max()
+    # on a finer flat annulus libigl works, and scipy's distances are libigl's
+    fine = flat_annulus(64)
+    np.testing.assert_allclose(make_solver(fine, "heat", library="scipy").distance([3]),
+                               make_solver(fine, "heat", library="igl").distance([3]), rtol=0, atol=1e-3 * 200)
+
+
+def test_failed_heat_setup_is_a_named_error():
+    from igl_slicer.errors import DegenerateMeshError, GeodesicSetupError, SlicerInputError
+
+    with pytest.raises(GeodesicSetupError) as err:
+        make_solver(flat_annulus(), "heat", library="igl")
+    msg = str(err.value)
+    assert isinstance(err.value, DegenerateMeshError) and isinstance(err.value, SlicerInputError)
+    assert msg.startswith("annulus.obj: the heat (library igl) geodesic solver could not be set up on the part "
+                          "(32 vertices, 32 faces): RuntimeError: heat_geodesics: Precomputation failed. Likely cause: ")
+    assert "every one of its 32 vertices lies on the boundary" in msg and "it is flat" in msg
+    assert "slice --geodesic dijkstra" in msg and "clean the mesh" in msg
+    # scipy's SuperLU on a tube squashed to 3e-10: "Factor is exactly singular"; auto tries both
+    for library, shown in [("scipy", "scipy"), ("auto", "igl, then scipy"), ("igl", "igl")]:
+        with pytest.raises(GeodesicSetupError, match=rf"squashed.obj: the heat \(library {shown}\) geodesic solver") as err:
+            make_solver(squashed_tube(), "heat", library=library)
+        assert "480 of 480 faces are needles or slivers" in str(err.value)
+    with pytest.raises(GeodesicSetupError, match="Factor is exactly singular"):
+        make_solver(squashed_tube(), "heat", library="scipy")
+
+
+def test_failed_setup_of_other_libraries_and_parts(monkeypatch):
+    """potpourri3d and pygeodesic failures are named too; with several parts the message says which."""
+    import potpourri3d as pp3d
+
+    from igl_slicer import geodesics
+    from igl_slicer.errors import GeodesicSetupError
+
+    def refuse(*args, **kwargs):
+        raise RuntimeError("vertex 3 has a degenerate corner")
+
+    good = squashed_tube(1.0)
+    monkeypatch.setattr(pp3d, "MeshHeatMethodDistanceSolver", refuse)
+    with pytest.raises(GeodesicSetupError, match=r"squashed.obj: the heat \(library potpourri3d\) geodesic solver .*"
+                       r"RuntimeError: vertex 3 has a degenerate corner"):
+        make_solver(good, "heat", library="potpourri3d")
+    monkeypatch.setattr(geodesics, "_exact_algorithm", refuse)
+    with pytest.raises(GeodesicSetupError, match=r"the exact \(pygeodesic\) geodesic solver could not be set up"):
+        make_solver(good, "exact")
+    monkeypatch.undo()
+    # two parts: a sound tube and the squashed one beside it; the second part is named
+    bad = squashed_tube()
+    V = np.vstack([good.V + [500.0, 0, 0], bad.V])
+    F = np.vstack([good.F, bad.F + len(good.V)])
+    with pytest.raises(GeodesicSetupError, match=r"could not be set up on part 1 of 2 \(256 vertices, 480 faces\)"):
+        make_solver(Mesh(V, F, name="two.obj"), "heat", library="scipy")
+    # a ConfigError from a solver's setup is not re-labelled
+    monkeypatch.setattr(geodesics, "_AMGPoisson", lambda *a: (_ for _ in ()).throw(ConfigError("needs pyamg")))
+    with pytest.raises(ConfigError, match="needs pyamg"):
+        make_solver(good, "heat", library="scipy", linear_solver="amg")
+
+
+def test_describe_raises_named_errors_on_flat_and_squashed_parts():
+    """Slicer.describe (igl-slicer info) on these parts: named errors, never libigl's RuntimeError."""
+    from igl_slicer.errors import BoundaryError, GeodesicSetupError
+    from igl_slicer.slicer import Slicer
+
+    with pytest.raises(GeodesicSetupError, match="squashed.obj"):
+        Slicer(squashed_tube()).describe()
+    # the flat annulus gets past the geodesics; its concentric loops have one height along any axis
+    with pytest.raises(BoundaryError, match="same mean height"):
+        Slicer(flat_annulus()).describe()
