@@ -110,6 +110,13 @@ REPAIR_KEYS: tuple[str, ...] = (
 #: about 1e154) or float64 spacing exceeds 0.1 (from about 1e15): no real part is that large.
 MAX_COORDINATE = 1e15
 
+#: Smallest accepted mean width of the faces relative to their length (the faces' doubled areas
+#: over their longest edges squared, summed over the mesh). Below it the surface has collapsed to a
+#: curve (e.g. a tube squashed along its axis): on the 16 x 16 tube squashed to this ratio the heat
+#: method is 10 % off, at 3e-8 30-40 %, and at 1e-8 libigl's setup fails while scipy's returns
+#: distances 8 times too long. The ratio does not depend on the scale, so tiny parts are not affected.
+MIN_FACE_WIDTH = 1e-7
+
 #: How many offending indices a report list keeps.
 MAX_REPORTED_INDICES = 10
 
@@ -194,6 +201,7 @@ def load_mesh(source, units: str = "mm", *, keep_largest: bool = False, weld_tol
         report[key] = 0
 
     V, F = _clean(V, F, tol, report, label)
+    _check_collapsed(V, F, label)
     he = _HalfEdges(F, V.shape[0])  # one sort of the half-edges for the topology checks
     _check_manifold(F, V.shape[0], label, he)
     V, G = _single_component(V, F, keep_largest, report, label, he)
@@ -484,8 +492,28 @@ def _reject_polygons(arity: np.ndarray, path, fmt: str) -> None:
         )
 
 
+def _reject_short_rows(rows, bad: np.ndarray, indices, path, fmt: str, form: str) -> None:
+    """A :class:`MeshFileError` naming the face rows ``bad``, whose number of tokens is wrong: the
+    count says 3 corners but the row holds fewer (or, in a PLY, more) indices. ``indices``: the
+    number of indices in each row, if known; ``form``: what a face row holds."""
+    if not bad.any():
+        return
+    at = np.flatnonzero(bad)
+    first = int(at[0])
+    row = " ".join(rows[first])
+    held = "" if indices is None else f", {max(int(indices[first]), 0)} indices where its count says 3"
+    raise MeshFileError(
+        f"{path}: {at.size} of {bad.size} {fmt} face rows have the wrong number of values: face {first} is "
+        f"{row[:60]!r}{held} (first faces {first_indices(at)}); a face row holds {form}: "
+        "the file is corrupt or was cut, export it again"
+    )
+
+
 def _read_obj(data: bytes, path: Path):
-    lines = [ln.strip() for ln in _lines(data)]
+    if b"#" in data:  # a comment runs to the end of its line, also after a 'v' or 'f' record
+        lines = [ln.split("#", 1)[0].strip() for ln in _lines(data)]
+    else:
+        lines = [ln.strip() for ln in _lines(data)]
     kind = np.fromiter(
         (1 if ln[:2] in ("v ", "v\t") else 2 if ln[:2] in ("f ", "f\t") else 0 for ln in lines),
         dtype=np.int8,
@@ -536,6 +564,8 @@ def _read_off(data: bytes, path: Path):
     faces = body[nv : nv + nf]
     arity = _to_int([t[0] for t in faces], path, "face corner counts")
     _reject_polygons(arity, path, "OFF")
+    tokens = np.fromiter(map(len, faces), dtype=np.int64, count=len(faces))
+    _reject_short_rows(faces, tokens < 4, tokens - 1, path, "OFF", "the count 3, three indices and optional colour values")
     F = _to_int([tok for t in faces for tok in t[1:4]], path, "faces").reshape(-1, 3)
     return V, F, {"format": "off"}
 
@@ -722,52 +752,142 @@ def _read_ply_ascii(data, offset, elements, _endian, path):
             V = _to_float([[r[c] for c in cols] if len(r) > max(cols) else r[:0] for r in block], "vertex", path)
         elif el["name"] == "face":
             at = _ply_face_layout(el, path)  # scalars before the list take one token each
+            if any(len(r) <= at for r in block):
+                short = np.fromiter((len(r) <= at for r in block), dtype=bool, count=len(block))
+                _reject_short_rows(block, short, None, path, "PLY", f"{len(el['props']) + 3} numbers")  # no count
             arity = _to_int([r[at] for r in block], path, "face corner counts")
             _reject_polygons(arity, path, "PLY")
+            want = len(el["props"]) + 3  # one token per scalar, the count and three indices
+            tokens = np.fromiter(map(len, block), dtype=np.int64, count=len(block))
+            form = f"{want} numbers: the count 3 and three indices" + (", and one per other face property" if want > 4 else "")
+            _reject_short_rows(block, tokens != want, tokens - len(el["props"]), path, "PLY", form)
             F = _to_int([tok for r in block for tok in r[at + 1 : at + 4]], path, "faces").reshape(-1, 3)
     return V, F
 
 
 def _read_ply_binary(data, offset, elements, endian, path):
-    V = np.zeros((0, 3))
-    F = np.zeros((0, 3), dtype=np.int64)
+    """Vertices and faces of a binary PLY body, its elements in any order.
+
+    The other elements (edges, materials...) are skipped by their declared sizes, list properties
+    included (:func:`_ply_skip`); elements after both the vertices and the faces are not read.
+    """
+    V = F = None
     for el in elements:
-        props, count = el["props"], el["count"]
-        if el["name"] == "face":
-            at = _ply_face_layout(el, path)
-            fields = [(f"s{i}", endian + p[2]) for i, p in enumerate(props[:at])]
-            fields += [("n", endian + props[at][2]), ("idx", endian + props[at][3], (3,))]
-            fields += [(f"t{i}", endian + p[2]) for i, p in enumerate(props[at + 1 :])]
-            rec = np.dtype(fields)
-            fit = min(count, (len(data) - offset) // rec.itemsize)
-            faces = np.frombuffer(data, dtype=rec, count=fit, offset=offset)
-            bad = faces["n"] != 3
-            if bad.any():  # records up to the first non-triangle are aligned, so its index is exact
-                first = int(np.argmax(bad))
-                raise NonTriangleFaceError(
-                    f"{path}: PLY face {first} has {int(faces['n'][first])} corners, not 3 "
-                    f"(faces after it were not examined); {_TRIANGULATE_HINT}"
-                )
-            if fit < count:
-                raise MeshFileError(
-                    f"{path}: the header declares {count} faces but the file holds {fit}: "
-                    "it is truncated, export it again"
-                )
-            F = faces["idx"].astype(np.int64)
-            break  # elements after the faces are not needed
-        if any(p[1] == "list" for p in props):
-            raise MeshFileError(f"{path}: unsupported PLY element {el['name']!r} with list properties before the faces")
-        rec = np.dtype([(f"p{i}", endian + p[2]) for i, p in enumerate(props)])
-        if len(data) - offset < count * rec.itemsize:
+        if V is not None and F is not None:
+            break  # elements after the vertices and the faces are not needed
+        if el["name"] == "face" and F is None:
+            F, offset = _ply_binary_faces(data, offset, el, endian, path)
+        elif el["name"] == "vertex" and V is None:
+            cols = _xyz_columns(el, path)  # refuses vertex list properties
+            block, offset = _ply_fixed_block(data, offset, el, endian, path)
+            V = np.stack([block[f"p{c}"].astype(np.float64) for c in cols], axis=1)
+        else:
+            offset = _ply_skip(data, offset, el, endian, path)
+    V = np.zeros((0, 3)) if V is None else V
+    F = np.zeros((0, 3), dtype=np.int64) if F is None else F
+    return V, F
+
+
+def _ply_fixed_block(data, offset, el, endian, path):
+    """The records of an element without list properties, and the offset after them."""
+    props, count = el["props"], el["count"]
+    rec = np.dtype([(f"p{i}", endian + p[2]) for i, p in enumerate(props)])
+    if len(data) - offset < count * rec.itemsize:
+        raise MeshFileError(
+            f"{path}: the header declares {count} {el['name']} records ({count * rec.itemsize} bytes) "
+            f"but only {len(data) - offset} bytes follow: it is truncated, export it again"
+        )
+    block = np.frombuffer(data, dtype=rec, count=count, offset=offset)
+    return block, offset + count * rec.itemsize
+
+
+def _ply_binary_faces(data, offset, el, endian, path):
+    """``(F, offset after the faces)``: every face must have 3 corners, so the records have one size."""
+    props, count = el["props"], el["count"]
+    at = _ply_face_layout(el, path)
+    fields = [(f"s{i}", endian + p[2]) for i, p in enumerate(props[:at])]
+    fields += [("n", endian + props[at][2]), ("idx", endian + props[at][3], (3,))]
+    fields += [(f"t{i}", endian + p[2]) for i, p in enumerate(props[at + 1 :])]
+    rec = np.dtype(fields)
+    fit = min(count, (len(data) - offset) // rec.itemsize)
+    faces = np.frombuffer(data, dtype=rec, count=fit, offset=offset)
+    bad = faces["n"] != 3
+    if bad.any():  # records up to the first non-triangle are aligned, so its index is exact
+        first = int(np.argmax(bad))
+        raise NonTriangleFaceError(
+            f"{path}: PLY face {first} has {int(faces['n'][first])} corners, not 3 "
+            f"(faces after it were not examined); {_TRIANGULATE_HINT}"
+        )
+    if fit < count:
+        raise MeshFileError(
+            f"{path}: the header declares {count} faces but the file holds {fit}: "
+            "it is truncated, export it again"
+        )
+    return faces["idx"].astype(np.int64), offset + count * rec.itemsize
+
+
+def _ply_skip(data, offset, el, endian, path) -> int:
+    """The offset after the records of an element that is not read (any properties).
+
+    Without list properties the size is the count times the record size. With lists, the first
+    record's list lengths give a record layout; if every record has those lengths (the usual
+    case, e.g. edges or two-index lists) the block is checked in one vectorised read, otherwise
+    the records are walked one by one (an element this reader ignores, so no hot path).
+    """
+    props, count, name = el["props"], el["count"], el["name"]
+    if not any(p[1] == "list" for p in props):
+        return _ply_fixed_block(data, offset, el, endian, path)[1]
+    if count == 0:
+        return offset
+    rec, lengths = _ply_record_layout(data, offset, props, endian, path, name, 0)
+    fit = min(count, (len(data) - offset) // rec.itemsize)
+    block = np.frombuffer(data, dtype=rec, count=fit, offset=offset)
+    same = np.ones(fit, dtype=bool)
+    for i, k in lengths.items():
+        same &= block[f"n{i}"] == k
+    if same.all():
+        if fit < count:
             raise MeshFileError(
-                f"{path}: the header declares {count} {el['name']} records ({count * rec.itemsize} bytes) "
+                f"{path}: the header declares {count} {name} records ({count * rec.itemsize} bytes) "
                 f"but only {len(data) - offset} bytes follow: it is truncated, export it again"
             )
-        block = np.frombuffer(data, dtype=rec, count=count, offset=offset)
-        offset += count * rec.itemsize
-        if el["name"] == "vertex":
-            V = np.stack([block[f"p{c}"].astype(np.float64) for c in _xyz_columns(el, path)], axis=1)
-    return V, F
+        return offset + count * rec.itemsize
+    first = int(np.argmin(same))  # records before it are aligned
+    offset += first * rec.itemsize
+    for r in range(first, count):
+        rec, _ = _ply_record_layout(data, offset, props, endian, path, name, r)
+        offset += rec.itemsize
+    return offset
+
+
+def _ply_record_layout(data, offset, props, endian, path, name, index):
+    """The dtype of the record at ``offset`` (its list lengths read from the data) and the lengths."""
+    fields, lengths, pos = [], {}, offset
+    for i, p in enumerate(props):
+        if p[1] == "scalar":
+            fields.append((f"p{i}", endian + p[2]))
+            pos += np.dtype(p[2]).itemsize
+            continue
+        size = np.dtype(p[2]).itemsize
+        if pos + size > len(data):
+            raise MeshFileError(
+                f"{path}: the file ends inside {name} record {index}: it is truncated, export it again"
+            )
+        k = np.frombuffer(data, dtype=endian + p[2], count=1, offset=pos)[0]
+        if not (np.isfinite(k) and k >= 0 and k == int(k)):
+            raise MeshFileError(
+                f"{path}: {name} record {index} has a list of {k} entries; the file is corrupt: export it again"
+            )
+        k = int(k)
+        pos += size + k * np.dtype(p[3]).itemsize
+        if pos > len(data):
+            raise MeshFileError(
+                f"{path}: {name} record {index} declares a list of {k} entries, past the end of the file: "
+                "it is truncated or corrupt, export it again"
+            )
+        fields += [(f"n{i}", endian + p[2]), (f"l{i}", endian + p[3], (k,))]
+        lengths[i] = k
+    return np.dtype(fields), lengths
 
 
 def _read_npz(data: bytes, path: Path):
@@ -853,6 +973,12 @@ def _check_raw(V: np.ndarray, F: np.ndarray, label: str) -> None:
         raise DegenerateMeshError(
             f"{label}: the mesh has {n} vertices and no faces; export the surface, not a point cloud"
         )
+    if n == 0:
+        raise DegenerateMeshError(
+            f"{label}: the mesh has {m} faces but no vertices (faces {first_indices(np.arange(m))} index "
+            f"vertices that are not there, e.g. {F[0].tolist()}); the file is truncated or lost its vertex "
+            "records: export the mesh again with its vertices"
+        )
     bad_v = ~np.isfinite(V).all(axis=1)
     if bad_v.any():
         raise NonFiniteVertexError(
@@ -873,6 +999,34 @@ def _check_raw(V: np.ndarray, F: np.ndarray, label: str) -> None:
             f"(first faces {first_indices(bad_f)}, e.g. {F[bad_f][0].tolist()}); "
             "the file is corrupt or truncated: export it again"
         )
+
+
+def _check_collapsed(V: np.ndarray, F: np.ndarray, label: str) -> None:
+    """A :class:`DegenerateMeshError` if the surface has collapsed to a curve or a point: its faces
+    are on the whole narrower than :data:`MIN_FACE_WIDTH` of their length (each face's doubled area
+    over its longest edge squared, summed over the mesh). A few slivers in a sound mesh pass."""
+    top = float(np.abs(V).max())
+    scale = 2.0 ** -math.frexp(top)[1] if 0 < top < math.inf else 1.0  # exact: keeps tiny parts' squares normal
+    with np.errstate(over="ignore", invalid="ignore"):
+        a, b, c = V[F[:, 0]] * scale, V[F[:, 1]] * scale, V[F[:, 2]] * scale
+        u, v, w = b - a, c - a, c - b
+        area2 = np.linalg.norm(np.cross(u, v), axis=1)
+        longest = np.maximum(np.maximum(np.einsum("ij,ij->i", u, u), np.einsum("ij,ij->i", v, v)),
+                             np.einsum("ij,ij->i", w, w))
+        total = float(longest.sum())
+        ratio = float(area2.sum()) / total if total > 0 else 0.0
+    if not math.isfinite(ratio) or ratio >= MIN_FACE_WIDTH:
+        return
+    with np.errstate(divide="ignore", invalid="ignore"):
+        thin = ~(area2 >= MIN_FACE_WIDTH * longest)
+    extent = ", ".join(f"{x:.3g}" for x in np.ptp(V, axis=0))
+    raise DegenerateMeshError(
+        f"{label}: the surface has collapsed to a curve or a point: its faces are on average {ratio:.2g} times "
+        f"as wide as they are long ({int(thin.sum())} of {F.shape[0]} faces are narrower than "
+        f"{MIN_FACE_WIDTH:g} of their longest edge, first faces {first_indices(thin)}); the part spans "
+        f"({extent}) mesh units along x, y, z. Check that it was not scaled along one axis or exported with "
+        "one coordinate in other units, and export it again"
+    )
 
 
 # ====================================================================== cleanup
@@ -1309,7 +1463,8 @@ def _check_boundary(V: np.ndarray, F: np.ndarray, label: str, he: _HalfEdges | N
 
 
 def _unwelded_seam(V: np.ndarray, F: np.ndarray, b: np.ndarray) -> tuple | None:
-    """Boundary vertices closer to another boundary vertex than 1 % of the median edge length.
+    """Boundary vertices closer to another boundary vertex than 1 % of the median edge length and
+    than 1 % of the shortest edge at either vertex.
 
     ``b`` are the boundary vertices. Returns ``(count, largest gap, vertex indices, suggested
     weld_tolerance)`` or ``None``. Such pairs are the two sides of a seam that was exported without
@@ -1339,7 +1494,17 @@ def _unwelded_seam(V: np.ndarray, F: np.ndarray, b: np.ndarray) -> tuple | None:
             return None
         if pairs.size == 0:
             return None
-        gap = float(np.linalg.norm(V[b[pairs[:, 0]]] - V[b[pairs[:, 1]]], axis=1).max())
+        # a seam's two sides are close compared with the edges at them; vertices of a part that is
+        # thin there (a squashed tube's rims) are as close as their own edges are long: no seam
+        u, v = b[pairs[:, 0]], b[pairs[:, 1]]
+        gaps = np.linalg.norm(V[u] - V[v], axis=1)
+        shortest = np.full(V.shape[0], np.inf)
+        np.minimum.at(shortest, src, lengths)
+        np.minimum.at(shortest, dst, lengths)
+        seam = gaps < 0.01 * np.minimum(shortest[u], shortest[v])
+        if not seam.any():
+            return None
+        pairs, gap = pairs[seam], float(gaps[seam].max())
     close = np.unique(b[pairs.reshape(-1)])
     want = max(2 * gap, np.finfo(float).tiny)
     digits = math.floor(math.log10(want))

@@ -210,6 +210,95 @@ def test_library_writers_are_read_too(tmp_path):
             assert_identical(mesh, V0, F0)
 
 
+def write_ply_elements(path, V, F, order, endian="<"):
+    """A binary PLY whose elements come in ``order``: "vertex", "face", and extra elements the reader
+    must skip by their sizes: "edge" (two int scalars), "material" (scalars around a list whose
+    length is the same in every record), "ragged" (lists of 0, 1, 2, ... entries)."""
+    e = endian
+    n_extra = 5
+    heads, bodies = [], []
+    for name in order:
+        if name == "vertex":
+            heads.append(f"element vertex {len(V)}\nproperty double x\nproperty double y\nproperty double z\n")
+            bodies.append(np.asarray(V, dtype=e + "f8").tobytes())
+        elif name == "face":
+            heads.append(f"element face {len(F)}\nproperty uchar flags\nproperty list uchar int vertex_indices\n")
+            rec = np.zeros(len(F), dtype=[("s", "u1"), ("n", "u1"), ("i", e + "i4", (3,))])
+            rec["s"], rec["n"], rec["i"] = 7, 3, F
+            bodies.append(rec.tobytes())
+        elif name == "edge":
+            heads.append(f"element edge {n_extra}\nproperty int vertex1\nproperty int vertex2\n")
+            bodies.append(np.arange(2 * n_extra, dtype=e + "i4").tobytes())
+        elif name == "material":
+            heads.append(f"element material {n_extra}\nproperty float shine\nproperty list ushort double rgb\n"
+                         "property uchar alpha\n")
+            rec = np.zeros(n_extra, dtype=[("a", e + "f4"), ("n", e + "u2"), ("c", e + "f8", (3,)), ("b", "u1")])
+            rec["n"] = 3
+            bodies.append(rec.tobytes())
+        elif name == "ragged":
+            heads.append(f"element ragged {n_extra}\nproperty list int short ids\nproperty list uchar float w\n")
+            bodies.append(b"".join(
+                np.array([k], e + "i4").tobytes() + np.arange(k, dtype=e + "i2").tobytes()
+                + np.array([k % 2], "u1").tobytes() + np.ones(k % 2, e + "f4").tobytes()
+                for k in range(n_extra)
+            ))
+    fmt = "binary_little_endian" if endian == "<" else "binary_big_endian"
+    head = f"ply\nformat {fmt} 1.0\n" + "".join(heads) + "end_header\n"
+    path.write_bytes(head.encode() + b"".join(bodies))
+    return path
+
+
+@pytest.mark.parametrize("endian", ["<", ">"])
+@pytest.mark.parametrize(
+    "order",
+    [
+        ("vertex", "face"),
+        ("face", "vertex"),
+        ("edge", "face", "vertex"),
+        ("face", "edge", "material", "vertex", "ragged"),
+        ("ragged", "vertex", "material", "face", "edge"),
+        ("material", "ragged", "face", "edge", "vertex"),
+    ],
+    ids=lambda o: "-".join(o),
+)
+def test_binary_ply_elements_in_any_order(tmp_path, float32_tube, order, endian):
+    """Faces before vertices, and other elements (fixed or list properties) anywhere, load the same mesh."""
+    V, F = float32_tube
+    mesh = load_mesh(write_ply_elements(tmp_path / "tube.ply", V, F, order, endian))
+    assert_identical(mesh, V, F)
+    assert_clean(mesh)
+    assert mesh.report["format"] == "ply-binary"
+    # the same file in ASCII (whose reader always took any order) gives the same mesh
+    ascii_head = [f"element {n} {len(V)}\nproperty double x\nproperty double y\nproperty double z\n" if n == "vertex"
+                  else f"element face {len(F)}\nproperty list uchar int vertex_indices\n" for n in order
+                  if n in ("vertex", "face")]
+    rows = {"vertex": [f"{x!r} {y!r} {z!r}" for x, y, z in V.tolist()], "face": [f"3 {a} {b} {c}" for a, b, c in F.tolist()]}
+    text = "ply\nformat ascii 1.0\n" + "".join(ascii_head) + "end_header\n"
+    text += "".join("\n".join(rows[n]) + "\n" for n in order if n in rows)
+    (tmp_path / "tube_ascii.ply").write_text(text)
+    other = load_mesh(tmp_path / "tube_ascii.ply")
+    assert other.V.tobytes() == mesh.V.tobytes() and other.F.tobytes() == mesh.F.tobytes()
+
+
+def test_binary_ply_skipped_elements_are_checked(tmp_path, float32_tube):
+    """An element that is skipped still has to fit in the file: truncation is named, not misread."""
+    V, F = float32_tube
+    data = write_ply_elements(tmp_path / "tube.ply", V, F, ("face", "ragged", "vertex")).read_bytes()
+    head_end = data.index(b"end_header\n") + len(b"end_header\n")
+    ragged_at = head_end + len(F) * 14  # 1 flag + 1 count + 3 int32 per face
+    (tmp_path / "cut.ply").write_bytes(data[: ragged_at + 10])
+    with pytest.raises(MeshFileError, match=r"cut.ply: ragged record 1 declares a list of 1 entries, past the end"):
+        load_mesh(tmp_path / "cut.ply")
+    (tmp_path / "cut2.ply").write_bytes(data[: ragged_at + 130])  # inside the vertices
+    with pytest.raises(MeshFileError, match=r"declares 32 vertex records \(768 bytes\) but only .* bytes follow"):
+        load_mesh(tmp_path / "cut2.ply")
+    bad = bytearray(data)
+    bad[ragged_at : ragged_at + 4] = np.array([-5], "<i4").tobytes()  # a negative list length
+    (tmp_path / "neg.ply").write_bytes(bytes(bad))
+    with pytest.raises(MeshFileError, match=r"ragged record 0 has a list of -5 entries"):
+        load_mesh(tmp_path / "neg.ply")
+
+
 def test_obj_negative_indices_are_relative(tmp_path, float32_tube):
     V, F = float32_tube
     # the first 8 faces are written before the last ring of vertices exists: -k counts back from
@@ -448,6 +537,48 @@ def test_a_clean_file_loads_without_pymeshlab_or_scipy_spatial():
     assert out.stdout.strip() == "[]"
 
 
+def test_seam_hint_needs_pairs_close_for_their_own_edges(caplog, float32_tube):
+    """A tube squashed to 1e-4 of its height has rims 1e-4 apart, far less than 1 % of its median
+    edge, but its vertical edges are shorter still: that is a thin part, not an unwelded seam."""
+    V, F = float32_tube
+    V[:, 2] *= 1e-4
+    with caplog.at_level(logging.WARNING, logger="igl_slicer.intake"):
+        mesh = load_mesh((V, F))
+    assert mesh.report["boundary_loops"] == 2
+    assert "seam" not in caplog.text
+    # a real seam on the same thin part is still found: its sides are close for their edges
+    F2, seam = cut_seam(F)
+    with pytest.raises(BoundaryError, match=r"only one boundary loop .*8 of its vertices lie within 1\.73e-07 .*"
+                       r"unwelded seam.*weld_tolerance=4e-07"):
+        load_mesh((np.vstack([V, V[seam] + 1e-7]), F2))
+
+
+def test_collapsed_surface_is_degenerate(float32_tube):
+    """A tube squashed to 1e-9 of its height is a circle: refused at intake, with its extent."""
+    V, F = float32_tube
+    squashed = V * [1, 1, 1e-9]
+    with pytest.raises(DegenerateMeshError, match=r"squashed: the surface has collapsed to a curve or a point: its "
+                       r"faces are on average 4\.4e-10 times as wide as they are long \(48 of 48 faces are narrower "
+                       r"than 1e-07 of their longest edge, first faces \[0, 1, 2, 3, 4, \.\.\.\]\); the part spans "
+                       r"\(2, 2, 1e-09\) mesh units"):
+        load_mesh((squashed, F), name="squashed")
+    # thin but sound: squashed to 1e-5, or a sound tube with one needle face, loads as it is
+    for W in (V * [1, 1, 1e-5], V):
+        assert_identical(load_mesh((W, F)), W, F)
+    needle = np.vstack([V, 0.5 * (V[0] + V[1]) + [0, 0, -1e-10]])  # just below boundary edge (0, 1)
+    G = np.vstack([F, [[1, 0, 32]]])
+    assert_identical(load_mesh((needle, G)), needle, G)
+
+
+@pytest.mark.parametrize("scale, units", [(1e-3, "um"), (1e-12, "um"), (1e-60, "um"), (1e9, "um")])
+def test_tiny_and_huge_parts_are_not_collapsed(float32_tube, scale, units):
+    """The collapse test is relative: a micrometre part (or a far smaller or larger one) is sound."""
+    V, F = float32_tube
+    mesh = load_mesh((V * scale, F), units=units)
+    assert_identical(mesh, V * scale, F)
+    assert_clean(mesh)
+
+
 def test_seam_sweep_never_misses_a_close_pair():
     """``_maybe_close`` says no only when scipy's KD-tree finds no pair within the radius."""
     from scipy.spatial import cKDTree
@@ -480,6 +611,57 @@ def test_empty_and_faceless_files(tmp_path):
         load_mesh(tmp_path / "points.obj")
     with pytest.raises(MeshFileError, match="no such file"):
         load_mesh(tmp_path / "missing.obj")
+
+
+def test_obj_comments_after_records(tmp_path, float32_tube):
+    """A '# comment' after a 'v' or 'f' record is not a corner or a coordinate."""
+    V, F = float32_tube
+    plain = write_obj(tmp_path / "plain.obj", V, F).read_text().splitlines()
+    commented = [ln + (" # tri 7" if ln.startswith("f ") else " #x" if ln.startswith("v ") else "") for ln in plain]
+    (tmp_path / "commented.obj").write_text("\n".join(commented) + "\n")
+    mesh = load_mesh(tmp_path / "commented.obj")
+    assert_identical(mesh, V, F)
+    assert_clean(mesh)
+    # a real quad with a comment is still a quad (4 corners, not 6)
+    commented[-1] = "f 1 2 3 4 # quad"
+    (tmp_path / "quad.obj").write_text("\n".join(commented) + "\n")
+    with pytest.raises(NonTriangleFaceError, match=r"1 of 48 OBJ faces .*faces \[47\] have 4 corners"):
+        load_mesh(tmp_path / "quad.obj")
+
+
+@pytest.mark.parametrize("fmt", ["off", "ply"])
+def test_face_row_with_too_few_indices(tmp_path, float32_tube, fmt):
+    """A face row whose count says 3 but that holds 2 indices names the face and what it holds."""
+    V, F = float32_tube
+    rows = [f"3 {a} {b} {c}" for a, b, c in F.tolist()]
+    rows[5] = "3 5 6"
+    rows[9] = "3 1"
+    verts = [f"{x!r} {y!r} {z!r}" for x, y, z in V.tolist()]
+    if fmt == "off":
+        text = f"OFF\n{len(V)} {len(F)} 0\n" + "\n".join(verts + rows) + "\n"
+    else:
+        text = ply_header("ascii", len(V), len(F)).decode() + "\n".join(verts + rows) + "\n"
+    path = tmp_path / f"short.{fmt}"
+    path.write_text(text)
+    name = fmt.upper()
+    with pytest.raises(MeshFileError, match=rf"short.{fmt}: 2 of 48 {name} face rows have the wrong number of values: "
+                       r"face 5 is '3 5 6', 2 indices where its count says 3 \(first faces \[5, 9\]\)"):
+        load_mesh(path)
+    if fmt == "ply":  # a PLY row is exact: a fourth index is wrong too
+        rows = [f"3 {a} {b} {c}" for a, b, c in F.tolist()]
+        rows[3] += " 17"
+        path.write_text(ply_header("ascii", len(V), len(F)).decode() + "\n".join(verts + rows) + "\n")
+        with pytest.raises(MeshFileError, match=r"face 3 is '3 \d+ \d+ \d+ 17', 4 indices .*holds 4 numbers: "
+                           r"the count 3 and three indices"):
+            load_mesh(path)
+
+
+def test_faces_without_vertices(tmp_path):
+    (tmp_path / "noverts.obj").write_text("f 1 2 3\nf 2 3 4\n")
+    with pytest.raises(DegenerateMeshError, match=r"noverts.obj: the mesh has 2 faces but no vertices \(faces \[0, 1\]"):
+        load_mesh(tmp_path / "noverts.obj")
+    with pytest.raises(DegenerateMeshError, match=r"mesh: the mesh has 1 faces but no vertices"):
+        load_mesh((np.zeros((0, 3)), [[0, 1, 2]]))
 
 
 def test_nan_vertex(tmp_path, float32_tube):
