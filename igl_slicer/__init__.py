@@ -59,6 +59,7 @@ _PUBLIC = {
     "FieldError": "errors",
     "SlicesFileError": "errors",
     "GeodesicSourceError": "errors",
+    "GeodesicSetupError": "errors",
     "OutputPathError": "errors",
     "CoordinateRangeError": "errors",
     "MissingDependencyError": "errors",

@@ -1,6 +1,7 @@
 """The igl-slicer command line: info, slice, errors."""
 
 import json
+import os
 import re
 import subprocess
 import sys
@@ -33,6 +34,35 @@ def test_info_json(branch_file, capsys):
     cp = info["critical_points"]
     assert len(cp["saddles"]) == 1 and cp["euler_balance"] == info["euler_characteristic"]
     assert set(cp["saddles"][0]) >= {"vertex", "position", "multiplicity", "confidence"}
+
+
+def test_info_takes_the_geodesic_backend_and_a_config(branch_file, tmp_path, capsys):
+    """The settings info reports under are slice's: --geodesic and --config reach the loop and saddle rules."""
+    assert main(["info", str(branch_file), "--json", "--geodesic", "dijkstra"]) == 0
+    dij = json.loads(capsys.readouterr().out)
+    assert sorted(loop["side"] for loop in dij["loops"]) == ["lower", "upper", "upper"]
+    assert len(dij["critical_points"]["saddles"]) == 1
+    upper = [loop["id"] for loop in dij["loops"] if loop["side"] == "upper"]
+    cfg = tmp_path / "c.toml"
+    cfg.write_text(f'axis = "z"\n[boundaries]\nlower_ids = [{upper[0]}]\n[geodesic]\nbackend = "dijkstra"\n')
+    assert main(["info", str(branch_file), "--json", "--config", str(cfg)]) == 0
+    loops = {loop["id"]: loop for loop in json.loads(capsys.readouterr().out)["loops"]}
+    assert loops[upper[0]]["side"] == "lower" and loops[upper[0]]["rule"] == "override"
+    cfg.write_text('[geodesic]\nbackend = "magic"\n')
+    assert main(["info", str(branch_file), "--config", str(cfg)]) == 2
+    assert "geodesic" in capsys.readouterr().err
+
+
+def test_a_closed_reader_stops_the_output_quietly(branch_file):
+    """``igl-slicer info part | head -1`` when head has left: exit 141 (SIGPIPE), nothing on stderr."""
+    read, write = os.pipe()
+    os.close(read)  # the reader is gone before anything is written
+    try:
+        done = subprocess.run([sys.executable, "-m", "igl_slicer.cli", "info", str(branch_file)], stdout=write,
+                              stderr=subprocess.PIPE, text=True, timeout=120)
+    finally:
+        os.close(write)
+    assert done.returncode == 141 and done.stderr == ""
 
 
 def test_info_text(branch_file, capsys):

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+import os
 import signal
 import sys
 import threading
@@ -51,6 +52,8 @@ def build_parser() -> argparse.ArgumentParser:
 EXIT_SIGTERM = 128 + getattr(signal, "SIGTERM", 15)
 #: exit status of a run stopped by Ctrl-C (128 + SIGINT)
 EXIT_SIGINT = 128 + getattr(signal, "SIGINT", 2)
+#: exit status when standard output was closed by its reader (128 + SIGPIPE)
+EXIT_SIGPIPE = 128 + getattr(signal, "SIGPIPE", 13)
 
 
 def _on_sigterm(signum, _frame):
@@ -75,10 +78,15 @@ def main(argv=None) -> int:
             and signal.getsignal(signal.SIGTERM) is not signal.SIG_IGN):  # an ignored SIGTERM stays ignored
         old = signal.signal(signal.SIGTERM, _on_sigterm)  # SIGTERM -> SystemExit(143): finally blocks run
     try:
-        return args.func(args)
+        code = args.func(args)
+        sys.stdout.flush()  # a reader that left shows here, not in the interpreter's shutdown
+        return code
     except SlicerInputError as err:
         print(f"igl-slicer: error: {err}", file=sys.stderr)
         return 2
+    except BrokenPipeError:  # the reader left (igl-slicer info | head): stop quietly, as a shell tool does
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return EXIT_SIGPIPE
     except OSError as err:
         print(f"igl-slicer: error: {os_error_line(err)}", file=sys.stderr)
         return 2

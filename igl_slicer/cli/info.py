@@ -6,14 +6,17 @@ import json
 
 import numpy as np
 
-from ..config import SliceConfig
+from ..config import GeodesicBackend, SliceConfig
 from ._common import add_boundary_arguments, add_mesh_arguments, boundary_changes, finite_json, jsonable, load, parse_axis
 
 
 def add_parser(sub):
     q = sub.add_parser("info", help="describe a mesh: topology, boundary loops, critical points")
-    add_mesh_arguments(q, "z")
+    add_mesh_arguments(q, None)
     add_boundary_arguments(q)
+    q.add_argument("--geodesic", choices=[b.value for b in GeodesicBackend],
+                   help="geodesic backend of the loop and saddle rules (default heat), as slice takes it")
+    q.add_argument("--config", help="TOML configuration file (its axis, boundaries, critical and geodesic settings)")
     q.add_argument("--json", action="store_true", help="one JSON object on stdout")
     return q
 
@@ -22,8 +25,14 @@ def run(args) -> int:
     # deferred: start-up time (see the igl_slicer.cli docstring)
     from ..slicer import Slicer
 
+    cfg = SliceConfig.from_toml(args.config) if args.config else SliceConfig()
+    changes = boundary_changes(args)
+    if args.axis is not None:
+        changes["axis"] = parse_axis(args.axis)
+    if args.geodesic is not None:
+        changes["geodesic.backend"] = args.geodesic
+    cfg = cfg.replace(**changes) if changes else cfg  # bad settings fail before the mesh is read
     mesh = load(args)
-    cfg = SliceConfig().replace(axis=parse_axis(args.axis), **boundary_changes(args))
     info = Slicer(mesh, cfg).describe()
     if args.json:
         print(json.dumps(finite_json(info), default=jsonable, allow_nan=False))
