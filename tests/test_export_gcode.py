@@ -92,6 +92,32 @@ def test_gcode_parses_back_onto_the_toolpath(small_branch):
     assert checked == sum(bool(np.any(w[2, :2] != w[1, :2])) for w in across) > tp.n_paths // 2
 
 
+
+def test_positions_equal_the_per_path_transform(small_branch):
+    """The writer maps every point and waypoint with one transform; the words it writes are those of
+    the former computation, ``to_machine`` called once per path on the travel and the path's points."""
+    tp = small_branch
+    profile = load_printer()
+    blocks = {}
+    for line in gcode_text(tp, profile).splitlines():
+        if line.startswith(";PATH:"):
+            j = int(line.split()[0][len(";PATH:"):])
+            blocks[j] = []
+        elif line.startswith("G1 X") and blocks:
+            blocks[max(blocks)].append(" ".join(line.split()[1:4]))
+    assert sorted(blocks) == list(range(tp.n_paths))
+    fmt = lambda Q: [f"X{q[0]:.3f} Y{q[1]:.3f} Z{q[2]:.3f}" for q in Q]  # noqa: E731
+    for j, sl in enumerate(tp.paths()):
+        W = fmt(to_machine(tp, profile, tp.travels[j]))
+        P = fmt(to_machine(tp, profile, tp.points)[sl])
+        got = blocks[j]
+        if j == tp.n_paths - 1:
+            got = got[:-2] if profile.retract_mm > 0 else got[:-1]  # the closing retract and lift
+        assert got[len(got) - len(P) + 1:] == P[1:]
+        moves_in = got[:len(got) - len(P) + 1]  # the travel (retract at W[0], unretract at W[-1])
+        assert [w for w in moves_in if w not in W] == []
+        assert set(W[1:]) <= set(moves_in)
+
 def test_profile_keys_override_and_are_checked(tmp_path):
     p = tmp_path / "p.toml"
     p.write_text("[printer]\nbead_width_mm = 0.6\n[temperature]\nnozzle_c = 240\n")

@@ -65,7 +65,12 @@ def gcode_text(tp: Toolpath, profile: PrinterProfile | None = None) -> str:
     """The whole G-code program as text."""
     pr = profile or load_printer()
     u = tp.mm_per_unit
-    M = to_machine(tp, pr, tp.points)
+    R, t = machine_transform(tp, pr)  # once: it is a bounding box over every point
+    M = tp.points * u @ R.T + t
+    # every travel's waypoints in one product, split back per path (travels[j] leads into path j)
+    n_way = np.array([len(w) for w in tp.travels], dtype=np.int64)
+    W_all = np.concatenate(tp.travels) * u @ R.T + t if tp.travels else np.zeros((0, 3))
+    Ws = np.split(W_all, np.cumsum(n_way)[:-1])
     H = tp.layer_height * u
     e_per_mm = pr.bead_width_mm / pr.filament_area_mm2 * pr.flow
     over = int((tp.overhang_deg > pr.max_overhang_deg).sum())
@@ -102,7 +107,7 @@ def gcode_text(tp: Toolpath, profile: PrinterProfile | None = None) -> str:
         if not fan_on and rank >= pr.fan_from_layer and pr.fan_percent > 0:
             out.append(f"M106 S{round(255 * min(pr.fan_percent, 100) / 100)}")
             fan_on = True
-        W = to_machine(tp, pr, tp.travels[j])
+        W = Ws[j]
         if j == 0:
             out.append(f"G1 {_xyz(W[0])} F{travel_f:.0f}")
             out.append(f"G1 {_xyz(W[1])} F{z_f:.0f}")
