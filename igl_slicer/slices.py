@@ -42,9 +42,16 @@ NORMAL_DECIMALS = 9
 #: Points are rounded to 10**-d with the smallest d for which that is <= this fraction of the
 #: bounding-box diagonal of all points.
 POINT_RELATIVE_PRECISION = 1e-9
+#: Largest layer height a slices file may give (mm). A layer is one bead: the largest beads laid
+#: by any extrusion process (large-format polymer and concrete printing) are a few cm high, so 10 m
+#: is beyond every printer while leaving room for any real one. Larger values (1e6, 1e308) are a
+#: corrupt or hand-edited file: travel lifts of 2 h and volumes of h x width overflow or leave the
+#: machine. The part's own extent is not known to the reader; :func:`igl_slicer.export.organize`
+#: also refuses a layer height larger than the extent of the layers it organises.
+MAX_LAYER_HEIGHT_MM = 1e4
 
 __all__ = [
-    "FORMAT", "NORMAL_DECIMALS", "as_written", "POINT_RELATIVE_PRECISION", "point_decimals", "read_slices", "schema",
+    "FORMAT", "MAX_LAYER_HEIGHT_MM", "NORMAL_DECIMALS", "as_written", "POINT_RELATIVE_PRECISION", "point_decimals", "read_slices", "schema",
     "slices_from_dict", "slices_from_json", "slices_json", "slices_to_dict", "write_slices",
 ]
 
@@ -241,6 +248,10 @@ def slices_from_dict(data, where: str = "the slices") -> Slices:
     h = data.get("layer_height")
     if h is not None and not (_is_number(h) and h > 0):
         raise SlicesFileError(f"{where}: 'layer_height' must be a positive number of mm, got {h!r}")
+    if h is not None and h > MAX_LAYER_HEIGHT_MM:
+        raise SlicesFileError(f"{where}: 'layer_height' = {h!r} mm is implausible (a layer is one bead; at most "
+                              f"{MAX_LAYER_HEIGHT_MM:g} mm = 10 m is accepted): the file is corrupt or was written in "
+                              f"other units; fix its layer_height (always mm) or write it again with igl-slicer slice")
     axis = data.get("axis", [0.0, 0.0, 1.0])
     if not (isinstance(axis, list) and len(axis) == 3 and all(_is_number(a) for a in axis) and any(axis)):
         raise SlicesFileError(f"{where}: 'axis' must be a non-zero [x, y, z], got {axis!r}")

@@ -215,3 +215,14 @@ def test_rows_with_a_non_finite_value_are_refused():
 def test_slices_file_is_the_json_of_its_dict(result):
     text = json.dumps(slices_to_dict(result.slices), separators=(",", ":"), allow_nan=False) + "\n"
     assert slices_json(result.slices) == text.encode("utf-8")
+
+
+@pytest.mark.parametrize("h", [1e308, 1e6, 10000.5])
+def test_an_implausible_layer_height_is_refused_by_name(tmp_path, h):
+    path = tmp_path / "other.json"
+    layers = [{"curves": [{"points": [[0, 0, z], [1, 0, z], [1, 1, z]]}]} for z in (0, 1)]
+    path.write_text(json.dumps({"layers": layers, "layer_height": h}))
+    with pytest.raises(SlicesFileError, match=r"'layer_height' = .* mm is implausible .* at most 10000 mm"):
+        read_slices(path)
+    path.write_text(json.dumps({"layers": layers, "layer_height": 1e4}))
+    assert read_slices(path).layer_height_mm == 1e4  # the bound itself is a (large) bead
