@@ -152,3 +152,115 @@ def test_mesh_units_become_millimetres_and_the_axis_becomes_z():
     M = to_machine(tp, profile, tp.points)
     np.testing.assert_allclose(np.ptp(M[:, 0]), 40.0, atol=0.1)  # the 2 cm radius is 20 mm
     np.testing.assert_allclose(tp.layer_height * tp.mm_per_unit, 2.0, rtol=1e-6)
+
+
+# ------------------------------------------------------------------------ hostile profiles
+def test_a_profile_that_is_not_utf8_is_a_config_error(tmp_path):
+    p = tmp_path / "latin1.toml"
+    p.write_bytes('[printer]\nname = "Drucker für PLA"\n'.encode("latin-1"))
+    with pytest.raises(ConfigError, match=r"printer profile '.*latin1.toml' is not UTF-8 text"):
+        load_printer(p)
+
+
+@pytest.mark.parametrize("template, match", [
+    ("M104 S{nozle_c}", r"gcode.start has the unknown placeholder \{nozle_c\}; allowed placeholders: \{bed_c\}, "
+                        r"\{nozzle_c\}, \{wait_bed\}, \{wait_nozzle\}; write a literal brace as \{\{ or \}\}"),
+    ("M117 {", r"gcode.start is not a valid template \(Single '\{' encountered.*allowed placeholders"),
+    ("M117 }", r"gcode.start is not a valid template \(Single '\}' encountered"),
+    ("M117 {}", r"gcode.start has the unknown placeholder \{\}"),
+    ("M117 {0}", r"gcode.start has the unknown placeholder \{0\}"),
+    ("M104 S{nozzle_c:d}", r"gcode.start cannot be filled in \(ValueError"),
+])
+def test_start_and_end_templates_are_checked_when_loaded(tmp_path, template, match):
+    p = tmp_path / "p.toml"
+    p.write_text(f"[gcode]\nstart = '''{template}'''\n")
+    with pytest.raises(ConfigError, match=match):
+        load_printer(p)
+    p.write_text(f"[gcode]\nend = '''{template}'''\n")
+    with pytest.raises(ConfigError, match=match.replace("gcode.start", "gcode.end")):
+        load_printer(p)
+
+
+def test_literal_braces_and_every_placeholder_are_written(small_branch, tmp_path):
+    p = tmp_path / "p.toml"
+    p.write_text("[gcode]\nstart = '''M117 {{hot}} {nozzle_c}/{bed_c}\n{wait_nozzle}'''\nend = 'M117 bye {{}}'\n")
+    text = gcode_text(small_branch, load_printer(p))
+    assert "M117 {hot} 210/60\nM109 S210\n" in text and text.endswith("M117 bye {}\n")
+
+
+@pytest.mark.parametrize("toml, match", [
+    ("[temperature]\nnozzle_c = 1e9", r"temperature.nozzle_c = 1000000000.0 must be a number in \[0, 500\]"),
+    ("[temperature]\nbed_c = 250", r"temperature.bed_c = 250 must be a number in \[0, 200\]"),
+    ("[printer]\nbed_center_mm = [1e308, 1e308]", r"printer.bed_center_mm = \[1e\+308, 1e\+308\] must be 2 numbers"),
+    ("[printer]\nfilament_diameter_mm = 0.01", r"printer.filament_diameter_mm = 0.01 must be a number in \[1, 5\]"),
+    ("[printer]\nnozzle_diameter_mm = 40", r"printer.nozzle_diameter_mm = 40 must be a number in \(0, 20\]"),
+    ("[printer]\nbuild_volume_mm = [200, 200]", r"printer.build_volume_mm = \[200, 200\] must be 3 numbers"),
+    ("[speed]\ntravel_mm_s = 1e6", r"speed.travel_mm_s = 1000000.0 must be a number in \(0, 2000\]"),
+    ("[fan]\nspeed_percent = 150", r"fan.speed_percent = 150 must be a number in \[0, 100\]"),
+    ("[retraction]\nlength_mm = 1e3", r"retraction.length_mm = 1000.0 must be a number in \[0, 50\]"),
+])
+def test_implausible_profile_values_name_key_value_and_range(tmp_path, toml, match):
+    p = tmp_path / "p.toml"
+    p.write_text(toml + "\n")
+    with pytest.raises(ConfigError, match=r"printer profile '.*p.toml': " + match):
+        load_printer(p)
+
+
+def test_the_shipped_profile_is_valid_and_sets_no_build_volume():
+    pr = load_printer()
+    assert pr.build_volume_mm is None and pr.nozzle_c == 210 and pr.bed_center_mm == (110.0, 110.0)
+
+
+def test_moves_must_lie_in_the_build_volume_when_given(small_branch, tmp_path):
+    from igl_slicer.export import BuildVolumeError
+
+    tp = small_branch
+    moves, _ = parse(gcode_text(tp, load_printer()))
+    top = max(float(b[2]) for _, b, _, _ in moves)  # the highest move (a travel or the final lift)
+    p = tmp_path / "p.toml"
+    p.write_text(f"[printer]\nbuild_volume_mm = [220, 220, {top + 0.01:.3f}]\n")
+    assert gcode_text(tp, load_printer(p)).startswith(";FLAVOR:Marlin")
+    p.write_text(f"[printer]\nbuild_volume_mm = [220, 220, {top - 0.01:.3f}]\n")
+    with pytest.raises(BuildVolumeError, match=r"(travel waypoint \d+|the final lift above the part) at X.* lies "
+                                               r"outside the printer's build_volume_mm = \[220, 220,"):
+        gcode_text(tp, load_printer(p))
+    p.write_text("[printer]\nbuild_volume_mm = [220, 220, 20]\n")  # the branch is 60 mm tall
+    with pytest.raises(BuildVolumeError, match=r"print point \d+ \(path \d+, slices layer \d+\) at X.* lies outside"):
+        gcode_text(tp, load_printer(p))
+
+
+# ------------------------------------------------------------------------ no NaN or infinity in any file
+def test_gcode_and_robot_csv_refuse_non_finite_values_by_name(small_branch, tmp_path):
+    import dataclasses
+
+    from igl_slicer.export import NonFiniteToolpathError, write_gcode, write_robot_csv
+
+    tp = small_branch
+    i = int(tp.path_start[5]) + 3
+    where = rf"first at point {i} \(point 3 of path 5, slices layer {int(tp.layer[i])}\)"
+    for field, value, writer, what in [
+        ("points", np.nan, write_gcode, r"G-code: print point is not finite"),
+        ("points", 1e300, write_gcode,
+         r"G-code: print point's distance from the median point \(mm\) exceeds 1e\+06 mm"),
+        ("layer_height", np.inf, write_gcode, r"G-code: extrusion E \(mm of filament\) is not finite"),
+        ("speed", np.nan, write_gcode, r"G-code: feed \(mm/s\) is not finite"),
+        ("points", np.inf, write_robot_csv, r"robot CSV: x is not finite"),
+        ("flow", np.nan, write_robot_csv, r"robot CSV: flow is not finite"),
+        ("xaxis", np.nan, write_robot_csv, r"robot CSV: frame xaxis is not finite"),
+    ]:
+        A = np.array(getattr(tp, field), dtype=np.float64)
+        A[i] = value
+        bad = dataclasses.replace(tp, **{field: A})
+        target = tmp_path / "out.txt"
+        with pytest.raises(NonFiniteToolpathError, match=what + r" .*" + where + r".*layer_height_mm"):
+            writer(bad, target)
+        assert not target.exists()
+    # a waypoint of a travel
+    travels = list(tp.travels)
+    travels[2] = travels[2].copy()
+    travels[2][1, 2] = np.inf
+    bad = dataclasses.replace(tp, travels=tuple(travels))
+    with pytest.raises(NonFiniteToolpathError, match=r"G-code: travel waypoint is not finite .* first at waypoint"):
+        write_gcode(bad, tmp_path / "out.gcode")
+    with pytest.raises(NonFiniteToolpathError, match=r"robot CSV: z of a travel waypoint is not finite"):
+        write_robot_csv(bad, tmp_path / "out.csv")

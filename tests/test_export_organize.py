@@ -166,3 +166,43 @@ def test_shipped_example_exports_to_every_format(tmp_path):
     assert [p.name for p in written] == ["p.json", "p.gcode", "p.csv"]
     assert tp.n_paths == len(slices.curves) and all(p.stat().st_size > 0 for p in written)
     assert (tmp_path / "p.gcode").read_text().count("\nG1 ") > tp.n_points
+
+
+# ------------------------------------------------------------------- layer height: absent, overridden, absurd
+def test_layers_without_a_layer_height_need_layer_height_mm(tmp_path):
+    from igl_slicer.errors import SlicesFileError
+    from igl_slicer.export import export
+
+    layers = [[ring(H * k)] for k in range(4)]
+    none = Slices(tuple(Layer(k, k / 3, cs) for k, cs in enumerate(layers)), units="mm", layer_height_mm=float("nan"))
+    with pytest.raises(SlicesFileError, match=r"the slices file gives no layer height.*pass layer_height_mm "
+                                              r"\(CLI: --layer-height\)"):
+        organize(none)
+    with pytest.raises(SlicesFileError, match="gives no layer height"):
+        export(none, gcode=tmp_path / "x.gcode")
+    assert not (tmp_path / "x.gcode").exists()
+    given = organize(none, layer_height_mm=H)
+    same = organize(slices_of(layers))
+    assert given.layer_height_target == same.layer_height_target == H
+    np.testing.assert_array_equal(given.points, same.points)
+    np.testing.assert_array_equal(given.speed, same.speed)
+    tp, written = export(none, gcode=tmp_path / "x.gcode", layer_height_mm=H)
+    assert written == [tmp_path / "x.gcode"] and tp.n_points == same.n_points
+    # the override wins over the file's value
+    assert organize(slices_of(layers), layer_height_mm=1.0).layer_height_target == 1.0
+    for bad in (0.0, -1.0, float("inf"), float("nan"), 2e4, "2"):
+        with pytest.raises(ConfigError, match="layer_height_mm"):
+            organize(none, layer_height_mm=bad)
+
+
+def test_a_layer_height_beyond_the_parts_extent_is_refused():
+    from igl_slicer.errors import SlicesFileError
+
+    layers = [[ring(H * k)] for k in range(4)]  # 40 x 40 x 6 mm: diagonal 56.9 mm
+    huge = Slices(tuple(Layer(k, k / 3, cs) for k, cs in enumerate(layers)), units="mm", layer_height_mm=1000.0)
+    with pytest.raises(SlicesFileError, match=r"layer height 1000 mm exceeds the extent of the layers themselves "
+                                              r"\(56\.88\d* mm"):
+        organize(huge)
+    with pytest.raises(ConfigError, match=r"layer_height_mm 60 mm exceeds the extent"):
+        organize(huge, layer_height_mm=60.0)
+    assert organize(huge, layer_height_mm=H).n_paths == 4

@@ -94,3 +94,22 @@ def test_compas_slicer_loads_every_point(toolpath, tmp_path):
     assert [p[5] for p in pts] == toolpath.extrude.tolist()
     np.testing.assert_allclose(np.array([p[6] for p in pts]), toolpath.support, atol=1e-6)
     np.testing.assert_allclose(np.array(got["nested"]), toolpath.points, atol=1e-6)  # nested keys in print order
+
+
+@pytest.mark.parametrize("field, value", [("points", np.nan), ("layer_height", np.inf), ("speed", -np.inf)])
+def test_non_finite_values_are_refused_by_name(toolpath, tmp_path, field, value):
+    import dataclasses
+
+    from igl_slicer.errors import SlicerInputError
+    from igl_slicer.export import NonFiniteToolpathError
+
+    A = np.array(getattr(toolpath, field), dtype=np.float64)
+    i = int(toolpath.path_start[3]) + 2  # point 2 of path 3
+    A[i] = value
+    bad = dataclasses.replace(toolpath, **{field: A})
+    target = tmp_path / "pp.json"
+    with pytest.raises(NonFiniteToolpathError, match=rf"print points JSON: .* is not finite .* first at point {i} "
+                                                     rf"\(point 2 of path 3, slices layer {int(toolpath.layer[i])}\)"):
+        write_printpoints_json(bad, target)
+    assert not target.exists()
+    assert issubclass(NonFiniteToolpathError, SlicerInputError)

@@ -14,12 +14,14 @@ from pathlib import Path
 from ..mesh import Mesh
 from ..model import Slices
 from .gcode import gcode_text, write_gcode
-from .organize import Toolpath, ToolpathOptions, organize
+from .organize import BuildVolumeError, NonFiniteToolpathError, Toolpath, ToolpathOptions, organize
 from .printer import PrinterProfile, load_printer
 from .printpoints import printpoints_dict, write_printpoints_json
 from .robot import robot_csv, write_robot_csv
 
 __all__ = [
+    "BuildVolumeError",
+    "NonFiniteToolpathError",
     "PrinterProfile",
     "Toolpath",
     "ToolpathOptions",
@@ -37,16 +39,17 @@ __all__ = [
 
 def export(slices: Slices, mesh: Mesh | None = None, *, printpoints=None, gcode=None, robot=None,
            options: ToolpathOptions | None = None, printer: PrinterProfile | str | Path | None = None,
-           nested: bool = False, out_units: str = "mm",
-           toolpath: Toolpath | None = None) -> tuple[Toolpath, list[Path]]:
+           nested: bool = False, out_units: str = "mm", toolpath: Toolpath | None = None,
+           layer_height_mm: float | None = None) -> tuple[Toolpath, list[Path]]:
     """Organise ``slices`` once and write the requested files; returns the toolpath and the paths written.
 
     ``printpoints`` (compas_slicer JSON), ``gcode`` and ``robot`` (robot CSV) are output paths.
     ``printer`` is a profile or a TOML path (default: the shipped 0.4 mm profile); ``out_units``
     is the robot CSV's length unit; ``nested`` writes the print points in compas_slicer's
-    layer/path form.
+    layer/path form. ``layer_height_mm`` overrides the slices' target layer height (mm; needed
+    for a file of another slicer, which gives none), as in :func:`organize`.
     """
-    tp = toolpath if toolpath is not None else organize(slices, mesh, options)
+    tp = toolpath if toolpath is not None else organize(slices, mesh, options, layer_height_mm=layer_height_mm)
     written = []
     if printpoints:
         written.append(write_printpoints_json(tp, printpoints, nested=nested))

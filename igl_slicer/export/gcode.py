@@ -23,14 +23,16 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from ..files import atomic_write_text
-from .organize import Toolpath
-from .printer import PrinterProfile, load_printer
+from .organize import BuildVolumeError, Toolpath, require_finite
+from .printer import PrinterProfile, load_printer, template_values
 
 log = logging.getLogger(__name__)
 
 __all__ = ["gcode_text", "machine_transform", "to_machine", "write_gcode"]
 
 FORMAT = "igl_slicer.gcode/1"
+#: No machine coordinate beyond 1 km (mm): past it a program is a unit slip, not a print.
+MAX_MACHINE_MM = 1e6
 
 
 def machine_transform(tp: Toolpath, profile: PrinterProfile) -> tuple[np.ndarray, np.ndarray]:
@@ -61,18 +63,62 @@ def _xyz(q) -> str:
     return f"X{q[0]:.3f} Y{q[1]:.3f} Z{q[2]:.3f}"
 
 
+def _check_volume(tp: Toolpath, pr: PrinterProfile, M: np.ndarray, W: np.ndarray, final: bool = False) -> None:
+    """Every move inside ``printer.build_volume_mm`` ([0, x] x [0, y] x [0, z]), when the profile gives one."""
+    if pr.build_volume_mm is None:
+        return
+    size = np.asarray(pr.build_volume_mm)
+    tol = 1e-6
+    for what, X in (("print point", M), ("travel waypoint", W)):
+        out = ((X < -tol) | (X > size + tol)).any(axis=1)
+        if not out.any():
+            continue
+        i = int(np.flatnonzero(out)[0])
+        if final:
+            where = "the final lift above the part"
+        elif what == "print point":
+            j = int(tp.path[i])
+            where = f"print point {i} (path {j}, slices layer {int(tp.layer[i])})"
+        else:
+            where = f"travel waypoint {i}"
+        lo, hi = M.min(axis=0), M.max(axis=0)
+        raise BuildVolumeError(
+            f"G-code: {where} at X{X[i, 0]:.3f} Y{X[i, 1]:.3f} Z{X[i, 2]:.3f} lies outside the printer's "
+            f"build_volume_mm = [{size[0]:g}, {size[1]:g}, {size[2]:g}] ({int(out.sum())} of {len(X)} {what}s "
+            f"outside; the print spans X {lo[0]:.1f}..{hi[0]:.1f}, Y {lo[1]:.1f}..{hi[1]:.1f}, "
+            f"Z {lo[2]:.1f}..{hi[2]:.1f}"
+            f" mm): move printer.bed_center_mm, lower the lift (--lift) or use a larger printer")
+
+
 def gcode_text(tp: Toolpath, profile: PrinterProfile | None = None) -> str:
     """The whole G-code program as text."""
     pr = profile or load_printer()
     u = tp.mm_per_unit
+    # before its bounding box places the part: a bad point would move every other one
+    require_finite(tp, {"print point": tp.points}, "G-code")
+    spread = (tp.points - np.median(tp.points, axis=0)) * u
+    require_finite(tp, {"print point's distance from the median point (mm)": spread}, "G-code",
+                   limit=MAX_MACHINE_MM, unit=" mm")
     R, t = machine_transform(tp, pr)  # once: it is a bounding box over every point
-    M = tp.points * u @ R.T + t
+    with np.errstate(over="ignore", invalid="ignore"):  # checked below
+        M = tp.points * u @ R.T + t
     # every travel's waypoints in one product, split back per path (travels[j] leads into path j)
     n_way = np.array([len(w) for w in tp.travels], dtype=np.int64)
-    W_all = np.concatenate(tp.travels) * u @ R.T + t if tp.travels else np.zeros((0, 3))
+    W_raw = np.concatenate(tp.travels) if tp.travels else np.zeros((0, 3))
+    require_finite(tp, {"travel waypoint": W_raw}, "G-code", per="waypoint")
+    with np.errstate(over="ignore", invalid="ignore"):  # checked below
+        W_all = W_raw * u @ R.T + t
     Ws = np.split(W_all, np.cumsum(n_way)[:-1])
     H = tp.layer_height * u
     e_per_mm = pr.bead_width_mm / pr.filament_area_mm2 * pr.flow
+    # extrusion of the move into every point (the first point of a path is reached by a travel)
+    with np.errstate(over="ignore", invalid="ignore"):
+        E_all = np.concatenate([[0.0], H[1:] * np.linalg.norm(np.diff(M, axis=0), axis=1) * e_per_mm])
+    E_all[tp.path_start[:-1]] = 0.0
+    require_finite(tp, {"machine position (mm)": M}, "G-code", limit=MAX_MACHINE_MM, unit=" mm")
+    require_finite(tp, {"travel waypoint (mm)": W_all}, "G-code", per="waypoint", limit=MAX_MACHINE_MM, unit=" mm")
+    require_finite(tp, {"extrusion E (mm of filament)": E_all, "feed (mm/s)": tp.speed}, "G-code")
+    _check_volume(tp, pr, M, W_all)
     over = int((tp.overhang_deg > pr.max_overhang_deg).sum())
     if over:
         log.warning("%d of %d print points overhang more than the printer's max_overhang_deg = %g",
@@ -91,9 +137,7 @@ def gcode_text(tp: Toolpath, profile: PrinterProfile | None = None) -> str:
         f"; {tp.n_points} print points, {tp.n_paths} paths; order {tp.options.order}",
         f"; points beyond max overhang {pr.max_overhang_deg} deg: {over}",
     ]
-    fmt = {"bed_c": f"{pr.bed_c:g}", "nozzle_c": f"{pr.nozzle_c:g}",
-           "wait_bed": f"M190 S{pr.bed_c:g}" if pr.wait else "",
-           "wait_nozzle": f"M109 S{pr.nozzle_c:g}" if pr.wait else ""}
+    fmt = template_values(pr)
     out += [line for line in pr.start.format(**fmt).strip().splitlines() if line.strip()]
     out.append("M107")
     travel_f = pr.travel_mm_s * 60
@@ -121,8 +165,7 @@ def gcode_text(tp: Toolpath, profile: PrinterProfile | None = None) -> str:
             if retract:
                 out.append(f"G1 {_xyz(W[3])} E{pr.retract_mm:.5f} F{retract_f:.0f}")
         Q = M[sl]
-        ds = np.linalg.norm(np.diff(Q, axis=0), axis=1)
-        E = H[sl][1:] * ds * e_per_mm
+        E = E_all[sl][1:]
         F = tp.speed[sl][1:] * 60 * (pr.first_layer_factor if k == first_layer else 1.0)
         out += [f"G1 X{q[0]:.3f} Y{q[1]:.3f} Z{q[2]:.3f} E{e:.5f} F{f:.0f}" for q, e, f in zip(Q[1:], E, F)]
     last = M[-1]
@@ -130,6 +173,8 @@ def gcode_text(tp: Toolpath, profile: PrinterProfile | None = None) -> str:
         out.append(f"G1 {_xyz(last)} E{-pr.retract_mm:.5f} F{retract_f:.0f}")
     top = last.copy()
     top[2] = float(M[:, 2].max()) + tp.lift * u
+    require_finite(tp, {"final lift (mm)": top[None]}, "G-code", per="final move", limit=MAX_MACHINE_MM, unit=" mm")
+    _check_volume(tp, pr, top[None], np.zeros((0, 3)), final=True)
     out.append(f"G1 {_xyz(top)} F{z_f:.0f}")
     out += [line for line in pr.end.format(**fmt).strip().splitlines() if line.strip()]
     return "\n".join(out) + "\n"

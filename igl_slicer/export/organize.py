@@ -77,18 +77,58 @@ from dataclasses import asdict, dataclass, field, fields, replace
 import numpy as np
 from scipy.spatial import cKDTree
 
-from ..errors import ConfigError
+from ..errors import ConfigError, SlicerInputError, SlicesFileError, first_indices
 from ..mesh import Mesh, axis_vector, mm_per_unit
 from ..metrics import effective_layer_height, with_surface_normals
 from ..model import Curve, Layer, Slices, closest_on_polylines, unit_rows
+from ..slices import MAX_LAYER_HEIGHT_MM
 
 log = logging.getLogger(__name__)
 
-__all__ = ["Toolpath", "ToolpathOptions", "organize", "plane_basis"]
+__all__ = ["BuildVolumeError", "NonFiniteToolpathError", "Toolpath", "ToolpathOptions", "organize", "plane_basis",
+           "require_finite"]
 
 ORDERS = ("layers", "branches")
 DIRECTIONS = ("ccw", "cw")
 SPEED_MODES = ("section", "flow")
+
+
+class NonFiniteToolpathError(SlicerInputError):
+    """A toolpath value a writer would write is NaN or infinite (or, for G-code, beyond any machine):
+    the toolpath was organised from an absurd layer height or option. No writer writes such a file."""
+
+
+class BuildVolumeError(SlicerInputError):
+    """A G-code move lies outside the printer profile's ``printer.build_volume_mm``."""
+
+
+def require_finite(tp: Toolpath, arrays: dict, writer: str, *, per: str = "point", limit: float | None = None,
+                   unit: str = "") -> None:
+    """Raise :class:`NonFiniteToolpathError` when a row of one of ``arrays`` (name -> (r,) or (r, k)) is not
+    finite, or (``limit``) has a value beyond +-limit. ``per`` says what a row is: ``"point"`` (rows are
+    the toolpath's points: the message names the path and layer) or another word (rows are counted only)."""
+    for name, A in arrays.items():
+        A = np.asarray(A, dtype=np.float64)
+        rows = A.reshape(A.shape[0], -1) if A.ndim else A.reshape(1, 1)
+        with np.errstate(invalid="ignore"):
+            bad = ~np.isfinite(rows).all(axis=1)
+            if limit is not None:
+                bad |= (np.abs(rows) > limit).any(axis=1)
+        if not bad.any():
+            continue
+        i = int(np.flatnonzero(bad)[0])
+        where = f"{per} {i}"
+        if per == "point" and i < tp.n_points:
+            j = int(tp.path[i])
+            where = f"point {i} (point {i - int(tp.path_start[j])} of path {j}, slices layer {int(tp.layer[i])})"
+        value = rows[i][~np.isfinite(rows[i])] if not np.isfinite(rows[i]).all() else rows[i][np.abs(rows[i]) > limit]
+        what = "is not finite" if not np.isfinite(rows[i]).all() else f"exceeds {limit:g}{unit} in magnitude"
+        h_mm = tp.layer_height_target * tp.mm_per_unit
+        raise NonFiniteToolpathError(
+            f"{writer}: {name} {what} ({float(value[0])!r}) at {int(bad.sum())} of {len(rows)} {per}s, "
+            f"first at {where}, {per}s {first_indices(bad)}; the toolpath comes from an absurd layer height "
+            f"({h_mm:g} mm) or toolpath option (lift {tp.lift * tp.mm_per_unit:g} mm): fix the slices file's layer_height, "
+            f"pass layer_height_mm (CLI: --layer-height) or fix the option; nothing was written")
 
 
 def _positive_or_none(name, value):
@@ -611,7 +651,36 @@ def _frames(T, Z, N) -> tuple[np.ndarray, np.ndarray]:
 
 
 # ============================================================================ the front
-def organize(slices: Slices, mesh: Mesh | None = None, options: ToolpathOptions | None = None) -> Toolpath:
+def _layer_height_mm(slices: Slices, override: float | None) -> float:
+    """The target layer height in mm: ``override`` or the slices'; checked (module docstring of
+    :mod:`igl_slicer.slices` for the bound, and against the extent of the layers)."""
+    if override is not None:
+        ok = isinstance(override, (int, float, np.floating)) and not isinstance(override, bool)
+        if not (ok and math.isfinite(override) and 0 < override <= MAX_LAYER_HEIGHT_MM):
+            raise ConfigError(f"layer_height_mm = {override!r} must be a positive number of mm, at most "
+                              f"{MAX_LAYER_HEIGHT_MM:g} (CLI: --layer-height)")
+        h_mm, source, err = float(override), "layer_height_mm", ConfigError
+    else:
+        h_mm, source, err = slices.layer_height_mm, "the slices' layer height", SlicesFileError
+        if h_mm is None or (isinstance(h_mm, float) and math.isnan(h_mm)):
+            raise SlicesFileError("the slices file gives no layer height (a file of another slicer?): pass "
+                                  "layer_height_mm (CLI: --layer-height) with the layer height in mm")
+        if not (math.isfinite(h_mm) and 0 < h_mm <= MAX_LAYER_HEIGHT_MM):
+            raise SlicesFileError(f"the slices' layer height {h_mm!r} mm must be a positive number of mm, at most "
+                                  f"{MAX_LAYER_HEIGHT_MM:g}: pass layer_height_mm (CLI: --layer-height)")
+    # A layer is one bead on the part: a bead taller than the whole part (the diagonal of the bounding
+    # box of every point) is a wrong file or a unit slip, and its lifts and volumes leave the machine.
+    P = np.concatenate([c.points for layer in slices.layers for c in layer])
+    extent_mm = float(np.linalg.norm(P.max(axis=0) - P.min(axis=0))) * mm_per_unit(slices.units)
+    if extent_mm > 0 and h_mm > extent_mm:
+        raise err(f"{source} {h_mm:g} mm exceeds the extent of the layers themselves ({extent_mm:.6g} mm, the "
+                  f"diagonal of their bounding box, units {slices.units}): a layer is one bead of the part; "
+                  f"check the units or pass a plausible layer_height_mm (CLI: --layer-height)")
+    return h_mm
+
+
+def organize(slices: Slices, mesh: Mesh | None = None, options: ToolpathOptions | None = None, *,
+             layer_height_mm: float | None = None) -> Toolpath:
     """Order, resample and annotate a layer set into a :class:`Toolpath` (module docstring).
 
     Parameters
@@ -621,14 +690,19 @@ def organize(slices: Slices, mesh: Mesh | None = None, options: ToolpathOptions 
     mesh : Mesh, optional
         Needed only when some curves carry no normals (they are taken from the mesh).
     options : ToolpathOptions, optional
+    layer_height_mm : float, optional
+        The target layer height h in mm (``None``: the slices'). Needed for layers of another
+        slicer, whose file gives none (:class:`~igl_slicer.errors.SlicesFileError` without it).
+        At most :data:`igl_slicer.slices.MAX_LAYER_HEIGHT_MM` and the extent of the layers.
     """
     opt = options or ToolpathOptions()
     if not slices.layers or not any(len(layer) for layer in slices.layers):
         raise ConfigError("the slices have no curves to organise into a toolpath")
+    h_mm = _layer_height_mm(slices, layer_height_mm)
     u = mm_per_unit(slices.units)
     a = axis_vector(slices.axis)
-    h = slices.layer_height_mm / u
-    spacing = (opt.spacing_mm if opt.spacing_mm is not None else slices.layer_height_mm) / u
+    h = h_mm / u
+    spacing = (opt.spacing_mm if opt.spacing_mm is not None else h_mm) / u
     follow = (opt.seam_follow_mm / u) if opt.seam_follow_mm is not None else 4.0 * h
     link = (opt.link_distance_mm / u) if opt.link_distance_mm is not None else 2.0 * h
     radius = (opt.clearance_radius_mm / u) if opt.clearance_radius_mm is not None else 3.0 * spacing
@@ -683,7 +757,7 @@ def organize(slices: Slices, mesh: Mesh | None = None, options: ToolpathOptions 
     Z = _tool_axis(U, a, opt.tool_blend, opt.max_tilt_deg)
     X, Y = _frames(T, Z, N)
 
-    h_ref_mm = slices.layer_height_mm
+    h_ref_mm = h_mm
     H_mm = H * u
     if opt.speed_mode == "section":
         V = np.clip(opt.speed_mm_s * h_ref_mm / H_mm, opt.speed_min_mm_s, opt.speed_max_mm_s)

@@ -29,7 +29,7 @@ import numpy as np
 
 from ..files import atomic_write_text
 from ..mesh import mm_per_unit
-from .organize import Toolpath
+from .organize import Toolpath, require_finite
 
 __all__ = ["printpoints_dict", "printpoints_json", "write_printpoints_json"]
 
@@ -40,6 +40,12 @@ def _vec(X: np.ndarray, digits: int) -> list:
 
 def _records(tp: Toolpath, units: str | None) -> list[dict]:
     s = tp.mm_per_unit / mm_per_unit(units) if units else 1.0
+    require_finite(tp, {"point": tp.points * s, "closest_support_pt": tp.support * s, "mesh_normal": tp.normals,
+                        "up_vector": tp.zaxis, "frame xaxis": tp.xaxis, "frame yaxis": tp.yaxis,
+                        "surface_up": tp.up, "layer_height": tp.layer_height * s,
+                        "distance_to_support": tp.support_distance * s, "velocity": tp.speed,
+                        "wait_time": tp.wait_time, "blend_radius": tp.blend_radius * s, "flow": tp.flow,
+                        "overhang_deg": tp.overhang_deg}, "print points JSON")
     P = _vec(tp.points * s, 6)
     S = _vec(tp.support * s, 6)
     N, Z, X, Y, U = (_vec(A, 10) for A in (tp.normals, tp.zaxis, tp.xaxis, tp.yaxis, tp.up))

@@ -23,7 +23,7 @@ from scipy.spatial.transform import Rotation
 
 from ..files import atomic_write_text
 from ..mesh import mm_per_unit
-from .organize import Toolpath
+from .organize import Toolpath, require_finite
 
 __all__ = ["COLUMNS", "FORMAT", "robot_csv", "robot_rows", "write_robot_csv"]
 
@@ -72,8 +72,20 @@ def robot_rows(tp: Toolpath, units: str = "mm") -> np.ndarray:
     return table
 
 
+def _require_finite_rows(tp: Toolpath, table: np.ndarray) -> None:
+    """No NaN or infinity in the CSV: the print-point rows are named by point, path and layer, then the
+    travel waypoints (rows with travel = 1) by their position among the waypoints."""
+    on_points = table[:, 3] == 0  # in toolpath order
+    require_finite(tp, {c: table[on_points, k] for k, c in enumerate(COLUMNS)}, "robot CSV")
+    require_finite(tp, {f"{c} of a travel waypoint": table[~on_points, k] for k, c in enumerate(COLUMNS)},
+                   "robot CSV", per="waypoint")
+
+
 def robot_csv(tp: Toolpath, units: str = "mm") -> str:
+    # the frames first: a rotation of NaN axes cannot be made at all
+    require_finite(tp, {"frame xaxis": tp.xaxis, "frame yaxis": tp.yaxis, "tool axis": tp.zaxis}, "robot CSV")
     table = robot_rows(tp, units)
+    _require_finite_rows(tp, table)
     src = tp.source or {}
     header = [
         f"format: {FORMAT}",
