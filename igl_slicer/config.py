@@ -424,8 +424,8 @@ class LevelsConfig(_Section):
     """The TAGAS level controller (paper sec. 2.3, eq. 26-32)."""
 
     _key: ClassVar[str] = "levels"
-    layer_height_mm: float = setting(15.0, "target layer height h", unit="mm", lo=0.0, lo_open=True,
-                                     flag="--layer-height")
+    layer_height_mm: float = setting(15.0, "target layer height h", unit="mm", lo=0.0, lo_open=True, hi=1e4,
+                                     flag="--layer-height")  # hi: the slices reader's MAX_LAYER_HEIGHT_MM
     alpha: float = setting(0.5, "controller blend (eq. 31): 0 uniform, 1 purely adaptive", lo=0.0, hi=1.0,
                            flag="--alpha")
     step_min: float = setting(1e-4, "delta_min of eq. 32", unit="field units", lo=0.0, hi=1.0,

@@ -583,7 +583,7 @@ class OutputSet:
             home = moves[0][1].parent  # all targets share it (add() checks)
             journal = home / f"{JOURNAL_PREFIX}{os.getpid()}.{secrets.token_hex(4)}{JOURNAL_SUFFIX}"
             doc = {"format": JOURNAL_FORMAT, "pid": os.getpid(), "moves": [[str(a), str(b)] for a, b in moves]}
-            jtmp = _write_temp(journal, json.dumps(doc).encode(), self._pending[moves[0][1]][1])
+            jtmp = _write_temp(journal, json.dumps(doc, allow_nan=False).encode(), self._pending[moves[0][1]][1])
             try:
                 os.replace(jtmp, journal)
             except OSError as err:

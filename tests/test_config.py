@@ -139,9 +139,9 @@ def test_direct_construction_converts():
         (lambda: SliceConfig(axis=[True, False, False]), "axis"),
         (lambda: SliceConfig(axis={"x": 1}), "axis"),
         (lambda: SliceConfig(axis=None), "axis"),
-        (lambda: LevelsConfig(layer_height_mm=math.inf), r"levels\.layer_height_mm must be a finite number in \(0, inf\)"),
+        (lambda: LevelsConfig(layer_height_mm=math.inf), r"levels\.layer_height_mm must be a finite number in \(0, 10000\]"),
         (lambda: LevelsConfig(layer_height_mm=math.nan), r"levels\.layer_height_mm .*finite"),
-        (lambda: LevelsConfig(layer_height_mm=0), r"levels\.layer_height_mm must lie in \(0, inf\)"),
+        (lambda: LevelsConfig(layer_height_mm=0), r"levels\.layer_height_mm must lie in \(0, 10000\]"),
         (lambda: LevelsConfig(layer_height_mm=True), r"levels\.layer_height_mm must be a number"),
         (lambda: LevelsConfig(layer_height_mm="15"), r"levels\.layer_height_mm must be a number"),
         (lambda: LevelsConfig(alpha=-0.1), r"levels\.alpha must lie in \[0, 1\]"),
@@ -349,7 +349,7 @@ def test_make_solver_checks_options_against_the_dataclass():
 
 def test_settings_metadata_and_cli_options():
     keys = {s.key: s for s in config_settings()}
-    assert keys["levels.layer_height_mm"].unit == "mm" and keys["levels.layer_height_mm"].range == "(0, inf)"
+    assert keys["levels.layer_height_mm"].unit == "mm" and keys["levels.layer_height_mm"].range == "(0, 10000]"
     assert keys["geodesic.heat.t_coef"].default == 1.0 and all(s.help for s in keys.values())
     opts = {o.flag: o for o in cli_options()}
     assert set(opts) >= {"--layer-height", "--method", "--geodesic", "--alpha", "--samples", "--middle"}

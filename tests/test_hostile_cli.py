@@ -198,13 +198,18 @@ def test_report_writes_its_page_and_picture_together_or_not_at_all(files, tmp_pa
     assert leftovers(tmp_path) == []
 
 
-def test_report_of_another_slicers_layers_takes_a_layer_height(files, tmp_path, capsys):
+@pytest.mark.parametrize("command, out", [("report", "--out"), ("export", "--gcode")])
+def test_another_slicers_layers_take_a_layer_height(files, tmp_path, capsys, command, out):
     other = tmp_path / "other.json"
     other.write_text(json.dumps(_layers_only(json.loads(files["slices"].read_text()), normals=True)))
-    assert main(["report", str(other), str(files["mesh"]), "--out", str(tmp_path / "r.html")]) == 2
+    target = tmp_path / "out.file"
+    assert main([command, str(other), str(files["mesh"]), out, str(target)]) == 2
+    one_error_line(capsys, "layer height", "--layer-height")
+    assert not target.exists()
+    assert main([command, str(other), str(files["mesh"]), out, str(target), "--layer-height", "30"]) == 0
+    assert target.stat().st_size > 0
+    assert main([command, str(other), str(files["mesh"]), out, str(target), "--layer-height", "-1"]) == 2
     one_error_line(capsys, "--layer-height")
-    assert main(["report", str(other), str(files["mesh"]), "--out", str(tmp_path / "r.html"),
-                 "--layer-height", "30"]) == 0
 
 
 @pytest.mark.parametrize("argv, needle", [

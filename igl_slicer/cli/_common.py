@@ -411,7 +411,7 @@ def collect_exports(slices, mesh, args, outputs: Outputs) -> None:
 
     mm_per_unit(args.out_units)  # validates the unit before any work
     profile = load_printer(args.printer) if args.gcode else None
-    toolpath = organize(slices, mesh, ToolpathOptions(**opts))
+    toolpath = organize(slices, mesh, ToolpathOptions(**opts), layer_height_mm=getattr(args, "layer_height", None))
     if args.printpoints:
         outputs.add_text(args.printpoints, printpoints_json(toolpath, nested=args.nested) + "\n")
     if args.gcode:

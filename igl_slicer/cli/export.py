@@ -4,8 +4,8 @@ from __future__ import annotations
 
 from ..errors import ConfigError
 from ._common import (
-    Outputs, add_export_arguments, add_sliced_mesh_arguments, collect_exports, export_targets, input_files, load_sliced,
-    wants_export,
+    Outputs, add_export_arguments, add_sliced_mesh_arguments, check_layer_height, collect_exports, export_targets,
+    input_files, load_sliced, wants_export,
 )
 
 
@@ -14,6 +14,8 @@ def add_parser(sub):
     q.add_argument("slices", help="slices JSON (igl-slicer slice)")
     q.add_argument("mesh", nargs="?", help="the sliced mesh (needed when curves carry no normals)")
     q.add_argument("--units", default=None, help="units of the mesh (default: the slices file's units)")
+    q.add_argument("--layer-height", type=float, default=None,
+                   help="layer height in mm, for spacing, lifts and bead sizes (default: the file's)")
     add_sliced_mesh_arguments(q)
     add_export_arguments(q)
     return q
@@ -25,6 +27,7 @@ def run(args) -> int:
 
     if not wants_export(args):
         raise ConfigError("nothing to export: give --printpoints P.json, --gcode P.gcode and/or --robot-csv P.csv")
+    check_layer_height(args.layer_height)
     slices = read_slices(args.slices)
     units = args.units if args.units is not None else slices.units
     if units != slices.units:

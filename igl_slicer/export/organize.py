@@ -131,9 +131,16 @@ def require_finite(tp: Toolpath, arrays: dict, writer: str, *, per: str = "point
             f"pass layer_height_mm (CLI: --layer-height) or fix the option; nothing was written")
 
 
+#: largest toolpath length (mm) or speed (mm/s) an option may take: 100 m, or 100 m/s
+MAX_OPTION = 1e5
+
+
 def _positive_or_none(name, value):
-    if value is not None and not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
-        raise ConfigError(f"toolpath.{name} = {value!r} must be a positive number of mm (or unset)")
+    unit = "mm/s" if name.endswith("_mm_s") else "mm"
+    if value is not None and not (isinstance(value, (int, float)) and not isinstance(value, bool)
+                                  and math.isfinite(value) and 0 < value <= MAX_OPTION):
+        raise ConfigError(f"toolpath.{name} = {value!r} must be a positive number of {unit} up to {MAX_OPTION:g} "
+                          "(or unset)")
 
 
 @dataclass(frozen=True)
