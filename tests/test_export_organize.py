@@ -206,3 +206,30 @@ def test_a_layer_height_beyond_the_parts_extent_is_refused():
     with pytest.raises(ConfigError, match=r"layer_height_mm 60 mm exceeds the extent"):
         organize(huge, layer_height_mm=60.0)
     assert organize(huge, layer_height_mm=H).n_paths == 4
+
+
+def test_points_under_printed_material_are_flagged(caplog):
+    """A ring printed below a ring printed before it (the same column, 4 h higher) cannot be
+    reached by a vertical nozzle: every point of it is flagged, with a warning; a stacked tube
+    printed bottom up, and a low ring printed first, have none."""
+    from igl_slicer.export.organize import under_printed
+
+    opt = ToolpathOptions(spacing_mm=1.5, clearance_radius_mm=4.0, lift_mm=1.0)
+    tube = organize(slices_of([[ring(k * H)] for k in range(4)]), options=opt)
+    assert not tube.under_printed.any() and tube.summary()["points_under_printed"] == 0
+    with caplog.at_level("WARNING", logger="igl_slicer"):
+        tp = organize(slices_of([[ring(4 * H)], [ring(0.0)]]), options=opt)
+    second = tp.path_slice(1)
+    assert tp.under_printed[second].all() and not tp.under_printed[tp.path_slice(0)].any()
+    assert tp.summary()["points_under_printed"] == second.stop - second.start
+    assert any("lie under material printed before them" in r.getMessage() for r in caplog.records)
+    # the cone: material beside a point counts only when it rises more than the distance across
+    a, start = np.array([0.0, 0.0, 1.0]), np.array([0, 1, 2, 3])
+    P = np.array([[0.0, 0.0, 10.0], [3.0, 0.0, 12.0], [0.0, 0.0, 0.0]])  # q, a point beside and above it, p under q
+    assert under_printed(P, a, start, 4.0, 1.0).tolist() == [False, False, True]
+    P2 = np.array([[3.5, 0.0, 2.0], [0.0, 0.0, 0.0], [9.0, 9.0, 9.0]])  # 3.5 across, 2 higher: outside the cone
+    assert under_printed(P2, a, start, 4.0, 1.0).tolist() == [False, False, False]
+    P3 = np.array([[2.0, 0.0, 3.0], [0.0, 0.0, 0.0], [9.0, 9.0, 9.0]])  # 2 across, 3 higher: inside
+    assert under_printed(P3, a, start, 4.0, 1.0).tolist() == [False, True, False]
+    P4 = np.array([[5.0, 0.0, 30.0], [0.0, 0.0, 0.0], [9.0, 9.0, 9.0]])  # beyond the radius
+    assert under_printed(P4, a, start, 4.0, 1.0).tolist() == [False, False, False]

@@ -43,7 +43,11 @@ Travels
     safe height is ``lift_mm`` above the highest point among e, s and every point already printed
     within ``clearance_radius_mm`` (across the axis) of the segment e-s (a cKDTree over the printed
     points), so the horizontal move clears everything printed near it by at least ``lift_mm``.
-    The first path is approached from above its start.
+    The first path is approached from above its start. The vertical legs cannot clear material
+    printed *over* e or s: such points (material of an earlier path within the clearance radius
+    across the axis and higher than the point by more than ``max(h, distance across)``, a
+    45-degree nozzle cone) are ``Toolpath.under_printed`` and :func:`organize` logs a warning
+    with their count and the first of them; a vertical nozzle cannot print them at all.
 Per point
     Surface normal n; up vector u = unit(n x t) oriented along g (the in-surface direction across
     the bead towards the next layer); tool axis z = u turned towards the build axis by
@@ -229,6 +233,9 @@ class Toolpath:
     Per path (m): ``path_start`` (m + 1 offsets into the point arrays), ``path_layer``,
     ``path_curve`` (index in its layer), ``path_closed``, ``path_partial``, ``path_branch``
     (branch id: chains of curves each resting on the one below alone, numbered in layer order).
+    ``under_printed`` (n,) bool: material of an earlier path lies over the point (see
+    :func:`under_printed`): a vertical nozzle cannot reach it, and the travel into or out of its path
+    passes through printed beads there.
     ``travels[j]`` (k, 3) waypoints leading into path j (from the end of path j - 1; for j = 0 from
     above its start), ``travel_height[j]`` the safe height along the axis. Lengths in ``units``.
     """
@@ -257,6 +264,7 @@ class Toolpath:
     path_closed: np.ndarray
     path_partial: np.ndarray
     path_branch: np.ndarray
+    under_printed: np.ndarray
     travels: tuple
     travel_height: np.ndarray
     units: str = "mm"
@@ -335,6 +343,7 @@ class Toolpath:
             "layer_height_min_mm": float(self.layer_height.min() * u) if self.n_points else 0.0,
             "layer_height_max_mm": float(self.layer_height.max() * u) if self.n_points else 0.0,
             "overhang_max_deg": float(self.overhang_deg.max()) if self.n_points else 0.0,
+            "points_under_printed": int(self.under_printed.sum()),
         }
 
 
@@ -635,6 +644,62 @@ def _travels(P, a, starts, r, lift) -> tuple[tuple, np.ndarray]:
     return tuple(moves), np.array(safe)
 
 
+def under_printed(P: np.ndarray, a: np.ndarray, start: np.ndarray, radius: float, h: float) -> np.ndarray:
+    """(n,) bool: points over which material of an earlier path lies, inside a 45-degree cone.
+
+    Point p (row of ``P`` (n, 3), paths ``start`` offsets in print order) is under printed
+    material when a point q of an earlier path lies within ``radius`` of p across the axis ``a``
+    and higher along it than p by more than ``max(h, d)``, d the distance across: the nozzle at p
+    (its tip one layer height ``h`` above the bead, its body a cone widening upwards) would run
+    through q's bead, and so would the vertical lift or descent of a travel at p.
+
+    A grid of ``radius`` cells across the axis finds, for every point, the highest point of an
+    earlier path in its 3 x 3 cells (one sort of the points with their cell queries and a running
+    maximum per cell, O(n log n) whatever the number of layers stacked in a column); only where
+    that one is more than ``h`` above p are the earlier points within ``radius`` checked exactly.
+    """
+    n = len(P)
+    out = np.zeros(n, dtype=bool)
+    if n == 0 or len(start) < 3:
+        return out
+    e1, e2 = plane_basis(a)
+    flat = np.stack([P @ e1, P @ e2], axis=1)
+    z = P @ a
+    first = np.repeat(start[:-1], np.diff(start))  # a point sees the points before its path's first
+    cell = np.floor((flat - flat.min(axis=0)) / radius).astype(np.int64) + 1  # >= 1: neighbours stay >= 0
+    width = int(cell[:, 1].max()) + 2
+    offsets = np.array([(i, j) for i in (-1, 0, 1) for j in (-1, 0, 1)], dtype=np.int64)
+    q_cell = (cell[None, :, :] + offsets[:, None, :]).reshape(-1, 2)
+    keys = np.concatenate([cell[:, 0] * width + cell[:, 1], q_cell[:, 0] * width + q_cell[:, 1]])
+    times = np.concatenate([np.arange(n), np.tile(first, 9)])
+    is_source = np.concatenate([np.ones(n, dtype=np.int8), np.zeros(9 * n, dtype=np.int8)])
+    # per cell, in print order, a query before a source at its time (one int64 key: cell, time, kind)
+    order = np.argsort((keys * (n + 1) + times) * 2 + is_source, kind="stable")
+    k = keys[order]
+    segment = np.cumsum(np.r_[0, k[1:] != k[:-1]])
+    span = 2.0 * (float(z.max() - z.min()) + 1.0)
+    base = segment * span  # shifts each cell above every earlier one: one running maximum for all
+    zs = np.concatenate([z - z.min(), np.zeros(9 * n)])[order]
+    best = np.maximum.accumulate(np.where(is_source[order] == 1, base + zs, base - 1.0)) - base
+    above = np.full(9 * n, -np.inf)
+    above[order[is_source[order] == 0] - n] = best[is_source[order] == 0]
+    above = above.reshape(9, n).max(axis=0) + z.min()  # highest earlier-path point near each point
+    cand = np.flatnonzero(above > z + h)
+    if cand.size:
+        tree = cKDTree(flat)
+        pairs = np.cumsum(tree.query_ball_point(flat[cand], radius, return_length=True))
+        # in chunks of about 2M candidate pairs: bounded memory however many layers a column holds
+        cuts = np.unique(np.r_[0, np.searchsorted(pairs, np.arange(2_000_000, pairs[-1], 2_000_000)), cand.size])
+        for lo, hi in zip(cuts[:-1], cuts[1:]):
+            chunk = cand[lo:hi]
+            hits = tree.query_ball_point(flat[chunk], radius, return_sorted=False)
+            q = np.concatenate([np.asarray(x, dtype=np.int64) for x in hits])
+            p = np.repeat(chunk, [len(x) for x in hits])
+            d = np.linalg.norm(flat[q] - flat[p], axis=1)
+            out[p[(q < first[p]) & (z[q] - z[p] > np.maximum(h, d))]] = True
+    return out
+
+
 def _tool_axis(U, a, blend, max_tilt) -> np.ndarray:
     cos_t = np.clip(U @ a, -1.0, 1.0)
     theta = np.arccos(cos_t)
@@ -782,6 +847,17 @@ def organize(slices: Slices, mesh: Mesh | None = None, options: ToolpathOptions 
     br[start[1:] - 1] = 0.0
 
     travels, safe = _travels(P, a, start, radius, lift)
+    buried = under_printed(P, a, start, radius, h)
+    if buried.any():
+        paths = np.unique(path_of[buried])
+        i = int(np.flatnonzero(buried)[0])
+        log.warning(
+            "%d of %d print points (in %d of %d paths; the first in layer %d at %s %s) lie under material "
+            "printed before them (within the clearance radius, inside a 45-degree nozzle cone): a vertical "
+            "nozzle cannot reach them and the travels there pass through printed beads; print them in another "
+            "order (--order branches, a lower --clearance-height), with a tilted tool, or along another build "
+            "axis", int(buried.sum()), len(P), paths.size, len(order), int(layer_of[i]),
+            np.array2string(P[i] * u, precision=1, separator=", "), "mm")
     arrays = dict(points=P, normals=N, up=U, zaxis=Z, xaxis=X, yaxis=Y, tangents=T, layer_height=H, support=S,
                   support_distance=D, overhang_deg=overhang, speed=V, flow=flow, extrude=extrude, wait_time=wait,
                   blend_radius=br, layer=layer_of, path=path_of, path_start=start,
@@ -790,7 +866,7 @@ def organize(slices: Slices, mesh: Mesh | None = None, options: ToolpathOptions 
                   path_closed=np.array([curves[k][i].closed for k, i in order], dtype=bool),
                   path_partial=np.array([layers[k].partial for k, _ in order], dtype=bool),
                   path_branch=np.array([branch[n] for n in order], dtype=np.int64),
-                  travel_height=safe)
+                  under_printed=buried, travel_height=safe)
     for v in arrays.values():
         v.setflags(write=False)
     tp = Toolpath(**arrays, travels=travels, units=slices.units, axis=tuple(float(x) for x in a),
