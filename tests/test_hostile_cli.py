@@ -609,7 +609,10 @@ def _run_and_signal(argv, sig, trigger: str, delay: float, cwd: Path, preexec):
             proc.kill()
             proc.wait()
     lines += rest.splitlines()
-    return proc.returncode, [ln for ln in lines if not ln.startswith(("INFO ", "DEBUG "))]
+    # the run's own log and warnings (e.g. the toolpath's points under printed material) come before
+    # the signal; what is checked is the interrupted run's one line
+    chatter = ("INFO ", "DEBUG ", "WARNING ", "igl-slicer: warning:")
+    return proc.returncode, [ln for ln in lines if not ln.startswith(chatter)]
 
 
 @pytest.mark.skipif(not example_path().exists(), reason="the shipped example is not built")
