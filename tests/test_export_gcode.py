@@ -154,6 +154,26 @@ def test_mesh_units_become_millimetres_and_the_axis_becomes_z():
     np.testing.assert_allclose(tp.layer_height * tp.mm_per_unit, 2.0, rtol=1e-6)
 
 
+def test_layers_too_high_for_the_nozzle_are_warned_about(small_branch, caplog):
+    """0.3 mm layers on the 0.4 mm nozzle print without a word; 2 mm layers get a warning naming
+    both heights and the fix."""
+    from igl_slicer.model import Curve, Layer, Slices
+
+    with caplog.at_level("WARNING", logger="igl_slicer"):
+        gcode_text(small_branch, load_printer())
+    assert not [r for r in caplog.records if "nozzle" in r.getMessage()]
+    t = 2 * np.pi * np.arange(32) / 32
+    rings = [Layer(k, k / 2, (Curve.from_points(np.stack([20 * np.cos(t), 20 * np.sin(t), np.full(32, 2.0 * k)], 1),
+                                                np.stack([np.cos(t), np.sin(t), np.zeros(32)], 1), closed=True),))
+             for k in range(3)]
+    tp = organize(Slices(tuple(rings), units="mm", layer_height_mm=2.0), options=ToolpathOptions(spacing_mm=2.0))
+    caplog.clear()
+    with caplog.at_level("WARNING", logger="igl_slicer"):
+        gcode_text(tp, load_printer())
+    (msg,) = [r.getMessage() for r in caplog.records if "nozzle" in r.getMessage()]
+    assert "2 mm high" in msg and "nozzle is 0.4 mm" in msg and "0.32 mm" in msg and "--layer-height" in msg
+
+
 # ------------------------------------------------------------------------ hostile profiles
 def test_a_profile_that_is_not_utf8_is_a_config_error(tmp_path):
     p = tmp_path / "latin1.toml"

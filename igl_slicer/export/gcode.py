@@ -33,6 +33,8 @@ __all__ = ["gcode_text", "machine_transform", "to_machine", "write_gcode"]
 FORMAT = "igl_slicer.gcode/1"
 #: No machine coordinate beyond 1 km (mm): past it a program is a unit slip, not a print.
 MAX_MACHINE_MM = 1e6
+#: a layer higher than this fraction of the nozzle diameter is warned about (FDM practice: 0.75-0.8)
+MAX_LAYER_PER_NOZZLE = 0.8
 
 
 def machine_transform(tp: Toolpath, profile: PrinterProfile) -> tuple[np.ndarray, np.ndarray]:
@@ -119,6 +121,12 @@ def gcode_text(tp: Toolpath, profile: PrinterProfile | None = None) -> str:
     require_finite(tp, {"travel waypoint (mm)": W_all}, "G-code", per="waypoint", limit=MAX_MACHINE_MM, unit=" mm")
     require_finite(tp, {"extrusion E (mm of filament)": E_all, "feed (mm/s)": tp.speed}, "G-code")
     _check_volume(tp, pr, M, W_all)
+    h_mm = float(np.median(H)) if H.size else 0.0
+    if h_mm > MAX_LAYER_PER_NOZZLE * pr.nozzle_diameter_mm:
+        log.warning("the layers are %.3g mm high (median), but the printer's nozzle is %g mm: a bead is at most "
+                    "about %g of the nozzle wide in height (%.3g mm); slice with a layer height for this printer "
+                    "(--layer-height, in mm) or give the profile of the nozzle that prints these beads (--printer)",
+                    h_mm, pr.nozzle_diameter_mm, MAX_LAYER_PER_NOZZLE, MAX_LAYER_PER_NOZZLE * pr.nozzle_diameter_mm)
     over = int((tp.overhang_deg > pr.max_overhang_deg).sum())
     if over:
         log.warning("%d of %d print points overhang more than the printer's max_overhang_deg = %g",
