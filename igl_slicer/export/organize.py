@@ -77,6 +77,7 @@ import logging
 import math
 from collections.abc import Iterator
 from dataclasses import asdict, dataclass, field, fields, replace
+from itertools import chain
 
 import numpy as np
 from scipy.spatial import cKDTree
@@ -653,10 +654,12 @@ def under_printed(P: np.ndarray, a: np.ndarray, start: np.ndarray, radius: float
     (its tip one layer height ``h`` above the bead, its body a cone widening upwards) would run
     through q's bead, and so would the vertical lift or descent of a travel at p.
 
-    A grid of ``radius`` cells across the axis finds, for every point, the highest point of an
-    earlier path in its 3 x 3 cells (one sort of the points with their cell queries and a running
-    maximum per cell, O(n log n) whatever the number of layers stacked in a column); only where
-    that one is more than ``h`` above p are the earlier points within ``radius`` checked exactly.
+    Two grids across the axis bound the answer from both sides with one sort each, whatever the
+    number of layers stacked in a column (:func:`_earlier_max`): the highest earlier-path point in
+    the 3 x 3 cells of size ``radius`` around p (no more than ``h`` above p: not under), and in
+    p's own cell of size ``radius / 2`` (within ``radius / sqrt 2`` of p: more than
+    ``max(h, radius / sqrt 2)`` above it is under). Only the points left between the two are
+    checked exactly against the earlier points within ``radius``.
     """
     n = len(P)
     out = np.zeros(n, dtype=bool)
@@ -666,38 +669,55 @@ def under_printed(P: np.ndarray, a: np.ndarray, start: np.ndarray, radius: float
     flat = np.stack([P @ e1, P @ e2], axis=1)
     z = P @ a
     first = np.repeat(start[:-1], np.diff(start))  # a point sees the points before its path's first
-    cell = np.floor((flat - flat.min(axis=0)) / radius).astype(np.int64) + 1  # >= 1: neighbours stay >= 0
-    width = int(cell[:, 1].max()) + 2
-    offsets = np.array([(i, j) for i in (-1, 0, 1) for j in (-1, 0, 1)], dtype=np.int64)
-    q_cell = (cell[None, :, :] + offsets[:, None, :]).reshape(-1, 2)
-    keys = np.concatenate([cell[:, 0] * width + cell[:, 1], q_cell[:, 0] * width + q_cell[:, 1]])
-    times = np.concatenate([np.arange(n), np.tile(first, 9)])
-    is_source = np.concatenate([np.ones(n, dtype=np.int8), np.zeros(9 * n, dtype=np.int8)])
-    # per cell, in print order, a query before a source at its time (one int64 key: cell, time, kind)
-    order = np.argsort((keys * (n + 1) + times) * 2 + is_source, kind="stable")
-    k = keys[order]
-    segment = np.cumsum(np.r_[0, k[1:] != k[:-1]])
-    span = 2.0 * (float(z.max() - z.min()) + 1.0)
-    base = segment * span  # shifts each cell above every earlier one: one running maximum for all
-    zs = np.concatenate([z - z.min(), np.zeros(9 * n)])[order]
-    best = np.maximum.accumulate(np.where(is_source[order] == 1, base + zs, base - 1.0)) - base
-    above = np.full(9 * n, -np.inf)
-    above[order[is_source[order] == 0] - n] = best[is_source[order] == 0]
-    above = above.reshape(9, n).max(axis=0) + z.min()  # highest earlier-path point near each point
-    cand = np.flatnonzero(above > z + h)
+    around = np.array([(i, j) for i in (-1, 0, 1) for j in (-1, 0, 1)], dtype=np.int64)
+    near = _earlier_max(flat, z, first, radius, around)
+    close = _earlier_max(flat, z, first, radius / 2.0, np.zeros((1, 2), dtype=np.int64))
+    out[close > z + max(h, radius / math.sqrt(2.0))] = True
+    cand = np.flatnonzero((near > z + h) & ~out)
     if cand.size:
         tree = cKDTree(flat)
-        pairs = np.cumsum(tree.query_ball_point(flat[cand], radius, return_length=True))
+        sizes = tree.query_ball_point(flat[cand], radius, return_length=True)
+        pairs = np.cumsum(sizes)
         # in chunks of about 2M candidate pairs: bounded memory however many layers a column holds
         cuts = np.unique(np.r_[0, np.searchsorted(pairs, np.arange(2_000_000, pairs[-1], 2_000_000)), cand.size])
         for lo, hi in zip(cuts[:-1], cuts[1:]):
             chunk = cand[lo:hi]
             hits = tree.query_ball_point(flat[chunk], radius, return_sorted=False)
-            q = np.concatenate([np.asarray(x, dtype=np.int64) for x in hits])
-            p = np.repeat(chunk, [len(x) for x in hits])
+            q = np.fromiter(chain.from_iterable(hits), dtype=np.int64, count=int(sizes[lo:hi].sum()))
+            p = np.repeat(chunk, sizes[lo:hi])
             d = np.linalg.norm(flat[q] - flat[p], axis=1)
             out[p[(q < first[p]) & (z[q] - z[p] > np.maximum(h, d))]] = True
     return out
+
+
+def _earlier_max(flat: np.ndarray, z: np.ndarray, first: np.ndarray, size: float, offsets: np.ndarray) -> np.ndarray:
+    """(n,) per point, the largest ``z`` of the points before ``first`` (its path's first point)
+    that lie in the grid cells ``offsets`` (k, 2) around its own cell (cells of ``size`` across the
+    axis); ``-inf`` if there is none.
+
+    The points (sources, at their index) and their cell queries (at their path's start) are sorted
+    by cell, then time, a query before a source at the same time; a running maximum over the sorted
+    sources, each cell shifted above every earlier one, then gives each query the highest source
+    printed before it in that cell, for all cells in one pass.
+    """
+    n, k = len(z), len(offsets)
+    cell = np.floor((flat - flat.min(axis=0)) / size).astype(np.int64) + 1  # >= 1: neighbours stay >= 0
+    width = int(cell[:, 1].max()) + 2
+    q_cell = (cell[None, :, :] + offsets[:, None, :]).reshape(-1, 2)
+    keys = np.concatenate([cell[:, 0] * width + cell[:, 1], q_cell[:, 0] * width + q_cell[:, 1]])
+    times = np.concatenate([np.arange(n), np.tile(first, k)])
+    is_source = np.concatenate([np.ones(n, dtype=np.int8), np.zeros(k * n, dtype=np.int8)])
+    order = np.argsort((keys * (n + 1) + times) * 2 + is_source, kind="stable")  # one int64 key
+    sorted_keys = keys[order]
+    segment = np.cumsum(np.r_[0, sorted_keys[1:] != sorted_keys[:-1]])
+    span = 2.0 * (float(z.max() - z.min()) + 1.0)
+    base = segment * span  # shifts each cell above every earlier one: one running maximum for all
+    zs = np.concatenate([z - z.min(), np.zeros(k * n)])[order]
+    src = is_source[order] == 1
+    best = np.maximum.accumulate(np.where(src, base + zs, base - 1.0)) - base  # < 0: no source yet
+    got = np.full(k * n, -np.inf)
+    got[order[~src] - n] = np.where(best[~src] >= 0.0, best[~src], -np.inf)
+    return got.reshape(k, n).max(axis=0) + z.min()
 
 
 def _tool_axis(U, a, blend, max_tilt) -> np.ndarray:
