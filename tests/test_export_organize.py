@@ -233,3 +233,19 @@ def test_points_under_printed_material_are_flagged(caplog):
     assert under_printed(P3, a, start, 4.0, 1.0).tolist() == [False, True, False]
     P4 = np.array([[5.0, 0.0, 30.0], [0.0, 0.0, 0.0], [9.0, 9.0, 9.0]])  # beyond the radius
     assert under_printed(P4, a, start, 4.0, 1.0).tolist() == [False, False, False]
+    # a slimmer nozzle (30 degrees: 2 across needs 2 / tan 30 = 3.46 higher) clears P3, not a point 4 higher
+    assert under_printed(P3, a, start, 4.0, 1.0, cone_deg=30.0).tolist() == [False, False, False]
+    P5 = np.array([[2.0, 0.0, 4.0], [0.0, 0.0, 0.0], [9.0, 9.0, 9.0]])
+    assert under_printed(P5, a, start, 4.0, 1.0, cone_deg=30.0).tolist() == [False, True, False]
+    # the grid bounds settle what the exact check would: the same flags on a random cloud
+    rng = np.random.default_rng(3)
+    Q = rng.uniform(0.0, 10.0, (400, 3))
+    cuts = np.arange(0, 401, 20)
+    brute = np.zeros(400, dtype=bool)
+    for i in range(400):
+        first = cuts[np.searchsorted(cuts, i, side="right") - 1]
+        d = np.linalg.norm(Q[:first, :2] - Q[i, :2], axis=1)
+        brute[i] = bool(np.any((d <= 2.0) & (Q[:first, 2] - Q[i, 2] > np.maximum(0.5, d / np.tan(np.radians(40.0))))))
+    assert brute.any() and (under_printed(Q, a, cuts, 2.0, 0.5, cone_deg=40.0) == brute).all()
+    with pytest.raises(ConfigError, match="nozzle_cone_deg"):
+        ToolpathOptions(nozzle_cone_deg=90.0)

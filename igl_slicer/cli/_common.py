@@ -381,13 +381,16 @@ def add_export_arguments(q: argparse.ArgumentParser) -> None:
     g.add_argument("--speed-mode", choices=["section", "flow"],
                    help="constant bead section (default) or constant speed")
     g.add_argument("--max-tilt", type=float, metavar="DEG", help="largest tool-axis tilt from the build axis (45)")
+    g.add_argument("--nozzle-cone", type=float, metavar="DEG",
+                   help="half-angle of the nozzle's body above its tip, for the points flagged under printed "
+                        "material (45; slimmer nozzles less)")
 
 
 #: export option -> ToolpathOptions field
 _EXPORT_OPTIONS = {
     "spacing": "spacing_mm", "order": "order", "direction": "direction", "seam_angle": "seam_angle_deg",
     "clearance_height": "clearance_height_mm", "clearance_radius": "clearance_radius_mm", "lift": "lift_mm",
-    "speed": "speed_mm_s", "speed_mode": "speed_mode", "max_tilt": "max_tilt_deg",
+    "speed": "speed_mm_s", "speed_mode": "speed_mode", "max_tilt": "max_tilt_deg", "nozzle_cone": "nozzle_cone_deg",
 }
 
 

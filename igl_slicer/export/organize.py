@@ -45,8 +45,9 @@ Travels
     points), so the horizontal move clears everything printed near it by at least ``lift_mm``.
     The first path is approached from above its start. The vertical legs cannot clear material
     printed *over* e or s: such points (material of an earlier path within the clearance radius
-    across the axis and higher than the point by more than ``max(h, distance across)``, a
-    45-degree nozzle cone) are ``Toolpath.under_printed`` and :func:`organize` logs a warning
+    across the axis and higher than the point by more than ``max(h, distance across / tan(c))``,
+    the nozzle's cone of half-angle c = ``nozzle_cone_deg``) are ``Toolpath.under_printed`` and
+    :func:`organize` logs a warning
     with their count and the first of them; a vertical nozzle cannot print them at all.
 Per point
     Surface normal n; up vector u = unit(n x t) oriented along g (the in-surface direction across
@@ -177,6 +178,7 @@ class ToolpathOptions:
     blend_radius_mm: float | None = None
     first_layer_height_mm: float | None = None
     max_overhang_deg: float = 60.0
+    nozzle_cone_deg: float = 45.0
 
     def __post_init__(self):
         if self.direction not in DIRECTIONS:
@@ -200,6 +202,9 @@ class ToolpathOptions:
             raise ConfigError(f"toolpath.max_tilt_deg = {self.max_tilt_deg!r} must be in [0, 180] degrees")
         if not 0.0 < self.max_overhang_deg <= 180.0:
             raise ConfigError(f"toolpath.max_overhang_deg = {self.max_overhang_deg!r} must be in (0, 180] degrees")
+        if not 0.0 < self.nozzle_cone_deg < 90.0:
+            raise ConfigError(f"toolpath.nozzle_cone_deg = {self.nozzle_cone_deg!r} must be in (0, 90) degrees: the "
+                              "half-angle of the nozzle's body around the axis above its tip")
         if not math.isfinite(self.seam_angle_deg):
             raise ConfigError(f"toolpath.seam_angle_deg = {self.seam_angle_deg!r} must be a finite angle")
         if self.speed_min_mm_s > self.speed_max_mm_s:
@@ -645,20 +650,22 @@ def _travels(P, a, starts, r, lift) -> tuple[tuple, np.ndarray]:
     return tuple(moves), np.array(safe)
 
 
-def under_printed(P: np.ndarray, a: np.ndarray, start: np.ndarray, radius: float, h: float) -> np.ndarray:
-    """(n,) bool: points over which material of an earlier path lies, inside a 45-degree cone.
+def under_printed(P: np.ndarray, a: np.ndarray, start: np.ndarray, radius: float, h: float,
+                  cone_deg: float = 45.0) -> np.ndarray:
+    """(n,) bool: points over which material of an earlier path lies, inside the nozzle's cone.
 
     Point p (row of ``P`` (n, 3), paths ``start`` offsets in print order) is under printed
     material when a point q of an earlier path lies within ``radius`` of p across the axis ``a``
-    and higher along it than p by more than ``max(h, d)``, d the distance across: the nozzle at p
-    (its tip one layer height ``h`` above the bead, its body a cone widening upwards) would run
-    through q's bead, and so would the vertical lift or descent of a travel at p.
+    and higher along it than p by more than ``max(h, d / tan(cone_deg))``, d the distance across:
+    the nozzle at p (its tip one layer height ``h`` above the bead, its body a cone of half-angle
+    ``cone_deg`` widening upwards) would run through q's bead, and so would the vertical lift or
+    descent of a travel at p.
 
     Two grids across the axis bound the answer from both sides with one sort each, whatever the
     number of layers stacked in a column (:func:`_earlier_max`): the highest earlier-path point in
     the 3 x 3 cells of size ``radius`` around p (no more than ``h`` above p: not under), and in
     p's own cell of size ``radius / 2`` (within ``radius / sqrt 2`` of p: more than
-    ``max(h, radius / sqrt 2)`` above it is under). Only the points left between the two are
+    ``max(h, radius / sqrt 2 / tan(cone_deg))`` above it is under). Only the points left between the two are
     checked exactly against the earlier points within ``radius``.
     """
     n = len(P)
@@ -672,7 +679,8 @@ def under_printed(P: np.ndarray, a: np.ndarray, start: np.ndarray, radius: float
     around = np.array([(i, j) for i in (-1, 0, 1) for j in (-1, 0, 1)], dtype=np.int64)
     near = _earlier_max(flat, z, first, radius, around)
     close = _earlier_max(flat, z, first, radius / 2.0, np.zeros((1, 2), dtype=np.int64))
-    out[close > z + max(h, radius / math.sqrt(2.0))] = True
+    slope = 1.0 / math.tan(math.radians(cone_deg))  # height the cone needs per unit across
+    out[close > z + max(h, radius / math.sqrt(2.0) * slope)] = True
     cand = np.flatnonzero((near > z + h) & ~out)
     if cand.size:
         tree = cKDTree(flat)
@@ -686,7 +694,7 @@ def under_printed(P: np.ndarray, a: np.ndarray, start: np.ndarray, radius: float
             q = np.fromiter(chain.from_iterable(hits), dtype=np.int64, count=int(sizes[lo:hi].sum()))
             p = np.repeat(chunk, sizes[lo:hi])
             d = np.linalg.norm(flat[q] - flat[p], axis=1)
-            out[p[(q < first[p]) & (z[q] - z[p] > np.maximum(h, d))]] = True
+            out[p[(q < first[p]) & (z[q] - z[p] > np.maximum(h, d * slope))]] = True
     return out
 
 
@@ -867,17 +875,16 @@ def organize(slices: Slices, mesh: Mesh | None = None, options: ToolpathOptions 
     br[start[1:] - 1] = 0.0
 
     travels, safe = _travels(P, a, start, radius, lift)
-    buried = under_printed(P, a, start, radius, h)
+    buried = under_printed(P, a, start, radius, h, opt.nozzle_cone_deg)
     if buried.any():
-        paths = np.unique(path_of[buried])
         i = int(np.flatnonzero(buried)[0])
         log.warning(
-            "%d of %d print points (in %d of %d paths; the first in layer %d at %s %s) lie under material "
-            "printed before them (within the clearance radius, inside a 45-degree nozzle cone): a vertical "
-            "nozzle cannot reach them and the travels there pass through printed beads; print them in another "
-            "order (--order branches, a lower --clearance-height), with a tilted tool, or along another build "
-            "axis", int(buried.sum()), len(P), paths.size, len(order), int(layer_of[i]),
-            np.array2string(P[i] * u, precision=1, separator=", "), "mm")
+            "%d of %d print points (in %d of %d paths; the first in layer %d at %s mm) lie under material printed "
+            "before them (within the clearance radius, inside the nozzle's %g-degree cone): a vertical nozzle "
+            "cannot reach them and the travels there pass through printed beads; print them in another order "
+            "(--order branches, a lower --clearance-height), with a tilted tool or along another build axis, or "
+            "give the nozzle's own cone (--nozzle-cone)", int(buried.sum()), len(P), np.unique(path_of[buried]).size,
+            len(order), int(layer_of[i]), np.array2string(P[i] * u, precision=1, separator=", "), opt.nozzle_cone_deg)
     arrays = dict(points=P, normals=N, up=U, zaxis=Z, xaxis=X, yaxis=Y, tangents=T, layer_height=H, support=S,
                   support_distance=D, overhang_deg=overhang, speed=V, flow=flow, extrude=extrude, wait_time=wait,
                   blend_radius=br, layer=layer_of, path=path_of, path_start=start,
