@@ -236,6 +236,22 @@ def test_text_files_that_are_not_utf8_are_named_errors(files, tmp_path, capsys):
     one_error_line(capsys, "is a directory")
 
 
+@pytest.mark.parametrize("flag, value, needle", [("--max-tilt", "200", "max_tilt_deg"),
+                                                ("--nozzle-cone", "95", "nozzle_cone_deg"),
+                                                ("--out-units", "parsec", "--out-units 'parsec'")])
+def test_bad_toolpath_options_fail_before_slicing(files, tmp_path, capsys, monkeypatch, flag, value, needle):
+    from igl_slicer.slicer import Slicer
+
+    def never(*_, **__):
+        raise AssertionError("sliced before refusing the option")
+
+    monkeypatch.setattr(Slicer, "slice", never)
+    argv = ["slice", str(files["mesh"]), "-q", "--out", str(tmp_path / "s.json"), "--robot-csv", str(tmp_path / "r.csv")]
+    assert main(argv + [flag, value]) == 2
+    one_error_line(capsys, needle)
+    assert not (tmp_path / "s.json").exists()
+
+
 def test_samples_are_bounded(files, tmp_path, capsys):
     assert main(["slice", str(files["mesh"]), "-q", "--samples", "100001", "--out", str(tmp_path / "s.json")]) == 2
     one_error_line(capsys, "curves.samples must lie in [4, 100000]")

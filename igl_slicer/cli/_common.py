@@ -403,18 +403,29 @@ def export_targets(args) -> tuple:
     return args.printpoints, args.gcode, args.robot_csv
 
 
+def export_settings(args):
+    """``(ToolpathOptions, printer profile or None)`` of the export options, checked (a bad value,
+    unit or profile fails here, before any slicing); ``(None, None)`` when nothing is exported."""
+    if not wants_export(args):
+        return None, None
+    from ..export import ToolpathOptions, load_printer  # deferred: start-up time
+    from ..mesh import UNIT_MM
+
+    opts = {field: getattr(args, name) for name, field in _EXPORT_OPTIONS.items() if getattr(args, name) is not None}
+    if args.out_units not in UNIT_MM:
+        raise ConfigError(f"--out-units {args.out_units!r}: the robot CSV's length unit is one of {', '.join(UNIT_MM)}")
+    return ToolpathOptions(**opts), (load_printer(args.printer) if args.gcode else None)
+
+
 def collect_exports(slices, mesh, args, outputs: Outputs) -> None:
     """Organise ``slices`` once and add the toolpath files the arguments ask for to ``outputs``."""
     if not wants_export(args):
         return
-    opts = {field: getattr(args, name) for name, field in _EXPORT_OPTIONS.items() if getattr(args, name) is not None}
-    from ..export import ToolpathOptions, gcode_text, load_printer, organize, robot_csv  # deferred: start-up
+    from ..export import gcode_text, organize, robot_csv  # deferred: start-up time
     from ..export.printpoints import printpoints_json
-    from ..mesh import mm_per_unit
 
-    mm_per_unit(args.out_units)  # validates the unit before any work
-    profile = load_printer(args.printer) if args.gcode else None
-    toolpath = organize(slices, mesh, ToolpathOptions(**opts), layer_height_mm=getattr(args, "layer_height", None))
+    options, profile = export_settings(args)
+    toolpath = organize(slices, mesh, options, layer_height_mm=getattr(args, "layer_height", None))
     if args.printpoints:
         outputs.add_text(args.printpoints, printpoints_json(toolpath, nested=args.nested) + "\n")
     if args.gcode:

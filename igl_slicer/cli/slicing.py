@@ -6,7 +6,8 @@ import sys
 from pathlib import Path
 
 from ._common import (Outputs, add_boundary_arguments, add_export_arguments, add_mesh_arguments, add_slice_arguments,
-                      collect_exports, config_from, export_targets, input_files, load, shipped_example, wants_export)
+                      collect_exports, config_from, export_settings, export_targets, input_files, load, shipped_example,
+                      wants_export)
 
 
 def add_parser(sub):
@@ -90,6 +91,7 @@ def run(args) -> int:
     from ..slicer import Slicer, mesh_record
 
     cfg = config_from(args)  # bad settings (--layer-height inf) fail here, before anything is read or written
+    export_settings(args)  # and so do bad toolpath options, output units and printer profiles
     if args.report or args.plot:
         from ..report import require_matplotlib, require_plotly  # deferred: start-up time
 
