@@ -284,3 +284,15 @@ def test_gcode_and_robot_csv_refuse_non_finite_values_by_name(small_branch, tmp_
         write_gcode(bad, tmp_path / "out.gcode")
     with pytest.raises(NonFiniteToolpathError, match=r"robot CSV: z of a travel waypoint is not finite"):
         write_robot_csv(bad, tmp_path / "out.csv")
+
+
+#: One G-code line as strict parsers (pygcode, LinuxCNC) read it: a command, then words that are
+#: each a letter with a number, then an optional comment.
+STRICT_LINE = re.compile(r"(?:[GM]\d+(?: [A-Z]-?\d+(?:\.\d+)?)*)?\s*(?:;.*)?")
+
+
+def test_every_line_is_a_command_with_numeric_words(small_branch):
+    lines = gcode_text(small_branch, load_printer()).splitlines()
+    bad = [line for line in lines if not STRICT_LINE.fullmatch(line)]
+    assert not bad, bad[:5]
+    assert any(line.startswith("G28 X0 Y0") for line in lines)  # the end code homes X and Y with values
