@@ -469,7 +469,8 @@ def compare_with_exact(mesh, result, reference) -> dict:
     Returns max / p95 / mean over every point for both pairings ("same_index" only when the layer
     counts agree, else None) and the number of paired layers whose curve counts differ.
     """
-    from igl_slicer.curves import SegmentExtractor, SurfaceProjector, curves_at_level
+    from igl_slicer.curves import SegmentExtractor, curves_at_level
+    from igl_slicer.surface import SurfaceProjector
     h = mesh.to_units(result.config.levels.layer_height_mm)
     # the full layers (iso-levels of the field); partial layers are judged by benchmarks/partial_layers.py
     mine = [layer for layer in result.layers if not layer.partial]

@@ -67,7 +67,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from .boundaries import classify_boundaries
-from .curves import SurfaceProjector
+from .surface import SurfaceProjector
 from .errors import BoundaryError, ConfigError, PairingError, SlicesFileError, first_indices
 from .mesh import Mesh
 from .model import Curve, Layer, Slices, closest_on_polylines, unit_rows

@@ -35,7 +35,6 @@ from .config import CurvesConfig, SliceConfig
 from .critical import CriticalPoints, find_critical_points
 from .curves import (
     SegmentExtractor,
-    SurfaceProjector,
     extract_segments_batch,
     finish_polylines,
     kept_polylines,
@@ -51,6 +50,7 @@ from .mesh import UNIT_MM, Mesh, axis_vector
 from .model import Layer, Slices
 from .partial import interleave, partial_layers
 from .slices import write_slices
+from .surface import SurfaceProjector
 
 if TYPE_CHECKING:
     from .export import Toolpath, ToolpathOptions

@@ -1,4 +1,5 @@
-"""Tests of igl_slicer.curves: iso-segments, assembly, filters, smoothing, resampling, projection."""
+"""Tests of igl_slicer.curves (iso-segments, assembly, filters, smoothing, resampling) and of the
+surface projection the curves end with (igl_slicer.surface)."""
 
 from __future__ import annotations
 
@@ -11,10 +12,8 @@ from scipy.spatial import cKDTree
 
 from igl_slicer.curves import (
     K_THETA,
-    TIE_TOL,
     Polyline,
     SegmentExtractor,
-    SurfaceProjector,
     assemble,
     assemble_batch,
     assemble_soup,
@@ -28,6 +27,7 @@ from igl_slicer.curves import (
 )
 from igl_slicer.errors import FieldError, MeshFormatError, NonOrientableError
 from igl_slicer.mesh import Mesh
+from igl_slicer.surface import TIE_TOL, SurfaceProjector
 
 
 # ============================================================================ test geometry
@@ -725,7 +725,7 @@ def _clearance_meshes():
 def test_face_clearance_bounds_the_distance_to_every_neighbour(k):
     """dist(x, g) >= c_f * b(x) for points x of f and every other face g sharing a vertex with f
     (b(x): x's distance to f's boundary), checked by brute force on flat, bumpy and folded surfaces."""
-    from igl_slicer.curves import _closest_on_triangles, _distance_to_boundary, face_clearance
+    from igl_slicer.surface import _closest_on_triangles, _distance_to_boundary, face_clearance
 
     mesh = _clearance_meshes()[k]
     c = face_clearance(mesh)
@@ -746,7 +746,7 @@ def test_face_clearance_bounds_the_distance_to_every_neighbour(k):
 
 
 def test_face_clearance_is_zero_where_the_fan_argument_fails():
-    from igl_slicer.curves import face_clearance
+    from igl_slicer.surface import face_clearance
 
     # two fans meeting at vertex 0 (a bow tie): not a manifold fan
     V = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [-1, 0, 0], [-1, -1, 0]], float)
@@ -760,7 +760,7 @@ def test_face_clearance_is_zero_where_the_fan_argument_fails():
 def test_edge_clearance_is_the_sine_of_the_fold(theta):
     """Two faces on one edge, their half-planes theta apart: the factor is sin(theta) below 90 deg
     and 1 above, and it is tight: points of f near the edge are sin(theta) b(x) from g."""
-    from igl_slicer.curves import _closest_on_triangles, _edge_clearance
+    from igl_slicer.surface import _closest_on_triangles, _edge_clearance
 
     t = np.radians(theta)
     V = np.array([[0, 0, 0], [4, 0, 0], [2, 1, 0], [2, 3 * np.cos(t), 3 * np.sin(t)]], float)
@@ -778,7 +778,7 @@ def test_edge_clearance_is_the_sine_of_the_fold(theta):
 def test_face_clearance_holds_on_random_fans(seed):
     """Fans of 4-9 faces around a vertex with random angles and heights (from flat to steep
     cones and saddles): no point of a face comes closer to another fan face than the bound."""
-    from igl_slicer.curves import _closest_on_triangles, _distance_to_boundary, face_clearance
+    from igl_slicer.surface import _closest_on_triangles, _distance_to_boundary, face_clearance
 
     rng = np.random.default_rng(seed)
     for _ in range(25):
@@ -810,7 +810,7 @@ def _fan(az, heights, radii=None):
 def test_fan_clearance_of_a_flat_fan_is_the_sine_of_its_smallest_corner():
     """Flat, the directions into two faces that are not neighbours are at least the smallest corner
     angle apart, and exactly so for the two faces beside the smallest corner."""
-    from igl_slicer.curves import _fan_clearance
+    from igl_slicer.surface import _fan_clearance
 
     corners = np.radians([40.0, 75.0, 55.0, 90.0, 100.0])
     az = np.r_[0.0, np.cumsum(corners)[:-1]]
@@ -823,7 +823,7 @@ def test_fan_clearance_is_below_the_angle_between_faces_that_are_not_neighbours(
     """On tilted, cone-like and saddle-like fans the factor never exceeds sin(min(angle, 90 deg))
     of the true angle between the directions into two faces that share only the vertex (sampled
     finely along both faces' corner arcs)."""
-    from igl_slicer.curves import _fan_clearance
+    from igl_slicer.surface import _fan_clearance
 
     rng = np.random.default_rng(seed)
     checked = 0

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from igl_slicer.config import SliceConfig
-from igl_slicer.curves import SurfaceProjector
+from igl_slicer.surface import SurfaceProjector
 from igl_slicer.examples import branch, ladder, truss_segment, tube
 from igl_slicer.mesh import Mesh
 from igl_slicer.slicer import Slicer, slice_mesh
