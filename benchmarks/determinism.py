@@ -21,14 +21,12 @@ from pathlib import Path
 
 import numpy as np
 
-import igl_slicer
-from igl_slicer import shapes
+from igl_slicer import examples
 from igl_slicer.config import SliceConfig
-from igl_slicer.curves import _closest_on_polyline
 from igl_slicer.mesh import Mesh
+from igl_slicer.model import closest_on_polylines
 from igl_slicer.slicer import slice_mesh
 
-DATA = Path(igl_slicer.__file__).parent / "data" / "example_truss.npz"
 
 
 def renumber(V, F, seed):
@@ -43,11 +41,11 @@ def renumber(V, F, seed):
 
 
 def parts():
-    yield "tube 32x~21 (irregular)", shapes.tube(n_around=32, irregular=True, seed=3)[:2]
-    yield "branch 2k", shapes.branch(target_vertices=2000)[:2]
-    yield "truss genus 3, 4k", shapes.truss_segment(genus=3, target_vertices=4000)[:2]
-    d = np.load(DATA)
-    yield "example_truss.npz 15k", (d["V"], d["F"])
+    yield "tube 32x~21 (irregular)", examples.tube(n_around=32, irregular=True, seed=3)[:2]
+    yield "branch 2k", examples.branch(target_vertices=2000)[:2]
+    yield "truss genus 3, 4k", examples.truss_segment(genus=3, target_vertices=4000)[:2]
+    mesh = examples.load_example()
+    yield "example_truss.npz 15k", (mesh.V, mesh.F)
 
 
 def displacement(a, b):
@@ -61,8 +59,7 @@ def displacement(a, b):
             cb = lb.curves[int(np.argmin(np.linalg.norm(cents - ca.points.mean(axis=0), axis=1)))]
             if ca.points.shape == cb.points.shape:
                 point = max(point, float(np.abs(ca.points - cb.points).max()))
-            Q, _ = _closest_on_polyline(ca.points, cb.points)
-            geo = max(geo, float(np.linalg.norm(Q - ca.points, axis=1).max()))
+            geo = max(geo, float(closest_on_polylines(ca.points, [cb.points])[0].max()))
     return point, geo, bool(same)
 
 

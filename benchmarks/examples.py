@@ -10,6 +10,7 @@ marching tetrahedra. Measures only; asserts nothing.
 
 from __future__ import annotations
 
+import argparse
 import math
 import os
 import platform
@@ -107,4 +108,5 @@ def main() -> None:
 
 
 if __name__ == "__main__":
+    argparse.ArgumentParser(description=__doc__.splitlines()[0]).parse_args()  # --help, no options
     main()

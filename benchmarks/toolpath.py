@@ -1,5 +1,7 @@
-"""Toolpath export benchmark on the shipped example: organisation and writer times, file sizes,
-travel counts and lengths per order and spacing. Writes ``benchmarks/results/toolpath.json``.
+"""Toolpath export benchmark on the shipped example.
+
+Organisation and writer times, file sizes, travel counts and lengths per order and spacing.
+Writes ``benchmarks/results/toolpath.json``.
 Measures only; asserts nothing.
 
     python benchmarks/toolpath.py
@@ -7,6 +9,7 @@ Measures only; asserts nothing.
 
 from __future__ import annotations
 
+import argparse
 import json
 import tempfile
 import time
@@ -59,4 +62,5 @@ def main() -> None:
 
 
 if __name__ == "__main__":
+    argparse.ArgumentParser(description=__doc__.splitlines()[0]).parse_args()  # --help, no options
     main()

@@ -49,3 +49,31 @@ def test_import_contracts_hold():
     proc = subprocess.run([sys.executable, "-c", "import sys; from importlinter.cli import lint_imports_command;"
                            "sys.exit(lint_imports_command())"], cwd=root, capture_output=True, text=True)
     assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
+
+
+def _igl_slicer_imports(path: Path):
+    """(line, module, name or None) of every ``igl_slicer`` import in a script, at any depth."""
+    for node in ast.walk(ast.parse(path.read_text(), filename=str(path))):
+        if isinstance(node, ast.ImportFrom) and node.level == 0 and (node.module or "").split(".")[0] == "igl_slicer":
+            yield from ((node.lineno, node.module, alias.name) for alias in node.names)
+        elif isinstance(node, ast.Import):
+            yield from ((node.lineno, a.name, None) for a in node.names if a.name.split(".")[0] == "igl_slicer")
+
+
+BENCHMARKS = PACKAGE.parent / "benchmarks"
+
+
+@pytest.mark.skipif(not BENCHMARKS.is_dir(), reason="the benchmarks live in the checkout")
+@pytest.mark.parametrize("path", sorted(BENCHMARKS.glob("*.py")) if BENCHMARKS.is_dir() else [], ids=lambda p: p.name)
+def test_benchmarks_import_what_the_package_has(path):
+    import importlib
+
+    missing = []
+    for line, module, name in _igl_slicer_imports(path):
+        mod = importlib.import_module(module)
+        if name is not None and not hasattr(mod, name):
+            try:  # a submodule imported by name (from igl_slicer import examples)
+                importlib.import_module(f"{module}.{name}")
+            except ModuleNotFoundError:
+                missing.append(f"line {line}: {module}.{name}")
+    assert not missing, f"{path.name} imports names igl_slicer does not have: {missing}"
