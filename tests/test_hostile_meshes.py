@@ -346,7 +346,7 @@ def test_corpus_topology_and_self_intersections_match_libigl_and_meshlab(tmp_pat
     give libigl's verdicts, and the self-intersection report (numpy proof or MeshLab) is MeshLab's."""
     import pymeshlab as ml
 
-    from igl_slicer import intake
+    from igl_slicer import intake, readers
 
     compared = 0
     for i, (name, build, _, _) in enumerate(CORPUS):
@@ -354,7 +354,7 @@ def test_corpus_topology_and_self_intersections_match_libigl_and_meshlab(tmp_pat
         folder.mkdir()
         try:
             path = build(folder)
-            V, F, _ = intake.read_mesh_file(path)
+            V, F, _ = readers.read_mesh_file(path)
             intake._check_raw(V, F, name)
             V, F = intake._clean(V, F, 0.0, dict.fromkeys(REPAIR_KEYS, 0) | {"input_faces": len(F)}, name)
         except (SlicerInputError, OSError):

@@ -30,7 +30,8 @@ from igl_slicer.errors import (
     NonTriangleFaceError,
     SlicerInputError,
 )
-from igl_slicer.intake import REPAIR_KEYS, load_mesh, read_mesh_file
+from igl_slicer.intake import REPAIR_KEYS, load_mesh
+from igl_slicer.readers import read_mesh_file
 
 DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
 
