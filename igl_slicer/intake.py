@@ -852,8 +852,9 @@ def _report_self_intersections(V, F, report: dict, label: str, he: _HalfEdges | 
     report["self_intersecting_face_indices"] = [int(i) for i in idx[:MAX_REPORTED_INDICES]]
     if idx.size:
         log.warning(
-            "%s: %d faces intersect other faces (first faces %s); the printed layers will collide there: "
-            "fix the model (MeshLab: Filters > Selection > Select Self Intersecting Faces)",
+            "%s: MeshLab finds %d faces crossing other faces (first faces %s); where they do cross, the printed "
+            "layers will collide: look at them (MeshLab: Filters > Selection > Select Self Intersecting Faces; its test "
+            "is floating point and can flag faces that only come close) and fix the model",
             label, idx.size, first_indices(idx),
         )  # fmt: skip
 

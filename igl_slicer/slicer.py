@@ -274,7 +274,7 @@ class Slicer:
                                     max_rise_deg=bc.max_rise_deg, max_below_fraction=bc.max_below_fraction)
             c = find_critical_points(self.mesh, axis=config.axis, config=config.critical, solver=solver,
                                      interfaces=interface_vertices(self.mesh, b))
-            _warn_balance(self.mesh, c)
+            _log_balance(self.mesh, b, c)
             self._features[key] = (b, c)
         return self._features[key]
 
@@ -613,7 +613,7 @@ def describe_mesh(mesh: Mesh, boundaries: Boundaries | None = None, critical: Cr
         "fingerprint": mesh.fingerprint,
         "loops": [{**d, "boundary_term": critical.loop_term(loop.vertices)}
                   for d, loop in zip(boundaries.to_dict(), boundaries.loops)],
-        "warnings": [*boundaries.warnings, *_balance_warnings(mesh, critical)],
+        "warnings": list(boundaries.warnings),
         "critical_points": critical.to_dict(mesh),
         "repairs": {k: int(mesh.report.get(k, 0)) for k in REPAIR_KEYS},
         "self_intersecting_faces": int(mesh.report.get("self_intersecting_faces", 0)),
@@ -629,14 +629,15 @@ def interface_vertices(mesh: Mesh, boundaries: Boundaries) -> np.ndarray:
     return out
 
 
-def _balance_warnings(mesh: Mesh, critical: CriticalPoints) -> list[str]:
+def _log_balance(mesh: Mesh, boundaries: Boundaries, critical: CriticalPoints) -> None:
+    """Log (INFO) the boundary loops that carry critical points: a fact, nothing to fix.
+
+    The interior critical points and the boundary ones together always give the Euler
+    characteristic; boundary ones arise where a loop is not at one height or its neighbours'
+    order splits a loop vertex's lower link. The saddle-aware bias uses the interior saddles.
+    """
     if critical.balanced:
-        return []
-    return [f"{mesh.name}: the critical points do not account for the topology: Euler balance "
-            f"{critical.euler_balance} (interior) vs Euler characteristic {critical.euler_characteristic}; "
-            f"boundary critical points {critical.refined_boundary_index:+d}"]
-
-
-def _warn_balance(mesh: Mesh, critical: CriticalPoints) -> None:
-    for msg in _balance_warnings(mesh, critical):
-        log.warning(msg)
+        return
+    loops = [loop.id for loop in boundaries.loops if critical.loop_term(loop.vertices)]
+    log.info("%s: interior critical points give Euler balance %d; boundary loops (ids) %s carry %+d (Euler characteristic %d)",
+             mesh.name, critical.euler_balance, loops, critical.refined_boundary_index, critical.euler_characteristic)

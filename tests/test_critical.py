@@ -834,7 +834,8 @@ def test_describe_mesh_reports_balance_and_loop_terms():
     # given critical points computed without the interfaces, both numbers are reported
     plain = describe_mesh(m, classify_boundaries(m), find_critical_points(m))
     assert [loop["boundary_term"] for loop in plain["loops"]] == [0, -1, 0]
-    assert len(plain["warnings"]) == 1 and "Euler balance 0 (interior) vs Euler characteristic -1" in plain["warnings"][0]
+    assert plain["critical_points"]["euler_balance"] == 0 and plain["critical_points"]["boundary_balance"] == -1
+    assert plain["warnings"] == []  # interior + boundary always give chi: a fact, not a warning
 
 
 @pytest.mark.parametrize("s", [2, 3, 50, 700, DENSE_PAIRS_MAX + 300])

@@ -429,7 +429,7 @@ def test_self_intersections_are_reported_not_raised(caplog, float32_tube):
     idx = mesh.report["self_intersecting_face_indices"]
     assert n > 0 and len(idx) == min(n, 10)
     assert set(np.flatnonzero((F == 9).any(axis=1))) & set(idx)  # a face of the moved vertex
-    assert "intersect" in caplog.text
+    assert "crossing other faces" in caplog.text and "floating point" in caplog.text
     assert_identical(mesh, V2, F)  # reported, not repaired
     assert load_mesh((V, F)).report["self_intersecting_faces"] == 0
 
