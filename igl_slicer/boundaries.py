@@ -202,17 +202,25 @@ def classify_boundaries(
     mu = np.array([heights[loop].mean() for loop in loops])  # eq. 12
     lo, hi = mu.min(), mu.max()
     spread = hi - lo
-    if spread <= TOL.flat_spread * max(mesh.bbox_diagonal, TOL.tiny):
-        raise BoundaryError(
-            f"{mesh.name}: all {len(loops)} boundary loops have the same mean height along the build axis "
-            f"{np.round(a, 6).tolist()}; choose the axis along which the part is printed (--axis)"
-        )
+    forced = _overrides(mesh, loops, lower, upper, boundary_files)
+    flat = spread <= TOL.flat_spread * max(mesh.bbox_diagonal, TOL.tiny)
+    if flat:
+        if not forced:  # no height tells the sides apart: the user must (say how)
+            raise BoundaryError(
+                f"{mesh.name}: all {len(loops)} boundary loops have the same mean height along the build axis "
+                f"{np.round(a, 6).tolist()}, so none is an upper interface (an arch standing on both feet, a flat "
+                "ring): choose an axis along which the loops lie at different heights (--axis), or name the "
+                "sides (--lower ID / --upper ID, ids in `igl-slicer info`)"
+            )
+        log.info("all loops at one mean height: the overrides and the %s rule set the sides", middle)
+        spread = 1.0  # for the margins below; the bands have zero width, so every loop is in the middle range
     n = len(loops)
-    upper_band = mu > hi - delta * spread  # eq. 13
-    lower_band = mu < lo + delta * spread  # eq. 14
+    band = 0.0 if flat else delta * spread
+    upper_band = mu > hi - band  # eq. 13
+    lower_band = mu < lo + band  # eq. 14
     side = np.where(upper_band, UPPER, np.where(lower_band, LOWER, "")).astype(object)
     rule = np.where(upper_band, TOP, np.where(lower_band, BOTTOM, middle)).astype(object)
-    margin = np.where(upper_band, (mu - (hi - delta * spread)) / spread, (lo + delta * spread - mu) / spread)
+    margin = np.where(upper_band, (mu - (hi - band)) / spread, (lo + band - mu) / spread)
     corners = _face_corners(mesh)
     rise = np.array([_rise_deg(mesh, loop, a, corners) for loop in loops])
     below_fraction = _below_fractions(mesh, loops, a)
@@ -236,7 +244,6 @@ def classify_boundaries(
     unit = np.where(in_middle, {PRINTABLE: "deg", MATERIAL: "slope", GEODESIC: "relative"}[middle], "spread").astype(object)
     if middle == PRINTABLE:
         unit[in_middle & blocked & (rise < max_rise_deg)] = "fraction"
-    forced = _overrides(mesh, loops, lower, upper, boundary_files)
     for j, s in forced.items():
         side[j], rule[j], margin[j], unit[j] = s, OVERRIDE, np.nan, ""
     n_lo, n_up = int(np.sum(side == LOWER)), int(np.sum(side == UPPER))

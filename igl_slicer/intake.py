@@ -747,7 +747,7 @@ def _check_boundary(V: np.ndarray, F: np.ndarray, label: str, he: _HalfEdges | N
         raise BoundaryError(
             f"{label}: the surface has only one boundary loop ({loop.size} vertices, first vertices "
             f"{first_indices(loop)}); the method needs at least two, a lower and an upper interface. "
-            "A disk-like patch cannot be sliced this way: model the part as a tube open at both ends. "
+            "A dome or cup (one opening) needs a second one: cut a small hole at its top, which becomes the upper interface. "
             "If the part is a tube whose seam was exported unwelded, weld it with weld_tolerance "
             "(CLI: --weld-tolerance, in mesh units)"
         )

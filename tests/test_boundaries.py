@@ -79,8 +79,11 @@ def test_rigid_motion_and_units_invariant():
 def test_one_loop_and_flat_loops_are_errors():
     s = tube(n_around=16, height=50.0)
     m = mesh_of(s)
-    with pytest.raises(BoundaryError, match="same mean height"):
+    with pytest.raises(BoundaryError, match="same mean height.*--lower ID / --upper ID"):
         classify_boundaries(m, axis="x")  # both rings centred on x = 0
+    # naming a side gets past it: the named loop is lower, the other takes the middle rule
+    b = classify_boundaries(m, axis="x", lower=[1])
+    assert [(loop.side, loop.rule) for loop in b.loops] == [("upper", "printable"), ("lower", "override")]
     keep = m.V[m.F[:, 0], 2] < 25.0
     with pytest.raises(BoundaryError, match="1 boundary loop"):
         # a disk: close the top by keeping a cap only - emulate with one loop by cutting faces
