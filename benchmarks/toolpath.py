@@ -18,8 +18,8 @@ from pathlib import Path
 import numpy as np
 
 from igl_slicer.examples import load_example
-from igl_slicer.export import organize, write_gcode, write_printpoints_json, write_robot_csv
-from igl_slicer.export.organize import ToolpathOptions
+from igl_slicer.toolpath import organize, write_gcode, write_printpoints_json, write_robot_csv
+from igl_slicer.toolpath.organize import ToolpathOptions
 from igl_slicer.slicer import slice_mesh
 
 RESULTS = Path(__file__).resolve().parent / "results"

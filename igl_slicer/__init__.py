@@ -66,8 +66,8 @@ _PUBLIC = {
     "LayerCountError": "errors",
     "EmptyResultError": "errors",
     "PairingError": "errors",
-    "organize": "export",
-    "export": "export",
+    "organize": "toolpath",
+    "export": "toolpath",
 }
 _SUBMODULES = ("examples",)
 

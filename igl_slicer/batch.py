@@ -68,10 +68,10 @@ from scipy.optimize import linear_sum_assignment
 from . import __version__
 from .config import SliceConfig
 from .errors import ConfigError, SlicerInputError
-from .export.gcode import gcode_text
-from .export.organize import Toolpath, organize
-from .export.printpoints import printpoints_json
-from .export.robot import robot_csv
+from .toolpath.gcode import gcode_text
+from .toolpath.organize import Toolpath, organize
+from .toolpath.printpoints import printpoints_json
+from .toolpath.robot import robot_csv
 from .files import OutputSet, recover
 from .intake import load_mesh
 from .mesh import Mesh, mm_per_unit

@@ -54,7 +54,7 @@ same arc-length origin), components are ordered by geometry, and the surface pro
 near-ties between faces by geometry (:meth:`SurfaceProjector.project`), so the reported face, the
 normal and the guard decisions that use the face are numbering-independent too. What remains is
 the round-off of the field itself (the geodesic solve). The start rule is not invariant under a
-rotation about the build axis; :mod:`igl_slicer.export` re-seams closed curves anyway.
+rotation about the build axis; :mod:`igl_slicer.toolpath` re-seams closed curves anyway.
 """
 
 from __future__ import annotations

@@ -3,7 +3,7 @@
 :func:`html_report` / :func:`write_html_report` make ONE HTML file that opens offline (plotly's
 JavaScript is inlined): the mesh (translucent), the layers as lines coloured by print order or by
 h_eff / h (buttons switch), partial layers set apart, seams and travels of the planned toolpath
-(:func:`igl_slicer.export.organize.organize`: closed paths start at their seam, travels lift
+(:func:`igl_slicer.toolpath.organize.organize`: closed paths start at their seam, travels lift
 from the end of one path over what is printed and descend to the start of the next), the lower and upper interface loops, the
 saddles, the numbers of :meth:`igl_slicer.metrics.Evaluation.summary` as a table and a histogram
 of h_eff / h with the on-target band. :func:`figure` and :func:`histogram_figure` return the two
@@ -40,7 +40,7 @@ import numpy as np
 
 from .boundaries import Boundaries, classify_boundaries
 from .errors import ConfigError, MissingDependencyError, SlicesFileError
-from .export.organize import organize
+from .toolpath.organize import organize
 from .files import atomic_write_bytes, atomic_write_text
 from .mesh import Mesh, axis_vector
 from .metrics import H_BAND, Evaluation, effective_layer_height, with_surface_normals

@@ -12,7 +12,7 @@ so slicing one part with several layer heights or field methods pays for them on
 :func:`slice_mesh` is the one-off form that also loads the mesh.
 
 Start-up time. Importing this module loads what slicing needs and nothing else: the evaluation,
-the toolpath exporters and the pictures (:mod:`igl_slicer.metrics`, :mod:`igl_slicer.export`,
+the toolpath exporters and the pictures (:mod:`igl_slicer.metrics`, :mod:`igl_slicer.toolpath`,
 :mod:`igl_slicer.report`, which pull in ``scipy.spatial`` and plotting) are imported by the
 :class:`SliceResult` methods that use them, so ``igl-slicer slice`` does not pay for them.
 """
@@ -53,7 +53,7 @@ from .slices import write_slices
 from .surface import SurfaceProjector
 
 if TYPE_CHECKING:
-    from .export import Toolpath, ToolpathOptions
+    from .toolpath import Toolpath, ToolpathOptions
     from .metrics import Evaluation
 
 log = logging.getLogger(__name__)
@@ -155,16 +155,16 @@ class SliceResult:
         return evaluate(self.slices, self.mesh, **options)
 
     def toolpath(self, options: ToolpathOptions | None = None) -> Toolpath:
-        """The organised toolpath (:func:`igl_slicer.export.organize`): ordered paths, frames, travels."""
-        from .export import organize  # deferred: start-up time (see the module docstring)
+        """The organised toolpath (:func:`igl_slicer.toolpath.organize`): ordered paths, frames, travels."""
+        from .toolpath import organize  # deferred: start-up time (see the module docstring)
 
         return organize(self.slices, self.mesh, options)
 
     def export(self, *, printpoints=None, gcode=None, robot=None, **options) -> list[Path]:
         """Write the toolpath as compas_slicer print points JSON, G-code and/or robot CSV
-        (:func:`igl_slicer.export.export`; ``options``: ``options``, ``printer``, ``nested``,
+        (:func:`igl_slicer.toolpath.export`; ``options``: ``options``, ``printer``, ``nested``,
         ``out_units``). Returns the paths written."""
-        from .export import export  # deferred: start-up time (see the module docstring)
+        from .toolpath import export  # deferred: start-up time (see the module docstring)
 
         return export(self.slices, self.mesh, printpoints=printpoints, gcode=gcode, robot=robot, **options)[1]
 

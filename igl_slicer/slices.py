@@ -46,7 +46,7 @@ POINT_RELATIVE_PRECISION = 1e-9
 #: by any extrusion process (large-format polymer and concrete printing) are a few cm high, so 10 m
 #: is beyond every printer while leaving room for any real one. Larger values (1e6, 1e308) are a
 #: corrupt or hand-edited file: travel lifts of 2 h and volumes of h x width overflow or leave the
-#: machine. The part's own extent is not known to the reader; :func:`igl_slicer.export.organize`
+#: machine. The part's own extent is not known to the reader; :func:`igl_slicer.toolpath.organize`
 #: also refuses a layer height larger than the extent of the layers it organises.
 MAX_LAYER_HEIGHT_MM = 1e4
 

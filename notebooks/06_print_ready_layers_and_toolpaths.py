@@ -22,7 +22,7 @@
 #    to override a loop by its id;
 # 2. **partial layers**: extra, shorter layers where the full layers open a gap wider than the
 #    band allows, judged with coverage and the h_eff band from `.evaluate()`;
-# 3. **the toolpath**: `igl_slicer.export.organize` orders the curves, places the seams, adds
+# 3. **the toolpath**: `igl_slicer.toolpath.organize` orders the curves, places the seams, adds
 #    lifted travels and measures the layer height under every point;
 # 4. **G-code** for a small part, read back and drawn: extrusion moves against travels.
 #
@@ -41,7 +41,7 @@ from IPython.display import Markdown, display
 from mpl_toolkits.mplot3d.art3d import Line3DCollection
 
 import igl_slicer as isl
-from igl_slicer.export import gcode_text, load_printer, organize
+from igl_slicer.toolpath import gcode_text, load_printer, organize
 
 INTERACTIVE = False  # True: also write the plotly HTML report of the default slicing to a temp file
 

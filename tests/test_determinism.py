@@ -17,7 +17,7 @@ from igl_slicer.mesh import Mesh
 from igl_slicer.slicer import slice_mesh
 
 from igl_slicer.examples import branch, truss_segment, tube
-from igl_slicer.export import organize, robot_csv
+from igl_slicer.toolpath import organize, robot_csv
 
 REL_TOL = 1e-9
 

@@ -9,10 +9,10 @@ from scipy.spatial import cKDTree
 
 from igl_slicer.errors import ConfigError
 from igl_slicer.examples import branch
-from igl_slicer.export import gcode_text, load_printer, organize
-from igl_slicer.export.gcode import to_machine
-from igl_slicer.export.organize import ToolpathOptions
-from igl_slicer.export.printer import default_profile_path
+from igl_slicer.toolpath import gcode_text, load_printer, organize
+from igl_slicer.toolpath.gcode import to_machine
+from igl_slicer.toolpath.organize import ToolpathOptions
+from igl_slicer.toolpath.printer import default_profile_path
 from igl_slicer.mesh import Mesh
 from igl_slicer.slicer import slice_mesh
 
@@ -232,7 +232,7 @@ def test_the_shipped_profile_is_valid_and_sets_no_build_volume():
 
 
 def test_moves_must_lie_in_the_build_volume_when_given(small_branch, tmp_path):
-    from igl_slicer.export import BuildVolumeError
+    from igl_slicer.toolpath import BuildVolumeError
 
     tp = small_branch
     moves, _ = parse(gcode_text(tp, load_printer()))
@@ -253,7 +253,7 @@ def test_moves_must_lie_in_the_build_volume_when_given(small_branch, tmp_path):
 def test_gcode_and_robot_csv_refuse_non_finite_values_by_name(small_branch, tmp_path):
     import dataclasses
 
-    from igl_slicer.export import NonFiniteToolpathError, write_gcode, write_robot_csv
+    from igl_slicer.toolpath import NonFiniteToolpathError, write_gcode, write_robot_csv
 
     tp = small_branch
     i = int(tp.path_start[5]) + 3

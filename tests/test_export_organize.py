@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from igl_slicer.errors import ConfigError
-from igl_slicer.export.organize import ToolpathOptions, organize, plane_basis
+from igl_slicer.toolpath.organize import ToolpathOptions, organize, plane_basis
 from igl_slicer.model import Curve, Layer, Slices, closest_on_polylines
 
 R, H, N_AROUND = 20.0, 2.0, 64
@@ -156,7 +156,7 @@ def test_tool_axis_tilt_limit_and_speed_modes_on_an_overhang():
 
 def test_shipped_example_exports_to_every_format(tmp_path):
     from igl_slicer.examples import load_example
-    from igl_slicer.export import export
+    from igl_slicer.toolpath import export
     from igl_slicer.slicer import slice_mesh
 
     mesh = load_example()
@@ -171,7 +171,7 @@ def test_shipped_example_exports_to_every_format(tmp_path):
 # ------------------------------------------------------------------- layer height: absent, overridden, absurd
 def test_layers_without_a_layer_height_need_layer_height_mm(tmp_path):
     from igl_slicer.errors import SlicesFileError
-    from igl_slicer.export import export
+    from igl_slicer.toolpath import export
 
     layers = [[ring(H * k)] for k in range(4)]
     none = Slices(tuple(Layer(k, k / 3, cs) for k, cs in enumerate(layers)), units="mm", layer_height_mm=float("nan"))
@@ -212,7 +212,7 @@ def test_points_under_printed_material_are_flagged(caplog):
     """A ring printed below a ring printed before it (the same column, 4 h higher) cannot be
     reached by a vertical nozzle: every point of it is flagged, with a warning; a stacked tube
     printed bottom up, and a low ring printed first, have none."""
-    from igl_slicer.export.organize import under_printed
+    from igl_slicer.toolpath.organize import under_printed
 
     opt = ToolpathOptions(spacing_mm=1.5, clearance_radius_mm=4.0, lift_mm=1.0)
     tube = organize(slices_of([[ring(k * H)] for k in range(4)]), options=opt)

@@ -15,8 +15,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from igl_slicer.export import organize, printpoints_dict, write_printpoints_json
-from igl_slicer.export.organize import ToolpathOptions
+from igl_slicer.toolpath import organize, printpoints_dict, write_printpoints_json
+from igl_slicer.toolpath.organize import ToolpathOptions
 from igl_slicer.model import Curve, Layer, Slices
 
 KEYS = {"point", "layer_height", "mesh_normal", "up_vector", "frame", "extruder_toggle", "velocity", "wait_time",
@@ -101,7 +101,7 @@ def test_non_finite_values_are_refused_by_name(toolpath, tmp_path, field, value)
     import dataclasses
 
     from igl_slicer.errors import SlicerInputError
-    from igl_slicer.export import NonFiniteToolpathError
+    from igl_slicer.toolpath import NonFiniteToolpathError
 
     A = np.array(getattr(toolpath, field), dtype=np.float64)
     i = int(toolpath.path_start[3]) + 2  # point 2 of path 3

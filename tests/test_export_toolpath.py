@@ -9,9 +9,9 @@ import pytest
 from igl_slicer.cli import main
 from igl_slicer.config import SliceConfig
 from igl_slicer.examples import branch, tube
-from igl_slicer.export import organize, robot_csv, write_robot_csv
-from igl_slicer.export.organize import ToolpathOptions
-from igl_slicer.export.robot import COLUMNS
+from igl_slicer.toolpath import organize, robot_csv, write_robot_csv
+from igl_slicer.toolpath.organize import ToolpathOptions
+from igl_slicer.toolpath.robot import COLUMNS
 from igl_slicer.mesh import Mesh
 from igl_slicer.model import closest_on_polylines
 from igl_slicer.slicer import slice_mesh

@@ -27,7 +27,7 @@ from scipy.spatial import cKDTree
 
 from igl_slicer.config import SliceConfig
 from igl_slicer.curves import level_polylines
-from igl_slicer.export import gcode_text, organize, robot_csv
+from igl_slicer.toolpath import gcode_text, organize, robot_csv
 from igl_slicer.mesh import Mesh
 from igl_slicer.metrics import polyline_distance
 from igl_slicer.slicer import slice_mesh

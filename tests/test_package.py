@@ -77,3 +77,12 @@ def test_benchmarks_import_what_the_package_has(path):
             except ModuleNotFoundError:
                 missing.append(f"line {line}: {module}.{name}")
     assert not missing, f"{path.name} imports names igl_slicer does not have: {missing}"
+
+
+def test_front_door_functions_stay_functions_after_their_modules_load():
+    """``isl.export`` once shared its name with the subpackage that defines it: importing the
+    subpackage (``result.toolpath()`` does) made ``isl.export`` the module."""
+    code = ("import igl_slicer as isl, igl_slicer.toolpath, igl_slicer.slicer, igl_slicer.metrics; "
+            "print(all(callable(getattr(isl, n)) for n in ('export', 'organize', 'evaluate', 'slice_mesh')))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.strip() == "True"

@@ -408,7 +408,7 @@ def export_settings(args):
     unit or profile fails here, before any slicing); ``(None, None)`` when nothing is exported."""
     if not wants_export(args):
         return None, None
-    from ..export import ToolpathOptions, load_printer  # deferred: start-up time
+    from ..toolpath import ToolpathOptions, load_printer  # deferred: start-up time
     from ..mesh import UNIT_MM
 
     opts = {field: getattr(args, name) for name, field in _EXPORT_OPTIONS.items() if getattr(args, name) is not None}
@@ -421,8 +421,8 @@ def collect_exports(slices, mesh, args, outputs: Outputs) -> None:
     """Organise ``slices`` once and add the toolpath files the arguments ask for to ``outputs``."""
     if not wants_export(args):
         return
-    from ..export import gcode_text, organize, robot_csv  # deferred: start-up time
-    from ..export.printpoints import printpoints_json
+    from ..toolpath import gcode_text, organize, robot_csv  # deferred: start-up time
+    from ..toolpath.printpoints import printpoints_json
 
     options, profile = export_settings(args)
     toolpath = organize(slices, mesh, options, layer_height_mm=getattr(args, "layer_height", None))
