@@ -260,7 +260,7 @@ def read_manifest(path) -> Manifest:
     unknown = sorted(set(data) - _MANIFEST_KEYS)
     if unknown:
         raise ConfigError(f"{where}: unknown key(s) {', '.join(unknown)}; known: {', '.join(sorted(_MANIFEST_KEYS))}")
-    home = path.parent
+    home = Path(os.path.abspath(path)).parent  # relative paths in it name files next to it, whatever the cwd later
     units = data.get("units", "mm")
     segments = data.get("segment")
     if not isinstance(segments, list) or not segments:

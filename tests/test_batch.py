@@ -334,3 +334,13 @@ def test_check_joints_pairs_loops():
     assert j["status"] == "mismatch" and "0.2 mm apart" in j["message"]
     (j,) = batch.check_joints([lo, dict(hi, status="failed")], 0.5)
     assert j["status"] == "unchecked"
+
+
+def test_a_relative_manifest_names_files_next_to_it_whatever_the_cwd_later(tmp_path, monkeypatch):
+    (tmp_path / "beam").mkdir()
+    (tmp_path / "beam" / "study.toml").write_text("[levels]\nlayer_height_mm = 6\n")
+    (tmp_path / "beam" / "beam.toml").write_text('config = "study.toml"\n[[segment]]\npath = "s1.npz"\n')
+    monkeypatch.chdir(tmp_path)
+    m = batch.read_manifest(Path("beam") / "beam.toml")
+    assert m.config_path.is_absolute() and m.config_path == tmp_path / "beam" / "study.toml"
+    assert Path(m.parts[0].path) == tmp_path / "beam" / "s1.npz"
