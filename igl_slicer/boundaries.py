@@ -68,7 +68,7 @@ BOTTOM, TOP, PRINTABLE, MATERIAL, GEODESIC, OVERRIDE = "bottom", "top", "printab
 MIDDLE_RULES = (PRINTABLE, MATERIAL, GEODESIC)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)  # identity equality: it holds an array
 class BoundaryLoop:
     """One boundary loop: ordered vertex indices, its side and its mean height (mesh units).
 
@@ -95,8 +95,12 @@ class BoundaryLoop:
     centroid: tuple = ()
     margin_unit: str = ""  #: "spread" (eq. 13/14), "deg" or "fraction" (printable), "slope", "relative"
 
+    def __repr__(self) -> str:
+        return (f"BoundaryLoop(id {self.id}, {self.side}, rule {self.rule}, {self.vertices.size} vertices, "
+                f"mean height {self.mean_height:.6g})")
 
-@dataclass(frozen=True)
+
+@dataclass(frozen=True, eq=False)  # identity equality: the fields hold arrays
 class Boundaries:
     """All boundary loops of a mesh, classified, in id order. ``axis`` is the unit build axis."""
 
@@ -119,6 +123,10 @@ class Boundaries:
 
     def loops_on(self, side: str) -> list[BoundaryLoop]:
         return [loop for loop in self.loops if loop.side == side]
+
+    def __repr__(self) -> str:
+        sides = ", ".join(f"{loop.id}: {loop.side}" for loop in self.loops)
+        return f"Boundaries({len(self.loops)} loops {{{sides}}}, axis {np.round(self.axis, 6).tolist()})"
 
     def loop(self, loop_id: int) -> BoundaryLoop:
         """The loop with id ``loop_id``."""

@@ -64,7 +64,7 @@ def initial_intervals(layer_height: float, g_eff: float) -> int:
     return max(1, int(np.floor((1.0 / step) * (1.0 + TOL.floor_slack))))
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)  # identity equality: the fields hold arrays
 class LevelPlan:
     """The levels the controller chose and what it saw at each.
 
@@ -81,6 +81,11 @@ class LevelPlan:
     clamped_steps: int = 0
     #: the controller stopped at ``max_levels`` before reaching tau = 1 (the top of the part is missing)
     truncated: bool = False
+
+    def __repr__(self) -> str:
+        flags = "".join((f", {self.clamped_steps} clamped steps" if self.clamped_steps else "",
+                         ", truncated" if self.truncated else ""))
+        return f"LevelPlan({self.tau.size} levels, N = {self.n_intervals}, g_eff {self.g_eff:.6g}{flags})"
 
     def to_dict(self) -> dict:
         return {

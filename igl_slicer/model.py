@@ -257,6 +257,10 @@ class Curve:
     def replace(self, **changes) -> Curve:
         return replace(self, **changes)
 
+    def __repr__(self) -> str:  # a summary: the points are what numpy would print in full (s * 3 > 1000)
+        shape = "closed" if self.closed else "open"
+        return f"Curve({self.n_points} points, {shape}, length {self.length:.6g}, component {self.component})"
+
 
 @dataclass(frozen=True, eq=False)
 class Layer:
@@ -288,6 +292,11 @@ class Layer:
     @property
     def closed(self) -> bool:
         return all(c.closed for c in self.curves)
+
+    def __repr__(self) -> str:
+        kind = "partial" if self.partial else "full"
+        points = sum(c.n_points for c in self.curves)
+        return f"Layer(index {self.index}, level {self.level:.6g}, {kind}, {len(self.curves)} curves, {points} points)"
 
     @property
     def length(self) -> float:
@@ -365,3 +374,10 @@ class Slices:
             "closed_fraction": n_closed / len(full) if full else 1.0,
             "path_length": float(sum(c.length for c in curves)),
         }
+
+    def __repr__(self) -> str:
+        s = self.summary()
+        made = ", ".join(f"{k} {v}" for k, v in (("method", self.method), ("geodesic", self.geodesic)) if v)
+        return (f"Slices({s['layers']} full + {s['partial_layers']} partial layers, {s['curves']} curves, "
+                f"path {s['path_length']:.6g} {self.units}, layer height {self.layer_height_mm:g} mm"
+                + (f", {made}" if made else "") + ")")

@@ -142,6 +142,9 @@ class SliceResult:
             "timings_s": {k: round(v, 4) for k, v in self.timings.items()},
         }
 
+    def __repr__(self) -> str:
+        return f"SliceResult({self.mesh!r}, {self.slices!r}, {len(self.critical.saddles)} saddles)"
+
     def save(self, path: str | Path) -> Path:
         """Write the slices JSON (``igl_slicer.slices/1``) atomically; read it with :func:`read_slices`."""
         return write_slices(self.slices, path)

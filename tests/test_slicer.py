@@ -184,3 +184,17 @@ def test_slice_mesh_loads_with_keep_largest_and_weld_tolerance():
     assert "intake" not in slice_mesh((t.V, t.F), layer_height_mm=30).slices.mesh
     with pytest.raises(ConfigError, match="loaded already"):
         slice_mesh(r.mesh, keep_largest=True)
+
+
+def test_reprs_are_summaries_and_results_compare_by_identity():
+    """What Jupyter echoes for a result is a line, not every coordinate (a 200-point curve's repr
+    was 25 kB, a small tube's slices 1.5 MB); the objects holding arrays compare by identity."""
+    _, r = run(tube(n_around=24, height=60.0))
+    objects = [r, r.slices, r.layers[0], r.layers[0].curves[0], r.toolpath(), r.boundaries,
+               r.boundaries.loops[0], r.plan, r.evaluate(), r.mesh]
+    for obj in objects:
+        text = repr(obj)
+        assert text.startswith(type(obj).__name__ + "(") and len(text) < 400, text[:500]
+    assert "full" in repr(r.slices) and "closed" in repr(r.layers[0].curves[0])
+    for obj in (r.boundaries, r.boundaries.loops[0], r.plan):
+        assert obj == obj and obj != type(obj)(**vars(obj)) and isinstance(hash(obj), int)

@@ -295,6 +295,10 @@ class Toolpath:
     def mm_per_unit(self) -> float:
         return mm_per_unit(self.units)
 
+    def __repr__(self) -> str:
+        return (f"Toolpath({self.n_points} points, {self.n_paths} paths, {len(self.travels)} travels, "
+                f"units {self.units!r}, order {self.options.order!r})")
+
     @property
     def travel(self) -> np.ndarray:
         """(n,) bool: True on the first point of every path (reached by a travel move)."""
