@@ -249,3 +249,12 @@ def test_points_under_printed_material_are_flagged(caplog):
     assert brute.any() and (under_printed(Q, a, cuts, 2.0, 0.5, cone_deg=40.0) == brute).all()
     with pytest.raises(ConfigError, match="nozzle_cone_deg"):
         ToolpathOptions(nozzle_cone_deg=90.0)
+
+
+def test_options_take_any_real_number_and_name_what_is_not_one():
+    o = ToolpathOptions(spacing_mm=np.float32(2.5), lift_mm=np.int64(3), max_tilt_deg=30)
+    assert (o.spacing_mm, o.lift_mm, o.max_tilt_deg) == (2.5, 3.0, 30.0) and type(o.lift_mm) is float
+    for bad, key in (({"tool_blend": None}, "tool_blend"), ({"seam_angle_deg": "90"}, "seam_angle_deg"),
+                     ({"spacing_mm": True}, "spacing_mm")):
+        with pytest.raises(ConfigError, match=f"toolpath.{key} = .* must be a number"):
+            ToolpathOptions(**bad)

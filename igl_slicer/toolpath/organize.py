@@ -76,6 +76,7 @@ from __future__ import annotations
 
 import logging
 import math
+import numbers
 from collections.abc import Iterator
 from dataclasses import asdict, dataclass, field, fields, replace
 from itertools import chain
@@ -141,10 +142,13 @@ def require_finite(tp: Toolpath, arrays: dict, writer: str, *, per: str = "point
 MAX_OPTION = 1e5
 
 
+#: the options that are words, not numbers
+_TEXT_OPTIONS = ("direction", "order", "speed_mode")
+
+
 def _positive_or_none(name, value):
     unit = "mm/s" if name.endswith("_mm_s") else "mm"
-    if value is not None and not (isinstance(value, (int, float)) and not isinstance(value, bool)
-                                  and math.isfinite(value) and 0 < value <= MAX_OPTION):
+    if value is not None and not (math.isfinite(value) and 0 < value <= MAX_OPTION):
         raise ConfigError(f"toolpath.{name} = {value!r} must be a positive number of {unit} up to {MAX_OPTION:g} "
                           "(or unset)")
 
@@ -181,6 +185,14 @@ class ToolpathOptions:
     nozzle_cone_deg: float = 45.0
 
     def __post_init__(self):
+        for f in fields(self):  # numbers of any real type (numpy scalars too) become floats first
+            value = getattr(self, f.name)
+            if f.name in _TEXT_OPTIONS or (value is None and f.default is None):
+                continue
+            if not isinstance(value, numbers.Real) or isinstance(value, (bool, np.bool_)):
+                raise ConfigError(f"toolpath.{f.name} = {value!r} must be a number"
+                                  + (" (or unset)" if f.default is None else ""))
+            object.__setattr__(self, f.name, float(value))
         if self.direction not in DIRECTIONS:
             raise ConfigError(f"toolpath.direction = {self.direction!r}: use one of {', '.join(DIRECTIONS)}")
         if self.order not in ORDERS:
