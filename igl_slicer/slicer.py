@@ -407,7 +407,7 @@ class Slicer:
         layers = list(interleave(layers, gaps.layers))
         timings["partial_layers"] = time.perf_counter() - t
         timings["total"] = sum(timings.values())
-        log.info("sliced %s: %d layers, %d curves", mesh.name, len(layers), len(curves))
+        log.info("sliced %s: %d layers, %d curves", mesh.name, len(layers), sum(len(layer.curves) for layer in layers))
         notes += _check_result(mesh, config, plan, layers)
         for note in notes:
             log.warning("%s", note)
