@@ -223,7 +223,10 @@ class Curve:
         if closed and not ends_meet:
             P, N = np.vstack([P, P[:1]]), np.vstack([N, N[:1]])
         n = np.linalg.norm(N, axis=1)
-        off = (n > 0) & (np.abs(n - 1.0) > 1e-12)  # rows already unit are kept bit for bit
+        # rows unit to 1e-8 are kept bit for bit: normals read from a slices file are unit to their 9
+        # written decimals, and normalising them again would move the last digit (a file written
+        # again would then differ from the one read)
+        off = (n > 0) & (np.abs(n - 1.0) > 1e-8)
         if off.any():
             N = N.copy()
             N[off] /= n[off, None]

@@ -31,7 +31,7 @@ import numpy as np
 
 from .errors import SlicesFileError
 from .files import atomic_write_bytes
-from .model import Curve, Layer, Slices
+from .model import Curve, Layer, Slices, polyline_length
 
 FORMAT = "igl_slicer.slices/1"
 
@@ -95,11 +95,15 @@ def slices_to_dict(slices: Slices) -> dict:
         }
         for layer in slices.layers
     ]
-    return {**_header(slices), "layers": layers}
+    return {**_header(slices, d), "layers": layers}
 
 
-def _header(slices: Slices) -> dict:
-    """Everything of a slices file but its layers (keys whose value is None left out)."""
+def _header(slices: Slices, d: int) -> dict:
+    """Everything of a slices file but its layers (keys whose value is None left out); the summary's
+    path length is that of the points as written (``d`` decimals), so a file read and written again
+    gives the same bytes."""
+    summary = slices.summary()
+    summary["path_length"] = float(sum(polyline_length(np.round(c.points, d)) for c in slices.curves))
     out = {
         "format": FORMAT,
         "units": slices.units,
@@ -109,7 +113,7 @@ def _header(slices: Slices) -> dict:
         "axis": list(slices.axis),
         "config": slices.config,
         "mesh": slices.mesh,
-        "summary": slices.summary(),
+        "summary": summary,
     }
     return {k: v for k, v in out.items() if v is not None}
 
@@ -123,7 +127,7 @@ def slices_json(slices: Slices) -> bytes:
     """
     d = point_decimals(slices)
     try:
-        head = json.dumps(_header(slices), separators=_COMPACT, allow_nan=False)
+        head = json.dumps(_header(slices, d), separators=_COMPACT, allow_nan=False)
         layers = ",".join(_layer_json(layer, d) for layer in slices.layers)
     except ValueError as err:  # a non-finite value: a bug upstream, never written as NaN/Infinity
         raise SlicesFileError(f"the slices hold a non-finite value ({err}); nothing was written") from None

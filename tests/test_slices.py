@@ -48,14 +48,17 @@ def test_round_trip(result, tmp_path):
             # exact to the written precision: the rounded values come back bit for bit
             np.testing.assert_array_equal(c.points, np.round(o.points, d))
             assert np.abs(c.points - o.points).max() <= 0.5 * 10.0**-d * (1 + 1e-6)
-            # normals: rounded to 9 decimals, then made unit again by the reader
+            # normals: rounded to 9 decimals (unit to 1e-8, so the reader keeps them as they are)
             assert np.abs(c.normals - o.normals).max() <= 1.5 * 10.0**-NORMAL_DECIMALS
             np.testing.assert_array_equal(c.faces, o.faces)
             assert c.closed == o.closed and c.component == o.component
     # the layers' points are in the mesh's units (cm): the tube is 9 cm tall
     assert back.layers[-1].curves[0].points[:, 2].max() == pytest.approx(9.0 + 3.0 * np.tan(np.radians(10)), abs=0.01)
-    # same result, same bytes
-    assert result.save(tmp_path / "a.json").read_bytes() == result.save(tmp_path / "b.json").read_bytes()
+    # same result, same bytes; and a file read and written again is the same file
+    first = result.save(tmp_path / "a.json").read_bytes()
+    assert first == result.save(tmp_path / "b.json").read_bytes()
+    assert write_slices(read_slices(tmp_path / "a.json"), tmp_path / "c.json").read_bytes() == first
+    assert json.loads(first)["summary"]["path_length"] == pytest.approx(result.slices.summary()["path_length"], rel=1e-9)
 
 
 def test_schema_rejects_a_broken_file(result, tmp_path):
