@@ -32,6 +32,7 @@ Each setting carries metadata (help text, unit, range, CLI flag); :func:`setting
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
 import numbers
 import tomllib
@@ -155,6 +156,9 @@ def _join(prefix: str, name: str) -> str:
 
 
 def _is_real(value: Any) -> bool:
+    """A real number: Python's or numpy's scalars, or a 0-d numpy array of them; not a bool."""
+    if isinstance(value, np.ndarray) and value.ndim == 0 and value.dtype.kind in "fiu":
+        return True
     return isinstance(value, numbers.Real) and not isinstance(value, (bool, np.bool_))
 
 
@@ -356,6 +360,8 @@ class _Section:
 
 def _loop_ids(value: Any, key: str) -> tuple[int, ...]:
     items = [value] if _is_real(value) else value
+    if isinstance(items, np.ndarray) and items.ndim == 1:
+        items = list(items)
     try:
         ok = isinstance(items, (list, tuple)) and all(_is_real(v) and float(v).is_integer() for v in items)
     except (OverflowError, ValueError):
@@ -587,6 +593,23 @@ class SliceConfig(_Section):
     curves: CurvesConfig = section(CurvesConfig, "curves")
     partial: PartialConfig = section(PartialConfig, "partial layers in wide gaps")
 
+    def to_toml(self) -> str:
+        """The configuration as TOML text; :meth:`from_toml` of it gives an equal configuration."""
+        data = self.to_dict()
+        lines = [f"{k} = {_toml_value(v)}" for k, v in data.items() if not isinstance(v, dict)]
+
+        def table(name: str, values: dict) -> None:
+            lines.extend(["", f"[{name}]"])
+            lines.extend(f"{k} = {_toml_value(v)}" for k, v in values.items() if not isinstance(v, dict))
+            for k, v in values.items():
+                if isinstance(v, dict):
+                    table(f"{name}.{k}", v)
+
+        for k, v in data.items():
+            if isinstance(v, dict):
+                table(k, v)
+        return "\n".join(lines).lstrip("\n") + "\n"
+
     @classmethod
     def from_toml(cls, path: str | Path) -> SliceConfig:
         try:
@@ -602,6 +625,19 @@ class SliceConfig(_Section):
         except tomllib.TOMLDecodeError as err:
             raise ConfigError(f"config file {str(path)!r} is not valid TOML: {err}") from None
         return cls.from_dict(data)
+
+
+def _toml_value(v: Any) -> str:
+    """One value of :meth:`SliceConfig.to_dict` in TOML (numbers, words, booleans and lists of them)."""
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, (int, float)):
+        return repr(v)  # finite: every setting is checked; Python's repr of a float is valid TOML
+    if isinstance(v, str):
+        return json.dumps(v, ensure_ascii=False)  # JSON's string escapes are TOML's basic-string escapes
+    if isinstance(v, list):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    raise ConfigError(f"cannot write {v!r} ({type(v).__name__}) as TOML")
 
 
 # ============================================================================ introspection

@@ -424,3 +424,23 @@ def test_from_dict_fuzz_near_valid_keys(data):
         return
     for v in (c.levels.layer_height_mm, c.levels.alpha, c.curves.min_length_mm):
         assert math.isfinite(v)
+
+
+def test_to_toml_reads_back_equal(tmp_path):
+    configs = [SliceConfig(), SliceConfig().replace(**{
+        "axis": (0.1, -0.2, 0.97), "geodesic": "dijkstra", "boundaries.lower_ids": [2, 0],
+        "boundaries.boundary_files": ['dir with "quotes"/LOW.json', "héhé/HIGH.json"],
+        "levels.layer_height_mm": 2.5e-3, "partial.enabled": False, "field.method": "conformal"})]
+    for i, cfg in enumerate(configs):
+        path = tmp_path / f"c{i}.toml"
+        path.write_text(cfg.to_toml(), encoding="utf-8")
+        back = SliceConfig.from_toml(path)
+        assert back == cfg and back.to_dict() == cfg.to_dict()
+
+
+def test_numpy_numbers_and_arrays_are_settings():
+    cfg = SliceConfig().replace(**{"levels.layer_height_mm": np.array(7.5), "curves.samples": np.int64(300),
+                                   "boundaries.upper_ids": np.array([3, 1])})
+    assert cfg.levels.layer_height_mm == 7.5 and cfg.curves.samples == 300 and cfg.boundaries.upper_ids == (3, 1)
+    with pytest.raises(ConfigError, match="layer_height_mm"):
+        SliceConfig().replace(**{"levels.layer_height_mm": np.array([7.5, 8.0])})
