@@ -634,7 +634,7 @@ def _toml_value(v: Any) -> str:
     if isinstance(v, (int, float)):
         return repr(v)  # finite: every setting is checked; Python's repr of a float is valid TOML
     if isinstance(v, str):
-        return json.dumps(v, ensure_ascii=False)  # JSON's string escapes are TOML's basic-string escapes
+        return json.dumps(v, ensure_ascii=False, allow_nan=False)  # JSON string escapes are TOML basic-string escapes
     if isinstance(v, list):
         return "[" + ", ".join(_toml_value(x) for x in v) + "]"
     raise ConfigError(f"cannot write {v!r} ({type(v).__name__}) as TOML")
