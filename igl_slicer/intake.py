@@ -184,7 +184,10 @@ def load_mesh(source, units: str = "mm", *, keep_largest: bool = False, weld_tol
     for key in REPAIR_KEYS:
         report[key] = 0
 
+    V_in, F_in = V, F
     V, F = _clean(V, F, tol, report, label)
+    if report["duplicate_vertices"] or report["merged_close_vertices"]:
+        V, F = _unweld_pinches(V_in, F_in, V, F, report, label)
     _check_collapsed(V, F, label)
     he = _HalfEdges(F, V.shape[0])  # one sort of the half-edges for the topology checks
     _check_manifold(F, V.shape[0], label, he)
@@ -451,6 +454,36 @@ def _clean(V, F, tol: float, report: dict, label: str):
             "duplicates or had zero area); export the surface again"
         )
     return V, F
+
+
+def _unweld_pinches(V_in, F_in, V, F, report: dict, label: str):
+    """Split again the vertices that welding made non-manifold, when the input had none.
+
+    Two sheets that touch at one point (two boundary loops meeting at a vertex, as cutting a
+    lattice open leaves them) are a manifold surface when the point is stored twice, which is
+    what MeshLab's "Repair non Manifold Vertices" writes; welding the two copies makes the vertex
+    non-manifold again, and the mesh would be refused for a defect the file does not have. Such
+    vertices are split back, one copy per fan of faces (``igl.split_nonmanifold``), and no longer
+    counted as welded. A non-manifold vertex of the input itself is left for the check to refuse.
+    """
+    he = _HalfEdges(F, V.shape[0])
+    if not he.edge_manifold():
+        return V, F  # welding joined edges: the manifold check says so
+    ok = _vertex_manifold(he)
+    if ok.all():
+        return V, F
+    he_in = _HalfEdges(F_in, V_in.shape[0])
+    if not (he_in.edge_manifold() and _vertex_manifold(he_in).all()):
+        return V, F
+    SV, SF, _ = igl.split_nonmanifold(V, F)
+    SV = np.ascontiguousarray(SV, dtype=np.float64)
+    SF = np.ascontiguousarray(SF, dtype=np.int64)
+    added = SV.shape[0] - V.shape[0]
+    key = "duplicate_vertices" if report["duplicate_vertices"] >= added else "merged_close_vertices"
+    report[key] -= added
+    log.info("%s: kept %d coincident vertices apart where welding them would pinch sheets together (first "
+             "vertices %s)", label, added, first_indices(~ok))
+    return SV, SF
 
 
 # ====================================================================== topology
@@ -799,7 +832,8 @@ def _unwelded_seam(V: np.ndarray, F: np.ndarray, b: np.ndarray) -> tuple | None:
         shortest = np.full(V.shape[0], np.inf)
         np.minimum.at(shortest, src, lengths)
         np.minimum.at(shortest, dst, lengths)
-        seam = gaps < 0.01 * np.minimum(shortest[u], shortest[v])
+        # coincident pairs left after cleanup are pinches kept apart on purpose (_unweld_pinches)
+        seam = (gaps > 0) & (gaps < 0.01 * np.minimum(shortest[u], shortest[v]))
         if not seam.any():
             return None
         pairs, gap = pairs[seam], float(gaps[seam].max())

@@ -1050,3 +1050,23 @@ def test_fast_path_duplicate_tests_match_a_full_sort():
         assert _has_duplicate_faces(F, 9) == (len(np.unique(np.sort(F, axis=1), axis=0)) < len(F))
     F = np.array([[0, 1, 2], [2, 1, 3]])
     assert not _has_duplicate_faces(F, 3_000_000) and _has_duplicate_faces(np.vstack([F, [[3, 2, 1]]]), 3_000_000)
+
+
+def test_a_pinch_stored_as_two_coincident_vertices_is_kept_apart(caplog):
+    """Two sheets touching at one point, stored as two vertices (MeshLab's repair of a non-manifold
+    vertex writes that): welding the copies would make the vertex non-manifold and the mesh be
+    refused, so intake keeps them apart; a non-manifold vertex of the input is still refused."""
+    from igl_slicer.examples import cylinder
+
+    c = cylinder(n_around=16, n_rings=9, radius=10.0, height=40.0)
+    V, F = np.array(c.V, dtype=np.float64), np.array(c.F)
+    V[4] = V[12] = [0.0, 0.0, 0.0]  # the bottom ring pinched at its centre: one loop through the point twice
+    with caplog.at_level(logging.WARNING, logger="igl_slicer.intake"):
+        mesh = load_mesh((V, F))
+    assert mesh.n_vertices == len(V) and mesh.report["duplicate_vertices"] == 0
+    assert igl.is_vertex_manifold(mesh.F).all() and len(mesh.boundary_loops) == 2
+    assert "unwelded seam" not in caplog.text  # the pinch is not a seam to weld
+    welded = F.copy()
+    welded[welded == 12] = 4  # the same pinch as one vertex in the file: non-manifold, refused
+    with pytest.raises(NonManifoldError, match="non-manifold vertices"):
+        load_mesh((np.delete(V, 12, axis=0), np.where(welded > 12, welded - 1, welded)))
