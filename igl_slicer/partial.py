@@ -52,7 +52,10 @@ Clipping
     ``end_spacing * h`` (1.2 h by default; the sub-gaps there are 0.6 h), so the bead ends where the
     layer above can pass from it to the full layer below within the band. Each run is cut out of
     the finished curve; its ends move from the last kept sample towards the first dropped one, to
-    where ``s`` (interpolated linearly) reaches the threshold. Points closer than
+    where ``s`` (interpolated linearly) reaches the threshold, and from that chord point to the
+    closest surface point (:func:`place_ends`, one projector query per clipping stage; a
+    projection that jumps sheets or folds back keeps the end at the last kept
+    sample), so every printed point lies on the surface as the full layers' do. Points closer than
     ``min_spacing * h`` (0.5 h) to either full layer are dropped too (the placement strays there,
     e.g. on faces larger than h, and the bead would be squashed). Pieces shorter than
     ``min_length * h`` are dropped. A closed curve needed all round stays closed; every other piece
@@ -85,6 +88,7 @@ import numpy as np
 from .config import PartialConfig
 from .mesh import Mesh
 from .model import Curve, Layer, PolylineIndex, closest_on_polylines
+from .surface import SurfaceProjector
 
 log = logging.getLogger(__name__)
 
@@ -92,9 +96,10 @@ log = logging.getLogger(__name__)
 #: level's threshold (finishing moves the points a little, so the test keeps a margin)
 SCREEN_MARGIN = 0.9
 
+
 __all__ = [
-    "GapPlan", "LayerDistances", "PartialPlan", "clip_curve", "clip_runs", "depth_of", "gap_interpolant", "halvings", "interleave", "partial_layers", "resolve_placement",
-    "plan_gaps", "spacing_at", "threshold",
+    "GapPlan", "LayerDistances", "PartialPlan", "clip_curve", "clip_runs", "depth_of", "gap_interpolant", "halvings", "interleave",
+    "partial_layers", "place_ends", "plan_gaps", "resolve_placement", "spacing_at", "threshold",
 ]
 
 
@@ -291,7 +296,8 @@ def plan_gaps(
 
 
 def clip_curve(
-    curve: Curve, spacing: np.ndarray, depth: int, h: float, config: PartialConfig, min_length: float
+    curve: Curve, spacing: np.ndarray, depth: int, h: float, config: PartialConfig, min_length: float,
+    *, projector: SurfaceProjector | None = None,
 ) -> list[Curve]:
     """The pieces of ``curve`` (a level of depth ``depth`` in its gap) where it is needed.
 
@@ -309,6 +315,8 @@ def clip_curve(
     config : PartialConfig
     min_length : float
         Shortest piece kept, mesh units.
+    projector : SurfaceProjector, optional
+        Puts the pieces' new ends on the surface (:func:`clip_runs`).
 
     Returns
     -------
@@ -316,76 +324,142 @@ def clip_curve(
         Open pieces (a curve needed all round stays closed), in order along the curve.
     """
     need = threshold(depth, h, config.h_max, config.h_split)
-    return clip_runs(curve, spacing, need, 2.0 ** (int(depth) - 1) * config.end_spacing * h, min_length)
+    end = _end_value(depth, h, config)
+    return clip_runs(curve, spacing, need, end, min_length, projector=projector)
 
 
-def clip_runs(curve: Curve, value: np.ndarray, need: float, end: float, min_length: float, core=None) -> list[Curve]:
+def clip_runs(
+    curve: Curve, value: np.ndarray, need: float, end: float, min_length: float, core=None,
+    *, projector: SurfaceProjector | None = None,
+) -> list[Curve]:
     """The maximal runs of ``curve`` where ``value >= end`` that hold a point with ``value > need``
     (or, if ``core`` (s,) bool is given, a point where ``core`` is True).
 
     Each run's ends move towards the first dropped neighbour, to where ``value`` (interpolated
     linearly) reaches ``end``; runs shorter than ``min_length`` are dropped; a closed curve kept
-    all round is returned as it is.
+    all round is returned as it is. With a ``projector`` the moved ends are put on the surface
+    (:func:`place_ends`), else they stay on the chord between the two samples.
     """
-    P, N, Fc = curve.points, curve.normals, curve.faces
+    return [c for c in place_ends(_runs(curve, value, need, end, core), min_length, projector) if c is not None]
+
+
+@dataclass(frozen=True)
+class _Run:
+    """One kept run of a curve before its ends are placed (see :func:`clip_runs`)."""
+
+    curve: Curve
+    idx: np.ndarray  #: the kept samples, in order (indices into the curve's distinct points)
+    ends: tuple  #: per side (before idx[0], after idx[-1]): (dropped neighbour, fraction t) or None
+    whole: bool = False  #: a closed curve kept all round: returned as it is
+
+
+def _runs(curve: Curve, value: np.ndarray, need: float, end: float, core=None) -> list[_Run]:
+    """The runs of :func:`clip_runs`, their ends not yet placed."""
     s = np.asarray(value, dtype=np.float64)
-    if curve.closed:  # work on the distinct points; the closing repeat is re-added for a full loop
-        P, N, s = P[:-1], N[:-1], s[:-1]
-        Fc = Fc[:-1] if Fc is not None else None
+    m = len(curve.points) - 1 if curve.closed else len(curve.points)
+    s = s[:m]  # a closed curve: the distinct points (the closing repeat is re-added for a full loop)
     cand = np.isfinite(s) & (s >= end)
     if core is None:
         core = np.isfinite(s) & (s > need)
     else:
-        core = np.asarray(core, dtype=bool)[: len(s)] & cand
+        core = np.asarray(core, dtype=bool)[:m] & cand
     if not core.any():
         return []
-    m = len(P)
     if curve.closed and cand.all():
-        return [curve] if curve.length >= min_length else []
+        return [_Run(curve, np.arange(m), (None, None), whole=True)]
     # runs of candidates; on a closed curve start at a dropped point so no run wraps past the end
     shift = int(np.flatnonzero(~cand)[0]) if curve.closed else 0
     roll = (np.arange(m) + shift) % m
-    c = cand[roll]
-    edges = np.diff(np.r_[0, c.astype(np.int8), 0])
+    edges = np.diff(np.r_[0, cand[roll].astype(np.int8), 0])
     starts, stops = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)  # [start, stop)
     out = []
     for a, b in zip(starts, stops):
         run = roll[a:b]
         if not core[run].any():
             continue
-        idx = list(run)
-        pts = [P[i] for i in idx]
-        nrm = [N[i] for i in idx]
-        fcs = [Fc[i] for i in idx] if Fc is not None else None
+        ends = []
         # ends: move towards the first dropped neighbour, to where s crosses its threshold
-        for side in (0, 1):
-            inner = idx[0] if side == 0 else idx[-1]
-            pos = (a - 1) if side == 0 else b
+        for inner, pos in ((run[0], a - 1), (run[-1], b)):
             if not curve.closed and (pos < 0 or pos >= m):
+                ends.append(None)
                 continue
-            outer = roll[pos % m]
-            t = _crossing(s[inner], s[outer], end)
-            q = P[inner] + t * (P[outer] - P[inner])
-            nq = N[inner] + t * (N[outer] - N[inner])
-            nq = nq / max(float(np.linalg.norm(nq)), 1e-300)
-            if side == 0:
-                pts.insert(0, q)
-                nrm.insert(0, nq)
-                if fcs is not None:
-                    fcs.insert(0, Fc[inner])
-            else:
-                pts.append(q)
-                nrm.append(nq)
-                if fcs is not None:
-                    fcs.append(Fc[inner])
-        Q = np.asarray(pts)
-        keep = np.r_[True, np.any(np.diff(Q, axis=0) != 0, axis=1)]  # a crossing at t = 0 repeats a point
-        Q = Q[keep]
-        if len(Q) < 2:
+            outer = int(roll[pos % m])
+            ends.append((outer, _crossing(s[inner], s[outer], end)))
+        out.append(_Run(curve, run, tuple(ends)))
+    return out
+
+
+def place_ends(runs: Sequence[_Run], min_length: float, projector: SurfaceProjector | None = None) -> list[Curve | None]:
+    """The pieces of ``runs`` with their ends placed; None for a piece shorter than ``min_length``.
+
+    An end lies at the fraction ``t`` of the way from its run's last kept sample to the first
+    dropped one. With a ``projector`` the chord point is taken to the closest surface point, all
+    ends of all runs in one query, with that face and the interpolated surface normal. A
+    projection is rejected, as :func:`igl_slicer.curves.finish_polylines` rejects them, when it
+    lands on a face that shares no vertex with the two samples' faces (a jump to another sheet) or
+    reverses the step from the kept sample. A rejected end stays at the kept sample (on the surface). Without a
+    projector the end stays on the chord (curves that are not on a mesh).
+    """
+    # gather every end: (run, side, inner sample, outer sample, t)
+    spec = [(r, side, int(run.idx[0] if side == 0 else run.idx[-1]), *e)
+            for r, run in enumerate(runs) if not run.whole
+            for side, e in enumerate(run.ends) if e is not None]
+    placed: dict[tuple[int, int], tuple] = {}  # (run, side) -> (point, normal, face or None)
+    if spec:
+        r_of = np.array([x[0] for x in spec])
+        inner = np.array([x[2] for x in spec])
+        outer = np.array([x[3] for x in spec])
+        t = np.array([x[4] for x in spec])
+        P_in = np.array([runs[r].curve.points[i] for r, i in zip(r_of, inner)])
+        P_out = np.array([runs[r].curve.points[i] for r, i in zip(r_of, outer)])
+        N_in = np.array([runs[r].curve.normals[i] for r, i in zip(r_of, inner)])
+        N_out = np.array([runs[r].curve.normals[i] for r, i in zip(r_of, outer)])
+        has_f = np.array([runs[r].curve.faces is not None for r in r_of])
+        F_in = np.array([runs[r].curve.faces[i] if h else -1 for r, i, h in zip(r_of, inner, has_f)], dtype=np.int64)
+        F_out = np.array([runs[r].curve.faces[i] if h else -1 for r, i, h in zip(r_of, outer, has_f)], dtype=np.int64)
+        Q = P_in + t[:, None] * (P_out - P_in)
+        NQ = N_in + t[:, None] * (N_out - N_in)
+        NQ = NQ / np.maximum(np.linalg.norm(NQ, axis=1), 1e-300)[:, None]
+        FQ = F_in.copy()
+        go = np.flatnonzero((t > 0.0) & has_f) if projector is not None else np.zeros(0, np.int64)
+        if go.size:
+            X, fx, bary = projector.project(Q[go])
+            F = projector.mesh.F
+            # sheet jump: the face must share a vertex with a face of one of the two samples
+            near = np.concatenate([F[F_in[go]], F[F_out[go]]], axis=1)
+            ok = (F[fx][:, :, None] == near[:, None, :]).any(axis=(1, 2))
+            # fold: the step from the kept sample must keep the chord's direction
+            ok &= np.einsum("ij,ij->i", X - P_in[go], Q[go] - P_in[go]) > 0.0
+            nx = projector.normals(fx, bary)
+            bad = go[~ok]
+            good = go[ok]
+            Q[good], NQ[good], FQ[good] = X[ok], nx[ok], fx[ok]
+            Q[bad], FQ[bad] = P_in[bad], F_in[bad]
+            NQ[bad] = N_in[bad] / np.maximum(np.linalg.norm(N_in[bad], axis=1), 1e-300)[:, None]
+            if bad.size:
+                log.debug("partial ends: %d of %d projections rejected, kept at their last sample", bad.size, go.size)
+        for j, (r, side, *_rest) in enumerate(spec):
+            placed[(r, side)] = (Q[j], NQ[j], FQ[j] if has_f[j] else None)
+    out: list[Curve | None] = []
+    for r, run in enumerate(runs):
+        c = run.curve
+        if run.whole:
+            out.append(c if c.length >= min_length else None)
             continue
-        piece = Curve(Q, np.asarray(nrm)[keep], False, None if fcs is None else np.asarray(fcs)[keep], curve.component)
-        if piece.length >= min_length:
-            out.append(piece)
+        P, N, Fc = c.points[run.idx], c.normals[run.idx], (c.faces[run.idx] if c.faces is not None else None)
+        first, last = placed.get((r, 0)), placed.get((r, 1))
+        if first is not None:
+            P, N = np.vstack([first[0], P]), np.vstack([first[1], N])
+            Fc = np.concatenate([[first[2]], Fc]) if Fc is not None else None
+        if last is not None:
+            P, N = np.vstack([P, last[0]]), np.vstack([N, last[1]])
+            Fc = np.concatenate([Fc, [last[2]]]) if Fc is not None else None
+        keep = np.concatenate([[True], np.any(P[1:] != P[:-1], axis=1)])  # an end at t = 0 repeats a point
+        if keep.sum() < 2:
+            out.append(None)
+            continue
+        piece = Curve(P[keep], N[keep], False, None if Fc is None else np.asarray(Fc, dtype=np.int64)[keep], c.component)
+        out.append(piece if piece.length >= min_length else None)
     return out
 
 
@@ -394,6 +468,11 @@ def _crossing(s_in: float, s_out: float, end: float) -> float:
     if not (np.isfinite(s_in) and np.isfinite(s_out)) or s_in <= s_out or s_in < end:
         return 0.0 if np.isfinite(s_out) else 0.5
     return float(np.clip((s_in - end) / (s_in - s_out), 0.0, 1.0))
+
+
+def _end_value(depth: int, h: float, config: PartialConfig) -> float:
+    """The gap down to which a piece of depth d runs on: ``2^(d-1) end_spacing h``."""
+    return 2.0 ** (int(depth) - 1) * config.end_spacing * h
 
 
 def resolve_placement(mesh: Mesh, h: float, config: PartialConfig) -> str:
@@ -453,6 +532,7 @@ def partial_layers(
     h: float,
     config: PartialConfig,
     extract: Callable[[Sequence[tuple]], Sequence[Sequence[Sequence[Curve]]]],
+    projector: SurfaceProjector | None = None,
 ) -> PartialPlan:
     """The partial layers of every gap that needs them (see the module docstring).
 
@@ -477,6 +557,9 @@ def partial_layers(
         :data:`SCREEN_MARGIN` ``* threshold(d)`` (a level of depth d is kept only where the gap
         exceeds ``threshold(d)``, so about half the finishing work is saved); hole filling asks
         for the field level of each hole, screened for polylines within 2 h of it.
+    projector : SurfaceProjector, optional
+        The slicer's closest-point projector for ``mesh`` (built here if None): the pieces' new
+        ends go to the surface with it (:func:`place_ends`, one query per clipping stage).
 
     Returns
     -------
@@ -487,6 +570,9 @@ def partial_layers(
     if not config.enabled:
         return PartialPlan((), {})
     dist = LayerDistances(mesh)  # every full layer's tree is built once for the whole stage
+    f = np.asarray(f, dtype=np.float64)
+    if projector is None:
+        projector = SurfaceProjector(mesh)
     plans = plan_gaps(mesh, f, full_layers, h, config, dist)
     if not plans:
         return PartialPlan((), {})
@@ -514,15 +600,24 @@ def partial_layers(
     for (i, at), level_curves in zip(where, extract(requests)):
         for j, cs in zip(at, level_curves):
             per_gap[i][j] = cs
-    stacks: dict[int, list[tuple[float, float, tuple[Curve, ...]]]] = {}  # gap -> (tau, phi, pieces)
-    for g, level_curves in zip(plans, per_gap):
+    # every level's runs first, then all their ends placed on the surface in one query
+    runs: list[_Run] = []
+    owner: list[tuple[int, int]] = []  # (plan, level) of each run
+    for i, (g, level_curves) in enumerate(zip(plans, per_gap)):
         lower, upper = full_layers[g.gap], full_layers[g.gap + 1]
-        stacks[g.gap] = []
-        for phi, tau, cs in zip(g.fractions, g.levels, level_curves):
-            pieces = _clip_all(cs, lower, upper, depth_of(phi), h, config, min_length, dist)
-            if pieces:
-                stacks[g.gap].append((tau, float(phi), pieces))
-    n_fill = _fill_holes(mesh, f, full_layers, plans, stacks, h, config, extract, min_length, dist)
+        for j, (phi, cs) in enumerate(zip(g.fractions, level_curves)):
+            got = _level_runs(cs, lower, upper, depth_of(phi), h, config, dist)
+            runs += got
+            owner += [(i, j)] * len(got)
+    kept: dict[tuple[int, int], list[Curve]] = {}
+    for key, piece in zip(owner, place_ends(runs, min_length, projector)):
+        if piece is not None:
+            kept.setdefault(key, []).append(piece)
+    stacks: dict[int, list[tuple[float, float, tuple[Curve, ...]]]] = {}  # gap -> (tau, phi, pieces)
+    for i, g in enumerate(plans):
+        stacks[g.gap] = [(tau, float(phi), tuple(kept[i, j]))
+                         for j, (phi, tau) in enumerate(zip(g.fractions, g.levels)) if (i, j) in kept]
+    n_fill = _fill_holes(mesh, f, full_layers, plans, stacks, h, config, extract, min_length, dist, projector)
     out = {k: tuple(Layer(-1, tau, pieces, partial=True) for tau, _, pieces in sorted(st, key=lambda x: x[0]))
            for k, st in sorted(stacks.items()) if st}
     plan = PartialPlan(plans, out, n_fill)
@@ -530,7 +625,8 @@ def partial_layers(
     return plan
 
 
-def _fill_holes(mesh, f, full_layers, plans, stacks, h, config, extract, min_length, dist: LayerDistances) -> int:
+def _fill_holes(mesh, f, full_layers, plans, stacks, h, config, extract, min_length, dist: LayerDistances,
+                projector: SurfaceProjector) -> int:
     """Hole filling: curves through the vertices still farther than ``cover_max * h`` from every curve of their gap.
 
     Per pass and candidate gap, the worst such vertex v gets the field's iso-curve through it,
@@ -581,20 +677,31 @@ def _fill_holes(mesh, f, full_layers, plans, stacks, h, config, extract, min_len
         # the field's level through v: v is often a local extremum of the interpolant (the point
         # farthest from both layers), whose level set there shrinks to v itself
         found = extract([(f, [float(f[v])], _near(mesh.V[v], 2.0 * h)) for _, v in todo])
-        for (g, v), got in zip(todo, found):
-            lower, upper = full_layers[g.gap], full_layers[g.gap + 1]
-            dtau = upper.level - lower.level
-            phi = float(np.clip((float(f[v]) - lower.level) / dtau, 1e-6, 1.0 - 1e-6))
+        runs: list[_Run] = []
+        owner: list[int] = []
+        for n, ((g, v), got) in enumerate(zip(todo, found)):
             cs = got[0]
-            pieces: list[Curve] = []
-            if cs:
-                near = [float(np.min(np.linalg.norm(c.points - mesh.V[v], axis=1))) for c in cs]
-                c = cs[int(np.argmin(near))]
-                d = known[g.gap][1].distance(c.points)  # every curve of the gap (its stack is as queried above)
-                core = np.zeros(len(c.points), dtype=bool)
-                core[int(np.argmin(np.linalg.norm(c.points - mesh.V[v], axis=1)))] = True
-                pieces = clip_runs(c, d, np.inf, 0.5 * h, min(min_length, 0.25 * h), core=core)
+            if not cs:
+                continue
+            lower, upper = full_layers[g.gap], full_layers[g.gap + 1]
+            near = [float(np.min(np.linalg.norm(c.points - mesh.V[v], axis=1))) for c in cs]
+            c = cs[int(np.argmin(near))]
+            d = known[g.gap][1].distance(c.points)  # every curve of the gap (its stack is as queried above)
+            core = np.zeros(len(c.points), dtype=bool)
+            core[int(np.argmin(np.linalg.norm(c.points - mesh.V[v], axis=1)))] = True
+            got_runs = _runs(c, d, np.inf, 0.5 * h, core=core)
+            runs += got_runs
+            owner += [n] * len(got_runs)
+        pieces_of: dict[int, list[Curve]] = {}
+        for n, piece in zip(owner, place_ends(runs, min(min_length, 0.25 * h), projector)):
+            if piece is not None:
+                pieces_of.setdefault(n, []).append(piece)
+        for n, (g, v) in enumerate(todo):
+            pieces = pieces_of.get(n)
             if pieces:
+                lower, upper = full_layers[g.gap], full_layers[g.gap + 1]
+                dtau = upper.level - lower.level
+                phi = float(np.clip((float(f[v]) - lower.level) / dtau, 1e-6, 1.0 - 1e-6))
                 stacks[g.gap].append((lower.level + phi * dtau, phi, tuple(pieces)))
                 fresh += 1
         added += fresh
@@ -645,10 +752,11 @@ def _near(x: np.ndarray, r: float):
     return lambda polylines: [bool(np.min(np.linalg.norm(P - x, axis=1)) <= r) for P in polylines]
 
 
-def _clip_all(cs, lower, upper, depth, h, config, min_length, dist: LayerDistances) -> tuple[Curve, ...]:
-    """Clip the curves ``cs`` of one level between the curve sets ``lower`` and ``upper``."""
+def _level_runs(cs, lower, upper, depth, h, config, dist: LayerDistances) -> list[_Run]:
+    """The runs of the curves ``cs`` of one level of depth ``depth`` between the curve sets
+    ``lower`` and ``upper`` (:func:`clip_curve`'s rule, ends not yet placed)."""
     if not cs:
-        return ()
+        return []
     sizes = [len(c.points) for c in cs]
     X = np.concatenate([c.points for c in cs])
     d_lo = dist.at(lower, X)
@@ -656,11 +764,11 @@ def _clip_all(cs, lower, upper, depth, h, config, min_length, dist: LayerDistanc
     # a point closer than min_spacing * h to either full layer would be a squashed bead (the
     # placement is off there, e.g. on faces much larger than h): it is dropped like a narrow gap
     s = np.where(np.minimum(d_lo, d_up) >= config.min_spacing * h, d_lo + d_up, 0.0)
-    S = np.split(s, np.cumsum(sizes)[:-1])
-    pieces: list[Curve] = []
-    for c, sp in zip(cs, S):
-        pieces += clip_curve(c, sp, depth, h, config, min_length)
-    return tuple(pieces)
+    need, end = threshold(depth, h, config.h_max, config.h_split), _end_value(depth, h, config)
+    runs: list[_Run] = []
+    for c, sp in zip(cs, np.split(s, np.cumsum(sizes)[:-1])):
+        runs += _runs(c, sp, need, end)
+    return runs
 
 
 def interleave(full_layers: Sequence[Layer], partial: dict) -> tuple[Layer, ...]:

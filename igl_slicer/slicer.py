@@ -400,7 +400,7 @@ class Slicer:
                     i += len(ps)
             return out
 
-        gaps = partial_layers(mesh, fld.values, layers, h, config.partial, extract)
+        gaps = partial_layers(mesh, fld.values, layers, h, config.partial, extract, self.projector)
         layers = list(interleave(layers, gaps.layers))
         timings["partial_layers"] = time.perf_counter() - t
         timings["total"] = sum(timings.values())

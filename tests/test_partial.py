@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from fractions import Fraction
 
+import igl
 import numpy as np
 import pytest
 
@@ -20,6 +21,7 @@ from igl_slicer.partial import (
 )
 from igl_slicer.slicer import Slicer
 from igl_slicer.slices import read_slices
+from igl_slicer.surface import SurfaceProjector
 
 H = 15.0
 
@@ -228,3 +230,24 @@ def test_interpolant_levels_cross_only_faces_where_the_field_meets_the_gap(ladde
         meets = (fF.min(axis=1) <= upper.level) & (fF.max(axis=1) >= lower.level)
         for phi in (1e-9, 0.125, 0.5, 0.875, 1 - 1e-9):
             assert meets[extract_segments(mesh, u, phi).faces].all()
+
+
+def test_clipped_pieces_end_on_the_surface_of_a_coarse_curved_part():
+    """F4: a piece's new ends are projected (the chord between two samples cuts through a curved,
+    coarse strut), with the face that holds them and the surface normal there."""
+    s = examples.truss_segment(genus=2, target_vertices=2000)  # mean edge 1.4 h at h = 15
+    mesh = Mesh(s.V, s.F, units="mm")
+    r = Slicer(mesh).slice(layer_height_mm=H)
+    curves = [c for layer in r.layers if layer.partial for c in layer.curves]
+    assert len(curves) > 10 and any(not c.closed for c in curves)
+    P = np.concatenate([c.points for c in curves])
+    faces = np.concatenate([c.faces for c in curves])
+    N = np.concatenate([c.normals for c in curves])
+    tol = 1e-9 * mesh.bbox_diagonal
+    assert np.sqrt(igl.point_mesh_squared_distance(P, mesh.V, mesh.F)[0]).max() <= tol
+    proj = SurfaceProjector(mesh)
+    bary = proj.barycentric(P, faces)  # clipped to the face: reproduces P only if the face holds it
+    held = np.einsum("ij,ijk->ik", bary, mesh.V[mesh.F[faces]])
+    assert np.linalg.norm(held - P, axis=1).max() <= tol
+    np.testing.assert_allclose(N, proj.normals(faces, bary), atol=1e-9)
+
