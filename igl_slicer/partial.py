@@ -31,8 +31,8 @@ Placement (dyadic, so that finer levels nest in coarser ones)
     crotches, where the gap widens fast). The curve at fraction ``phi`` is an iso-curve of
     ``placement``:
 
-    * ``"auto"`` (default): ``"distance"`` where the mesh resolves h (mean edge <= h), else
-      ``"field"`` (:func:`resolve_placement`);
+    * ``"auto"`` (default): ``"distance"`` where the mesh resolves h (mean edge <= h and at most
+      1% of the area on faces longer than 2 h), else ``"field"`` (:func:`resolve_placement`);
     * ``"distance"``: the gap interpolant ``u = d_lo / (d_lo + d_up)``
       (:func:`gap_interpolant`), so the curve lies at the fraction ``phi`` of the local distance
       from the lower full layer to the upper one: equal physical sub-gaps even where the field is
@@ -54,8 +54,10 @@ Clipping
     the finished curve; its ends move from the last kept sample towards the first dropped one, to
     where ``s`` (interpolated linearly) reaches the threshold, and from that chord point to the
     closest surface point (:func:`place_ends`, one projector query per clipping stage; a
-    projection that jumps sheets or folds back keeps the end at the last kept
-    sample), so every printed point lies on the surface as the full layers' do. Points closer than
+    projection that jumps sheets, folds back or leaves the band keeps the end at the last kept
+    sample), so every printed point lies on the surface as the full layers' do. Points whose field
+    value lies outside the band ``[tau_k, tau_{k+1}]`` are dropped whatever the placement (a curve
+    of gap k never crosses a full layer). Points closer than
     ``min_spacing * h`` (0.5 h) to either full layer are dropped too (the placement strays there,
     e.g. on faces larger than h, and the bead would be squashed). Pieces shorter than
     ``min_length * h`` are dropped. A closed curve needed all round stays closed; every other piece
@@ -96,9 +98,17 @@ log = logging.getLogger(__name__)
 #: level's threshold (finishing moves the points a little, so the test keeps a margin)
 SCREEN_MARGIN = 0.9
 
+#: a partial point whose field value lies outside its gap's band ``[tau_k, tau_{k+1}]`` by more than
+#: this fraction of the band's width is dropped like a point of a narrow gap
+BAND_TOL = 1e-6
+
+#: ``placement = "auto"`` reads ``"field"`` when more than COARSE_SHARE of the surface area lies on
+#: faces whose longest edge exceeds COARSE_FACE * h (:func:`resolve_placement`)
+COARSE_FACE = 2.0
+COARSE_SHARE = 0.01
 
 __all__ = [
-    "GapPlan", "LayerDistances", "PartialPlan", "clip_curve", "clip_runs", "depth_of", "gap_interpolant", "halvings", "interleave",
+    "GapPlan", "LayerDistances", "PartialPlan", "clip_curve", "clip_runs", "depth_of", "field_at", "gap_interpolant", "halvings", "interleave",
     "partial_layers", "place_ends", "plan_gaps", "resolve_placement", "spacing_at", "threshold",
 ]
 
@@ -351,10 +361,11 @@ class _Run:
     idx: np.ndarray  #: the kept samples, in order (indices into the curve's distinct points)
     ends: tuple  #: per side (before idx[0], after idx[-1]): (dropped neighbour, fraction t) or None
     whole: bool = False  #: a closed curve kept all round: returned as it is
+    band: tuple[float, float] | None = None  #: (tau_lo, tau_hi): a placed end must keep its field value there
 
 
-def _runs(curve: Curve, value: np.ndarray, need: float, end: float, core=None) -> list[_Run]:
-    """The runs of :func:`clip_runs`, their ends not yet placed."""
+def _runs(curve: Curve, value: np.ndarray, need: float, end: float, core=None, band=None) -> list[_Run]:
+    """The runs of :func:`clip_runs`, their ends not yet placed (``band``: see :class:`_Run`)."""
     s = np.asarray(value, dtype=np.float64)
     m = len(curve.points) - 1 if curve.closed else len(curve.points)
     s = s[:m]  # a closed curve: the distinct points (the closing repeat is re-added for a full loop)
@@ -366,7 +377,7 @@ def _runs(curve: Curve, value: np.ndarray, need: float, end: float, core=None) -
     if not core.any():
         return []
     if curve.closed and cand.all():
-        return [_Run(curve, np.arange(m), (None, None), whole=True)]
+        return [_Run(curve, np.arange(m), (None, None), whole=True, band=band)]
     # runs of candidates; on a closed curve start at a dropped point so no run wraps past the end
     shift = int(np.flatnonzero(~cand)[0]) if curve.closed else 0
     roll = (np.arange(m) + shift) % m
@@ -385,11 +396,12 @@ def _runs(curve: Curve, value: np.ndarray, need: float, end: float, core=None) -
                 continue
             outer = int(roll[pos % m])
             ends.append((outer, _crossing(s[inner], s[outer], end)))
-        out.append(_Run(curve, run, tuple(ends)))
+        out.append(_Run(curve, run, tuple(ends), band=band))
     return out
 
 
-def place_ends(runs: Sequence[_Run], min_length: float, projector: SurfaceProjector | None = None) -> list[Curve | None]:
+def place_ends(runs: Sequence[_Run], min_length: float, projector: SurfaceProjector | None = None,
+               field: np.ndarray | None = None) -> list[Curve | None]:
     """The pieces of ``runs`` with their ends placed; None for a piece shorter than ``min_length``.
 
     An end lies at the fraction ``t`` of the way from its run's last kept sample to the first
@@ -397,7 +409,8 @@ def place_ends(runs: Sequence[_Run], min_length: float, projector: SurfaceProjec
     ends of all runs in one query, with that face and the interpolated surface normal. A
     projection is rejected, as :func:`igl_slicer.curves.finish_polylines` rejects them, when it
     lands on a face that shares no vertex with the two samples' faces (a jump to another sheet) or
-    reverses the step from the kept sample. A rejected end stays at the kept sample (on the surface). Without a
+    reverses the step from the kept sample; with ``field`` (per-vertex) also when its field value
+    leaves the run's band. A rejected end stays at the kept sample (on the surface). Without a
     projector the end stays on the chord (curves that are not on a mesh).
     """
     # gather every end: (run, side, inner sample, outer sample, t)
@@ -430,6 +443,10 @@ def place_ends(runs: Sequence[_Run], min_length: float, projector: SurfaceProjec
             ok = (F[fx][:, :, None] == near[:, None, :]).any(axis=(1, 2))
             # fold: the step from the kept sample must keep the chord's direction
             ok &= np.einsum("ij,ij->i", X - P_in[go], Q[go] - P_in[go]) > 0.0
+            if field is not None:
+                fv = np.einsum("ij,ij->i", bary, np.asarray(field)[F[fx]])
+                band = np.array([runs[r].band if runs[r].band is not None else (-np.inf, np.inf) for r in r_of[go]])
+                ok &= _in_band(fv, band[:, 0], band[:, 1])
             nx = projector.normals(fx, bary)
             bad = go[~ok]
             good = go[ok]
@@ -475,15 +492,46 @@ def _end_value(depth: int, h: float, config: PartialConfig) -> float:
     return 2.0 ** (int(depth) - 1) * config.end_spacing * h
 
 
+def _in_band(values: np.ndarray, lo, hi) -> np.ndarray:
+    """``values`` within ``[lo, hi]``, give or take :data:`BAND_TOL` of the band's width."""
+    tol = BAND_TOL * np.abs(np.asarray(hi, dtype=np.float64) - lo)
+    return (values >= lo - tol) & (values <= hi + tol)
+
+
+def field_at(projector: SurfaceProjector, f: np.ndarray, X: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """(k,) the per-vertex field ``f`` at surface points ``X`` (k, 3) of ``faces`` (k,), interpolated
+    with their barycentric coordinates."""
+    faces = np.asarray(faces, dtype=np.int64)
+    bary = projector.barycentric(X, faces)
+    return np.einsum("ij,ij->i", bary, np.asarray(f, dtype=np.float64)[projector.mesh.F[faces]])
+
+
 def resolve_placement(mesh: Mesh, h: float, config: PartialConfig) -> str:
-    """``config.placement``, with ``"auto"`` read as ``"distance"`` if the mesh resolves the layer
-    height (mean edge length <= h) and ``"field"`` otherwise: the interpolant is linear over faces,
-    and on faces larger than h its iso-curves stray from the fraction they stand for, while the
-    field's iso-curves stay consistent with the full layers (measured on the vases of
-    ``../shared/data``, edges 2.5 h: h_eff band 0.96-0.99 with distance, 1.0 with field)."""
+    """``config.placement``, with ``"auto"`` read as ``"distance"`` where the mesh resolves the
+    layer height and ``"field"`` elsewhere.
+
+    The interpolant is linear over faces: on faces larger than h its iso-curves stray from the
+    fraction they stand for (and from the band between the two full layers), while the field's
+    iso-curves stay consistent with the full layers (measured on the vases of ``../shared/data``,
+    edges 2.5 h: h_eff band 0.96-0.99 with distance, 1.0 with field). The mesh resolves h if its
+    typical face does (mean edge length <= h) and no more than :data:`COARSE_SHARE` of its area
+    lies on faces whose longest edge exceeds :data:`COARSE_FACE` ``* h`` (a wall of huge slivers on
+    an otherwise fine mesh passes the mean test alone). Faces up to 1.5 h cover half the area of
+    parts that slice well with ``"distance"`` (tilted tubes, noisy scans); faces over 2 h cover
+    none of the area of the reference parts and trusses where the mean test picks it.
+    """
     if config.placement != "auto":
         return config.placement
-    return "distance" if mesh.mean_edge_length <= h else "field"
+    if mesh.mean_edge_length > h:
+        return "field"
+    longest = mesh.edge_lengths[mesh.face_edges].max(axis=1)
+    area = mesh.face_areas
+    total = float(area.sum())
+    coarse = float(area[longest > COARSE_FACE * h].sum())
+    if total > 0 and coarse > COARSE_SHARE * total:
+        log.info("partial placement: %.1f%% of the area lies on faces longer than %g h: field", 100 * coarse / total, COARSE_FACE)
+        return "field"
+    return "distance"
 
 
 def gap_interpolant(
@@ -559,7 +607,13 @@ def partial_layers(
         for the field level of each hole, screened for polylines within 2 h of it.
     projector : SurfaceProjector, optional
         The slicer's closest-point projector for ``mesh`` (built here if None): the pieces' new
-        ends go to the surface with it (:func:`place_ends`, one query per clipping stage).
+        ends go to the surface with it (:func:`place_ends`, one query per clipping stage), and
+        the field is read at the curves' points with its barycentric coordinates.
+
+    Every point of a partial layer of gap k has its field value in ``[tau_k, tau_{k+1}]``
+    (:data:`BAND_TOL`): points outside the band are dropped like those of a narrow gap, whatever
+    the placement (on faces larger than h the interpolant's iso-curves can leave the band and
+    cross full layers).
 
     Returns
     -------
@@ -581,8 +635,7 @@ def partial_layers(
     # raw polylines without a point where the gap needs their level (a level of depth d is needed
     # where the gap exceeds threshold(d)) are not finished; one request per gap and depth
     requests, where = [], []
-    if placement == "distance":
-        face_lo, face_hi = _face_ranges(mesh, f)
+    face_lo, face_hi = ranges = _face_ranges(mesh, f)
     for i, g in enumerate(plans):
         lower, upper = full_layers[g.gap], full_layers[g.gap + 1]
         if placement == "field":
@@ -606,18 +659,18 @@ def partial_layers(
     for i, (g, level_curves) in enumerate(zip(plans, per_gap)):
         lower, upper = full_layers[g.gap], full_layers[g.gap + 1]
         for j, (phi, cs) in enumerate(zip(g.fractions, level_curves)):
-            got = _level_runs(cs, lower, upper, depth_of(phi), h, config, dist)
+            got = _level_runs(cs, lower, upper, depth_of(phi), h, config, dist, projector, f, ranges)
             runs += got
             owner += [(i, j)] * len(got)
     kept: dict[tuple[int, int], list[Curve]] = {}
-    for key, piece in zip(owner, place_ends(runs, min_length, projector)):
+    for key, piece in zip(owner, place_ends(runs, min_length, projector, f)):
         if piece is not None:
             kept.setdefault(key, []).append(piece)
     stacks: dict[int, list[tuple[float, float, tuple[Curve, ...]]]] = {}  # gap -> (tau, phi, pieces)
     for i, g in enumerate(plans):
         stacks[g.gap] = [(tau, float(phi), tuple(kept[i, j]))
                          for j, (phi, tau) in enumerate(zip(g.fractions, g.levels)) if (i, j) in kept]
-    n_fill = _fill_holes(mesh, f, full_layers, plans, stacks, h, config, extract, min_length, dist, projector)
+    n_fill = _fill_holes(mesh, f, full_layers, plans, stacks, h, config, extract, min_length, dist, projector, ranges)
     out = {k: tuple(Layer(-1, tau, pieces, partial=True) for tau, _, pieces in sorted(st, key=lambda x: x[0]))
            for k, st in sorted(stacks.items()) if st}
     plan = PartialPlan(plans, out, n_fill)
@@ -626,7 +679,7 @@ def partial_layers(
 
 
 def _fill_holes(mesh, f, full_layers, plans, stacks, h, config, extract, min_length, dist: LayerDistances,
-                projector: SurfaceProjector) -> int:
+                projector: SurfaceProjector, ranges) -> int:
     """Hole filling: curves through the vertices still farther than ``cover_max * h`` from every curve of their gap.
 
     Per pass and candidate gap, the worst such vertex v gets the field's iso-curve through it,
@@ -687,13 +740,14 @@ def _fill_holes(mesh, f, full_layers, plans, stacks, h, config, extract, min_len
             near = [float(np.min(np.linalg.norm(c.points - mesh.V[v], axis=1))) for c in cs]
             c = cs[int(np.argmin(near))]
             d = known[g.gap][1].distance(c.points)  # every curve of the gap (its stack is as queried above)
+            d = np.where(_band_mask([c], lower, upper, projector, f, ranges), d, 0.0)
             core = np.zeros(len(c.points), dtype=bool)
             core[int(np.argmin(np.linalg.norm(c.points - mesh.V[v], axis=1)))] = True
-            got_runs = _runs(c, d, np.inf, 0.5 * h, core=core)
+            got_runs = _runs(c, d, np.inf, 0.5 * h, core=core, band=(lower.level, upper.level))
             runs += got_runs
             owner += [n] * len(got_runs)
         pieces_of: dict[int, list[Curve]] = {}
-        for n, piece in zip(owner, place_ends(runs, min(min_length, 0.25 * h), projector)):
+        for n, piece in zip(owner, place_ends(runs, min(min_length, 0.25 * h), projector, f)):
             if piece is not None:
                 pieces_of.setdefault(n, []).append(piece)
         for n, (g, v) in enumerate(todo):
@@ -752,7 +806,7 @@ def _near(x: np.ndarray, r: float):
     return lambda polylines: [bool(np.min(np.linalg.norm(P - x, axis=1)) <= r) for P in polylines]
 
 
-def _level_runs(cs, lower, upper, depth, h, config, dist: LayerDistances) -> list[_Run]:
+def _level_runs(cs, lower, upper, depth, h, config, dist: LayerDistances, projector: SurfaceProjector, f, ranges) -> list[_Run]:
     """The runs of the curves ``cs`` of one level of depth ``depth`` between the curve sets
     ``lower`` and ``upper`` (:func:`clip_curve`'s rule, ends not yet placed)."""
     if not cs:
@@ -762,13 +816,41 @@ def _level_runs(cs, lower, upper, depth, h, config, dist: LayerDistances) -> lis
     d_lo = dist.at(lower, X)
     d_up = dist.at(upper, X)
     # a point closer than min_spacing * h to either full layer would be a squashed bead (the
-    # placement is off there, e.g. on faces much larger than h): it is dropped like a narrow gap
+    # placement is off there, e.g. on faces much larger than h): it is dropped like a narrow gap,
+    # and so is a point outside the band between the two full layers (it would cross one)
     s = np.where(np.minimum(d_lo, d_up) >= config.min_spacing * h, d_lo + d_up, 0.0)
-    need, end = threshold(depth, h, config.h_max, config.h_split), _end_value(depth, h, config)
+    s = np.where(_band_mask(cs, lower, upper, projector, f, ranges), s, 0.0)
+    need, end, band = threshold(depth, h, config.h_max, config.h_split), _end_value(depth, h, config), (lower.level, upper.level)
     runs: list[_Run] = []
     for c, sp in zip(cs, np.split(s, np.cumsum(sizes)[:-1])):
-        runs += _runs(c, sp, need, end)
+        runs += _runs(c, sp, need, end, band=band)
     return runs
+
+
+def _band_mask(cs: Sequence[Curve], lower: Layer, upper: Layer, projector: SurfaceProjector, f: np.ndarray,
+               ranges: tuple[np.ndarray, np.ndarray]) -> np.ndarray:
+    """(total points,) True at the points of the curves ``cs`` (concatenated) whose field value
+    lies in ``[lower.level, upper.level]`` (:data:`BAND_TOL`); True on curves without faces.
+
+    ``ranges``: each face's smallest and largest field value (:func:`_face_ranges`); only the
+    points on faces that straddle an end of the band are interpolated.
+    """
+    lo, hi = lower.level, upper.level
+    ok = np.ones(sum(len(c.points) for c in cs), dtype=bool)
+    on = [c.faces is not None for c in cs]
+    if any(on):
+        mask = np.repeat(on, [len(c.points) for c in cs])
+        faces = np.concatenate([c.faces for c, o in zip(cs, on) if o])
+        flo, fhi = ranges[0][faces], ranges[1][faces]
+        inside = _in_band(flo, lo, hi) & _in_band(fhi, lo, hi)  # the whole face in the band
+        outside = (fhi < lo - BAND_TOL * abs(hi - lo)) | (flo > hi + BAND_TOL * abs(hi - lo))  # the whole face out
+        got = inside
+        ask = np.flatnonzero(~inside & ~outside)
+        if ask.size:
+            X = np.concatenate([c.points for c, o in zip(cs, on) if o])
+            got[ask] = _in_band(field_at(projector, f, X[ask], faces[ask]), lo, hi)
+        ok[mask] = got
+    return ok
 
 
 def interleave(full_layers: Sequence[Layer], partial: dict) -> tuple[Layer, ...]:

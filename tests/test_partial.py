@@ -17,7 +17,8 @@ from igl_slicer.mesh import Mesh
 from igl_slicer.metrics import effective_layer_height
 from igl_slicer.model import Curve, Layer, closest_on_polylines
 from igl_slicer.partial import (
-    LayerDistances, clip_curve, depth_of, gap_interpolant, halvings, interleave, plan_gaps, threshold,
+    LayerDistances, clip_curve, depth_of, field_at, gap_interpolant, halvings, interleave, plan_gaps, resolve_placement,
+    threshold,
 )
 from igl_slicer.slicer import Slicer
 from igl_slicer.slices import read_slices
@@ -251,3 +252,65 @@ def test_clipped_pieces_end_on_the_surface_of_a_coarse_curved_part():
     assert np.linalg.norm(held - P, axis=1).max() <= tol
     np.testing.assert_allclose(N, proj.normals(faces, bary), atol=1e-9)
 
+
+def _fan_tube(side=60.0, height=120.0, step=5.0):
+    """A square tube on a ``step`` grid whose wall y = -side/2 is two fans of slivers (from the
+    bottom of one side column and the top of the other): faces up to 17 h long at h = 10."""
+    n, rows = int(round(side / step)), int(round(height / step))
+    z = np.linspace(0.0, height, rows + 1)
+    t = np.linspace(0.0, 1.0, n + 1)[:-1]
+    corners = np.array([[-1, -1], [1, -1], [1, 1], [-1, 1]]) * side / 2
+    cols = [corners[k] + u * (corners[(k + 1) % 4] - corners[k]) for k in range(4) for u in t]
+    keep = [j for j in range(4 * n) if not 0 < j < n]  # the fan wall has no inner columns
+    at = {j: i for i, j in enumerate(keep)}
+    V = np.array([[*cols[j], zz] for j in keep for zz in z])
+
+    def v(j, i):
+        return at[j % (4 * n)] * (rows + 1) + i
+
+    F = [q for j in range(n, 4 * n) for i in range(rows)
+         for q in ((v(j, i), v(j + 1, i), v(j + 1, i + 1)), (v(j, i), v(j + 1, i + 1), v(j, i + 1)))]
+    F += [q for i in range(rows) for q in ((v(0, 0), v(n, i), v(n, i + 1)), (v(n, rows), v(0, i + 1), v(0, i)))]
+    return Mesh(V, np.array(F, dtype=np.int64), units="mm")
+
+
+@pytest.mark.parametrize("placement", ["auto", "distance"])
+def test_partial_layers_stay_in_their_band_on_a_wall_of_huge_slivers(placement):
+    """F2: on faces much larger than h the interpolant's iso-curves ran across full layers (and
+    were printed before them); every partial point now keeps its field value inside its gap's band."""
+    mesh = _fan_tube()
+    h = 10.0
+    r = Slicer(mesh).slice(SliceConfig().replace(**{"partial.placement": placement}), layer_height_mm=h)
+    f, proj = r.field.values, SurfaceProjector(mesh)
+    full = [layer for layer in r.layers if not layer.partial]
+    lower = {}
+    for layer in r.layers:  # the full layer printed last before each partial one
+        if not layer.partial:
+            k = full.index(layer)
+        else:
+            lower[layer.index] = k
+    tracks = LayerDistances(mesh)
+    touching = 0
+    for layer in r.layers:
+        if not layer.partial:
+            continue
+        k = lower[layer.index]
+        lo, up = full[k].level, full[k + 1].level
+        for c in layer.curves:
+            fv = field_at(proj, f, c.points, c.faces)
+            assert fv.min() >= lo - 1e-6 * (up - lo) and fv.max() <= up + 1e-6 * (up - lo)
+            touching += any(tracks.at(fl, c.points).min() < 0.05 * h for fl in full)
+    assert touching == 0  # no partial curve touches (or crosses) a full layer
+
+
+def test_auto_placement_reads_field_where_a_share_of_the_area_lies_on_faces_far_larger_than_h():
+    fan = _fan_tube()  # a quarter of the area on slivers up to 134 mm long
+    assert fan.mean_edge_length < 10.0  # the mean alone would say distance at h = 10
+    assert resolve_placement(fan, 10.0, PartialConfig()) == "field"
+    assert resolve_placement(fan, 70.0, PartialConfig()) == "distance"  # no face longer than 2 h
+    assert resolve_placement(fan, 10.0, PartialConfig(placement="distance")) == "distance"  # as asked
+    s = examples.tube(radius=40.0, height=200.0)
+    tube = Mesh(s.V, s.F, units="mm")
+    e = tube.mean_edge_length
+    assert resolve_placement(tube, 1.5 * e, PartialConfig()) == "distance"
+    assert resolve_placement(tube, 0.9 * e, PartialConfig()) == "field"  # mean edge > h
