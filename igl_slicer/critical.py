@@ -119,6 +119,7 @@ from scipy.sparse import csgraph
 
 from .config import CriticalConfig
 from .errors import ConfigError, FieldError, first_indices
+from .morse import basin_tree, symbolic_rank
 from .tolerances import TOL
 
 log = logging.getLogger(__name__)
@@ -326,49 +327,6 @@ def validate_field(field, n_vertices: int) -> np.ndarray:
             "replace NaN/inf before looking for critical points"
         )
     return f
-
-
-def symbolic_rank(
-    f: np.ndarray,
-    side: np.ndarray | None = None,
-    interface: np.ndarray | None = None,
-    tiebreak: np.ndarray | None = None,
-) -> np.ndarray:
-    """Position of each vertex in the ``(interface, f, side, tiebreak)`` order (simulation of simplicity).
-
-    Parameters
-    ----------
-    f : (n,) float64
-    side : (n,) int, optional
-        Tie key: -1 on lower boundary loops, +1 on upper ones, 0 elsewhere (see
-        :func:`boundary_sides`). It pushes each loop infinitesimally outward, so an interior vertex
-        lying exactly on a loop's level is never an extremum of the perturbed field.
-    interface : (n,) int, optional
-        Primary key (see :func:`interface_sides`): -1 vertices come before every other vertex, +1
-        after, i.e. those loops are pushed beyond the field's extremes (the refined detector).
-    tiebreak : (n,) int64, optional
-        Last key, a permutation of ``0..n-1``; default the vertex index. The pipeline passes
-        :attr:`Mesh.vertex_rank` (a geometric order), so exact ties do not depend on the numbering.
-
-    Returns
-    -------
-    (n,) int64
-        A permutation of ``0..n-1``; ``rank[u] < rank[w]`` iff the key of ``u`` is smaller,
-        compared lexicographically (so never a tie).
-    """
-    if side is None and interface is None and tiebreak is None:
-        order = np.argsort(f, kind="stable")
-    else:
-        keys = [np.arange(f.size) if tiebreak is None else np.asarray(tiebreak)]
-        if side is not None:
-            keys.append(side)
-        keys.append(f)
-        if interface is not None:
-            keys.append(interface)
-        order = np.lexsort(keys)
-    rank = np.empty(f.size, dtype=np.int64)
-    rank[order] = np.arange(f.size, dtype=np.int64)
-    return rank
 
 
 def boundary_sides(mesh, f: np.ndarray) -> np.ndarray:
@@ -602,39 +560,9 @@ def persistence_pairs(rings, edges: np.ndarray, f: np.ndarray, rank: np.ndarray)
     n = f.size
     order = np.empty(n, dtype=np.int64)
     order[rank] = np.arange(n, dtype=np.int64)
-    sizes = rings.sizes
-    nonempty = np.flatnonzero(sizes > 0)
-    low = rank.copy()
-    if nonempty.size:
-        low[nonempty] = np.minimum(np.minimum.reduceat(rank[rings.nbr], rings.ptr[nonempty]), rank[nonempty])
-    root = order[low]  # lowest neighbour if below, else itself
-    while True:
-        nxt = root[root]
-        if np.array_equal(nxt, root):
-            break
-        root = nxt
-    minima = np.flatnonzero(root == np.arange(n))
-    empty = (np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64), np.zeros(0))
-    if minima.size < 2 or edges.size == 0:
-        return empty
-    basin = np.full(n, -1, dtype=np.int64)
-    basin[minima] = np.arange(minima.size)
-    ba, bb = basin[root[edges[:, 0]]], basin[root[edges[:, 1]]]
-    cross = ba != bb
-    if not cross.any():
-        return empty
-    lo, hi = np.minimum(ba, bb)[cross], np.maximum(ba, bb)[cross]
-    w = np.maximum(rank[edges[cross, 0]], rank[edges[cross, 1]])
+    tree = basin_tree(rings, edges, rank)
+    minima = tree.minima
     B = minima.size
-    key = lo * B + hi
-    srt = np.lexsort((w, key))
-    first = np.ones(srt.size, dtype=bool)
-    first[1:] = key[srt][1:] != key[srt][:-1]
-    keep = srt[first]
-    G = sp.coo_matrix((w[keep] + 1.0, (lo[keep], hi[keep])), shape=(B, B)).tocsr()
-    T = csgraph.minimum_spanning_tree(G).tocoo()
-    t_w = np.rint(T.data - 1.0).astype(np.int64)
-    t_order = np.lexsort((T.col, T.row, t_w))
     parent = list(range(B))
     birth = rank[minima].tolist()  # basins are indexed in vertex order; birth = rank of the minimum
 
@@ -645,7 +573,7 @@ def persistence_pairs(rings, edges: np.ndarray, f: np.ndarray, rank: np.ndarray)
         return x
 
     dead, at = [], []
-    for i, j, wk in zip(T.row[t_order].tolist(), T.col[t_order].tolist(), t_w[t_order].tolist()):
+    for i, j, wk in zip(tree.i.tolist(), tree.j.tolist(), tree.w.tolist()):
         ri, rj = find(i), find(j)
         if ri == rj:  # cannot happen on a spanning forest; kept for safety
             continue
