@@ -417,6 +417,8 @@ class FieldConfig(_Section):
     reading: BoundaryReading = setting(BoundaryReading.VERTICES, "what N_b indexes in eq. A1/A3")
     memory_budget_mb: float = setting(256.0, "cap for chunked (|V| x |N_b|) distance blocks", unit="MB",
                                       lo=0.0, lo_open=True)
+    lift_minima: bool = setting(True, "lift the field's interior minima that are no minima of the height (each "
+                                "starts a layer in mid-air); false: the variant's field as defined")
 
 
 @dataclass(frozen=True)

@@ -55,14 +55,18 @@ layer-height gradient, against ``both``, is in ``benchmarks/results/`` (see ``me
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import time
 from dataclasses import dataclass, field
 
 import numpy as np
+import scipy.sparse as sp
+from scipy.sparse.linalg import spsolve
 
 from .config import BoundaryReading, FieldConfig, FieldMethod
 from .errors import FieldError
+from .morse import basin_tree, symbolic_rank
 
 log = logging.getLogger(__name__)
 
@@ -70,6 +74,52 @@ log = logging.getLogger(__name__)
 PROFILE_C = 0.5
 PROFILE_KAPPA = 3.0
 PROFILE_RHO_MAX = 2.0  #: support of the profile, in saddle radii
+
+#: the spurious minima are lifted in at most this many passes (a pass can leave new minima on the
+#: rim of a lifted basin, which the next pass takes; the measured lattices need 3-8)
+LIFT_PASSES = 32
+
+
+@dataclass(frozen=True, eq=False)
+class MinimaLift:
+    """What :func:`lift_minima` did to a field, and the interior minima it left.
+
+    Attributes
+    ----------
+    lifted : int
+        Spurious interior minima of the input field that are gone.
+    vertices : int
+        Vertices whose value changed.
+    passes : int
+        Harmonic solves run (0: nothing to lift, or lifting switched off).
+    remaining : (r,) int64
+        The interior minima of the result (a vertex lower than its whole one-ring, in the
+        ``(value, Mesh.vertex_rank)`` order), by ascending value: each starts a layer curve with
+        nothing printed under it.
+    at_height_minimum : (r,) bool
+        Whether each of ``remaining`` lies at, or in the one-ring of, a local minimum of the height
+        along the build axis (a real overhang the part cannot avoid: a bridge that needs support).
+    """
+
+    lifted: int
+    vertices: int
+    passes: int
+    remaining: np.ndarray
+    at_height_minimum: np.ndarray
+
+    @property
+    def spurious(self) -> np.ndarray:
+        """The remaining minima that are not at a height minimum (none unless lifting is off or failed)."""
+        return self.remaining[~self.at_height_minimum]
+
+    def to_dict(self) -> dict:
+        return {
+            "lifted": int(self.lifted),
+            "vertices": int(self.vertices),
+            "passes": int(self.passes),
+            "remaining": self.remaining.tolist(),
+            "at_height_minimum": self.at_height_minimum.tolist(),
+        }
 
 
 @dataclass(frozen=True)
@@ -85,15 +135,20 @@ class ScalarField:
     d_lower: np.ndarray | None = None
     d_upper: np.ndarray | None = None
     timings: dict = field(default_factory=dict)
+    #: the spurious interior minima lifted and the interior minima left (:func:`lift_minima`)
+    minima: MinimaLift | None = None
 
     def to_dict(self) -> dict:
-        return {
+        out = {
             "method": self.method,
             "n": float(self.n),
             "reading": self.reading,
             "saddles": self.saddles.tolist(),
             "radii": self.radii.tolist(),
         }
+        if self.minima is not None:
+            out["minima"] = self.minima.to_dict()
+        return out
 
 
 def log_csch(y: np.ndarray) -> np.ndarray:
@@ -184,8 +239,26 @@ def build_field(mesh, boundaries, saddles, solver, config: FieldConfig = FieldCo
     -------
     ScalarField
         ``values`` in [0, 1]: 0 on lower loops, 1 on upper loops (exactly, for every variant but
-        ``paper``, ``planar``, ``lower`` and ``upper``).
+        ``paper``, ``planar``, ``lower`` and ``upper``). With ``config.lift_minima`` (the default)
+        its spurious interior minima are lifted (:func:`lift_minima`); ``minima`` records what was
+        done and the interior minima left.
     """
+    fld = _assemble(mesh, boundaries, saddles, solver, config, axis)
+    t = time.perf_counter()
+    height_axis = boundaries.axis if axis is None else np.asarray(axis, dtype=np.float64)
+    values, lift = lift_minima(mesh, fld.values, height_axis, enabled=config.lift_minima)
+    fld.timings["lift_minima"] = time.perf_counter() - t
+    if lift.passes:
+        log.info("field: lifted %d spurious interior minima (%d vertices changed, %d pass(es))",
+                 lift.lifted, lift.vertices, lift.passes)
+    if lift.remaining.size:
+        log.info("field: %d interior minima left, %d of them at minima of the height", lift.remaining.size,
+                 int(lift.at_height_minimum.sum()))
+    return dataclasses.replace(fld, values=values, minima=lift)
+
+
+def _assemble(mesh, boundaries, saddles, solver, config: FieldConfig, axis) -> ScalarField:
+    """The field of ``config.method`` as the variant defines it (before :func:`lift_minima`)."""
     method = FieldMethod(config.method)
     saddles = np.asarray(saddles, dtype=np.int64).reshape(-1)
     lower, upper = boundaries.lower, boundaries.upper
@@ -281,3 +354,188 @@ def _reduce_biased(mesh, solver, groups, W, D_sv, budget_mb):
         T = D + (W @ D_sn).T  # (c, n)
         np.minimum(best, T.min(axis=0), out=best)
     return best
+
+
+# --------------------------------------------------------------------------------------- minima
+
+
+def interior_minima(rings, rank: np.ndarray) -> np.ndarray:
+    """Interior vertices (closed one-ring) below every neighbour in ``rank``; ascending by index."""
+    n = rank.size
+    owner = rings.owner
+    below = np.bincount(owner[rank[rings.nbr] < rank[owner]], minlength=n)
+    return np.flatnonzero(rings.closed & (rings.sizes > 0) & (below == 0))
+
+
+def height_minimum_zone(mesh, axis) -> np.ndarray:
+    """(n,) bool: the interior minima of the height along ``axis`` and their one-rings."""
+    rings = mesh.one_rings
+    h = np.asarray(mesh.V, dtype=np.float64) @ np.asarray(axis, dtype=np.float64)
+    at = np.zeros(mesh.n_vertices, dtype=bool)
+    at[interior_minima(rings, symbolic_rank(h, tiebreak=mesh.vertex_rank))] = True
+    zone = at.copy()
+    zone[rings.nbr[at[rings.owner]]] = True
+    return zone
+
+
+def mean_value_weights(mesh) -> sp.csr_matrix:
+    """(n, n) mean-value weights ``w_ij = (tan(a/2) + tan(b/2)) / |p_i - p_j|`` (a, b: the angles at i
+    beside edge ij), positive on every non-degenerate triangle; rows are not normalised."""
+    V = np.asarray(mesh.V, dtype=np.float64)
+    F = np.asarray(mesh.F, dtype=np.int64)
+    rows, cols, vals = [], [], []
+    for k in range(3):  # corner at F[:, k], its two edges to F[:, k+1] and F[:, k+2]
+        a, b, c = F[:, k], F[:, (k + 1) % 3], F[:, (k + 2) % 3]
+        u, v = V[b] - V[a], V[c] - V[a]
+        lu, lv = np.linalg.norm(u, axis=1), np.linalg.norm(v, axis=1)
+        cross = np.linalg.norm(np.cross(u, v), axis=1)
+        den = lu * lv + np.einsum("ij,ij->i", u, v)  # tan(t/2) = |u x v| / (|u||v| + u.v)
+        half = np.divide(cross, den, out=np.zeros_like(cross), where=den > 0)
+        for end, length in ((b, lu), (c, lv)):
+            rows.append(a)
+            cols.append(end)
+            vals.append(np.divide(half, length, out=np.zeros_like(half), where=length > 0))
+    n = mesh.n_vertices
+    W = sp.coo_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(n, n)).tocsr()
+    W.sum_duplicates()
+    if W.nnz:  # a degenerate corner adds 0 (or an unbounded tangent): keep every weight positive and finite
+        big = W.data[np.isfinite(W.data)].max(initial=0.0)
+        floor = TINY_WEIGHT * big if big > 0 else 1.0
+        W.data = np.clip(np.nan_to_num(W.data, nan=floor, posinf=big / TINY_WEIGHT), floor, None)
+    return W
+
+
+#: the smallest mean-value weight relative to the largest (degenerate corners)
+TINY_WEIGHT = 1e-12
+
+
+def _lift_regions(rings, edges, rank, spurious, interior) -> np.ndarray:
+    """(n,) bool: the interior vertices of the sublevel components to lift (step 2 above)."""
+    tree = basin_tree(rings, edges, rank)
+    B = tree.minima.size
+    anchored = ~np.isin(tree.minima, spurious)
+    parent = list(range(B))  # union-find over basins, compressed
+    link = np.arange(B)  # the same merges, uncompressed: who each absorbed root joined
+    has_anchor = anchored.tolist()
+    escape = np.full(B, -1, dtype=np.int64)  # rank of the pass where an anchorless root met an anchor
+
+    def find(x):
+        while parent[x] != x:
+            parent[x] = parent[parent[x]]
+            x = parent[x]
+        return x
+
+    for i, j, w in zip(tree.i.tolist(), tree.j.tolist(), tree.w.tolist()):
+        ri, rj = find(i), find(j)
+        if ri == rj:
+            continue
+        if has_anchor[ri] != has_anchor[rj]:
+            free, held = (rj, ri) if has_anchor[ri] else (ri, rj)
+            escape[free] = w
+        else:
+            free, held = (ri, rj) if ri > rj else (rj, ri)
+        parent[free] = held
+        link[free] = held
+    # each anchorless basin belongs to the first root on its link chain that met an anchor
+    label = np.arange(B)
+    while True:
+        nxt = np.where(escape[label] >= 0, label, link[label])
+        if np.array_equal(nxt, label):
+            break
+        label = nxt
+    level = escape[label][tree.basin]  # per vertex: the escape rank of its component (-1: none)
+    return interior & (level >= 0) & (rank < level)
+
+
+def _harmonic_fill(W, f, region) -> np.ndarray:
+    """``f`` with the vertices of ``region`` replaced by the W-harmonic interpolation of the rest."""
+    R = np.flatnonzero(region)
+    WR = W[R]
+    A = sp.diags(np.asarray(WR.sum(axis=1)).ravel()) - WR[:, R]
+    rhs = WR @ np.where(region, 0.0, f)
+    x = spsolve(A.tocsc(), rhs)
+    # the maximum principle bounds the fill by the values around it; keep round-off inside too
+    ring = np.zeros(f.size, dtype=bool)
+    ring[WR.indices] = True
+    ring &= ~region
+    out = f.copy()
+    out[R] = np.clip(x, f[ring].min(), f[ring].max())
+    return out
+
+
+def lift_minima(mesh, values, axis, *, enabled: bool = True, max_passes: int = LIFT_PASSES):
+    """Remove the spurious interior minima of a vertex field (every variant).
+
+    A layer curve is born wherever the field has an interior local minimum: the curve grows around it
+    from a point, and everything around it is printed *after* it, so it is printed over nothing. A
+    printer can start a layer only on a lower interface loop or, unavoidably, where the part itself has
+    a local minimum of its height along the build axis (an overhang: a bridge that needs support). The
+    distance fields of high-genus parts have many other minima (the ratio ``d_lo / (d_lo + d_up)`` dips
+    where paths to both sides run round holes); those are the spurious ones, and they are removed:
+
+    1. *Minima.* An interior vertex is a minimum when it is below its whole (closed) one-ring in the
+       ``(value, Mesh.vertex_rank)`` order; it is *real* when it lies at, or in the one-ring of, an
+       interior minimum of the height in the ``(height, Mesh.vertex_rank)`` order, else spurious.
+    2. *Basins.* The sublevel components are tracked by the merge tree of the basins
+       (:mod:`igl_slicer.morse`). Boundary sinks (the lower loops) and the real minima are *anchors*.
+       A component without an anchor grows until, at the pass vertex ``m``, it meets one; the region
+       to lift is that component just below ``m``: ``{v : rank(v) < rank(m)}`` within its basins. It
+       holds no anchor, the regions of different components are disjoint, and nested spurious basins
+       are lifted together in their enclosing one.
+    3. *Fill.* The interior vertices of every region get the harmonic interpolation of the values
+       around them (the region's outer one-ring: at or above ``f(m)``, or fixed boundary vertices), one sparse system for all
+       regions, with mean-value weights (positive on any triangle, so the discrete maximum principle
+       holds: no vertex of a region can end below all its neighbours, and the fill lies between the
+       lowest and highest value around it). Every other vertex keeps its value bit for bit, the loops
+       included; at ``m`` the field now rises on one side and falls into the anchor's component on the
+       other, so the saddle goes with the minimum.
+    4. A rim vertex of a region can end up below its whole ring (the fill rises past it); the passes
+       repeat on the new field until no spurious minimum is left or :data:`LIFT_PASSES` are run.
+
+    Parameters
+    ----------
+    mesh : Mesh
+    values : (n,) float64
+        The field (finite).
+    axis : (3,) float
+        The build direction: the real minima are those of the height along it.
+    enabled : bool
+        ``False`` only reports the minima (``field.lift_minima = false``).
+    max_passes : int
+
+    Returns
+    -------
+    values : (n,) float64
+        A new array (the input is not modified); equal bit for bit to ``values`` outside the lifted
+        regions, which hold no boundary vertex.
+    lift : MinimaLift
+    """
+    rings = mesh.one_rings
+    geo = mesh.vertex_rank
+    f = np.array(values, dtype=np.float64)
+    zone = height_minimum_zone(mesh, axis)
+    interior = rings.closed & (rings.sizes > 0)
+    rank = symbolic_rank(f, tiebreak=geo)
+    minima = interior_minima(rings, rank)
+    first = minima[~zone[minima]]
+    passes = 0
+    W = None
+    while enabled and passes < max_passes:
+        spurious = minima[~zone[minima]]
+        if spurious.size == 0:
+            break
+        region = _lift_regions(rings, mesh.edges, rank, spurious, interior)
+        if not region.any():  # no anchor below them (a field whose global minimum is inside)
+            break
+        W = mean_value_weights(mesh) if W is None else W
+        f = _harmonic_fill(W, f, region)
+        passes += 1
+        rank = symbolic_rank(f, tiebreak=geo)
+        minima = interior_minima(rings, rank)
+    lifted = int(np.setdiff1d(first, minima).size)
+    remaining = minima[np.argsort(rank[minima], kind="stable")]
+    changed = int(np.count_nonzero(f != np.asarray(values, dtype=np.float64)))
+    lift = MinimaLift(lifted, changed, passes, remaining, zone[remaining])
+    for a in (lift.remaining, lift.at_height_minimum):
+        a.setflags(write=False)
+    return f, lift

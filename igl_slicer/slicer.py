@@ -333,6 +333,7 @@ class Slicer:
         t = time.perf_counter()
         fld = build_field(mesh, boundaries, critical.saddles, solver, config.field, axis=boundaries.axis)
         timings["field"] = time.perf_counter() - t
+        notes += minima_notes(mesh, fld)
 
         t = time.perf_counter()
         grad = face_gradient_norm(mesh.V, mesh.F, fld.values)
@@ -489,6 +490,28 @@ def check_layer_count(mesh: Mesh, config: SliceConfig, *, force: bool = False) -
     if not force:
         raise LayerCountError(msg)
     return [msg.replace(f"; {again} (with the cap)", "").replace(f"; {again}", "") + " (sliced anyway: force)"]
+
+
+def minima_notes(mesh: Mesh, fld: ScalarField) -> list[str]:
+    """One line on the interior minima the field keeps: each starts a layer curve over nothing.
+
+    After :func:`~igl_slicer.field.lift_minima` they lie at minima of the part's height (overhangs
+    the build direction cannot avoid: bridges that need support); with ``field.lift_minima = false``
+    the spurious ones are counted too.
+    """
+    lift = fld.minima
+    if lift is None or lift.remaining.size == 0:
+        return []
+    v = int(lift.remaining[0])  # the lowest in the field: the first printed
+    where = ", ".join(f"{x:.4g}" for x in mesh.V[v])
+    real = int(lift.at_height_minimum.sum())
+    spurious = lift.remaining.size - real
+    line = (f"{mesh.name}: {lift.remaining.size} layer curve(s) start in mid-air at interior minima of the field "
+            f"({real} at minima of the part's height), first at vertex {v} ({where}) {mesh.units}: "
+            "support them there or choose another build axis")
+    if spurious:
+        line += f"; {spurious} are no height minima: field.lift_minima = true removes them"
+    return [line]
 
 
 def _relative_min_length(config: SliceConfig) -> SliceConfig:

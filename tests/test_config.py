@@ -424,3 +424,12 @@ def test_from_dict_fuzz_near_valid_keys(data):
         return
     for v in (c.levels.layer_height_mm, c.levels.alpha, c.curves.min_length_mm):
         assert math.isfinite(v)
+
+
+def test_field_lift_minima_switch(tmp_path):
+    assert SliceConfig().field.lift_minima is True
+    p = tmp_path / "c.toml"
+    p.write_text("[field]\nlift_minima = false\n")
+    assert SliceConfig.from_toml(p).field.lift_minima is False
+    with pytest.raises(ConfigError, match="field.lift_minima must be true or false"):
+        SliceConfig.from_dict({"field": {"lift_minima": "yes"}})

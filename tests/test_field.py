@@ -115,3 +115,138 @@ def test_saddle_flattens_the_field_around_it():
         ratios.append(gc[faces].mean() / gb[faces].mean())
     # the flattening is strongest at the saddle and fades with distance
     assert ratios[0] < 0.75 and ratios[1] < 0.9 and ratios[0] < ratios[1] < ratios[2] < 1.0
+
+
+# --------------------------------------------------------------------------- spurious minima
+def interior_field_minima(mesh, f):
+    from igl_slicer.field import interior_minima
+    from igl_slicer.morse import symbolic_rank
+
+    return interior_minima(mesh.one_rings, symbolic_rank(f, tiebreak=mesh.vertex_rank))
+
+
+def test_both_has_spurious_minima_and_the_lift_removes_only_them(staggered):
+    from igl_slicer.field import height_minimum_zone
+
+    raw, b, _ = field_of(staggered, "both", lift_minima=False)
+    lifted, _, _ = field_of(staggered, "both")
+    zone = height_minimum_zone(staggered, b.axis)
+    before = interior_field_minima(staggered, raw.values)
+    assert before.size >= 1 and not zone[before].any()  # the distance ratio dips where no height does
+    assert raw.minima.passes == 0 and raw.minima.remaining.tolist() == sorted(before, key=lambda v: raw.values[v])
+    after = interior_field_minima(staggered, lifted.values)
+    assert zone[after].all()
+    assert lifted.minima.lifted == before.size and lifted.minima.spurious.size == 0
+    changed = lifted.values != raw.values
+    assert lifted.minima.vertices == changed.sum() and 0 < changed.sum() < 0.05 * staggered.n_vertices
+    assert staggered.one_rings.closed[changed].all()  # no boundary vertex moves: loops stay exactly 0 / 1
+    assert np.all(lifted.values[b.lower] == 0.0) and np.all(lifted.values[b.upper] == 1.0)
+    assert np.all(lifted.values >= raw.values)  # lifting only raises
+
+
+def ramp_with_dip(depth=0.3, width=3.0):
+    m = Mesh(*tube(radius=40.0, height=240.0, n_around=40, n_along=30)[:2])
+    f = m.V[:, 2] / 240.0
+    centre = np.argmin(np.linalg.norm(m.V - [40.0, 0.0, 130.0], axis=1))
+    d = np.linalg.norm(m.V - m.V[centre], axis=1) / (width * m.mean_edge_length)
+    return m, f - depth * np.exp(-d * d), centre
+
+
+def reference_region(mesh, f, anchors):
+    """The component of {rank < r} around the lowest vertex, r the first rank at which it meets an anchor."""
+    import scipy.sparse as sp
+    from scipy.sparse import csgraph
+
+    from igl_slicer.morse import symbolic_rank
+
+    rank = symbolic_rank(f, tiebreak=mesh.vertex_rank)
+    E = mesh.edges
+
+    def labels(below):
+        keep = below[E[:, 0]] & below[E[:, 1]]
+        G = sp.coo_matrix((np.ones(keep.sum()), (E[keep, 0], E[keep, 1])), shape=(f.size, f.size))
+        return csgraph.connected_components(G, directed=False)[1]
+
+    start = interior_field_minima(mesh, f)[0]
+    for r in range(rank[start] + 1, f.size):  # r: the rank of the pass vertex
+        lab = labels(rank <= r)
+        if (lab[anchors] == lab[start]).any():
+            lab = labels(rank < r)
+            return (lab == lab[start]) & (rank < r) & mesh.one_rings.closed
+
+
+def test_an_injected_dip_is_filled_harmonically_and_nothing_else_moves():
+    from igl_slicer.field import lift_minima
+
+    m, f, _ = ramp_with_dip()
+    dip = interior_field_minima(m, f).tolist()
+    assert len(dip) == 1  # the ramp (a tube's height) has none of its own
+    one, lift1 = lift_minima(m, f, [0.0, 0.0, 1.0], max_passes=1)
+    region = reference_region(m, f, np.flatnonzero(m.V[:, 2] < 1e-9))
+    assert lift1.passes == 1 and region.sum() > 20
+    np.testing.assert_array_equal(one != f, region)  # exactly the basin below its pass changes
+    np.testing.assert_array_equal(one[~region], f[~region])  # bit for bit elsewhere
+    # the fill is harmonic: every region vertex is a positive-weight mean of its neighbours
+    from igl_slicer.field import mean_value_weights
+
+    W = mean_value_weights(m)
+    R = np.flatnonzero(region)
+    mean = (W[R] @ one) / np.asarray(W[R].sum(axis=1)).ravel()
+    np.testing.assert_allclose(one[R], mean, atol=1e-12)
+    full, lift = lift_minima(m, f, [0.0, 0.0, 1.0])
+    assert interior_field_minima(m, full).size == 0 and lift.remaining.size == 0 and lift.lifted == 1
+    off, none = lift_minima(m, f, [0.0, 0.0, 1.0], enabled=False)
+    np.testing.assert_array_equal(off, f)
+    assert none.passes == 0 and none.remaining.tolist() == dip and none.spurious.tolist() == dip
+
+
+def test_lift_does_not_depend_on_the_vertex_numbering():
+    from igl_slicer.field import lift_minima
+
+    m, f, _ = ramp_with_dip()
+    f = f - 0.08 * np.exp(-np.sum(((m.V - [-40.0, 0.0, 80.0]) / 12.0) ** 2, axis=1))  # a second basin
+    base, lift = lift_minima(m, f, [0.0, 0.0, 1.0])
+    assert lift.lifted == 2
+    rng = np.random.default_rng(3)
+    pv, pf = rng.permutation(m.n_vertices), rng.permutation(m.n_faces)
+    inv = np.argsort(pv)
+    permuted = Mesh(m.V[pv], inv[m.F[pf]])
+    got, lift_p = lift_minima(permuted, f[pv], [0.0, 0.0, 1.0])
+    np.testing.assert_allclose(got[inv], base, atol=1e-12, rtol=0)
+    assert (lift_p.lifted, lift_p.vertices, lift_p.passes) == (lift.lifted, lift.vertices, lift.passes)
+
+
+def stepped_tube_with_dent(n_around=40):
+    """A tube that steps outward over a gently rising cone; a dent in the cone is a real height minimum."""
+    prof = ([(30.0, z) for z in np.linspace(0.0, 40.0, 6)] + [(30.0 + 4 * k, 40.0 + 0.8 * k) for k in range(1, 6)]
+            + [(50.0, z) for z in np.linspace(44.0, 90.0, 7)[1:]])
+    t = np.linspace(0.0, 2 * np.pi, n_around, endpoint=False)
+    V = np.array([[r * np.cos(a), r * np.sin(a), z] for r, z in prof for a in t])
+    rows, k = len(prof), n_around
+    F = []
+    for i in range(rows - 1):
+        for j in range(k):
+            a, b_, c, d = i * k + j, i * k + (j + 1) % k, (i + 1) * k + j, (i + 1) * k + (j + 1) % k
+            F += [(a, b_, d), (a, d, c)]
+    dent = 8 * k  # on the cone, at angle 0
+    V[:, 2] -= 4.0 * np.exp(-np.sum((V - V[dent]) ** 2, axis=1) / 6.0**2)
+    return Mesh(V, np.array(F)), dent
+
+
+def test_a_real_height_minimum_stays_and_the_slicer_warns():
+    from igl_slicer import Slicer
+    from igl_slicer.field import height_minimum_zone, lift_minima
+
+    m, dent = stepped_tube_with_dent()
+    zone = height_minimum_zone(m, [0.0, 0.0, 1.0])
+    assert zone[dent]
+    h = m.V[:, 2] / m.V[:, 2].max()
+    kept, lift = lift_minima(m, h, [0.0, 0.0, 1.0])
+    np.testing.assert_array_equal(kept, h)  # the height's own minimum is real: nothing to lift
+    assert lift.passes == 0 and lift.remaining.size == 1 and lift.at_height_minimum.all()
+    assert zone[lift.remaining[0]]
+    result = Slicer(m).slice(layer_height_mm=5.0, method="planar")
+    notes = [w for w in result.warnings if "mid-air" in w]
+    v = int(result.field.minima.remaining[0])
+    assert len(notes) == 1 and "1 layer curve(s) start in mid-air" in notes[0] and f"vertex {v} " in notes[0]
+    assert "(1 at minima of the part's height)" in notes[0] and "lift_minima" not in notes[0]
