@@ -483,12 +483,12 @@ def lift_minima(mesh, values, axis, *, enabled: bool = True, max_passes: int = L
        holds no anchor, the regions of different components are disjoint, and nested spurious basins
        are lifted together in their enclosing one.
     3. *Fill.* The interior vertices of every region get the harmonic interpolation of the values
-       around them (the region's outer one-ring: at or above ``f(m)``, or fixed boundary vertices), one sparse system for all
-       regions, with mean-value weights (positive on any triangle, so the discrete maximum principle
-       holds: no vertex of a region can end below all its neighbours, and the fill lies between the
-       lowest and highest value around it). Every other vertex keeps its value bit for bit, the loops
-       included; at ``m`` the field now rises on one side and falls into the anchor's component on the
-       other, so the saddle goes with the minimum.
+       around them (the region's outer one-ring: at or above ``f(m)``, or fixed boundary vertices),
+       one sparse system for all regions, with mean-value weights (positive on any triangle, so the
+       discrete maximum principle holds: no vertex of a region can end below all its neighbours, and
+       the fill lies between the lowest and highest value around it). Every other vertex keeps its
+       value bit for bit, the loops included; at ``m`` the field now rises on one side and falls into
+       the anchor's component on the other, so the saddle goes with the minimum.
     4. A rim vertex of a region can end up below its whole ring (the fill rises past it); the passes
        repeat on the new field until no spurious minimum is left or :data:`LIFT_PASSES` are run.
 

@@ -70,7 +70,11 @@ Z_TO_X = np.array([[0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]])
 def assert_same_level_sets(a, b, R: np.ndarray, t: np.ndarray, size: float) -> float:
     """The raw iso-curves (edge crossings, before resampling) of ``b`` are ``a``'s moved by
     ``x -> R x + t``, as point sets, at every level; returns the worst distance / size."""
-    assert len(a.layers) == len(b.layers)
+    assert len(a.slices.full_layers) == len(b.slices.full_layers)
+    # partial layers: a gap is measured on the resampled curves, whose start point is not rotation
+    # invariant, so a gap within the chord error of partial.h_max can flip one partial level (the
+    # lifted-minima truss: a gap at 1.5 h; h_max 1.48 or 1.52 gives equal counts)
+    assert abs(len(a.slices.partial_layers) - len(b.slices.partial_layers)) <= 1
     np.testing.assert_allclose(a.plan.tau, b.plan.tau, rtol=0, atol=1e-9)
     worst = 0.0
     for ta, tb in zip(a.plan.tau, b.plan.tau):
