@@ -444,3 +444,12 @@ def test_numpy_numbers_and_arrays_are_settings():
     assert cfg.levels.layer_height_mm == 7.5 and cfg.curves.samples == 300 and cfg.boundaries.upper_ids == (3, 1)
     with pytest.raises(ConfigError, match="layer_height_mm"):
         SliceConfig().replace(**{"levels.layer_height_mm": np.array([7.5, 8.0])})
+
+
+def test_field_lift_minima_switch(tmp_path):
+    assert SliceConfig().field.lift_minima is True
+    p = tmp_path / "c.toml"
+    p.write_text("[field]\nlift_minima = false\n")
+    assert SliceConfig.from_toml(p).field.lift_minima is False
+    with pytest.raises(ConfigError, match="field.lift_minima must be true or false"):
+        SliceConfig.from_dict({"field": {"lift_minima": "yes"}})
