@@ -378,11 +378,17 @@ def height_minimum_zone(mesh, axis) -> np.ndarray:
     return zone
 
 
-def mean_value_weights(mesh) -> sp.csr_matrix:
+def mean_value_weights(mesh, only: np.ndarray | None = None) -> sp.csr_matrix:
     """(n, n) mean-value weights ``w_ij = (tan(a/2) + tan(b/2)) / |p_i - p_j|`` (a, b: the angles at i
-    beside edge ij), positive on every non-degenerate triangle; rows are not normalised."""
+    beside edge ij), positive on every non-degenerate triangle; rows are not normalised.
+
+    ``only`` (n,) bool: fill only the rows of those vertices (from the faces around them; the other
+    rows are empty), each row as in the whole matrix.
+    """
     V = np.asarray(mesh.V, dtype=np.float64)
     F = np.asarray(mesh.F, dtype=np.int64)
+    if only is not None:
+        F = F[only[F].any(axis=1)]
     rows, cols, vals = [], [], []
     for k in range(3):  # corner at F[:, k], its two edges to F[:, k+1] and F[:, k+2]
         a, b, c = F[:, k], F[:, (k + 1) % 3], F[:, (k + 2) % 3]
@@ -396,7 +402,11 @@ def mean_value_weights(mesh) -> sp.csr_matrix:
             cols.append(end)
             vals.append(np.divide(half, length, out=np.zeros_like(half), where=length > 0))
     n = mesh.n_vertices
-    W = sp.coo_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(n, n)).tocsr()
+    rows, cols, vals = np.concatenate(rows), np.concatenate(cols), np.concatenate(vals)
+    if only is not None:
+        keep = only[rows]
+        rows, cols, vals = rows[keep], cols[keep], vals[keep]
+    W = sp.coo_matrix((vals, (rows, cols)), shape=(n, n)).tocsr()
     W.sum_duplicates()
     if W.nnz:  # a degenerate corner adds 0 (or an unbounded tangent): keep every weight positive and finite
         big = W.data[np.isfinite(W.data)].max(initial=0.0)
@@ -519,7 +529,6 @@ def lift_minima(mesh, values, axis, *, enabled: bool = True, max_passes: int = L
     minima = interior_minima(rings, rank)
     first = minima[~zone[minima]]
     passes = 0
-    W = None
     while enabled and passes < max_passes:
         spurious = minima[~zone[minima]]
         if spurious.size == 0:
@@ -527,8 +536,7 @@ def lift_minima(mesh, values, axis, *, enabled: bool = True, max_passes: int = L
         region = _lift_regions(rings, mesh.edges, rank, spurious, interior)
         if not region.any():  # no anchor below them (a field whose global minimum is inside)
             break
-        W = mean_value_weights(mesh) if W is None else W
-        f = _harmonic_fill(W, f, region)
+        f = _harmonic_fill(mean_value_weights(mesh, only=region), f, region)  # the regions' rows only
         passes += 1
         rank = symbolic_rank(f, tiebreak=geo)
         minima = interior_minima(rings, rank)

@@ -191,6 +191,8 @@ def test_an_injected_dip_is_filled_harmonically_and_nothing_else_moves():
 
     W = mean_value_weights(m)
     R = np.flatnonzero(region)
+    part = mean_value_weights(m, only=region)  # what the fill uses: the region's rows, as in the whole
+    assert (W[R] != part[R]).nnz == 0 and part.getnnz(axis=1)[~region].sum() == 0
     mean = (W[R] @ one) / np.asarray(W[R].sum(axis=1)).ravel()
     np.testing.assert_allclose(one[R], mean, atol=1e-12)
     full, lift = lift_minima(m, f, [0.0, 0.0, 1.0])
