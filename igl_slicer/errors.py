@@ -94,7 +94,7 @@ class OutputPathError(SlicerInputError):
 
 class CoordinateRangeError(NonFiniteVertexError):
     """Some vertex coordinates are finite but so large that lengths and areas overflow or lose all
-    precision (beyond :data:`igl_slicer.intake.MAX_COORDINATE` mesh units)."""
+    precision (beyond :data:`igl_slicer.mesh.MAX_COORDINATE` mesh units)."""
 
 
 class MissingDependencyError(SlicerInputError):

@@ -7,8 +7,9 @@ and non-manifold elements". :func:`load_mesh` turns a file or a ``(V, F)`` pair 
 1. **Read** (:func:`igl_slicer.readers.read_mesh_file`): the reader is chosen by the file
    extension, the content must match it, polygons are rejected by face index, STL soups are welded
    by exact position (see :mod:`igl_slicer.readers`).
-2. **Raw checks**: some vertices and faces, finite coordinates (within :data:`MAX_COORDINATE`),
-   face indices in range.
+2. **Raw checks** (:func:`igl_slicer.mesh.coerce_arrays` and :func:`igl_slicer.mesh.check_arrays`,
+   which every :class:`~igl_slicer.mesh.Mesh` also runs): real dtypes, some vertices and faces,
+   finite coordinates (within :data:`~igl_slicer.mesh.MAX_COORDINATE`), face indices in range.
 3. **Cleanup** with pymeshlab, each repair counted in ``Mesh.report``: exact duplicate vertices,
    optional welding within ``weld_tolerance``, duplicate faces, zero-area (null) faces,
    unreferenced vertices. When nothing is repaired the input arrays are returned unchanged.
@@ -69,17 +70,14 @@ from .errors import (
     BoundaryError,
     ComponentsError,
     ConfigError,
-    CoordinateRangeError,
     DegenerateMeshError,
-    FaceIndexError,
     MeshFormatError,
-    NonFiniteVertexError,
     NonManifoldError,
     NonOrientableError,
     first_indices,
     list_counts,
 )
-from .mesh import Mesh, mm_per_unit
+from .mesh import MAX_COORDINATE, Mesh, check_arrays, mm_per_unit  # noqa: F401 (MAX_COORDINATE: still importable from here)
 from .readers import coerce_arrays, read_mesh_file
 
 log = logging.getLogger(__name__)
@@ -94,10 +92,6 @@ REPAIR_KEYS: tuple[str, ...] = (
     "reoriented_faces",
     "dropped_components",
 )
-
-#: Largest accepted coordinate magnitude, in mesh units. Beyond it squared lengths overflow (from
-#: about 1e154) or float64 spacing exceeds 0.1 (from about 1e15): no real part is that large.
-MAX_COORDINATE = 1e15
 
 #: Smallest accepted mean width of the faces relative to their length (the faces' doubled areas
 #: over their longest edges squared, summed over the mesh). Below it the surface has collapsed to a
@@ -148,7 +142,7 @@ def load_mesh(source, units: str = "mm", *, keep_largest: bool = False, weld_tol
     MeshFormatError
         Arrays of the wrong shape or type.
     NonTriangleFaceError, NonFiniteVertexError, FaceIndexError, DegenerateMeshError
-        Polygons, NaN/inf coordinates (or beyond :data:`MAX_COORDINATE`: CoordinateRangeError, a
+        Polygons, NaN/inf coordinates (or beyond :data:`~igl_slicer.mesh.MAX_COORDINATE`: CoordinateRangeError, a
         NonFiniteVertexError), indices out of range, no faces left.
     NonManifoldError, NonOrientableError, ComponentsError, BoundaryError
         The surface violates the method's assumptions.
@@ -176,7 +170,7 @@ def load_mesh(source, units: str = "mm", *, keep_largest: bool = False, weld_tol
         raise MeshFormatError(
             f"load_mesh expects a file path or a (V, F) pair of arrays, got {type(source).__name__}"
         )
-    _check_raw(V, F, label)
+    check_arrays(V, F, label)
     report["input_vertices"] = int(V.shape[0])
     report["input_faces"] = int(F.shape[0])
     report["keep_largest"] = bool(keep_largest)  # the options, so a slices file can say how it read the mesh
@@ -263,40 +257,6 @@ def _check_tolerance(tol):
             f"weld_tolerance must be a finite distance >= 0 in mesh units, got {tol} (CLI: --weld-tolerance)"
         )
     return tol
-
-
-def _check_raw(V: np.ndarray, F: np.ndarray, label: str) -> None:
-    n, m = V.shape[0], F.shape[0]
-    if m == 0:
-        raise DegenerateMeshError(
-            f"{label}: the mesh has {n} vertices and no faces; export the surface, not a point cloud"
-        )
-    if n == 0:
-        raise DegenerateMeshError(
-            f"{label}: the mesh has {m} faces but no vertices (faces {first_indices(np.arange(m))} index "
-            f"vertices that are not there, e.g. {F[0].tolist()}); the file is truncated or lost its vertex "
-            "records: export the mesh again with its vertices"
-        )
-    bad_v = ~np.isfinite(V).all(axis=1)
-    if bad_v.any():
-        raise NonFiniteVertexError(
-            f"{label}: {int(bad_v.sum())} vertices have NaN or infinite coordinates "
-            f"(first vertices {first_indices(bad_v)}); fix or delete them and export again"
-        )
-    huge = (np.abs(V) > MAX_COORDINATE).any(axis=1)
-    if huge.any():
-        raise CoordinateRangeError(
-            f"{label}: {int(huge.sum())} vertices have coordinates beyond {MAX_COORDINATE:.0e} mesh units "
-            f"(first vertices {first_indices(huge)}, e.g. {V[huge][0].tolist()}); lengths would overflow: "
-            "the file is corrupt, or the units are wrong: fix or delete them and export again"
-        )
-    bad_f = ((F < 0) | (F >= n)).any(axis=1)
-    if bad_f.any():
-        raise FaceIndexError(
-            f"{label}: {int(bad_f.sum())} faces index vertices outside 0..{n - 1} "
-            f"(first faces {first_indices(bad_f)}, e.g. {F[bad_f][0].tolist()}); "
-            "the file is corrupt or truncated: export it again"
-        )
 
 
 def _check_collapsed(V: np.ndarray, F: np.ndarray, label: str) -> None:

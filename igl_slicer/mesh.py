@@ -1,9 +1,12 @@
 """The :class:`Mesh`: vertex and face arrays, declared units and lazily cached topology.
 
 A ``Mesh`` is immutable: its arrays are read-only, so every cached property stays valid for the
-object's lifetime. Build one with :func:`igl_slicer.intake.load_mesh` (files or arrays, with
-cleanup and validation) or directly from arrays that are known to be clean
-(``Mesh(V, F, units="mm")``).
+object's lifetime. Build one with :func:`igl_slicer.intake.load_mesh` (files or arrays, with cleanup and every
+validation: the front door for untrusted input) or directly from arrays whose topology is known to
+be clean (``Mesh(V, F, units="mm")``). Either way the arrays themselves are checked here, in
+O(n) (:func:`coerce_arrays`, :func:`check_arrays`): real dtypes, shapes, finite coordinates within
+:data:`MAX_COORDINATE`, face indices in range; a bad array is a named
+:class:`~igl_slicer.errors.SlicerInputError`, never a crash or a 13 GB allocation later on.
 """
 
 from __future__ import annotations
@@ -16,11 +19,136 @@ import igl
 import numpy as np
 import scipy.sparse as sp
 
-from .errors import ConfigError, MeshFormatError
+from .errors import (
+    ConfigError,
+    CoordinateRangeError,
+    DegenerateMeshError,
+    FaceIndexError,
+    MeshFormatError,
+    NonFiniteVertexError,
+    NonTriangleFaceError,
+    first_indices,
+)
 from .topology import ordered_one_rings
 
 #: Millimetres per declared unit. The method's physical parameters (layer height, radii) are in mm.
 UNIT_MM: dict[str, float] = {"mm": 1.0, "cm": 10.0, "m": 1000.0, "um": 1e-3, "in": 25.4, "ft": 304.8}
+
+
+#: Largest accepted coordinate magnitude, in mesh units. Beyond it squared lengths overflow (from
+#: about 1e154) or float64 spacing exceeds 0.1 (from about 1e15): no real part is that large.
+MAX_COORDINATE = 1e15
+
+#: The end of every message that rejects polygons.
+TRIANGULATE_HINT = (
+    "the method needs a triangle mesh: triangulate it and export again "
+    "(MeshLab: Filters > Polygonal and Quad Mesh > Turn into a Pure-Triangular mesh; "
+    "Blender: Triangulate modifier)"
+)
+
+
+def reject_polygons(arity: np.ndarray, path, fmt: str) -> None:
+    """A :class:`NonTriangleFaceError` if any face's corner count ``arity`` is not 3."""
+    bad = arity != 3
+    if bad.any():
+        corners = ", ".join(str(int(k)) for k in arity[bad][:5])
+        raise NonTriangleFaceError(
+            f"{path}: {int(bad.sum())} of {arity.size} {fmt} faces are not triangles "
+            f"(first faces {first_indices(bad)} have {corners} corners); {TRIANGULATE_HINT}"
+        )
+
+
+def coerce_arrays(V, F, label: str) -> tuple[np.ndarray, np.ndarray]:
+    """``V`` as (n, 3) float64 and ``F`` as (m, 3) int64, or a named error.
+
+    Refuses complex, bool, string and object arrays (no silent truncation), and integer or
+    integral float indices that would wrap around when cast to int64 (``uint64`` 2**64-1 is not
+    -1). The results may share memory with the inputs (no copy when none is needed).
+    """
+    got = ""
+    try:
+        Va = np.asarray(V)
+        if Va.dtype.kind not in "fiu":  # complex, bool, strings, objects: not coordinates
+            got = f", got dtype {Va.dtype}"
+            raise TypeError(Va.dtype)
+        V = np.ascontiguousarray(Va, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise MeshFormatError(f"{label}: V must be an (n, 3) array of real numbers{got}") from None
+    try:
+        Fa = np.asarray(F)
+    except ValueError:  # ragged rows: polygons of different sizes
+        arity = np.array([len(f) for f in F])
+        reject_polygons(arity, label, "input")
+        raise MeshFormatError(f"{label}: F must be an (m, 3) integer array") from None
+    if V.ndim != 2 or V.shape[1] != 3:
+        raise MeshFormatError(f"{label}: V must have shape (n, 3), got {V.shape}; pass 3-D vertex positions")
+    if Fa.ndim != 2:
+        raise MeshFormatError(f"{label}: F must have shape (m, 3), got {Fa.shape}; pass triangle indices")
+    if Fa.shape[1] != 3 and Fa.shape[0] > 0:
+        raise NonTriangleFaceError(
+            f"{label}: F has {Fa.shape[1]} columns, so all {Fa.shape[0]} faces (first faces "
+            f"{first_indices(np.arange(Fa.shape[0]))}) have {Fa.shape[1]} corners; {TRIANGULATE_HINT}"
+        )
+    if Fa.dtype.kind == "f":
+        if not (np.isfinite(Fa).all() and (Fa == np.round(Fa)).all()):
+            raise MeshFormatError(f"{label}: F holds non-integer values; pass integer vertex indices")
+    elif Fa.dtype.kind not in "iu":
+        raise MeshFormatError(f"{label}: F must hold integer indices, got dtype {Fa.dtype}")
+    lim = np.iinfo(np.int64)
+    if Fa.size and Fa.dtype.kind in "uf":  # values past int64 would wrap around when cast
+        huge = (Fa > lim.max) | (Fa < lim.min) if Fa.dtype.kind == "f" else Fa > lim.max
+        if huge.any():
+            big = huge.any(axis=1)
+            raise FaceIndexError(
+                f"{label}: {int(big.sum())} faces index vertices far outside 0..{V.shape[0] - 1} (first faces "
+                f"{first_indices(big)}, e.g. index {Fa[huge][0]:.6g}); the file is corrupt: export it again"
+            )
+    return V, np.ascontiguousarray(Fa.reshape(-1, 3), dtype=np.int64)
+
+
+def check_arrays(V: np.ndarray, F: np.ndarray, label: str) -> None:
+    """The O(n) checks of coerced arrays (:func:`coerce_arrays`): some faces and vertices, finite
+    coordinates within :data:`MAX_COORDINATE`, face indices in ``0..n-1``; a named error otherwise."""
+    n, m = V.shape[0], F.shape[0]
+    if m == 0:
+        raise DegenerateMeshError(
+            f"{label}: the mesh has {n} vertices and no faces; export the surface, not a point cloud"
+        )
+    if n == 0:
+        raise DegenerateMeshError(
+            f"{label}: the mesh has {m} faces but no vertices (faces {first_indices(np.arange(m))} index "
+            f"vertices that are not there, e.g. {F[0].tolist()}); the file is truncated or lost its vertex "
+            "records: export the mesh again with its vertices"
+        )
+    lo, hi = float(V.min()), float(V.max())  # NaN propagates: one pass each, the rows only on failure
+    if not -MAX_COORDINATE <= lo <= hi <= MAX_COORDINATE:
+        _refuse_coordinates(V, label)
+    lo_f, hi_f = int(F.min()), int(F.max())
+    if lo_f < 0 or hi_f >= n:
+        bad_f = ((F < 0) | (F >= n)).any(axis=1)
+        raise FaceIndexError(
+            f"{label}: {int(bad_f.sum())} faces index vertices outside 0..{n - 1} "
+            f"(first faces {first_indices(bad_f)}, e.g. {F[bad_f][0].tolist()}); "
+            "the file is corrupt or truncated: export it again"
+        )
+
+
+def _refuse_coordinates(V: np.ndarray, label: str) -> None:
+    """The error for coordinates that are not finite or beyond :data:`MAX_COORDINATE`."""
+    bad_v = ~np.isfinite(V).all(axis=1)
+    if bad_v.any():
+        raise NonFiniteVertexError(
+            f"{label}: {int(bad_v.sum())} vertices have NaN or infinite coordinates "
+            f"(first vertices {first_indices(bad_v)}); fix or delete them and export again"
+        )
+    huge = (np.abs(V) > MAX_COORDINATE).any(axis=1)
+    if huge.any():
+        raise CoordinateRangeError(
+            f"{label}: {int(huge.sum())} vertices have coordinates beyond {MAX_COORDINATE:.0e} mesh units "
+            f"(first vertices {first_indices(huge)}, e.g. {V[huge][0].tolist()}); lengths would overflow: "
+            "the file is corrupt, or the units are wrong: fix or delete them and export again"
+        )
+    raise AssertionError("unreachable: some coordinate is out of range")  # pragma: no cover
 
 
 def mm_per_unit(units: str) -> float:
@@ -71,18 +199,36 @@ def _show_axis(axis) -> str:
 class Mesh:
     """A triangle surface with boundary, in declared units.
 
+    The constructor checks the arrays (O(n), see :func:`coerce_arrays` and :func:`check_arrays`)
+    and makes them read-only; it does not check the topology (manifold, one
+    component, oriented, two boundary loops, no self-intersections): a ``Mesh`` built directly is
+    documented to be clean there. :func:`igl_slicer.intake.load_mesh` checks and repairs all of
+    that; it is the front door for untrusted input.
+
     Parameters
     ----------
-    V : (n, 3) float64
-        Vertex positions, C-contiguous, in ``units``.
-    F : (m, 3) int64
-        Triangles, consistently oriented.
+    V : (n, 3) array of real numbers
+        Vertex positions in ``units``; finite, within :data:`MAX_COORDINATE`. Stored as
+        C-contiguous float64.
+    F : (m, 3) array of integers
+        Triangles (0-based vertex indices in ``0..n-1``), consistently oriented. Stored as int64.
     units : str
         Declared length unit of ``V`` (see :data:`UNIT_MM`).
     report : dict
         What intake repaired (counts) and found (e.g. self-intersections).
     name : str
         A label for messages (the file name when loaded from disk).
+
+    Raises
+    ------
+    MeshFormatError, NonTriangleFaceError, FaceIndexError
+        Not real (n, 3) coordinates and (m, 3) integer indices (complex, bool, strings, objects;
+        polygons; indices that do not fit int64).
+    NonFiniteVertexError, CoordinateRangeError, FaceIndexError, DegenerateMeshError
+        NaN/inf or huge coordinates, indices outside ``0..n-1``, no faces or no vertices: what
+        :func:`~igl_slicer.intake.load_mesh` refuses before any repair.
+    ConfigError
+        Unknown ``units``.
     """
 
     V: np.ndarray
@@ -92,14 +238,9 @@ class Mesh:
     name: str = "mesh"
 
     def __post_init__(self):
-        V = np.ascontiguousarray(self.V, dtype=np.float64)
-        F = np.ascontiguousarray(self.F, dtype=np.int64)
-        if V.ndim != 2 or V.shape[1] != 3 or F.ndim != 2 or F.shape[1] != 3:
-            raise MeshFormatError(
-                f"expected V (n,3) and F (m,3), got V {V.shape} and F {F.shape}; "
-                "pass vertex positions and triangle indices"
-            )
+        V, F = coerce_arrays(self.V, self.F, self.name)
         mm_per_unit(self.units)  # validates the unit name
+        check_arrays(V, F, self.name)
         V.setflags(write=False)
         F.setflags(write=False)
         object.__setattr__(self, "V", V)

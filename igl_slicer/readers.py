@@ -22,18 +22,11 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import FaceIndexError, MeshFileError, MeshFormatError, NonTriangleFaceError, SlicerInputError, first_indices
+from .errors import FaceIndexError, MeshFileError, NonTriangleFaceError, SlicerInputError, first_indices
+from .mesh import TRIANGULATE_HINT, coerce_arrays, reject_polygons
 
 #: File extensions :func:`read_mesh_file` understands, with the format they must contain.
 SUPPORTED_EXTENSIONS: dict[str, str] = {".obj": "OBJ", ".stl": "STL", ".ply": "PLY", ".off": "OFF", ".npz": "npz"}
-
-#: The end of every message that rejects polygons.
-TRIANGULATE_HINT = (
-    "the method needs a triangle mesh: triangulate it and export again "
-    "(MeshLab: Filters > Polygonal and Quad Mesh > Turn into a Pure-Triangular mesh; "
-    "Blender: Triangulate modifier)"
-)
-
 
 def read_mesh_file(path) -> tuple[np.ndarray, np.ndarray, dict]:
     """Read a mesh file without cleaning it.
@@ -251,16 +244,6 @@ def _count(token: str, what: str, path: Path) -> int:
     if n < 0:
         raise MeshFileError(f"{path}: the header declares {n} {what}, a negative count; the file is corrupt: export it again")
     return n
-
-
-def reject_polygons(arity: np.ndarray, path, fmt: str) -> None:
-    bad = arity != 3
-    if bad.any():
-        corners = ", ".join(str(int(k)) for k in arity[bad][:5])
-        raise NonTriangleFaceError(
-            f"{path}: {int(bad.sum())} of {arity.size} {fmt} faces are not triangles "
-            f"(first faces {first_indices(bad)} have {corners} corners); {TRIANGULATE_HINT}"
-        )
 
 
 def _reject_short_rows(rows, bad: np.ndarray, indices, path, fmt: str, form: str) -> None:
@@ -678,44 +661,3 @@ def _read_npz(data: bytes, path: Path):
     if units is not None:
         info["units"] = units
     return V, F, info
-
-
-def coerce_arrays(V, F, label: str) -> tuple[np.ndarray, np.ndarray]:
-    """``V`` as (n, 3) float64 and ``F`` as (m, 3) int64, or a named error."""
-    try:
-        Va = np.asarray(V)
-        if Va.dtype.kind not in "fiu":  # complex, bool, strings, objects: not coordinates
-            raise TypeError(Va.dtype)
-        V = np.ascontiguousarray(Va, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise MeshFormatError(f"{label}: V must be an (n, 3) array of real numbers") from None
-    try:
-        Fa = np.asarray(F)
-    except ValueError:  # ragged rows: polygons of different sizes
-        arity = np.array([len(f) for f in F])
-        reject_polygons(arity, label, "input")
-        raise MeshFormatError(f"{label}: F must be an (m, 3) integer array") from None
-    if V.ndim != 2 or V.shape[1] != 3:
-        raise MeshFormatError(f"{label}: V must have shape (n, 3), got {V.shape}; pass 3-D vertex positions")
-    if Fa.ndim != 2:
-        raise MeshFormatError(f"{label}: F must have shape (m, 3), got {Fa.shape}; pass triangle indices")
-    if Fa.shape[1] != 3 and Fa.shape[0] > 0:
-        raise NonTriangleFaceError(
-            f"{label}: F has {Fa.shape[1]} columns, so all {Fa.shape[0]} faces (first faces "
-            f"{first_indices(np.arange(Fa.shape[0]))}) have {Fa.shape[1]} corners; {TRIANGULATE_HINT}"
-        )
-    if Fa.dtype.kind == "f":
-        if not (np.isfinite(Fa).all() and (Fa == np.round(Fa)).all()):
-            raise MeshFormatError(f"{label}: F holds non-integer values; pass integer vertex indices")
-    elif Fa.dtype.kind not in "iu":
-        raise MeshFormatError(f"{label}: F must hold integer indices, got dtype {Fa.dtype}")
-    lim = np.iinfo(np.int64)
-    if Fa.size and Fa.dtype.kind in "uf":  # values past int64 would wrap around when cast
-        huge = (Fa > lim.max) | (Fa < lim.min) if Fa.dtype.kind == "f" else Fa > lim.max
-        if huge.any():
-            big = huge.any(axis=1)
-            raise FaceIndexError(
-                f"{label}: {int(big.sum())} faces index vertices far outside 0..{V.shape[0] - 1} (first faces "
-                f"{first_indices(big)}, e.g. index {Fa[huge][0]:.6g}); the file is corrupt: export it again"
-            )
-    return V, np.ascontiguousarray(Fa.reshape(-1, 3), dtype=np.int64)

@@ -44,7 +44,7 @@ from .curves import (
 from .field import ScalarField, build_field
 from .geodesics import make_solver
 from .intake import REPAIR_KEYS, intake_options, load_mesh
-from .errors import ConfigError, EmptyResultError, LayerCountError
+from .errors import ConfigError, EmptyResultError, LayerCountError, MeshFormatError
 from .levels import LevelPlan, effective_gradient, face_gradient_norm, level_cap, tagas_levels
 from .mesh import UNIT_MM, Mesh, axis_vector
 from .model import Layer, Slices
@@ -232,7 +232,8 @@ class Slicer:
     Parameters
     ----------
     mesh : Mesh
-        A validated open surface (:func:`igl_slicer.intake.load_mesh`).
+        An open surface. A Mesh checks its arrays when built; :func:`igl_slicer.intake.load_mesh`
+        also checks and repairs the topology (the front door for untrusted input).
     config : SliceConfig, optional
         The default configuration of :meth:`slice`.
     solver : GeodesicSolver, optional
@@ -243,6 +244,11 @@ class Slicer:
     """
 
     def __init__(self, mesh: Mesh, config: SliceConfig | None = None, *, solver=None, on_setup=None):
+        if not isinstance(mesh, Mesh):
+            raise MeshFormatError(
+                f"Slicer needs an igl_slicer.Mesh, got {type(mesh).__name__}; load the part with "
+                "igl_slicer.load_mesh(path or (V, F)), or pass it to slice_mesh"
+            )
         self.mesh = mesh
         self.config = config if config is not None else SliceConfig()
         self.on_setup = on_setup

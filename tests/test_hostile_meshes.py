@@ -355,7 +355,7 @@ def test_corpus_topology_and_self_intersections_match_libigl_and_meshlab(tmp_pat
         try:
             path = build(folder)
             V, F, _ = readers.read_mesh_file(path)
-            intake._check_raw(V, F, name)
+            intake.check_arrays(V, F, name)
             V, F = intake._clean(V, F, 0.0, dict.fromkeys(REPAIR_KEYS, 0) | {"input_faces": len(F)}, name)
         except (SlicerInputError, OSError):
             continue

@@ -88,7 +88,7 @@ def test_axis_vector_huge_and_tiny_components(recwarn):
 
 
 def test_bad_shapes():
-    with pytest.raises(MeshFormatError, match=r"\(n,3\)"):
+    with pytest.raises(MeshFormatError, match=r"V must have shape \(n, 3\), got \(4, 2\)"):
         Mesh(np.zeros((4, 2)), np.zeros((2, 3), dtype=int))
 
 
@@ -145,3 +145,64 @@ def test_boundary_loops_of_a_manifold_hole_come_from_the_edge_map(holed_shapes):
     assert cycles is not None and len(cycles) == len(_libigl_loops(F)) == len(Mesh(shape.V, shape.F).boundary_loops) + 2
     for mine, theirs in zip(m.boundary_loops, _libigl_loops(F)):
         np.testing.assert_array_equal(mine, theirs)
+
+
+# --------------------------------------------------------------------------- array checks (F2)
+def _bad_arrays():
+    """(label, V, F, error, message) for every kind of bad array a Mesh refuses."""
+    from igl_slicer import errors as E
+
+    V, F = igl.cylinder(16, 6)
+    V, F = np.array(V), np.array(F, dtype=np.int64)
+    n = len(V)
+
+    def v(**at):
+        W = V.copy()
+        for i, x in at.items():
+            W[int(i[1:])] = x
+        return W
+
+    def f(value, dtype=np.int64, where=(3, 1)):
+        G = F.astype(dtype)
+        G[where] = value
+        return G
+
+    return [
+        ("nan", v(r5=np.nan, r9=[0, np.nan, 1]), F, E.NonFiniteVertexError, r"2 vertices have NaN .*first vertices \[5, 9\]"),
+        ("inf", v(r2=np.inf), F, E.NonFiniteVertexError, r"1 vertices .*infinite.*\[2\]"),
+        ("huge", v(r7=1e300), F, E.CoordinateRangeError, r"1 vertices have coordinates beyond 1e\+15 .*\[7\]"),
+        ("negative index", V, f(-1), E.FaceIndexError, rf"1 faces index vertices outside 0\.\.{n - 1} \(first faces \[3\]"),
+        ("index n", V, f(n), E.FaceIndexError, r"first faces \[3\], e\.g\. \[\d+, %d" % n),
+        ("uint64 2**64-1", V, f(2**64 - 1, np.uint64), E.FaceIndexError, r"far outside .*first faces \[3\], e\.g\. index 1\.84467e\+19"),
+        ("float 1e30 index", V, f(1e30, np.float64), E.FaceIndexError, r"far outside .*first faces \[3\]"),
+        ("fractional index", V, f(0.5, np.float64), E.MeshFormatError, "non-integer values"),
+        ("complex V", V.astype(complex), F, E.MeshFormatError, "real numbers, got dtype complex128"),
+        ("bool F", V, F.astype(bool), E.MeshFormatError, "integer indices, got dtype bool"),
+        ("object V", V.astype(object), F, E.MeshFormatError, "real numbers, got dtype object"),
+        ("str V", V.astype(str), F, E.MeshFormatError, "real numbers"),
+        ("(n, 2) V", V[:, :2], F, E.MeshFormatError, r"V must have shape \(n, 3\)"),
+        ("quads", V, np.c_[F, F[:, :1]], E.NonTriangleFaceError, r"F has 4 columns.*triangulate"),
+        ("no faces", V, np.zeros((0, 3), np.int64), E.DegenerateMeshError, "no faces"),
+        ("no vertices", np.zeros((0, 3)), F, E.DegenerateMeshError, "no vertices"),
+    ]
+
+
+@pytest.mark.parametrize("case", _bad_arrays(), ids=lambda c: c[0])
+def test_mesh_refuses_bad_arrays_with_the_named_error(case):
+    """Mesh(V, F) runs load_mesh's array checks: each bad array is its named error, with counts
+    and first indices, from the constructor (so no stage ever sees it)."""
+    _, V, F, error, message = case
+    with pytest.raises(error, match=message):
+        Mesh(V, F, name="part")
+    with pytest.raises(error, match="^part: "):
+        Mesh(V, F, name="part")
+
+
+def test_mesh_accepts_what_load_mesh_accepts():
+    V, F = igl.cylinder(16, 6)
+    ref = Mesh(V, F)
+    for W, G in [(V.astype(np.float32).astype(np.float64), F.astype(np.uint32)), (V.tolist(), F.tolist()),
+                 (np.asfortranarray(V), F.astype(np.float64)), (V, F.astype(np.int16))]:
+        m = Mesh(W, G)
+        assert m.V.dtype == np.float64 and m.F.dtype == np.int64 and m.V.flags.c_contiguous
+        np.testing.assert_array_equal(m.F, ref.F)

@@ -184,3 +184,33 @@ def test_slice_mesh_loads_with_keep_largest_and_weld_tolerance():
     assert "intake" not in slice_mesh((t.V, t.F), layer_height_mm=30).slices.mesh
     with pytest.raises(ConfigError, match="loaded already"):
         slice_mesh(r.mesh, keep_largest=True)
+
+
+# --------------------------------------------------------------------------- bad arrays
+def _small_tube():
+    s = tube(radius=30.0, height=60.0, n_around=16)
+    return np.array(s.V, dtype=np.float64), np.array(s.F, dtype=np.int64)
+
+
+def test_bad_arrays_are_refused_by_name_on_every_way_in():
+    """Mesh(...), slice_mesh(Mesh(...)), slice_mesh((V, F)) and load_mesh((V, F)) refuse each bad
+    array with its named error before any stage runs (a NaN once made the heat setup allocate 13 GB)."""
+    from igl_slicer import errors as E
+    from igl_slicer.intake import load_mesh
+
+    V, F = _small_tube()
+    W = V.copy()
+    W[5] = np.nan
+    G, H = F.astype(np.uint64), F.copy()
+    G[0, 0] = np.uint64(2**64 - 1)
+    H[H == len(V) - 1] = -1
+    cases = [(W, F, E.NonFiniteVertexError), (V * 1e20, F, E.CoordinateRangeError), (V, G, E.FaceIndexError),
+             (V, H, E.FaceIndexError), (V, F + 1, E.FaceIndexError), (V.astype(complex), F, E.MeshFormatError),
+             (V, F.astype(bool), E.MeshFormatError)]
+    for V_, F_, error in cases:
+        for way in (lambda: slice_mesh(Mesh(V_, F_), layer_height_mm=20.0), lambda: slice_mesh((V_, F_), layer_height_mm=20.0),
+                    lambda: load_mesh((V_, F_)), lambda: Slicer(Mesh(V_, F_))):
+            with pytest.raises(error):
+                way()
+    with pytest.raises(E.MeshFormatError, match="Slicer needs an igl_slicer.Mesh, got tuple"):
+        Slicer((V, F))
