@@ -1,7 +1,8 @@
 """The :class:`Mesh`: vertex and face arrays, declared units and lazily cached topology.
 
-A ``Mesh`` is immutable: its arrays are read-only, so every cached property stays valid for the
-object's lifetime. Build one with :func:`igl_slicer.intake.load_mesh` (files or arrays, with cleanup and every
+A ``Mesh`` is immutable: it keeps private read-only copies of its arrays, so every cached property
+stays valid for the object's lifetime and the caller's own arrays stay writable and untouched.
+Build one with :func:`igl_slicer.intake.load_mesh` (files or arrays, with cleanup and every
 validation: the front door for untrusted input) or directly from arrays whose topology is known to
 be clean (``Mesh(V, F, units="mm")``). Either way the arrays themselves are checked here, in
 O(n) (:func:`coerce_arrays`, :func:`check_arrays`): real dtypes, shapes, finite coordinates within
@@ -12,6 +13,7 @@ O(n) (:func:`coerce_arrays`, :func:`check_arrays`): real dtypes, shapes, finite 
 from __future__ import annotations
 
 import hashlib
+import weakref
 from dataclasses import dataclass, field
 from functools import cached_property
 
@@ -151,6 +153,25 @@ def _refuse_coordinates(V: np.ndarray, label: str) -> None:
     raise AssertionError("unreachable: some coordinate is out of range")  # pragma: no cover
 
 
+#: the read-only arrays Meshes made (by id), which another Mesh may share instead of copying
+_OWN: weakref.WeakValueDictionary = weakref.WeakValueDictionary()
+
+
+def _private(a: np.ndarray, given) -> np.ndarray:
+    """``a`` (``given`` coerced) as an array no one else can write: ``given`` itself if a Mesh made
+    it; else ``a`` if the coercion copied, else a copy. A read-only view of a read-only base, so
+    ``setflags(write=True)`` cannot undo it."""
+    if _OWN.get(id(given)) is given and not given.flags.writeable:
+        return given
+    if not isinstance(given, np.ndarray) or a is given or np.may_share_memory(a, given) or not a.flags.owndata:
+        a = np.array(a, order="C", copy=True)
+    a.setflags(write=False)
+    out = a.view()
+    out.setflags(write=False)
+    _OWN[id(out)] = out
+    return out
+
+
 def mm_per_unit(units: str) -> float:
     """Millimetres in one ``units`` (``"mm"``, ``"cm"``, ``"m"``, ``"um"``, ``"in"``, ``"ft"``)."""
     try:
@@ -200,7 +221,7 @@ class Mesh:
     """A triangle surface with boundary, in declared units.
 
     The constructor checks the arrays (O(n), see :func:`coerce_arrays` and :func:`check_arrays`)
-    and makes them read-only; it does not check the topology (manifold, one
+    and keeps private read-only copies of them; it does not check the topology (manifold, one
     component, oriented, two boundary loops, no self-intersections): a ``Mesh`` built directly is
     documented to be clean there. :func:`igl_slicer.intake.load_mesh` checks and repairs all of
     that; it is the front door for untrusted input.
@@ -208,10 +229,11 @@ class Mesh:
     Parameters
     ----------
     V : (n, 3) array of real numbers
-        Vertex positions in ``units``; finite, within :data:`MAX_COORDINATE`. Stored as
-        C-contiguous float64.
+        Vertex positions in ``units``; finite, within :data:`MAX_COORDINATE`. Stored as a
+        C-contiguous float64 copy.
     F : (m, 3) array of integers
-        Triangles (0-based vertex indices in ``0..n-1``), consistently oriented. Stored as int64.
+        Triangles (0-based vertex indices in ``0..n-1``), consistently oriented. Stored as an int64
+        copy.
     units : str
         Declared length unit of ``V`` (see :data:`UNIT_MM`).
     report : dict
@@ -241,10 +263,8 @@ class Mesh:
         V, F = coerce_arrays(self.V, self.F, self.name)
         mm_per_unit(self.units)  # validates the unit name
         check_arrays(V, F, self.name)
-        V.setflags(write=False)
-        F.setflags(write=False)
-        object.__setattr__(self, "V", V)
-        object.__setattr__(self, "F", F)
+        object.__setattr__(self, "V", _private(V, self.V))
+        object.__setattr__(self, "F", _private(F, self.F))
 
     # ----------------------------------------------------------------- sizes and units
     @property

@@ -206,3 +206,40 @@ def test_mesh_accepts_what_load_mesh_accepts():
         m = Mesh(W, G)
         assert m.V.dtype == np.float64 and m.F.dtype == np.int64 and m.V.flags.c_contiguous
         np.testing.assert_array_equal(m.F, ref.F)
+
+
+# --------------------------------------------------------------------------- ownership (F3)
+def test_mesh_copies_the_callers_arrays_and_leaves_them_writable():
+    V, F = igl.cylinder(16, 6)
+    V, F = np.array(V), np.array(F, dtype=np.int64)  # float64 / int64, C-contiguous: no conversion needed
+    V0, F0 = V.copy(), F.copy()
+    m = Mesh(V, F)
+    assert V.flags.writeable and F.flags.writeable
+    assert not np.shares_memory(m.V, V) and not np.shares_memory(m.F, F)
+    V[0] += 1.0
+    F[0] = F[0, ::-1]
+    np.testing.assert_array_equal(m.V, V0)
+    np.testing.assert_array_equal(m.F, F0)
+    for a in (m.V, m.F):  # read-only for good: the flag cannot be set back
+        with pytest.raises(ValueError):
+            a.setflags(write=True)
+
+
+def test_mesh_on_a_view_does_not_follow_its_base():
+    V, F = igl.cylinder(16, 6)
+    stack = np.stack([V, V])  # a batch of parts: stack[0] is a view of a writable base
+    m = Mesh(stack[0], F)
+    fp, (lo, hi) = m.fingerprint, m.bbox
+    stack *= 2.0
+    np.testing.assert_array_equal(m.V, V)
+    assert Mesh(V, F).fingerprint == fp == m.fingerprint and np.array_equal(m.bbox[1], hi)
+
+
+def test_a_mesh_shares_another_meshs_arrays():
+    """A Mesh's own read-only arrays are not copied again (load_mesh, replace(), renaming)."""
+    import dataclasses
+
+    V, F = igl.cylinder(16, 6)
+    m = Mesh(V, F)
+    r = dataclasses.replace(m, name="renamed")
+    assert r.V is m.V and r.F is m.F and r.name == "renamed"

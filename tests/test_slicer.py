@@ -186,7 +186,7 @@ def test_slice_mesh_loads_with_keep_largest_and_weld_tolerance():
         slice_mesh(r.mesh, keep_largest=True)
 
 
-# --------------------------------------------------------------------------- bad arrays
+# --------------------------------------------------------------------------- arrays in, copies out
 def _small_tube():
     s = tube(radius=30.0, height=60.0, n_around=16)
     return np.array(s.V, dtype=np.float64), np.array(s.F, dtype=np.int64)
@@ -214,3 +214,21 @@ def test_bad_arrays_are_refused_by_name_on_every_way_in():
                 way()
     with pytest.raises(E.MeshFormatError, match="Slicer needs an igl_slicer.Mesh, got tuple"):
         Slicer((V, F))
+
+
+def test_the_callers_arrays_stay_writable_and_unchanged():
+    from igl_slicer.intake import load_mesh
+
+    V, F = _small_tube()
+    V0, F0 = V.copy(), F.copy()
+    for make in (lambda: Mesh(V, F), lambda: load_mesh((V, F)),
+                 lambda: slice_mesh((V, F), layer_height_mm=20.0, geodesic="dijkstra").mesh):
+        mesh = make()
+        assert V.flags.writeable and F.flags.writeable
+        assert not np.shares_memory(mesh.V, V) and not np.shares_memory(mesh.F, F)
+        assert not mesh.V.flags.writeable and not mesh.F.flags.writeable
+        np.testing.assert_array_equal(V, V0)
+        np.testing.assert_array_equal(F, F0)
+        V[0, 0] += 1.0  # the caller may edit its arrays: the mesh does not change
+        assert mesh.V[0, 0] == V0[0, 0]
+        V[0, 0] = V0[0, 0]
