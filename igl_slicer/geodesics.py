@@ -216,6 +216,14 @@ class _Part:
         self.solver: Any = None
         self.library: str | None = None  # the heat library that serves the part, once set up
 
+    def without_solver(self) -> _Part:
+        """A copy sharing the arrays, without the (native, unpicklable) solver; the library stays."""
+        part = object.__new__(_Part)
+        for name in self.__slots__:
+            setattr(part, name, getattr(self, name))
+        part.solver = None
+        return part
+
 
 def _split_parts(mesh: Mesh) -> tuple[list[_Part], np.ndarray, np.ndarray]:
     """Components with faces, the part of every vertex (-1: no face) and its local index."""
@@ -353,11 +361,33 @@ class _PartwiseSolver(_SolverBase):
         super().__init__(mesh)
         self._parts, self._owner, self._local = _split_parts(mesh)
 
+    def __getstate__(self) -> dict:
+        """All but the parts' solvers (libigl, SuperLU, pyamg, pygeodesic objects: native, most of
+        them unpicklable): a pickled or deep-copied solver sets a part up again, with the library
+        that served it, on the part's first query (same distances: the setup is deterministic)."""
+        state = self.__dict__.copy()
+        state["_parts"] = [part.without_solver() for part in self._parts]
+        return state
+
+    def _ready(self, p: int) -> _Part:
+        """Part ``p``, set up again if a copy dropped its solver (see :meth:`__getstate__`)."""
+        part = self._parts[p]
+        if part.solver is None:
+            t = time.perf_counter()
+            self._set_up_again(part, int(p))
+            log.info("%s: part %d (%d vertices) set up again after a copy in %.2f s",
+                     self.name, p, len(part.V), time.perf_counter() - t)
+        return part
+
+    @abstractmethod
+    def _set_up_again(self, part: _Part, index: int) -> None:
+        """Fill ``part.solver`` as ``__init__`` did."""
+
     def _query(self, src: np.ndarray, limit: float | None) -> np.ndarray:
         out = np.full(self.n_vertices, np.inf)
         owner = self._owner[src]
         for p in np.unique(owner[owner >= 0]):
-            part = self._parts[p]
+            part = self._ready(p)
             d = self._part_query(part, self._local[src[owner == p]], limit)
             if part.vertices is None:
                 out[:] = d
@@ -702,6 +732,14 @@ class HeatSolver(_PartwiseSolver):
         self.setup_seconds = time.perf_counter() - t
         log.info("heat: %d part(s), %d vertices, set up in %.2f s", len(self._parts), total, self.setup_seconds)
 
+    def __getstate__(self) -> dict:
+        state = super().__getstate__()
+        state["_progress"] = None  # a copy sets parts up again silently (logged at INFO)
+        return state
+
+    def _set_up_again(self, part: _Part, index: int) -> None:
+        part.solver, part.library = self._set_up(part, index, 0.0, 1.0, time.perf_counter())
+
     def part_library(self, part: _Part) -> str:
         """The library that serves ``part`` (resolves ``"auto"`` by its vertex count, or the library
         it fell back to)."""
@@ -889,11 +927,14 @@ class ExactSolver(_PartwiseSolver):
         self.truncate_fraction = float(truncate_fraction)
         t = time.perf_counter()
         for i, part in enumerate(self._parts):
-            try:
-                part.solver = _exact_algorithm(part.V, part.F)
-            except (RuntimeError, ValueError, ArithmeticError) as err:
-                raise _setup_error(mesh, "exact (pygeodesic)", part, i, len(self._parts), err) from None
+            self._set_up_again(part, i)
         self.setup_seconds = time.perf_counter() - t
+
+    def _set_up_again(self, part: _Part, index: int) -> None:
+        try:
+            part.solver = _exact_algorithm(part.V, part.F)
+        except (RuntimeError, ValueError, ArithmeticError) as err:
+            raise _setup_error(self.mesh, "exact (pygeodesic)", part, index, len(self._parts), err) from None
 
     def _part_query(self, part, src, limit):
         if limit is not None:
@@ -964,6 +1005,8 @@ class ExactSolver(_PartwiseSolver):
         # longest first (untruncated, then by radius): the last task to finish is a short one
         cost = np.array([np.inf if limit is None else limit for _, limit in tasks])
         first = np.argsort(-cost, kind="stable")
+        for p in range(len(self._parts)):  # a copy's parts: set up once here, not in every worker
+            self._ready(p)
         ctx = multiprocessing.get_context("fork")
         with ctx.Pool(min(self.workers, len(tasks)), initializer=_worker_init, initargs=(self,)) as pool:
             for i, row in zip(first, pool.imap(_worker_query, [tasks[i] for i in first], chunksize=1)):

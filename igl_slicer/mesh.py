@@ -226,6 +226,9 @@ class Mesh:
     documented to be clean there. :func:`igl_slicer.intake.load_mesh` checks and repairs all of
     that; it is the front door for untrusted input.
 
+    A ``Mesh`` pickles and deep-copies (the caches, some of them native libigl objects, are left
+    out and rebuilt on demand); the copy has equal, read-only arrays and the same fingerprint.
+
     Parameters
     ----------
     V : (n, 3) array of real numbers
@@ -265,6 +268,14 @@ class Mesh:
         check_arrays(V, F, self.name)
         object.__setattr__(self, "V", _private(V, self.V))
         object.__setattr__(self, "F", _private(F, self.F))
+
+    # ----------------------------------------------------------------- pickling
+    def __getstate__(self) -> dict:
+        """The fields only: the cached properties (an ``igl.AABB`` among them) are rebuilt on demand."""
+        return {"V": self.V, "F": self.F, "units": self.units, "report": self.report, "name": self.name}
+
+    def __setstate__(self, state: dict) -> None:
+        Mesh.__init__(self, **state)  # checks again and re-freezes private copies
 
     # ----------------------------------------------------------------- sizes and units
     @property

@@ -100,6 +100,9 @@ class SliceResult:
         |grad F| per face, in 1 / mesh units.
     timings : dict
         Seconds per stage.
+
+    A SliceResult pickles and deep-copies (a dask worker can return it): the copy's mesh has
+    equal read-only arrays and the same fingerprint, its layers are equal.
     """
 
     mesh: Mesh
@@ -241,6 +244,10 @@ class Slicer:
     on_setup : callable, optional
         ``on_setup(stage, fraction)`` while a geodesic solver factors (the heat method's setup
         takes tens of seconds on 300k vertices); the CLI draws it.
+
+    A Slicer pickles and deep-copies (for dask, joblib, multiprocessing) with its memoised
+    distances and features; native caches (the mesh's AABB tree, the solvers' factorisations) are
+    left out and rebuilt on first use, and a copied heat solver does not call ``on_setup`` again.
     """
 
     def __init__(self, mesh: Mesh, config: SliceConfig | None = None, *, solver=None, on_setup=None):

@@ -36,7 +36,7 @@ class SurfaceProjector:
 
     def __init__(self, mesh: Mesh):
         self.mesh = mesh
-        self._tree = mesh.aabb
+        mesh.aabb  # noqa: B018 (build the tree now; kept on the mesh, so a projector pickles)
         self._mu: np.ndarray | None = None  # face clearances, filled as faces are hit (see _clearance)
         self._hits: np.ndarray | None = None  # queries per face so far
 
@@ -80,7 +80,7 @@ class SurfaceProjector:
         if P.shape[0] == 0:
             return P.copy(), np.zeros(0, np.int64), np.zeros((0, 3))
         mesh = self.mesh
-        sqrD, I, _ = self._tree.squared_distance(mesh.V, mesh.F, P)
+        sqrD, I, _ = mesh.aabb.squared_distance(mesh.V, mesh.F, P)
         I = np.asarray(I, dtype=np.int64).reshape(-1)
         sqrD = np.asarray(sqrD, dtype=np.float64).reshape(-1)
         tol = TIE_TOL * max(mesh.bbox_diagonal, 1e-300)

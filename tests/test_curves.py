@@ -864,7 +864,7 @@ def test_projection_shortcut_gives_the_ring_search_answer(k):
               X + rng.normal(scale=0.5 * mesh.mean_edge_length, size=X.shape),
               lo + rng.random((2000, 3)) * (hi - lo), mesh.V]
     Q, faces, _ = proj.project(P)
-    sqrD, I, _ = proj._tree.squared_distance(mesh.V, mesh.F, P)
+    sqrD, I, _ = mesh.aabb.squared_distance(mesh.V, mesh.F, P)
     tol = TIE_TOL * mesh.bbox_diagonal
     Q_ring, faces_ring = proj._nearest_in_rings(P, np.asarray(I, np.int64).reshape(-1), np.asarray(sqrD).reshape(-1), tol)
     assert np.array_equal(Q, Q_ring) and np.array_equal(faces, faces_ring)

@@ -243,3 +243,21 @@ def test_a_mesh_shares_another_meshs_arrays():
     m = Mesh(V, F)
     r = dataclasses.replace(m, name="renamed")
     assert r.V is m.V and r.F is m.F and r.name == "renamed"
+
+
+# --------------------------------------------------------------------------- pickling (F5)
+def test_mesh_pickles_and_deep_copies_with_native_caches_built():
+    import copy
+    import pickle
+
+    V, F = igl.cylinder(16, 6)
+    m = Mesh(V, F, units="cm", report={"format": "arrays"}, name="cyl")
+    m.aabb, m.edge_graph, m.one_rings, m.fingerprint  # noqa: B018 (fill the caches, libigl's AABB among them)
+    for c in (pickle.loads(pickle.dumps(m)), copy.deepcopy(m)):
+        assert (c.units, c.report, c.name) == ("cm", {"format": "arrays"}, "cyl")
+        np.testing.assert_array_equal(c.V, m.V)
+        np.testing.assert_array_equal(c.F, m.F)
+        assert not c.V.flags.writeable and not c.F.flags.writeable and not np.shares_memory(c.V, m.V)
+        assert "aabb" not in c.__dict__ and c.fingerprint == m.fingerprint
+        P = V[:5] + 0.01
+        np.testing.assert_array_equal(c.aabb.squared_distance(c.V, c.F, P)[0], m.aabb.squared_distance(m.V, m.F, P)[0])

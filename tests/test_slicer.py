@@ -232,3 +232,41 @@ def test_the_callers_arrays_stay_writable_and_unchanged():
         V[0, 0] += 1.0  # the caller may edit its arrays: the mesh does not change
         assert mesh.V[0, 0] == V0[0, 0]
         V[0, 0] = V0[0, 0]
+
+
+# --------------------------------------------------------------------------- pickle and deepcopy
+def _same_layers(a, b):
+    assert len(a.layers) == len(b.layers)
+    for x, y in zip(a.layers, b.layers):
+        assert (x.index, x.level, x.partial, len(x.curves)) == (y.index, y.level, y.partial, len(y.curves))
+        for c, d in zip(x.curves, y.curves):
+            np.testing.assert_array_equal(c.points, d.points)
+            np.testing.assert_array_equal(c.normals, d.normals)
+
+
+@pytest.mark.parametrize("geodesic", ["heat", "exact"])
+def test_slicer_and_result_pickle_and_deep_copy_after_slicing(geodesic):
+    """After slicing (the mesh's libigl AABB built, the solver factored), Mesh, SliceResult and
+    Slicer pickle and deep-copy: equal layers, read-only arrays, the same fingerprint; the copied
+    Slicer sets its solver up again when asked for new distances and slices the same layers."""
+    import copy
+    import pickle
+
+    V, F = _small_tube()
+    slicer = Slicer(Mesh(V, F), SliceConfig().replace(geodesic=geodesic))
+    r = slicer.slice(layer_height_mm=10.0)
+    for dup in (lambda o: pickle.loads(pickle.dumps(o)), copy.deepcopy):
+        m = dup(r.mesh)
+        assert m.fingerprint == r.mesh.fingerprint and not m.V.flags.writeable and not m.F.flags.writeable
+        c = dup(r)
+        _same_layers(c, r)
+        assert c.mesh.fingerprint == r.mesh.fingerprint and not c.mesh.V.flags.writeable
+        np.testing.assert_array_equal(c.field.values, r.field.values)
+        assert c.slices.summary() == r.slices.summary()
+        s2 = dup(slicer)
+        assert s2.mesh.fingerprint == slicer.mesh.fingerprint and not s2.mesh.V.flags.writeable
+        memo = s2.solver()
+        assert all(part.solver is None for part in memo._solver._parts)  # native factorisations left out
+        memo._memo.clear()  # every distance asked again: the parts are set up again
+        _same_layers(s2.slice(layer_height_mm=10.0), r)
+        assert all(part.solver is not None for part in memo._solver._parts)
