@@ -44,7 +44,7 @@ from .curves import (
 from .field import ScalarField, build_field
 from .geodesics import make_solver
 from .intake import REPAIR_KEYS, intake_options, load_mesh
-from .errors import ConfigError, EmptyResultError, LayerCountError
+from .errors import ConfigError, EmptyResultError, LayerCountError, MeshFormatError
 from .levels import LevelPlan, effective_gradient, face_gradient_norm, level_cap, tagas_levels
 from .mesh import UNIT_MM, Mesh, axis_vector
 from .model import Layer, Slices
@@ -100,6 +100,9 @@ class SliceResult:
         |grad F| per face, in 1 / mesh units.
     timings : dict
         Seconds per stage.
+
+    A SliceResult pickles and deep-copies (a dask worker can return it): the copy's mesh has
+    equal read-only arrays and the same fingerprint, its layers are equal.
     """
 
     mesh: Mesh
@@ -235,7 +238,8 @@ class Slicer:
     Parameters
     ----------
     mesh : Mesh
-        A validated open surface (:func:`igl_slicer.intake.load_mesh`).
+        An open surface. A Mesh checks its arrays when built; :func:`igl_slicer.intake.load_mesh`
+        also checks and repairs the topology (the front door for untrusted input).
     config : SliceConfig, optional
         The default configuration of :meth:`slice`.
     solver : GeodesicSolver, optional
@@ -243,9 +247,18 @@ class Slicer:
     on_setup : callable, optional
         ``on_setup(stage, fraction)`` while a geodesic solver factors (the heat method's setup
         takes tens of seconds on 300k vertices); the CLI draws it.
+
+    A Slicer pickles and deep-copies (for dask, joblib, multiprocessing) with its memoised
+    distances and features; native caches (the mesh's AABB tree, the solvers' factorisations) are
+    left out and rebuilt on first use, and a copied heat solver does not call ``on_setup`` again.
     """
 
     def __init__(self, mesh: Mesh, config: SliceConfig | None = None, *, solver=None, on_setup=None):
+        if not isinstance(mesh, Mesh):
+            raise MeshFormatError(
+                f"Slicer needs an igl_slicer.Mesh, got {type(mesh).__name__}; load the part with "
+                "igl_slicer.load_mesh(path or (V, F)), or pass it to slice_mesh"
+            )
         self.mesh = mesh
         self.config = config if config is not None else SliceConfig()
         self.on_setup = on_setup

@@ -198,3 +198,89 @@ def test_reprs_are_summaries_and_results_compare_by_identity():
     assert "full" in repr(r.slices) and "closed" in repr(r.layers[0].curves[0])
     for obj in (r.boundaries, r.boundaries.loops[0], r.plan):
         assert obj == obj and obj != type(obj)(**vars(obj)) and isinstance(hash(obj), int)
+
+
+# --------------------------------------------------------------------------- arrays in, copies out
+def _small_tube():
+    s = tube(radius=30.0, height=60.0, n_around=16)
+    return np.array(s.V, dtype=np.float64), np.array(s.F, dtype=np.int64)
+
+
+def test_bad_arrays_are_refused_by_name_on_every_way_in():
+    """Mesh(...), slice_mesh(Mesh(...)), slice_mesh((V, F)) and load_mesh((V, F)) refuse each bad
+    array with its named error before any stage runs (a NaN once made the heat setup allocate 13 GB)."""
+    from igl_slicer import errors as E
+    from igl_slicer.intake import load_mesh
+
+    V, F = _small_tube()
+    W = V.copy()
+    W[5] = np.nan
+    G, H = F.astype(np.uint64), F.copy()
+    G[0, 0] = np.uint64(2**64 - 1)
+    H[H == len(V) - 1] = -1
+    cases = [(W, F, E.NonFiniteVertexError), (V * 1e20, F, E.CoordinateRangeError), (V, G, E.FaceIndexError),
+             (V, H, E.FaceIndexError), (V, F + 1, E.FaceIndexError), (V.astype(complex), F, E.MeshFormatError),
+             (V, F.astype(bool), E.MeshFormatError)]
+    for V_, F_, error in cases:
+        for way in (lambda: slice_mesh(Mesh(V_, F_), layer_height_mm=20.0), lambda: slice_mesh((V_, F_), layer_height_mm=20.0),
+                    lambda: load_mesh((V_, F_)), lambda: Slicer(Mesh(V_, F_))):
+            with pytest.raises(error):
+                way()
+    with pytest.raises(E.MeshFormatError, match="Slicer needs an igl_slicer.Mesh, got tuple"):
+        Slicer((V, F))
+
+
+def test_the_callers_arrays_stay_writable_and_unchanged():
+    from igl_slicer.intake import load_mesh
+
+    V, F = _small_tube()
+    V0, F0 = V.copy(), F.copy()
+    for make in (lambda: Mesh(V, F), lambda: load_mesh((V, F)),
+                 lambda: slice_mesh((V, F), layer_height_mm=20.0, geodesic="dijkstra").mesh):
+        mesh = make()
+        assert V.flags.writeable and F.flags.writeable
+        assert not np.shares_memory(mesh.V, V) and not np.shares_memory(mesh.F, F)
+        assert not mesh.V.flags.writeable and not mesh.F.flags.writeable
+        np.testing.assert_array_equal(V, V0)
+        np.testing.assert_array_equal(F, F0)
+        V[0, 0] += 1.0  # the caller may edit its arrays: the mesh does not change
+        assert mesh.V[0, 0] == V0[0, 0]
+        V[0, 0] = V0[0, 0]
+
+
+# --------------------------------------------------------------------------- pickle and deepcopy
+def _same_layers(a, b):
+    assert len(a.layers) == len(b.layers)
+    for x, y in zip(a.layers, b.layers):
+        assert (x.index, x.level, x.partial, len(x.curves)) == (y.index, y.level, y.partial, len(y.curves))
+        for c, d in zip(x.curves, y.curves):
+            np.testing.assert_array_equal(c.points, d.points)
+            np.testing.assert_array_equal(c.normals, d.normals)
+
+
+@pytest.mark.parametrize("geodesic", ["heat", "exact"])
+def test_slicer_and_result_pickle_and_deep_copy_after_slicing(geodesic):
+    """After slicing (the mesh's libigl AABB built, the solver factored), Mesh, SliceResult and
+    Slicer pickle and deep-copy: equal layers, read-only arrays, the same fingerprint; the copied
+    Slicer sets its solver up again when asked for new distances and slices the same layers."""
+    import copy
+    import pickle
+
+    V, F = _small_tube()
+    slicer = Slicer(Mesh(V, F), SliceConfig().replace(geodesic=geodesic))
+    r = slicer.slice(layer_height_mm=10.0)
+    for dup in (lambda o: pickle.loads(pickle.dumps(o)), copy.deepcopy):
+        m = dup(r.mesh)
+        assert m.fingerprint == r.mesh.fingerprint and not m.V.flags.writeable and not m.F.flags.writeable
+        c = dup(r)
+        _same_layers(c, r)
+        assert c.mesh.fingerprint == r.mesh.fingerprint and not c.mesh.V.flags.writeable
+        np.testing.assert_array_equal(c.field.values, r.field.values)
+        assert c.slices.summary() == r.slices.summary()
+        s2 = dup(slicer)
+        assert s2.mesh.fingerprint == slicer.mesh.fingerprint and not s2.mesh.V.flags.writeable
+        memo = s2.solver()
+        assert all(part.solver is None for part in memo._solver._parts)  # native factorisations left out
+        memo._memo.clear()  # every distance asked again: the parts are set up again
+        _same_layers(s2.slice(layer_height_mm=10.0), r)
+        assert all(part.solver is not None for part in memo._solver._parts)
