@@ -122,7 +122,7 @@ class MinimaLift:
         }
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)  # identity equality: the fields hold arrays
 class ScalarField:
     """A per-vertex field in [0, 1] and how it was made."""
 
@@ -137,6 +137,11 @@ class ScalarField:
     timings: dict = field(default_factory=dict)
     #: the spurious interior minima lifted and the interior minima left (:func:`lift_minima`)
     minima: MinimaLift | None = None
+
+    def __repr__(self) -> str:
+        lifted = f", {self.minima.lifted} minima lifted" if self.minima is not None and self.minima.lifted else ""
+        return (f"ScalarField({self.method}, {self.values.size} vertices, {self.saddles.size} saddles, "
+                f"reading {self.reading}{lifted})")
 
     def to_dict(self) -> dict:
         out = {

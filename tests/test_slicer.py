@@ -191,12 +191,12 @@ def test_reprs_are_summaries_and_results_compare_by_identity():
     was 25 kB, a small tube's slices 1.5 MB); the objects holding arrays compare by identity."""
     _, r = run(tube(n_around=24, height=60.0))
     objects = [r, r.slices, r.layers[0], r.layers[0].curves[0], r.toolpath(), r.boundaries,
-               r.boundaries.loops[0], r.plan, r.evaluate(), r.mesh]
+               r.boundaries.loops[0], r.plan, r.evaluate(), r.mesh, r.field]
     for obj in objects:
         text = repr(obj)
         assert text.startswith(type(obj).__name__ + "(") and len(text) < 400, text[:500]
     assert "full" in repr(r.slices) and "closed" in repr(r.layers[0].curves[0])
-    for obj in (r.boundaries, r.boundaries.loops[0], r.plan):
+    for obj in (r.boundaries, r.boundaries.loops[0], r.plan, r.field):
         assert obj == obj and obj != type(obj)(**vars(obj)) and isinstance(hash(obj), int)
 
 
