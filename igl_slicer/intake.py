@@ -80,6 +80,7 @@ from .errors import (
     list_counts,
 )
 from .mesh import Mesh, mm_per_unit
+from .meshlab import load_pymeshlab
 from .readers import coerce_arrays, read_mesh_file
 
 log = logging.getLogger(__name__)
@@ -330,7 +331,7 @@ def _check_collapsed(V: np.ndarray, F: np.ndarray, label: str) -> None:
 # ====================================================================== cleanup
 def _meshset(V: np.ndarray, F: np.ndarray):
     """A pymeshlab ``MeshSet`` holding ``(V, F)``."""
-    import pymeshlab as ml  # deferred: start-up time (see the igl_slicer.cli docstring)
+    ml = load_pymeshlab()  # deferred: start-up time; on a long-lived thread (see igl_slicer.meshlab)
 
     ms = ml.MeshSet()
     ms.add_mesh(ml.Mesh(vertex_matrix=V, face_matrix=F))
@@ -339,7 +340,7 @@ def _meshset(V: np.ndarray, F: np.ndarray):
 
 def _apply(ms, filt: str, label: str, **kwargs) -> None:
     """Run MeshLab filter ``filt`` on ``ms``; its failure is a :class:`DegenerateMeshError`."""
-    import pymeshlab as ml  # deferred: start-up time (see the igl_slicer.cli docstring)
+    ml = load_pymeshlab()  # deferred: start-up time; on a long-lived thread (see igl_slicer.meshlab)
 
     try:
         getattr(ms, filt)(**kwargs)
@@ -415,7 +416,7 @@ def _clean(V, F, tol: float, report: dict, label: str):
     """pymeshlab cleanup, counting what each filter removed (skipped when :func:`_is_clean`)."""
     if _is_clean(V, F, tol):
         return V, F  # what the filters return when they remove nothing; the counts stay 0
-    import pymeshlab as ml  # deferred: start-up time (see the igl_slicer.cli docstring)
+    ml = load_pymeshlab()  # deferred: start-up time; on a long-lived thread (see igl_slicer.meshlab)
 
     ms = _meshset(V, F)
     steps = [("duplicate_vertices", "meshing_remove_duplicate_vertices", {})]

@@ -43,6 +43,7 @@ from .errors import ConfigError, MissingDependencyError, SlicesFileError
 from .export.organize import organize
 from .files import atomic_write_bytes, atomic_write_text
 from .mesh import Mesh, axis_vector
+from .meshlab import load_pymeshlab
 from .metrics import H_BAND, Evaluation, effective_layer_height, with_surface_normals
 from .model import Layer, Slices
 
@@ -247,7 +248,7 @@ def _decimate(mesh: Mesh, max_faces: int) -> tuple[np.ndarray, np.ndarray]:
     """
     if mesh.n_faces <= max_faces:
         return mesh.V, mesh.F
-    import pymeshlab
+    pymeshlab = load_pymeshlab()  # deferred: start-up time; on a long-lived thread (see igl_slicer.meshlab)
 
     V, F = mesh.V, mesh.F
     if len(F) > 3 * max_faces:

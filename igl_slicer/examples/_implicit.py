@@ -51,10 +51,12 @@ from dataclasses import dataclass
 
 import igl
 import numpy as np
-import pymeshlab as ml
 import scipy.sparse as sp
 
+from ..meshlab import load_pymeshlab
 from ._checks import Shape, _check_int, check_shape
+
+ml = load_pymeshlab()  # not `import pymeshlab`: its plugins must load on a long-lived thread (see igl_slicer.meshlab)
 
 log = logging.getLogger(__name__)
 
