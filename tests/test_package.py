@@ -86,3 +86,14 @@ def test_front_door_functions_stay_functions_after_their_modules_load():
             "print(all(callable(getattr(isl, n)) for n in ('export', 'organize', 'evaluate', 'slice_mesh')))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.strip() == "True"
+
+
+@pytest.mark.parametrize("path", sorted(p for p in PACKAGE.rglob("*.py") if p.name != "meshlab.py"),
+                         ids=lambda p: str(p.relative_to(PACKAGE)))
+def test_only_igl_slicer_meshlab_imports_pymeshlab(path):
+    """pymeshlab must be imported on a thread that lives until exit (see igl_slicer.meshlab)."""
+    tree = ast.parse(path.read_text(), filename=str(path))
+    found = [n.lineno for n in ast.walk(tree)
+             if (isinstance(n, ast.Import) and any(a.name.split(".")[0] == "pymeshlab" for a in n.names))
+             or (isinstance(n, ast.ImportFrom) and (n.module or "").split(".")[0] == "pymeshlab")]
+    assert found == [], f"{path.name} imports pymeshlab at lines {found}; use igl_slicer.meshlab.load_pymeshlab()"
