@@ -851,7 +851,7 @@ def finish_polylines(mesh: Mesh, polys, config: CurvesConfig, projector: Surface
         if poly.edge_ids is None or poly.faces is None:
             raise FieldError("finish_polyline needs a polyline from assemble() (with edge ids and faces), not a soup")
         if _on_boundary(mesh, poly):
-            out[i] = _loop_curve(poly, s, projector)
+            out[i] = _loop_curve(_follow_loop(mesh, poly), s, projector)
             continue
         n = poly.n_distinct
         R = resample_polyline(poly.points, n + 1 if poly.closed else n)
@@ -941,6 +941,48 @@ def _project_guarded(S: np.ndarray, polys, allowed: _AllowedFaces, projector: Su
 
 def _make_curve(poly: Polyline, Q: np.ndarray, faces: np.ndarray, N: np.ndarray) -> Curve:
     return Curve(Q, N, bool(poly.closed), faces, int(poly.component))
+
+
+def _follow_loop(mesh: Mesh, poly: Polyline) -> Polyline:
+    """A closed polyline on the vertices of one boundary loop, with the loop vertices it skips put back.
+
+    The level set at a loop's value runs through the loop's vertices, except round an *ear*: a face
+    whose three corners lie on the loop (a flap left by a jagged cut). There it crosses the face's
+    inner edge, and the ear's corner stays unprinted next to the interface layer. The interface is
+    the loop, so the polyline becomes the whole loop, in the polyline's direction, starting at its
+    lexicographically smallest point as every closed curve does; a polyline that skips nothing is
+    returned as it is.
+    """
+    if not poly.closed:
+        return poly
+    v = _boundary_vertices_of(mesh, poly)[:-1]
+    loops = mesh.boundary_loops
+    loop = next((loop for loop in loops if np.any(loop == v[0])), None)
+    if loop is None:
+        return poly
+    if v.size >= loop.size or not np.isin(v, loop).all():
+        return poly  # the whole loop already (or not one loop's vertices)
+    pos = np.full(mesh.n_vertices, -1, dtype=np.int64)
+    pos[loop] = np.arange(loop.size)
+    step = (pos[v[1]] - pos[v[0]]) % loop.size if v.size > 1 else 1
+    seq = loop if step <= loop.size // 2 else loop[::-1]  # the polyline's direction along the loop
+    P = mesh.V[seq]
+    start = int(np.lexsort(P.T[::-1])[0])
+    seq = np.roll(seq, -start)
+    seq = np.r_[seq, seq[:1]]
+    a, b = seq[:-1], seq[1:]
+    key = np.minimum(a, b) * mesh.n_vertices + np.maximum(a, b)
+    E = mesh.edges
+    ids = np.searchsorted(E[:, 0] * mesh.n_vertices + E[:, 1], key)
+    faces = mesh.edge_faces[ids].max(axis=1)  # a boundary edge has one face (the other entry is -1)
+    return Polyline(mesh.V[seq], True, poly.component, np.r_[ids, ids[:1]], faces)
+
+
+def _boundary_vertices_of(mesh: Mesh, poly: Polyline) -> np.ndarray:
+    """The vertex each point of a polyline on boundary vertices sits at (see :func:`_on_boundary`)."""
+    E = mesh.edges[poly.edge_ids]
+    at_a = np.all(poly.points == mesh.V[E[:, 0]], axis=1)
+    return np.where(at_a, E[:, 0], E[:, 1])
 
 
 def _on_boundary(mesh: Mesh, poly: Polyline) -> bool:

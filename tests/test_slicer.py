@@ -284,3 +284,22 @@ def test_slicer_and_result_pickle_and_deep_copy_after_slicing(geodesic):
         memo._memo.clear()  # every distance asked again: the parts are set up again
         _same_layers(s2.slice(layer_height_mm=10.0), r)
         assert all(part.solver is not None for part in memo._solver._parts)
+
+
+def test_the_first_layer_follows_its_loop_round_an_ear():
+    """A face whose three corners lie on the lower loop (an ear of a jagged cut): the level set at 0
+    crosses the ear's inner edge and skipped its tip (6 mm from the first layer); the first layer is the loop."""
+    from igl_slicer.examples import cylinder
+    from igl_slicer.model import closest_on_polylines
+
+    c = cylinder(n_around=24, n_rings=11, radius=30.0, height=100.0)
+    V, F = np.array(c.V, dtype=np.float64), np.array(c.F)
+    face = next(row for row in F.tolist() if {0, 1} <= set(row))
+    k = face.index(0)
+    n = len(V)
+    V = np.vstack([V, (V[0] + V[1]) / 2 + [0.0, 0.0, -6.0]])  # the ear's tip, 6 mm below the ring
+    F = np.vstack([F, [1, 0, n] if face[(k + 1) % 3] == 1 else [0, 1, n]])
+    r = slice_mesh(Mesh(V, F), layer_height_mm=10)
+    first = r.slices.full_layers[0]
+    assert closest_on_polylines(V[n:], [cv.points for cv in first.curves])[0][0] < 0.5  # a sample spacing
+    assert r.evaluate().summary()["conformance"] == 1.0
