@@ -40,7 +40,7 @@ import numpy as np
 
 from .boundaries import Boundaries, classify_boundaries
 from .errors import ConfigError, MissingDependencyError, SlicesFileError
-from .toolpath.organize import organize
+from .toolpath.organize import Toolpath, organize
 from .files import atomic_write_bytes, atomic_write_text
 from .mesh import Mesh, axis_vector
 from .meshlab import load_pymeshlab
@@ -180,7 +180,8 @@ def _keep(n: int, step: int) -> np.ndarray:
     return idx if idx[-1] == n - 1 else np.append(idx, n - 1)
 
 
-def _scene(slices, mesh: Mesh, boundaries, saddles, evaluation, max_points: int, layer_height_mm) -> _Scene:
+def _scene(slices, mesh: Mesh, boundaries, saddles, evaluation, max_points: int, layer_height_mm,
+           toolpath: Toolpath | None = None) -> _Scene:
     layers, meta = _as_layers(slices)
     if not layers or not any(layer.curves for layer in layers):
         raise SlicesFileError("the layer set has no curves; nothing to draw")
@@ -206,7 +207,10 @@ def _scene(slices, mesh: Mesh, boundaries, saddles, evaluation, max_points: int,
     rel_all = np.concatenate([r[:-1] if c.closed else r for layer, rs in zip(layers[1:], rel[1:])
                               for c, r in zip(layer.curves, rs)] or [np.zeros(0)])
     planned = Slices(layers, units=mesh.units, layer_height_mm=float(h_mm), axis=axis)  # h given or the file's
-    toolpath = organize(planned, mesh)
+    if toolpath is None:  # the caller's (the one it exports) draws what it prints; else the default one
+        toolpath = organize(planned, mesh)
+    elif toolpath.units != mesh.units:
+        raise ConfigError(f"the toolpath is in {toolpath.units!r} but the mesh in {mesh.units!r}; organise it on this mesh")
     seams = toolpath.points[toolpath.seams]
     travels = tuple(np.asarray(w, dtype=np.float64).reshape(-1, 3) for w in toolpath.travels[1:])
     lower, upper = _loop_polylines(mesh, boundaries, axis)
@@ -334,6 +338,7 @@ def figure(
     max_mesh_faces: int = MAX_MESH_FACES,
     max_points: int = MAX_POINTS,
     layer_height_mm: float | None = None,
+    toolpath: Toolpath | None = None,
 ):
     """The interactive 3D view (a plotly ``Figure``); see :func:`html_report` for the parameters.
 
@@ -345,7 +350,7 @@ def figure(
     go = require_plotly()
     if color_by not in ("order", "h"):
         raise ConfigError(f"color_by={color_by!r} must be 'order' or 'h'")
-    scene = _scene(slices, mesh, boundaries, saddles, evaluation, max_points, layer_height_mm)
+    scene = _scene(slices, mesh, boundaries, saddles, evaluation, max_points, layer_height_mm, toolpath)
     return _figure(go, scene, mesh, color_by, max_mesh_faces)
 
 
@@ -527,6 +532,7 @@ def html_report(
     max_mesh_faces: int = MAX_MESH_FACES,
     max_points: int = MAX_POINTS,
     layer_height_mm: float | None = None,
+    toolpath: Toolpath | None = None,
 ) -> str:
     """One self-contained HTML page (plotly inlined, opens offline) showing a layer set on its mesh.
 
@@ -549,6 +555,9 @@ def html_report(
         Display budget (see the module docstring).
     layer_height_mm : float, optional
         Target h when ``slices`` is a plain sequence of layers.
+    toolpath : Toolpath, optional
+        The organised toolpath whose seams and travels are drawn (the one exported, so the picture
+        shows what is printed); default: :func:`~igl_slicer.toolpath.organize` with its defaults.
 
     Returns
     -------
@@ -558,7 +567,7 @@ def html_report(
     go = require_plotly()
     if color_by not in ("order", "h"):
         raise ConfigError(f"color_by={color_by!r} must be 'order' or 'h'")
-    scene = _scene(slices, mesh, boundaries, saddles, evaluation, max_points, layer_height_mm)
+    scene = _scene(slices, mesh, boundaries, saddles, evaluation, max_points, layer_height_mm, toolpath)
     fig3d = _figure(go, scene, mesh, color_by, max_mesh_faces)
     hist = _histogram_figure(go, scene)
     note = fig3d.layout.meta["note"]
@@ -610,6 +619,7 @@ def plot(
     dpi: int = 100,
     max_points: int = MAX_POINTS,
     layer_height_mm: float | None = None,
+    toolpath: Toolpath | None = None,
     path: str | Path | None = None,
 ):
     """A static picture: the layers in 3D (coloured by print order or h_eff / h) with the interface
@@ -634,7 +644,7 @@ def plot(
     w, h = (int(v) for v in size_px)
     if w < 200 or h < 150 or dpi <= 0:
         raise ConfigError(f"size_px={size_px!r} must be at least (200, 150) pixels and dpi positive")
-    scene = _scene(slices, mesh, boundaries, saddles, evaluation, max_points, layer_height_mm)
+    scene = _scene(slices, mesh, boundaries, saddles, evaluation, max_points, layer_height_mm, toolpath)
     R = _frame(scene.axis)
     fig = Figure(figsize=(w / dpi, h / dpi), dpi=dpi)
     # the 3D view gets a width that suits the part's shape (a tall part leaves room for the histogram)

@@ -161,10 +161,16 @@ class SliceResult:
         return evaluate(self.slices, self.mesh, **options)
 
     def toolpath(self, options: ToolpathOptions | None = None) -> Toolpath:
-        """The organised toolpath (:func:`igl_slicer.toolpath.organize`): ordered paths, frames, travels."""
+        """The organised toolpath (:func:`igl_slicer.toolpath.organize`): ordered paths, frames, travels.
+
+        The one with the default options is organised once and kept (the pictures draw it too)."""
         from .toolpath import organize  # deferred: start-up time (see the module docstring)
 
-        return organize(self.slices, self.mesh, options)
+        if options is not None:
+            return organize(self.slices, self.mesh, options)
+        if "_toolpath" not in self.__dict__:  # a frozen dataclass: the cache goes past __setattr__
+            self.__dict__["_toolpath"] = organize(self.slices, self.mesh)
+        return self.__dict__["_toolpath"]
 
     def export(self, *, printpoints=None, gcode=None, robot=None, **options) -> list[Path]:
         """Write the toolpath as compas_slicer print points JSON, G-code and/or robot CSV
@@ -180,6 +186,7 @@ class SliceResult:
         from .report import plot, require_matplotlib  # deferred: start-up time (see the module docstring)
 
         require_matplotlib()  # before the evaluation, not after it
+        options.setdefault("toolpath", self.toolpath())
         return plot(self.slices, self.mesh, boundaries=self.boundaries, saddles=self.critical.saddles,
                      evaluation=evaluation if evaluation is not None else self.evaluate(), path=path, **options)
 
@@ -188,6 +195,7 @@ class SliceResult:
         from .report import require_plotly, write_html_report  # deferred: start-up time (see the module docstring)
 
         require_plotly()
+        options.setdefault("toolpath", self.toolpath())
         return write_html_report(self.slices, self.mesh, path, boundaries=self.boundaries,
                                  saddles=self.critical.saddles,
                                  evaluation=evaluation if evaluation is not None else self.evaluate(), **options)

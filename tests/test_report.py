@@ -268,6 +268,28 @@ def test_slice_with_report_and_plot(part, tmp_path):
     assert html.is_file() and png.is_file()
 
 
+def test_slice_organises_once_for_its_exports_and_pictures(part, tmp_path, monkeypatch):
+    """The pictures draw the exported toolpath: one organisation per run, so its warnings come once."""
+    import igl_slicer.toolpath as tp_pkg
+
+    calls = []
+
+    def counted(*args, **kwargs):
+        calls.append(1)
+        return real(*args, **kwargs)
+
+    real = tp_pkg.organize
+    monkeypatch.setattr(tp_pkg, "organize", counted)
+    monkeypatch.setattr(report, "organize", counted)
+    mesh_path, _, _ = part
+    argv = ["slice", str(mesh_path), "--layer-height", "30", "--samples", "30", "-q", "--out", str(tmp_path / "c.json"),
+            "--gcode", str(tmp_path / "c.gcode"), "--report", str(tmp_path / "c.html"), "--plot", str(tmp_path / "c.png")]
+    assert main(argv) == 0 and len(calls) == 1
+    calls.clear()
+    argv = argv[:9] + argv[11:]  # pictures only: the result's default toolpath, organised once
+    assert "--gcode" not in argv and main(argv) == 0 and len(calls) == 1
+
+
 # ============================================================================ optional dependencies
 def _hide(monkeypatch, *names):
     for name in list(sys.modules):

@@ -417,10 +417,11 @@ def export_settings(args):
     return ToolpathOptions(**opts), (load_printer(args.printer) if args.gcode else None)
 
 
-def collect_exports(slices, mesh, args, outputs: Outputs) -> None:
-    """Organise ``slices`` once and add the toolpath files the arguments ask for to ``outputs``."""
+def collect_exports(slices, mesh, args, outputs: Outputs):
+    """Organise ``slices`` once and add the toolpath files the arguments ask for to ``outputs``;
+    returns the toolpath (None when nothing is exported)."""
     if not wants_export(args):
-        return
+        return None
     from ..toolpath import gcode_text, organize, robot_csv  # deferred: start-up time
     from ..toolpath.printpoints import printpoints_json
 
@@ -432,3 +433,4 @@ def collect_exports(slices, mesh, args, outputs: Outputs) -> None:
         outputs.add_text(args.gcode, gcode_text(toolpath, profile))
     if args.robot_csv:
         outputs.add_text(args.robot_csv, robot_csv(toolpath, args.out_units))
+    return toolpath

@@ -38,13 +38,16 @@ def collect_outputs(args, result, outputs: Outputs, out: str) -> None:
 
     data = slices_json(result.slices)
     outputs.add(out, data)
+    toolpath = None
     if wants_export(args):
         # exports from the layers as the file holds them: `igl-slicer export` of the file gives the same bytes
-        collect_exports(slices_from_json(data), result.mesh, args, outputs)
+        toolpath = collect_exports(slices_from_json(data), result.mesh, args, outputs)
     if args.report or args.plot:
         from ..report import html_report, png_bytes  # deferred: start-up time
 
-        pictures = dict(boundaries=result.boundaries, saddles=result.critical.saddles, evaluation=result.evaluate())
+        # the pictures draw the exported toolpath (organised once, so its warnings come once)
+        pictures = dict(boundaries=result.boundaries, saddles=result.critical.saddles, evaluation=result.evaluate(),
+                        toolpath=toolpath if toolpath is not None else result.toolpath())
         if args.report:
             outputs.add_text(args.report, html_report(result.slices, result.mesh, **pictures))
         if args.plot:
