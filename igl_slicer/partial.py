@@ -145,6 +145,9 @@ class PartialPlan:
     gaps: tuple[GapPlan, ...]
     layers: dict  #: gap index -> tuple of partial Layer (ascending level; index -1 until interleaved)
     filled: int = 0  #: partial layers added by hole filling
+    #: (gap, median spacing / h, median dihedral angle, centroid) of the gaps where a rough surface
+    #: squashes the full layers together (:func:`rough_gaps`)
+    rough: tuple = ()
 
     @property
     def n_layers(self) -> int:
@@ -303,6 +306,59 @@ def plan_gaps(
         levels = tuple(t0 + float(p) * (t1 - t0) for p in fr)
         plans.append(GapPlan(int(k), float(widest[k]), depth, tuple(fr), levels))
     return tuple(plans)
+
+
+#: A gap whose median spacing is below this many layer heights holds layers squashed together
+#: (measured: 0.44-0.6 h on a vase with a jittered scan band, 0.76 h and more on every other part of
+#: the sweeps and of ../shared/data but the last gaps, whose step is what is left up to tau = 1)
+CLOSE_SPACING = 0.6
+#: ... and the surface is rough there when the median angle between neighbouring faces exceeds this
+#: (degrees; 33-66 on the jittered bands, 5-10 on smooth parts)
+ROUGH_DIHEDRAL_DEG = 20.0
+
+
+def rough_gaps(mesh: Mesh, f: np.ndarray, full_layers: Sequence[Layer], h: float, dist: LayerDistances) -> tuple:
+    """The gaps where the surface is rough at the scale of the layer height and the full layers come
+    out squashed: ``(gap, median spacing / h, median dihedral angle in degrees, centroid)``, closest first.
+
+    The level controller spaces the layers by the field, i.e. by distances along the surface; where
+    the surface is crumpled at the scale of h (a noisy scan) those are longer than the way it climbs.
+    A gap counts when its median spacing (a vertex's distances to the gap's two full layers, as
+    :func:`plan_gaps` measures them; ``dist`` answers from its cache) is below :data:`CLOSE_SPACING`
+    ``h`` and the median angle between the faces on its edges exceeds :data:`ROUGH_DIHEDRAL_DEG`.
+    The last gap is left out: its step is what remains up to the top loops.
+    """
+    L = len(full_layers)
+    if L < 3:
+        return ()
+    taus = np.array([layer.level for layer in full_layers])
+    gap_of = np.clip(np.searchsorted(taus, f, side="right") - 1, 0, L - 2)
+    inside = np.flatnonzero((f >= taus[0]) & (f <= taus[-1]))
+    order = inside[np.argsort(gap_of[inside], kind="stable")]
+    bounds = np.searchsorted(gap_of[order], np.arange(L))
+    close = []
+    for k in range(L - 2):
+        idx = order[bounds[k] : bounds[k + 1]]
+        if idx.size < 5:
+            continue
+        s = dist.at_vertices(full_layers[k], idx) + dist.at_vertices(full_layers[k + 1], idx)
+        s = s[np.isfinite(s)]
+        if s.size >= 5 and float(np.median(s)) < CLOSE_SPACING * h:
+            close.append((k, float(np.median(s)) / h, idx))
+    if not close:
+        return ()
+    E, EF, N = mesh.edges, mesh.edge_faces, mesh.face_normals
+    two = np.flatnonzero((EF >= 0).all(axis=1))
+    cos = np.einsum("ij,ij->i", N[EF[two, 0]], N[EF[two, 1]])
+    angle = np.degrees(np.arccos(np.clip(cos, -1.0, 1.0)))
+    out = []
+    for k, rel, idx in close:
+        member = np.zeros(mesh.n_vertices, dtype=bool)
+        member[idx] = True
+        a = angle[member[E[two, 0]] & member[E[two, 1]]]
+        if a.size and float(np.median(a)) > ROUGH_DIHEDRAL_DEG:
+            out.append((k, rel, float(np.median(a)), tuple(float(x) for x in mesh.V[idx].mean(axis=0))))
+    return tuple(sorted(out, key=lambda g: g[1]))
 
 
 def clip_curve(
@@ -628,8 +684,9 @@ def partial_layers(
     if projector is None:
         projector = SurfaceProjector(mesh)
     plans = plan_gaps(mesh, f, full_layers, h, config, dist)
+    rough = rough_gaps(mesh, f, full_layers, h, dist)  # the distances plan_gaps asked, from the cache
     if not plans:
-        return PartialPlan((), {})
+        return PartialPlan((), {}, rough=rough)
     min_length = config.min_length * h
     placement = resolve_placement(mesh, h, config)
     # raw polylines without a point where the gap needs their level (a level of depth d is needed
@@ -673,7 +730,7 @@ def partial_layers(
     n_fill = _fill_holes(mesh, f, full_layers, plans, stacks, h, config, extract, min_length, dist, projector, ranges)
     out = {k: tuple(Layer(-1, tau, pieces, partial=True) for tau, _, pieces in sorted(st, key=lambda x: x[0]))
            for k, st in sorted(stacks.items()) if st}
-    plan = PartialPlan(plans, out, n_fill)
+    plan = PartialPlan(plans, out, n_fill, rough)
     log.info("partial layers: %d candidate gaps, %d partial layers", len(plans), plan.n_layers)
     return plan
 

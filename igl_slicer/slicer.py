@@ -48,7 +48,7 @@ from .errors import ConfigError, EmptyResultError, LayerCountError, MeshFormatEr
 from .levels import LevelPlan, effective_gradient, face_gradient_norm, level_cap, tagas_levels
 from .mesh import UNIT_MM, Mesh, axis_vector
 from .model import Layer, Slices
-from .partial import interleave, partial_layers
+from .partial import CLOSE_SPACING, interleave, partial_layers
 from .slices import write_slices
 from .surface import SurfaceProjector
 
@@ -428,6 +428,15 @@ class Slicer:
         gaps = partial_layers(mesh, fld.values, layers, h, config.partial, extract, self.projector)
         layers = list(interleave(layers, gaps.layers))
         timings["partial_layers"] = time.perf_counter() - t
+        if gaps.rough:
+            _, rel, angle, at = gaps.rough[0]
+            notes.append(
+                f"{mesh.name}: in {len(gaps.rough)} of {len(plan.tau) - 1} gaps the surface is rough at the scale of the "
+                f"layer height (neighbouring faces {angle:.0f} degrees apart, median), so distances along it exceed "
+                f"the height it climbs and the full layers lie closer than {CLOSE_SPACING:g} h apart (median spacing "
+                f"down to {rel:.2f} h, first near {[round(x * mesh.mm_per_unit, 1) for x in at]} mm); smooth or remesh "
+                "it (MeshLab: Filters > Smoothing > Taubin Smooth) or slice with a larger layer height"
+            )
         timings["total"] = sum(timings.values())
         log.info("sliced %s: %d layers, %d curves", mesh.name, len(layers), sum(len(layer.curves) for layer in layers))
         notes += _check_result(mesh, config, plan, layers)

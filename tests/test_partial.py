@@ -20,7 +20,7 @@ from igl_slicer.partial import (
     LayerDistances, clip_curve, depth_of, field_at, gap_interpolant, halvings, interleave, plan_gaps, resolve_placement,
     threshold,
 )
-from igl_slicer.slicer import Slicer
+from igl_slicer.slicer import Slicer, slice_mesh
 from igl_slicer.slices import read_slices
 from igl_slicer.surface import SurfaceProjector
 
@@ -314,3 +314,29 @@ def test_auto_placement_reads_field_where_a_share_of_the_area_lies_on_faces_far_
     e = tube.mean_edge_length
     assert resolve_placement(tube, 1.5 * e, PartialConfig()) == "distance"
     assert resolve_placement(tube, 0.9 * e, PartialConfig()) == "field"  # mean edge > h
+
+
+def _banded_tube(jitter: float, seed: int = 0):
+    """A tube, r 30 mm, 150 mm tall, with rows 0.5 mm apart in z 50-100 mm (2 mm elsewhere), the rows
+    of that band jittered radially by ``jitter`` mm (a scan-like crumpled band)."""
+    z = np.r_[np.arange(0.0, 50.0, 2.0), np.arange(50.0, 100.0, 0.5), np.arange(100.0, 150.01, 2.0)]
+    n = 96
+    th = 2 * np.pi * np.arange(n) / n
+    band = ((z > 52) & (z < 98))[:, None]
+    r = 30.0 + jitter * np.random.default_rng(seed).standard_normal((z.size, n)) * band
+    V = np.c_[(r * np.cos(th)).ravel(), (r * np.sin(th)).ravel(), np.repeat(z, n)]
+    i, j = np.arange(n), np.arange(z.size - 1)
+    a = (j[:, None] * n + i[None, :]).ravel()
+    b = (j[:, None] * n + (i[None, :] + 1) % n).ravel()
+    return V, np.r_[np.c_[a, b, b + n], np.c_[a, b + n, a + n]]
+
+
+def test_layers_squashed_on_a_crumpled_band_are_warned_about():
+    """Distances along a crumpled band exceed the height it climbs, so the full layers come out closer
+    than the layer height there (0.44 h on the sweep's scanned vase): the slicer says so; a smooth tube
+    with the same rows gets no such warning."""
+    rough = slice_mesh(Mesh(*_banded_tube(0.8)), layer_height_mm=10)
+    close = [w for w in rough.warnings if "surface is rough" in w]
+    assert len(close) == 1 and "smooth or remesh it" in close[0]
+    smooth = slice_mesh(Mesh(*_banded_tube(0.0)), layer_height_mm=10)
+    assert not [w for w in smooth.warnings if "surface is rough" in w]
