@@ -55,7 +55,7 @@ from pathlib import Path
 import numpy as np
 import scipy.sparse as sp
 
-from .config import MiddleRule, as_enum
+from .config import BoundaryConfig, MiddleRule, as_enum
 from .errors import BoundaryError, first_indices
 from .mesh import Mesh, axis_vector
 from .tolerances import TOL
@@ -285,6 +285,21 @@ def classify_boundaries(
         for j, loop in enumerate(loops)
     )
     return Boundaries(out, a, tuple(warnings))
+
+
+def classify_as_configured(mesh: Mesh, settings: BoundaryConfig, axis="z", solver=None) -> Boundaries:
+    """:func:`classify_boundaries` under a configuration's rules and overrides (``[boundaries]``)."""
+    return classify_boundaries(mesh, axis, settings.delta, solver=solver, middle=settings.middle,
+                               lower=settings.lower_ids, upper=settings.upper_ids,
+                               boundary_files=settings.boundary_files, max_rise_deg=settings.max_rise_deg,
+                               max_below_fraction=settings.max_below_fraction)
+
+
+def recorded_settings(config: dict | None) -> BoundaryConfig:
+    """The ``[boundaries]`` settings a slices file records in its ``config`` (defaults if none), so
+    that a file's loops are classified again the way its slice run classified them."""
+    table = (config or {}).get("boundaries") or {}
+    return BoundaryConfig.from_dict(table)
 
 
 def _face_corners(mesh):

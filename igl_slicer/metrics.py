@@ -66,7 +66,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
-from .boundaries import classify_boundaries
+from .boundaries import classify_as_configured, recorded_settings
 from .surface import SurfaceProjector
 from .errors import BoundaryError, ConfigError, PairingError, SlicesFileError, first_indices
 from .mesh import Mesh
@@ -646,8 +646,8 @@ def evaluate(
     if not layers:
         raise SlicesFileError("the layer set has no layers; slice the mesh first")
     layers = with_surface_normals(layers, mesh)
-    if lower is None or upper is None:
-        b = classify_boundaries(mesh, axis)
+    if lower is None or upper is None:  # the loops as the slice run classified them (its rules and overrides)
+        b = classify_as_configured(mesh, recorded_settings(getattr(slices, "config", None)), axis)
         lower = b.lower if lower is None else lower
         upper = b.upper if upper is None else upper
 

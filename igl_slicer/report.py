@@ -38,7 +38,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .boundaries import Boundaries, classify_boundaries
+from .boundaries import Boundaries, classify_as_configured, recorded_settings
 from .errors import ConfigError, MissingDependencyError, SlicesFileError
 from .toolpath.organize import Toolpath, organize
 from .files import atomic_write_bytes, atomic_write_text
@@ -130,15 +130,16 @@ def _as_layers(slices) -> tuple[tuple[Layer, ...], Slices | None]:
     return layers, None
 
 
-def _loop_polylines(mesh: Mesh, boundaries, axis) -> tuple[tuple[np.ndarray, ...], tuple[np.ndarray, ...]]:
+def _loop_polylines(mesh: Mesh, boundaries, axis, config=None) -> tuple[tuple[np.ndarray, ...], tuple[np.ndarray, ...]]:
     """Closed (k+1, 3) polylines of the lower and upper loops.
 
     ``boundaries`` is a :class:`Boundaries`, a pair ``(lower, upper)`` of vertex indices (one
     array each or a list of loops; unordered sets are matched to the mesh's ordered boundary
-    loops), or None (classified here along ``axis``).
+    loops), or None (classified here along ``axis``, with the ``[boundaries]`` settings of the
+    slices' ``config`` if they have one: the loops as their slice run classified them).
     """
     if boundaries is None:
-        boundaries = classify_boundaries(mesh, axis)
+        boundaries = classify_as_configured(mesh, recorded_settings(config), axis)
     if isinstance(boundaries, Boundaries):
         sides = [[loop.vertices for loop in boundaries.loops_on(s)] for s in ("lower", "upper")]
     else:
@@ -213,7 +214,7 @@ def _scene(slices, mesh: Mesh, boundaries, saddles, evaluation, max_points: int,
         raise ConfigError(f"the toolpath is in {toolpath.units!r} but the mesh in {mesh.units!r}; organise it on this mesh")
     seams = toolpath.points[toolpath.seams]
     travels = tuple(np.asarray(w, dtype=np.float64).reshape(-1, 3) for w in toolpath.travels[1:])
-    lower, upper = _loop_polylines(mesh, boundaries, axis)
+    lower, upper = _loop_polylines(mesh, boundaries, axis, meta.config if meta is not None else None)
     s = np.zeros(0, dtype=np.int64) if saddles is None else np.asarray(saddles, dtype=np.int64).reshape(-1)
     if s.size and (s.min() < 0 or s.max() >= mesh.n_vertices):
         raise ConfigError(f"saddle vertex indices must lie in [0, {mesh.n_vertices})")

@@ -30,7 +30,7 @@ from typing import TYPE_CHECKING, Any
 import igl
 import numpy as np
 
-from .boundaries import Boundaries, classify_boundaries
+from .boundaries import Boundaries, classify_as_configured, classify_boundaries
 from .config import CurvesConfig, SliceConfig
 from .critical import CriticalPoints, find_critical_points
 from .curves import (
@@ -292,10 +292,7 @@ class Slicer:
         key = repr((d["axis"], d["boundaries"], d["critical"], _geodesic_key(config)))
         if key not in self._features:
             solver = self.solver(config)
-            bc = config.boundaries
-            b = classify_boundaries(self.mesh, config.axis, bc.delta, solver=solver, middle=bc.middle,
-                                    lower=bc.lower_ids, upper=bc.upper_ids, boundary_files=bc.boundary_files,
-                                    max_rise_deg=bc.max_rise_deg, max_below_fraction=bc.max_below_fraction)
+            b = classify_as_configured(self.mesh, config.boundaries, config.axis, solver=solver)
             c = find_critical_points(self.mesh, axis=config.axis, config=config.critical, solver=solver,
                                      interfaces=interface_vertices(self.mesh, b))
             _log_balance(self.mesh, b, c)

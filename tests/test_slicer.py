@@ -303,3 +303,21 @@ def test_the_first_layer_follows_its_loop_round_an_ear():
     first = r.slices.full_layers[0]
     assert closest_on_polylines(V[n:], [cv.points for cv in first.curves])[0][0] < 0.5  # a sample spacing
     assert r.evaluate().summary()["conformance"] == 1.0
+
+
+def test_a_file_sliced_with_loop_overrides_is_evaluated_with_them(tmp_path):
+    """Both rings of a tube lie at the same mean x, so along x the loops need --lower/--upper; the
+    slices file records them and evaluate (and the report) classify the loops the same way."""
+    from igl_slicer.metrics import evaluate
+    from igl_slicer.slices import read_slices
+
+    s = tube(radius=20.0, height=80.0, n_around=24)
+    mesh = Mesh(s.V, s.F)
+    cfg = SliceConfig().replace(**{"axis": "x", "boundaries.lower_ids": [0], "boundaries.upper_ids": [1],
+                                   "partial.enabled": False})
+    r = slice_mesh(mesh, config=cfg, layer_height_mm=10)
+    back = read_slices(r.save(tmp_path / "x.json"))
+    ev, mem = evaluate(back, mesh).summary(), r.evaluate().summary()
+    assert ev["conformance"] == 1.0
+    for key in ("lower_adherence_max_mm", "upper_adherence_max_mm", "h_eff_rel_median"):
+        assert ev[key] == pytest.approx(mem[key], rel=1e-6, abs=1e-6), key
