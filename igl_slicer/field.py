@@ -78,6 +78,8 @@ PROFILE_RHO_MAX = 2.0  #: support of the profile, in saddle radii
 #: the spurious minima are lifted in at most this many passes (a pass can leave new minima on the
 #: rim of a lifted basin, which the next pass takes; the measured lattices need 3-8)
 LIFT_PASSES = 32
+#: rings of rim vertices one lift pass may add to its regions (:func:`_fill_growing`)
+RIM_STEPS = 8
 
 
 @dataclass(frozen=True, eq=False)
@@ -478,6 +480,31 @@ def _harmonic_fill(W, f, region) -> np.ndarray:
     return out
 
 
+def _fill_growing(mesh, f, region, movable, geo, steps: int = RIM_STEPS) -> np.ndarray:
+    """:func:`_harmonic_fill` of ``region``, grown by the rim vertices the fill leaves below their
+    whole ring (``movable`` ones: interior, off the height minima) and filled again, until it leaves
+    none (at most ``steps`` times). Only a rim vertex's ring changes with a fill, so these are the
+    only minima a fill can make; growing the region here saves a global pass (a re-rank of the whole
+    field and a new basin tree) per ring of them."""
+    rings = mesh.one_rings
+    owner, nbr = rings.owner, rings.nbr
+    out = f
+    for _ in range(steps):
+        out = _harmonic_fill(mean_value_weights(mesh, only=region), f, region)  # f: the values outside
+        rim = np.zeros(f.size, dtype=bool)
+        rim[nbr[region[owner]]] = True
+        rim &= movable & ~region
+        at = rim[owner]
+        o, b = owner[at], nbr[at]
+        has_lower = np.zeros(f.size, dtype=bool)
+        has_lower[o[(out[b] < out[o]) | ((out[b] == out[o]) & (geo[b] < geo[o]))]] = True
+        new = rim & ~has_lower
+        if not new.any():
+            break
+        region = region | new
+    return out
+
+
 def lift_minima(mesh, values, axis, *, enabled: bool = True, max_passes: int = LIFT_PASSES):
     """Remove the spurious interior minima of a vertex field (every variant).
 
@@ -504,8 +531,11 @@ def lift_minima(mesh, values, axis, *, enabled: bool = True, max_passes: int = L
        the fill lies between the lowest and highest value around it). Every other vertex keeps its
        value bit for bit, the loops included; at ``m`` the field now rises on one side and falls into
        the anchor's component on the other, so the saddle goes with the minimum.
-    4. A rim vertex of a region can end up below its whole ring (the fill rises past it); the passes
-       repeat on the new field until no spurious minimum is left or :data:`LIFT_PASSES` are run.
+    4. A rim vertex of a region can end up below its whole ring (the fill rises past it): the region
+       takes such vertices in and is filled again (:func:`_fill_growing`, up to :data:`RIM_STEPS`
+       rings), and the passes repeat on the new field until no spurious minimum is left or
+       :data:`LIFT_PASSES` are run (one pass on the 31.7k truss and the gyroid box, three on the
+       open Schwarz-P, which needed 5, 4 and 9 without the growing).
 
     Parameters
     ----------
@@ -541,7 +571,7 @@ def lift_minima(mesh, values, axis, *, enabled: bool = True, max_passes: int = L
         region = _lift_regions(rings, mesh.edges, rank, spurious, interior)
         if not region.any():  # no anchor below them (a field whose global minimum is inside)
             break
-        f = _harmonic_fill(mean_value_weights(mesh, only=region), f, region)  # the regions' rows only
+        f = _fill_growing(mesh, f, region, interior & ~zone, geo)
         passes += 1
         rank = symbolic_rank(f, tiebreak=geo)
         minima = interior_minima(rings, rank)

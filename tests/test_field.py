@@ -184,9 +184,18 @@ def test_an_injected_dip_is_filled_harmonically_and_nothing_else_moves():
     one, lift1 = lift_minima(m, f, [0.0, 0.0, 1.0], max_passes=1)
     region = reference_region(m, f, np.flatnonzero(m.V[:, 2] < 1e-9))
     assert lift1.passes == 1 and region.sum() > 20
-    np.testing.assert_array_equal(one != f, region)  # exactly the basin below its pass changes
-    np.testing.assert_array_equal(one[~region], f[~region])  # bit for bit elsewhere
-    # the fill is harmonic: every region vertex is a positive-weight mean of its neighbours
+    changed = one != f
+    assert (changed & region).sum() == region.sum()  # the basin below its pass is lifted ...
+    grown = changed & ~region  # ... with the rings of its rim that the fill left below their ring
+    rings = m.one_rings
+    near = region.copy()
+    for _ in range(8):  # RIM_STEPS rings at most
+        near[rings.nbr[near[rings.owner]]] = True
+    assert not (grown & ~near).any() and grown.sum() < region.sum()
+    assert interior_field_minima(m, one).size == 0  # one pass, no minimum left on the rim
+    np.testing.assert_array_equal(one[~changed], f[~changed])  # bit for bit elsewhere
+    region = changed
+    # the fill is harmonic: every changed vertex is a positive-weight mean of its neighbours
     from igl_slicer.field import mean_value_weights
 
     W = mean_value_weights(m)
