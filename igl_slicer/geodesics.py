@@ -37,7 +37,8 @@ Backends
     the Neumann and Dirichlet solutions). ``library="potpourri3d"``:
     :class:`potpourri3d.MeshHeatMethodDistanceSolver` (intrinsic Delaunay plus mollification).
     The default ``"auto"`` takes libigl below ``auto_vertices`` vertices per part and scipy from
-    there on. Every library's output is shifted so that the *mean* over the sources is 0, then
+    there on, and on any part with a (nearly) degenerate face, which the scipy implementation
+    mollifies (:func:`mollified_lengths`) and libigl cannot set up. Every library's output is shifted so that the *mean* over the sources is 0, then
     negatives are clamped and the sources set to exactly 0. A batch is a loop of single queries.
     Setup stages are logged at INFO with their elapsed time, and reported to an optional
     ``progress(stage, fraction)`` callback.
@@ -487,9 +488,13 @@ def _setup_error(mesh: Mesh, backend: str, part: _Part, index: int, parts: int, 
     why = ("; ".join(facts) + ": " if facts else "") + (
         "the solver's matrices are singular on zero-area, needle or sliver faces, or on a part collapsed to a curve"
     )
+    other = (
+        "the heat method's scipy library, which mollifies such faces ([geodesic.heat] library = \"scipy\"), or "
+        if backend.startswith("heat (library igl") and "scipy" not in backend else ""
+    )
     return GeodesicSetupError(
         f"{mesh.name}: the {backend} geodesic solver could not be set up on {where} ({len(part.V)} vertices, "
-        f"{len(part.F)} faces): {type(err).__name__}: {detail}. Likely cause: {why}. Use the Dijkstra backend, "
+        f"{len(part.F)} faces): {type(err).__name__}: {detail}. Likely cause: {why}. Use {other}the Dijkstra backend, "
         "which needs no factorisation (slice --geodesic dijkstra; config geodesic = \"dijkstra\"; Python "
         "geodesic=\"dijkstra\"), or clean the mesh (remove or remesh the degenerate faces, e.g. MeshLab: "
         "Filters > Remeshing > Isotropic Explicit Remeshing)"
@@ -598,11 +603,41 @@ class _AMGPoisson:
         return x
 
 
+#: Intrinsic mollification (Sharp and Crane 2020): each triangle must satisfy its triangle inequalities
+#: with this margin, relative to the mean edge length, or every edge length grows by the shortfall.
+#: A face whose corners are collinear to rounding (CAD exports and cut scans leave them; MeshLab's
+#: null-face filter removes exact zeros only) otherwise has an infinite cotangent weight, and the
+#: intrinsic Delaunay flips and the factorisation fail on it
+MOLLIFY = 1e-6
+
+
+def _margins(l: np.ndarray) -> np.ndarray:
+    """(m,) each face's smallest triangle-inequality margin ``l_j + l_k - l_i`` (edge lengths (m, 3))."""
+    return (l.sum(axis=1)[:, None] - 2.0 * l).min(axis=1)
+
+
+def mollified_lengths(V: np.ndarray, F: np.ndarray, relative: float = MOLLIFY) -> tuple[np.ndarray, float]:
+    """``(lengths, eps)``: the edge lengths (m, 3) of ``F`` (``igl.edge_lengths``, entry k opposite corner
+    k), each lengthened by ``eps``, the smallest amount that gives every face a triangle-inequality
+    margin of ``relative`` times the mean edge length (0, and the lengths unchanged, on a sound mesh).
+
+    Adding one constant to every edge keeps the lengths of the two faces of an edge equal and
+    changes a sound mesh not at all; the operators built on the lengths stay finite.
+    """
+    l = igl.edge_lengths(V, F)
+    if l.size == 0:
+        return l, 0.0
+    eps = max(0.0, relative * float(l.mean()) - float(_margins(l).min()))
+    return (l + eps if eps > 0 else l), eps
+
+
 class _ScipyHeat:
     """The heat method of Crane et al. on one connected mesh, with scipy's sparse solvers.
 
-    Built once: the intrinsic Delaunay cotangent Laplacian ``L`` (``igl.intrinsic_delaunay_cotmatrix``,
-    or ``igl.cotmatrix``), the intrinsic Voronoi mass matrix ``M``, a flat layout of every intrinsic
+    Built once, on the edge lengths (:func:`mollified_lengths`: unchanged on a sound mesh): the
+    intrinsic Delaunay cotangent Laplacian ``L`` (``igl.intrinsic_delaunay_triangulation``, then
+    ``igl.cotmatrix_intrinsic``; without the flips, the mesh's own cotangents), the intrinsic
+    Voronoi mass matrix ``M``, a flat layout of every intrinsic
     triangle (for gradients without the embedding), the factorisation of ``M - t L`` and a solver
     for the Poisson system ``-L phi = b``. A query: heat step ``(M - t L) u = delta_sources``
     (natural, i.e. Neumann, boundary conditions), ``X = -grad u / |grad u|`` per face, the
@@ -611,10 +646,15 @@ class _ScipyHeat:
     """
 
     def __init__(self, V, F, t_coef, intrinsic_delaunay, linear_solver, tol, stage):
+        lengths, eps = mollified_lengths(V, F)
+        if eps > 0:
+            log.info("heat method: %d faces (nearly) degenerate; every edge lengthened by %.3g (mollification)",
+                     int(np.count_nonzero(_margins(igl.edge_lengths(V, F)) < MOLLIFY * lengths.mean())), eps)
+        Fi = F
         if intrinsic_delaunay:
-            L, lengths, Fi = igl.intrinsic_delaunay_cotmatrix(V, F)
-        else:
-            L, lengths, Fi = igl.cotmatrix(V, F), igl.edge_lengths(V, F), F
+            lengths, Fi = igl.intrinsic_delaunay_triangulation(lengths, F)[:2]
+        # the embedded cotangents where nothing is flipped or mollified (the same values to rounding)
+        L = igl.cotmatrix_intrinsic(lengths, Fi) if intrinsic_delaunay or eps > 0 else igl.cotmatrix(V, F)
         M = igl.massmatrix_intrinsic(lengths, Fi)
         h = float(igl.avg_edge_length(V, F))
         self.t = t_coef * h * h
@@ -676,7 +716,8 @@ class HeatSolver(_PartwiseSolver):
         factorisations in nested-dissection order, see :func:`nested_dissection`);
         ``"igl"``: libigl's ``heat_geodesics_precompute`` / ``heat_geodesics_solve``;
         ``"potpourri3d"``: geometry-central's. ``"auto"`` (default): ``"igl"`` for parts with
-        fewer than ``auto_vertices`` vertices, ``"scipy"`` from there on.
+        fewer than ``auto_vertices`` vertices without a (nearly) degenerate face, ``"scipy"``
+        otherwise (it mollifies such faces: :func:`mollified_lengths`).
     intrinsic_delaunay : bool
         Work on the intrinsic Delaunay triangulation (libigl ``use_intrinsic_delaunay``;
         potpourri3d ``use_robust``, which also mollifies). Default True.
@@ -747,7 +788,9 @@ class HeatSolver(_PartwiseSolver):
             return part.library
         if self.library != "auto":
             return self.library
-        return "scipy" if len(part.V) >= self.auto_vertices else "igl"
+        if len(part.V) >= self.auto_vertices or mollified_lengths(part.V, part.F)[1] > 0:
+            return "scipy"  # libigl's setup fails on (nearly) degenerate faces (std::bad_alloc)
+        return "igl"
 
     def _set_up(self, part: _Part, index: int, before: float, share: float, t0: float):
         """``(solver, library)`` for one part; a failed setup is a :class:`GeodesicSetupError`.
@@ -762,8 +805,8 @@ class HeatSolver(_PartwiseSolver):
             return self._factor(part, library, index, before, share, t0), library
         except SlicerInputError:
             raise
-        except (RuntimeError, ValueError, ArithmeticError, np.linalg.LinAlgError) as err:
-            failure = err
+        except (RuntimeError, ValueError, ArithmeticError, MemoryError, np.linalg.LinAlgError) as err:
+            failure = err  # libigl reports degenerate input as std::bad_alloc (MemoryError)
         if self.library == "auto" and library == "igl":
             log.info("heat setup, part %d (%d vertices): libigl failed (%s); using the scipy implementation",
                      index, len(part.V), " ".join(str(failure).split()))
@@ -771,7 +814,7 @@ class HeatSolver(_PartwiseSolver):
                 return self._factor(part, "scipy", index, before, share, t0), "scipy"
             except SlicerInputError:
                 raise
-            except (RuntimeError, ValueError, ArithmeticError, np.linalg.LinAlgError) as err:
+            except (RuntimeError, ValueError, ArithmeticError, MemoryError, np.linalg.LinAlgError) as err:
                 failure, library = err, "igl, then scipy"
         raise _setup_error(self.mesh, f"heat (library {library})", part, index, len(self._parts), failure)
 
@@ -796,6 +839,8 @@ class HeatSolver(_PartwiseSolver):
                 part.V, part.F, t_coef=self.t_coef, use_robust=self.intrinsic_delaunay
             )
         else:
+            if mollified_lengths(part.V, part.F)[1] > 0:  # measured: 80 s and std::bad_alloc on one such face
+                raise RuntimeError("libigl's heat setup cannot take (nearly) degenerate faces")
             solver = igl.HeatGeodesicsData()
             solver.use_intrinsic_delaunay = self.intrinsic_delaunay
             h = igl.avg_edge_length(part.V, part.F)

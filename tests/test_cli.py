@@ -145,3 +145,22 @@ def test_cli_start_up_imports_no_heavy_libraries():
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([root, os.environ.get("PYTHONPATH", "")])}
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, env=env)
     assert out.stdout.strip() == ""
+
+
+def test_slice_with_the_default_heat_geodesics_takes_a_face_with_collinear_corners(tmp_path, capsys):
+    """One face whose corners are collinear to rounding (MeshLab keeps it: its area is not exactly 0)
+    made the default `slice` end in a std::bad_alloc traceback after 80 s in libigl's setup; the heat
+    method's scipy library mollifies it, and the layers run from the lower loop to the upper one."""
+    from test_geodesics import capped_tube
+
+    mesh, _, _ = capped_tube()
+    part = tmp_path / "capped.npz"
+    np.savez(part, V=mesh.V, F=mesh.F)
+    out = tmp_path / "capped.json"
+    assert main(["slice", str(part), "-q", "--out", str(out)]) == 0
+    assert "Traceback" not in capsys.readouterr().err
+    doc = json.loads(out.read_text())
+    layers = [layer for layer in doc["layers"] if not layer.get("partial")]
+    z = [np.asarray(layer["curves"][0]["points"])[:, 2] for layer in (layers[0], layers[-1])]
+    assert np.ptp(z[0]) < 1e-9 and np.ptp(z[1]) < 1e-9  # the interfaces: the tube's two flat loops
+    assert z[1][0] - z[0][0] == pytest.approx(np.ptp(mesh.V[:, 2]))

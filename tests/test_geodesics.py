@@ -516,13 +516,66 @@ def test_failed_heat_setup_is_a_named_error():
                           "(32 vertices, 32 faces): RuntimeError: heat_geodesics: Precomputation failed. Likely cause: ")
     assert "every one of its 32 vertices lies on the boundary" in msg and "it is flat" in msg
     assert "slice --geodesic dijkstra" in msg and "clean the mesh" in msg
-    # scipy's SuperLU on a tube squashed to 3e-10: "Factor is exactly singular"; auto tries both
-    for library, shown in [("scipy", "scipy"), ("auto", "igl, then scipy"), ("igl", "igl")]:
-        with pytest.raises(GeodesicSetupError, match=rf"squashed.obj: the heat \(library {shown}\) geodesic solver") as err:
-            make_solver(squashed_tube(), "heat", library=library)
-        assert "480 of 480 faces are needles or slivers" in str(err.value)
-    with pytest.raises(GeodesicSetupError, match="Factor is exactly singular"):
-        make_solver(squashed_tube(), "heat", library="scipy")
+    # a tube squashed to 3e-10, every face a needle: libigl cannot set it up and the message points
+    # at the scipy library, which mollifies the edge lengths and factors it (as "auto" does)
+    with pytest.raises(GeodesicSetupError, match=r"squashed.obj: the heat \(library igl\) geodesic solver") as err:
+        make_solver(squashed_tube(), "heat", library="igl")
+    assert "480 of 480 faces are needles or slivers" in str(err.value)
+    assert 'the heat method\'s scipy library, which mollifies such faces ([geodesic.heat] library = "scipy")' in str(err.value)
+    for library in ("scipy", "auto"):
+        solver = make_solver(squashed_tube(), "heat", library=library)
+        assert solver.part_library(solver._parts[0]) == "scipy"
+        assert np.isfinite(solver.distance([0])).all()
+
+
+def capped_tube():
+    """The example tube with one interior vertex moved onto the midpoint of the opposite edge of one
+    of its faces: that face's corners are collinear (doubled area ~1e-14, not 0, so MeshLab's
+    null-face filter keeps it), as in CAD exports and cut lattices. Returns the mesh, the face and
+    the clean tube."""
+    from igl_slicer.examples import tube
+
+    s = tube()
+    clean = Mesh(s.V, s.F, name="tube.obj")
+    V = np.asarray(s.V, dtype=float).copy()
+    z = V[:, 2]
+    inner = np.setdiff1d(np.flatnonzero(np.abs(z - np.median(z)) < 0.1 * np.ptp(z)), np.concatenate(clean.boundary_loops))
+    v = int(inner[0])
+    f = int(np.flatnonzero((s.F == v).any(axis=1))[0])
+    p, q = (int(x) for x in s.F[f] if x != v)
+    V[v] = 0.5 * (V[p] + V[q])
+    return Mesh(V, s.F, name="capped.obj"), f, clean
+
+
+def test_heat_mollifies_a_face_with_collinear_corners():
+    """One face with collinear corners made libigl's and our intrinsic Delaunay setup fail
+    (std::bad_alloc, a traceback from the default slice). The scipy implementation lengthens every
+    edge by the shortfall (intrinsic mollification) and gives the clean tube's distances."""
+    from igl_slicer.errors import GeodesicSetupError
+    from igl_slicer.geodesics import MOLLIFY, mollified_lengths
+
+    mesh, f, clean = capped_tube()
+    l0 = igl.edge_lengths(clean.V, clean.F)
+    lengths, eps = mollified_lengths(clean.V, clean.F)
+    assert eps == 0.0 and np.array_equal(lengths, l0)  # a sound mesh is left as it is
+    lengths, eps = mollified_lengths(mesh.V, mesh.F)
+    raw = igl.edge_lengths(mesh.V, mesh.F)
+    assert raw[f].sum() - 2 * raw[f].max() < 1e-12 * raw[f].max()  # the cap: l_j + l_k = l_i to rounding
+    assert eps == pytest.approx(MOLLIFY * raw.mean(), rel=1e-6) and np.array_equal(lengths, raw + eps)
+    margins = lengths.sum(axis=1)[:, None] - 2 * lengths
+    assert margins.min() >= MOLLIFY * raw.mean() * (1 - 1e-6)
+
+    auto = make_solver(mesh, "heat")  # 2,256 vertices: libigl's size, but libigl cannot take the cap
+    assert auto.part_library(auto._parts[0]) == "scipy"
+    bottom = min(mesh.boundary_loops, key=lambda loop: mesh.V[loop, 2].mean())
+    d = auto.distance(bottom)
+    assert np.isfinite(d).all() and np.all(d[bottom] == 0.0)
+    z = mesh.V[:, 2] - mesh.V[bottom, 2].mean()  # the distance from the bottom ring of a tube is the height
+    up = z > 0
+    assert np.abs(d - z).max() < 0.002 * np.ptp(z)  # 0.44 mm of 300 at the cap's neighbours
+    assert np.mean(np.abs(d - z)[up] / z[up]) < 1e-4
+    with pytest.raises(GeodesicSetupError, match=rf"capped.obj: .*needles or slivers.*\(first faces \[{f}\]\)"):
+        make_solver(mesh, "heat", library="igl")
 
 
 def test_failed_setup_of_other_libraries_and_parts(monkeypatch):
@@ -549,7 +602,7 @@ def test_failed_setup_of_other_libraries_and_parts(monkeypatch):
     V = np.vstack([good.V + [500.0, 0, 0], bad.V])
     F = np.vstack([good.F, bad.F + len(good.V)])
     with pytest.raises(GeodesicSetupError, match=r"could not be set up on part 1 of 2 \(256 vertices, 480 faces\)"):
-        make_solver(Mesh(V, F, name="two.obj"), "heat", library="scipy")
+        make_solver(Mesh(V, F, name="two.obj"), "heat", library="igl")
     # a ConfigError from a solver's setup is not re-labelled
     monkeypatch.setattr(geodesics, "_AMGPoisson", lambda *a: (_ for _ in ()).throw(ConfigError("needs pyamg")))
     with pytest.raises(ConfigError, match="needs pyamg"):
@@ -558,10 +611,14 @@ def test_failed_setup_of_other_libraries_and_parts(monkeypatch):
 
 def test_describe_raises_named_errors_on_flat_and_squashed_parts():
     """Slicer.describe (igl-slicer info) on these parts: named errors, never libigl's RuntimeError."""
+    from igl_slicer.config import SliceConfig
     from igl_slicer.errors import BoundaryError, GeodesicSetupError
     from igl_slicer.slicer import Slicer
 
     with pytest.raises(GeodesicSetupError, match="squashed.obj"):
+        Slicer(squashed_tube(), SliceConfig.from_dict({"geodesic": {"heat": {"library": "igl"}}})).describe()
+    # the mollified scipy setup gets the squashed tube past the geodesics: its loops, 3e-10 apart, are refused
+    with pytest.raises(BoundaryError, match="squashed.obj: all 2 boundary loops have the same mean height"):
         Slicer(squashed_tube()).describe()
     # the flat annulus gets past the geodesics; its concentric loops have one height along any axis
     with pytest.raises(BoundaryError, match="same mean height"):
