@@ -98,6 +98,7 @@ from .errors import (
     first_indices,
 )
 from .mesh import Mesh
+from .tolerances import TOL
 
 log = logging.getLogger(__name__)
 
@@ -441,9 +442,6 @@ class DijkstraSolver(_SolverBase):
 
 
 # --------------------------------------------------------------------------- setup failures
-#: a face narrower than this fraction of its longest edge (doubled area / longest edge squared) is
-#: a needle or sliver for the diagnosis of a failed setup
-_SLIVER = 1e-6
 
 
 def _diagnose(V: np.ndarray, F: np.ndarray) -> list[str]:
@@ -455,12 +453,12 @@ def _diagnose(V: np.ndarray, F: np.ndarray) -> list[str]:
         longest = np.max([np.einsum("ij,ij->i", e, e) for e in (b - a, c - b, a - c)], axis=0)
         width = area2 / longest
     zero = ~(area2 > 0)
-    thin = ~zero & ~(width >= _SLIVER)
+    thin = ~zero & ~(width >= TOL.sliver_width)
     if zero.any():
         facts.append(f"{int(zero.sum())} of {len(F)} faces have zero area (first faces {first_indices(zero)})")
     if thin.any():
         facts.append(
-            f"{int(thin.sum())} of {len(F)} faces are needles or slivers, narrower than {_SLIVER:g} of their "
+            f"{int(thin.sum())} of {len(F)} faces are needles or slivers, narrower than {TOL.sliver_width:g} of their "
             f"longest edge (first faces {first_indices(thin)})"
         )
     half = np.sort(F[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1)

@@ -31,6 +31,7 @@ from .errors import (
     NonTriangleFaceError,
     first_indices,
 )
+from .tolerances import TOL
 from .topology import ordered_one_rings
 
 #: Millimetres per declared unit. The method's physical parameters (layer height, radii) are in mm.
@@ -412,9 +413,34 @@ class Mesh:
         return A
 
     @cached_property
+    def face_widths(self) -> np.ndarray:
+        """(m,) each face's doubled area over its longest edge squared: 0.43 for an equilateral
+        triangle, 0 for collinear corners (below ``TOL.sliver_width``: a needle or sliver)."""
+        longest = self.edge_lengths[self.face_edges].max(axis=1)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            w = np.where(longest > 0, 2.0 * self.face_areas / np.square(longest), 0.0)
+        w.setflags(write=False)
+        return w
+
+    @cached_property
     def vertex_normals(self) -> np.ndarray:
-        """(n, 3) unit angle-weighted vertex normals."""
-        N = igl.per_vertex_normals(self.V, self.F, igl.PER_VERTEX_NORMALS_WEIGHTING_TYPE_ANGLE)
+        """(n, 3) unit angle-weighted vertex normals, without the faces narrower than
+        ``TOL.sliver_width`` (:attr:`face_widths`).
+
+        A face whose corners are collinear to rounding (a cap, as CAD exports leave them) has a
+        plane that is noise, and its corner of nearly 180 degrees would weigh half of its vertex's
+        fan: one such face tilted a tube's normal by 46 degrees. A vertex that has only such
+        faces keeps their normal.
+        """
+        kind = igl.PER_VERTEX_NORMALS_WEIGHTING_TYPE_ANGLE
+        N = igl.per_vertex_normals(self.V, self.F, kind)
+        thin = self.face_widths < TOL.sliver_width
+        if thin.any():
+            FN = np.where(thin[:, None], 0.0, self.face_normals)
+            with np.errstate(invalid="ignore", divide="ignore"):
+                M = igl.per_vertex_normals(self.V, self.F, kind, FN)
+            ok = np.isfinite(M).all(axis=1) & (np.linalg.norm(M, axis=1) > 0.5)
+            N = np.where(ok[:, None], M, N)
         N = np.ascontiguousarray(N)
         N.setflags(write=False)
         return N

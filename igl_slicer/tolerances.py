@@ -30,6 +30,10 @@ class Tolerances:
     round_relative: float = 1e-6
     #: curves: vertex normals shorter than this are degenerate
     normal_length: float = 1e-12
+    #: mesh/geodesics: a face narrower than this fraction of its longest edge (doubled area over the
+    #: longest edge squared) is a needle or sliver; with three corners collinear to rounding (a
+    #: cap) its plane is noise, so it takes no part in the vertex normals
+    sliver_width: float = 1e-6
     #: model/metrics: a curve is closed when its end points agree to this, relative to ``1 + |P|_max``
     closed_curve: float = 1e-9
     #: model: a normal whose length is within this of 1 is already unit (kept bit for bit)

@@ -229,7 +229,7 @@ def test_mesh_on_a_view_does_not_follow_its_base():
     V, F = igl.cylinder(16, 6)
     stack = np.stack([V, V])  # a batch of parts: stack[0] is a view of a writable base
     m = Mesh(stack[0], F)
-    fp, (lo, hi) = m.fingerprint, m.bbox
+    fp, (_, hi) = m.fingerprint, m.bbox
     stack *= 2.0
     np.testing.assert_array_equal(m.V, V)
     assert Mesh(V, F).fingerprint == fp == m.fingerprint and np.array_equal(m.bbox[1], hi)
@@ -261,3 +261,32 @@ def test_mesh_pickles_and_deep_copies_with_native_caches_built():
         assert "aabb" not in c.__dict__ and c.fingerprint == m.fingerprint
         P = V[:5] + 0.01
         np.testing.assert_array_equal(c.aabb.squared_distance(c.V, c.F, P)[0], m.aabb.squared_distance(m.V, m.F, P)[0])
+
+
+# --------------------------------------------------------------------------- caps (collinear corners)
+def test_a_cap_face_takes_no_part_in_the_vertex_normals():
+    """A face with collinear corners has a plane of rounding noise; with angle weights its corner of
+    180 degrees weighed half its vertex's fan and tilted that normal by 46 degrees off the tube's
+    radial direction, and every layer point around it (the tool axis of an exported toolpath)."""
+    from test_geodesics import capped_tube
+
+    from igl_slicer.slicer import Slicer
+    from igl_slicer.tolerances import TOL
+
+    mesh, f, clean = capped_tube()
+    assert mesh.face_widths[f] < 1e-12 and clean.face_widths.min() > TOL.sliver_width
+    # a sound mesh keeps libigl's angle-weighted normals bit for bit
+    np.testing.assert_array_equal(
+        clean.vertex_normals, igl.per_vertex_normals(clean.V, clean.F, igl.PER_VERTEX_NORMALS_WEIGHTING_TYPE_ANGLE)
+    )
+
+    def off_radial(P, N):
+        radial = P * [1.0, 1.0, 0.0]
+        radial /= np.linalg.norm(radial, axis=1, keepdims=True)
+        return np.degrees(np.arccos(np.clip(np.abs(np.einsum("ij,ij->i", N, radial)), 0.0, 1.0)))
+
+    assert off_radial(mesh.V, mesh.vertex_normals).max() < 3.0  # the moved vertex's fan leans 1.9 degrees
+    result = Slicer(mesh).slice(layer_height_mm=15.0)
+    P = np.concatenate([c.points for layer in result.layers for c in layer.curves])
+    N = np.concatenate([c.normals for layer in result.layers for c in layer.curves])
+    assert off_radial(P, N).max() < 3.0
