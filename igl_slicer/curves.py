@@ -1083,12 +1083,13 @@ def length_weighted_gradient(segments: Segments, face_gradient_norm) -> float:
     ----------
     segments : Segments
     face_gradient_norm : (m,) float64
-        |grad F| per face (appendix 2).
+        |grad F| per face (appendix 2); NaN on a face without one (a sliver), whose segments are
+        left out.
 
     Returns
     -------
     float
-        NaN when the level has no segment of positive length.
+        NaN when the level has no segment of positive length on a face with a gradient.
     """
     g = np.asarray(face_gradient_norm, dtype=np.float64).reshape(-1)
     if segments.n_segments and g.size <= int(segments.faces.max()):
@@ -1096,10 +1097,14 @@ def length_weighted_gradient(segments: Segments, face_gradient_norm) -> float:
             f"face_gradient_norm has {g.size} entries but the segments use face {int(segments.faces.max())}; "
             "pass one value per mesh face"
         )
-    total = float(segments.lengths.sum())
+    g, lengths = g[segments.faces], segments.lengths
+    if np.isnan(g).any():
+        keep = ~np.isnan(g)
+        g, lengths = g[keep], lengths[keep]
+    total = float(lengths.sum())
     if total <= 0.0:
         return float("nan")
-    return float(np.dot(g[segments.faces], segments.lengths) / total)
+    return float(np.dot(g, lengths) / total)
 
 
 # ==================================================================================== helpers

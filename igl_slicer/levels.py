@@ -32,7 +32,12 @@ def face_gradient_norm(V: np.ndarray, F: np.ndarray, f: np.ndarray) -> np.ndarra
     Returns
     -------
     (m,) float64
-        ``|grad f|`` on each face, in field units per mesh unit; 0 on zero-area faces.
+        ``|grad f|`` on each face, in field units per mesh unit; NaN on zero-area faces and on
+        faces narrower than ``TOL.sliver_width`` (doubled area over longest edge squared): the
+        linear interpolant of a face with collinear corners has no gradient, and what the formula
+        gives there (1e12 times the part's on one cap face) would make a level that crosses it
+        take the largest step. :func:`effective_gradient` and
+        :func:`igl_slicer.curves.length_weighted_gradient` leave those faces out.
     """
     p0, p1, p2 = V[F[:, 0]], V[F[:, 1]], V[F[:, 2]]
     e1, e2 = p1 - p0, p2 - p0
@@ -46,12 +51,18 @@ def face_gradient_norm(V: np.ndarray, F: np.ndarray, f: np.ndarray) -> np.ndarra
     ok = (len1 > 0) & (yk > 0)
     a = np.divide(df1, len1, out=np.zeros_like(df1), where=ok)  # eq. A9
     b = np.divide(df2 - xk * a, yk, out=np.zeros_like(df2), where=ok)
-    return np.hypot(a, b)  # eq. A10
+    g = np.hypot(a, b)  # eq. A10
+    longest = np.maximum(np.maximum(len1 * len1, np.einsum("ij,ij->i", e2, e2)), np.einsum("ij,ij->i", p2 - p1, p2 - p1))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        sliver = ~ok | (len1 * yk < TOL.sliver_width * longest)
+    g[sliver] = np.nan
+    return g
 
 
 def effective_gradient(grad_norm: np.ndarray) -> float:
-    """``g_eff``: the median face gradient magnitude (eq. 24)."""
-    return float(np.median(grad_norm))
+    """``g_eff``: the median face gradient magnitude (eq. 24), over the faces that have one (NaN: slivers)."""
+    g = np.asarray(grad_norm, dtype=np.float64)
+    return float(np.median(g) if not np.isnan(g).any() else np.nanmedian(g))
 
 
 def initial_intervals(layer_height: float, g_eff: float) -> int:

@@ -97,7 +97,7 @@ class SliceResult:
     layers : tuple of Layer
         In print order (sec. 2.3.3).
     face_gradient : (m,) float64
-        |grad F| per face, in 1 / mesh units.
+        |grad F| per face, in 1 / mesh units (NaN on sliver faces, which have none; see :func:`igl_slicer.levels.face_gradient_norm`).
     timings : dict
         Seconds per stage.
 

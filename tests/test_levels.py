@@ -26,8 +26,28 @@ def test_face_gradient_of_linear_field_is_exact():
     # on a vertical cylinder the tangential gradient of z is (0, 0, 1) on every face
     g = face_gradient_norm(V, F, V[:, 2])
     np.testing.assert_allclose(g, 1.0, rtol=1e-12)
-    V2 = np.c_[V[:, 0], V[:, 1], np.zeros(len(V))]  # flattened: planar faces in z=0 degenerate
-    assert np.all(np.isfinite(face_gradient_norm(V2, F, V2 @ a)))
+    V2 = np.c_[V[:, 0], V[:, 1], np.zeros(len(V))]  # flattened: every face's corners collinear
+    assert np.isnan(face_gradient_norm(V2, F, V2 @ a)).all()  # no gradient (not 0, not 1e12)
+
+
+def test_a_cap_face_has_no_gradient_and_does_not_steer_the_controller():
+    """A face with collinear corners gave |grad| 2e12 (1e15 times the part's): the level crossing it
+    took the largest step, 0.2 of the field (a 60 mm layer at h = 2 mm on a 300 mm tube)."""
+    from test_geodesics import capped_tube
+
+    from igl_slicer.slicer import Slicer
+
+    mesh, f, clean = capped_tube()
+    z = mesh.V[:, 2] / 300.0
+    g = face_gradient_norm(mesh.V, mesh.F, z)
+    assert np.isnan(g[f]) and np.isnan(g).sum() == 1
+    moved = np.flatnonzero(np.any(mesh.V != clean.V, axis=1))
+    away = ~np.isin(mesh.F, moved).any(axis=1)  # faces off the moved vertex: a vertical cylinder's, |grad z| = 1
+    np.testing.assert_allclose(g[away], 1 / 300.0, rtol=1e-10)
+    assert effective_gradient(g) == pytest.approx(1 / 300.0, rel=1e-9)
+    result = Slicer(mesh).slice(layer_height_mm=2.0, geodesic="dijkstra")
+    steps = result.plan.step[:-1]
+    assert len(result.plan.tau) == 151 and np.abs(steps / (2.0 / 300.0) - 1.0).max() < 0.02
 
 
 def test_initial_intervals():
