@@ -80,6 +80,17 @@ log = logging.getLogger(__name__)
 EPS_ROUND = 1e-6
 #: Connectivity factor k_theta of eq. 38.
 K_THETA = 0.1
+#: A raw point of a level curve is a corner of the part, which smoothing keeps, where the surface
+#: creases there by at least CORNER_CREASE_DEG (the angle between the normals of the two faces the
+#: curve passes through), the curve turns there by at least CORNER_TURN_DEG, and the raw points on
+#: either side lie on flat surface (creases under CORNER_FLAT_DEG) or are such corners: the edge between two walls of a
+#: column exported from CAD, not the crumples of a scan. Measured: no corner on the trusses, the
+#: shipped example and the meshes of ../shared/data; one in ten curves of a tube jittered by 0.3
+#: edge; every corner of square, triangular and hexagonal columns, whose curves smoothing otherwise
+#: cut by up to 4.6 mm (0.9 h) across each corner
+CORNER_CREASE_DEG = 50.0
+CORNER_TURN_DEG = 45.0
+CORNER_FLAT_DEG = 5.0
 
 
 # ==================================================================================== data types
@@ -835,6 +846,8 @@ def finish_polylines(mesh: Mesh, polys, config: CurvesConfig, projector: Surface
     A polyline lying entirely on boundary vertices (a terminal level on its loop) is resampled
     along itself, unsmoothed, so the first and last layers are the interfaces. Every other one is
     resampled at its own density, smoothed, resampled to ``config.samples`` points and projected
+    (a polyline through corners of the part, :func:`part_corners`, is smoothed piece by piece
+    between them and resampled with every corner a sample, as a terminal loop with corners is)
     to the closest surface point (open curves' ends stay pinned on their boundary edges); the
     projected curve is resampled and projected once more, which evens out the spacing that the
     first projection stretches where the curve crosses a crease between facets. A
@@ -847,15 +860,23 @@ def finish_polylines(mesh: Mesh, polys, config: CurvesConfig, projector: Surface
     s = int(config.samples)
     out: list[Curve | None] = [None] * len(polys)
     todo, smoothed = [], []
+    kept: dict[int, np.ndarray] = {}  # position in todo -> sample indices of the curve's corners
     for i, poly in enumerate(polys):
         if poly.edge_ids is None or poly.faces is None:
             raise FieldError("finish_polyline needs a polyline from assemble() (with edge ids and faces), not a soup")
         if _on_boundary(mesh, poly):
-            out[i] = _loop_curve(_follow_loop(mesh, poly), s, projector)
+            out[i] = _loop_curve(mesh, _follow_loop(mesh, poly), s, projector)
+            continue
+        todo.append(i)
+        corners = part_corners(mesh, poly)
+        if corners.size and corners.size < s - 1:
+            S, breaks = _smooth_between(poly, corners, config)
+            S, at = resample_between(S, breaks, s)
+            kept[len(todo) - 1] = at
+            smoothed.append(S)
             continue
         n = poly.n_distinct
         R = resample_polyline(poly.points, n + 1 if poly.closed else n)
-        todo.append(i)
         smoothed.append(resample_polyline(smooth_polyline(R, poly.closed, config.savgol_window, config.savgol_order), s))
     if todo:
         batch = [polys[i] for i in todo]
@@ -863,7 +884,8 @@ def finish_polylines(mesh: Mesh, polys, config: CurvesConfig, projector: Surface
         S = np.stack(smoothed)
         Q, faces = _project_guarded(S, batch, allowed, projector)
         # a second pass evens out the spacing that projection stretched at the facets' creases
-        Q = np.stack([resample_polyline(q, s) for q in Q])
+        Q = np.stack([resample_polyline(q, s) if j not in kept else resample_between(q, kept[j], s)[0]
+                      for j, q in enumerate(Q)])
         Q, faces = _project_guarded(Q, batch, allowed, projector)
         bary = projector.barycentric(Q.reshape(-1, 3), faces.reshape(-1))
         N = projector.normals(faces.reshape(-1), bary).reshape(Q.shape)
@@ -872,11 +894,122 @@ def finish_polylines(mesh: Mesh, polys, config: CurvesConfig, projector: Surface
     return out
 
 
-def _loop_curve(poly: Polyline, s: int, projector: SurfaceProjector) -> Curve:
+def part_corners(mesh: Mesh, poly: Polyline) -> np.ndarray:
+    """Indices (ascending) of the distinct points of ``poly`` that are corners of the part
+    (:data:`CORNER_CREASE_DEG`); the ends of an open polyline are never corners. The points on
+    either side of a corner lie on a flat wall, or are corners themselves when every point of the
+    curve is one or the other (a level through the vertex ring of a coarse prism has no point
+    between its edges). A level through a mesh vertex repeats the
+    point (to round-off); a run of repeats counts once, at its first index, between the faces on
+    either side of it."""
+    P, f = poly.points, poly.faces
+    none = np.zeros(0, np.int64)
+    if f is None or len(P) < 3:
+        return none
+    X = P[:-1] if poly.closed else P
+    # point i differs from point i - 1 (beyond round-off: a level through a vertex meets it twice)
+    step = np.linalg.norm(X - np.roll(X, 1, axis=0), axis=1) > 1e-9 * mesh.bbox_diagonal
+    if not poly.closed:
+        step[0] = True
+    first = np.flatnonzero(step)  # the first index of each run of equal points
+    k = first.size
+    if k < 3:
+        return none
+    last = (np.r_[first[1:], len(X) if not poly.closed else first[0] + len(X)] - 1) % len(X)
+    Y = X[first]
+    N = mesh.face_normals
+    if poly.closed:
+        before, after = f[first - 1], f[last]  # the pieces entering and leaving each run
+        a, b = Y - np.roll(Y, 1, axis=0), np.roll(Y, -1, axis=0) - Y
+    else:
+        first, last = first[1:-1], last[1:-1]
+        before, after = f[first - 1], f[last]
+        a, b = Y[1:-1] - Y[:-2], Y[2:] - Y[1:-1]
+    crease = np.degrees(np.arccos(np.clip(np.einsum("ij,ij->i", N[before], N[after]), -1.0, 1.0)))
+    cos_turn = np.einsum("ij,ij->i", a, b) / (np.linalg.norm(a, axis=1) * np.linalg.norm(b, axis=1))
+    turn = np.degrees(np.arccos(np.clip(cos_turn, -1.0, 1.0)))
+    sharp = (crease >= CORNER_CREASE_DEG) & (turn >= CORNER_TURN_DEG)
+    flat = crease < CORNER_FLAT_DEG
+    # beside a corner: a flat wall, or another corner where the whole curve is walls and corners
+    # (a level through the vertex ring of a coarse prism); noise leaves creases in between
+    clean = sharp | flat if bool((sharp | flat).all()) else flat
+    if poly.closed:
+        sides = np.roll(clean, 1) & np.roll(clean, -1)
+    else:
+        sides = np.r_[True, clean[:-1]] & np.r_[clean[1:], True]
+    return first[sharp & sides]
+
+
+def _smooth_between(poly: Polyline, corners: np.ndarray, config: CurvesConfig) -> tuple[np.ndarray, np.ndarray]:
+    """``poly`` smoothed piece by piece between its ``corners`` (each piece as an open polyline, ends
+    pinned), and the indices of the corners in the result. A closed polyline starts at its first corner."""
+    P = poly.points
+    if poly.closed:
+        X = np.roll(P[:-1], -int(corners[0]), axis=0)
+        P = np.vstack([X, X[:1]])
+        breaks = np.r_[corners - corners[0], len(X)]
+    else:
+        breaks = np.unique(np.r_[0, corners, len(P) - 1])
+    pieces, at = [], [0]
+    for a, b in zip(breaks[:-1], breaks[1:]):
+        piece = P[a : b + 1]
+        R = resample_polyline(piece, len(piece))
+        pieces.append(smooth_polyline(R, False, config.savgol_window, config.savgol_order)[:-1])
+        at.append(at[-1] + len(piece) - 1)
+    return np.vstack(pieces + [P[-1:]]), np.array(at, dtype=np.int64)
+
+
+def resample_between(points, breaks, s: int) -> tuple[np.ndarray, np.ndarray]:
+    """``s`` points along a polyline that keep its points ``breaks`` (ascending, first and last
+    included): each piece between two of them gets a share of the ``s - 1`` intervals in proportion
+    to its length (largest remainders; at least one), uniform in arc length within the piece.
+    Returns the points and the indices of the kept ones among them."""
+    Q, at, _ = _resample_between(points, breaks, s)
+    return Q, at
+
+
+def _resample_between(points, breaks, s: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`resample_between`, and the arc-length position of every point along the polyline."""
+    P = np.asarray(points, dtype=np.float64)
+    breaks = np.asarray(breaks, dtype=np.int64)
+    cum = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(P, axis=0), axis=1))]
+    length = np.diff(cum[breaks])
+    share = (s - 1) * length / max(float(length.sum()), 1e-300)
+    m = np.floor(share).astype(np.int64)
+    rest = (s - 1) - int(m.sum())
+    if rest > 0:
+        m[np.argsort(-(share - np.floor(share)), kind="stable")[:rest]] += 1
+    for i in np.flatnonzero(m == 0):  # every piece keeps at least one interval (s - 1 >= pieces)
+        m[i] = 1
+        m[int(np.argmax(m))] -= 1
+    at = np.r_[0, np.cumsum(m)]
+    lam = np.concatenate([np.linspace(cum[a], cum[b], c + 1)[:-1] for a, b, c in zip(breaks[:-1], breaks[1:], m)]
+                         + [cum[-1:]])
+    Q = np.empty((s, P.shape[1]))
+    for j in range(P.shape[1]):
+        Q[:, j] = np.interp(lam, cum, P[:, j])
+    Q[at] = P[breaks]
+    return Q, at, lam
+
+
+def _loop_curve(mesh: Mesh, poly: Polyline, s: int, projector: SurfaceProjector) -> Curve:
     """A polyline on boundary vertices, resampled along itself (a terminal level)."""
     P, closed = poly.points, poly.closed
-    lam, cum = _arclength_grid(P, s)
-    Q = resample_polyline(P, s)
+    corners = part_corners(mesh, poly)
+    if corners.size and corners.size < s - 1:  # a loop with corners (a CAD column's cut) keeps them
+        if closed:
+            X = np.roll(P[:-1], -int(corners[0]), axis=0)
+            faces_in = np.roll(poly.faces, -int(corners[0]))
+            P = np.vstack([X, X[:1]])
+            poly = Polyline(P, closed, poly.component, None, faces_in)
+            breaks = np.r_[corners - corners[0], len(X)]
+        else:
+            breaks = np.unique(np.r_[0, corners, len(P) - 1])
+        Q, _, lam = _resample_between(P, breaks, s)
+        cum = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(P, axis=0), axis=1))]
+    else:
+        lam, cum = _arclength_grid(P, s)
+        Q = resample_polyline(P, s)
     piece = np.clip(np.searchsorted(cum, lam, side="right") - 1, 0, P.shape[0] - 2)
     faces = poly.faces[piece]
     if closed:

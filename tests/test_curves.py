@@ -946,3 +946,77 @@ def test_smooth_polyline_matches_scipy_savgol(n, window, order):
     ref = savgol_filter(pad, w, order, axis=0, mode="interp")[h : h + n]
     ref[0], ref[-1] = X[0], X[-1]
     np.testing.assert_allclose(opened, ref, rtol=0, atol=1e-12)
+
+
+# --------------------------------------------------------------------------- corners of the part
+def prism(n_sides: int, rings: int, radius: float = 50.0, height: float = 300.0) -> Mesh:
+    """A hollow prism column (regular ``n_sides``-gon section), ``rings`` vertex rings from z = 0 to
+    ``height``, each wall quad split in two: flat walls meeting at sharp edges, as CAD exports them."""
+    t = 2.0 * np.pi * np.arange(n_sides) / n_sides
+    z = np.linspace(0.0, height, rings)
+    V = np.array([[radius * np.cos(a), radius * np.sin(a), h] for h in z for a in t])
+    F = []
+    for r in range(rings - 1):
+        for i in range(n_sides):
+            a, b = r * n_sides + i, r * n_sides + (i + 1) % n_sides
+            F += [[a, b, b + n_sides], [a, b + n_sides, a + n_sides]]
+    return Mesh(V, np.array(F), name=f"prism{n_sides}")
+
+
+@pytest.mark.parametrize("n_sides, rings", [(4, 2), (3, 61), (6, 61), (4, 61), (3, 7)])
+def test_layers_of_a_prism_keep_its_corners(n_sides, rings):
+    """Smoothing rounded the corners of flat-walled columns: the 8-vertex square column's layers were
+    5 % short and cut 4.6 mm inside each corner, a triangular one 8 mm (and 33 partial layers filled
+    the corners). Corners between flat walls are kept: every full layer is the section, exactly."""
+    from igl_slicer.slicer import Slicer
+
+    mesh = prism(n_sides, rings)
+    perimeter = 2 * n_sides * 50.0 * np.sin(np.pi / n_sides)
+    result = Slicer(mesh).slice(layer_height_mm=5.0, geodesic="dijkstra")
+    assert not any(layer.partial for layer in result.layers)
+    section = 2 * np.pi * np.arange(n_sides) / n_sides
+    corners = 50.0 * np.c_[np.cos(section), np.sin(section)]
+    for layer in result.layers:
+        (curve,) = layer.curves
+        P = curve.points
+        assert np.linalg.norm(np.diff(P, axis=0), axis=1).sum() == pytest.approx(perimeter, rel=1e-9)
+        mid = 0.5 * (P[1:] + P[:-1])
+        assert np.sqrt(igl.point_mesh_squared_distance(mid, mesh.V, mesh.F)[0].max()) < 1e-9 * 300
+        # every corner of the section is a point of the curve
+        assert cKDTree(P[:, :2]).query(corners)[0].max() < 1e-9 * 300
+
+
+def test_smooth_parts_have_no_corners(example_mesh=None):
+    """The corner test finds none on the shipped truss (a smooth implicit part) nor on a fine
+    cylinder: their curves are smoothed as before (the reference slices are byte-identical)."""
+    from igl_slicer import slicer as slicer_module
+    from igl_slicer.curves import part_corners
+    from igl_slicer.examples import load_example
+
+    seen = []
+    finish = slicer_module.finish_polylines
+
+    def spy(mesh, polys, config, projector):
+        seen.extend(part_corners(mesh, p).size for p in polys)
+        return finish(mesh, polys, config, projector)
+
+    try:
+        slicer_module.finish_polylines = spy
+        slicer_module.Slicer(load_example()).slice()
+        V, F = igl.cylinder(48, 40)
+        slicer_module.Slicer(Mesh(V * [50.0, 50.0, 300.0], F)).slice(layer_height_mm=10.0, force=True)
+    finally:
+        slicer_module.finish_polylines = finish
+    assert len(seen) > 100 and sum(seen) == 0
+
+
+def test_resample_between_keeps_the_break_points():
+    from igl_slicer.curves import resample_between
+
+    P = np.array([[0.0, 0, 0], [10, 0, 0], [10, 1, 0], [10, 30, 0]])  # pieces of 10, 1 and 29
+    Q, at = resample_between(P, [0, 1, 3], 41)
+    assert Q.shape == (41, 3) and at.tolist() == [0, 10, 40]
+    np.testing.assert_array_equal(Q[at], P[[0, 1, 3]])
+    step = np.linalg.norm(np.diff(Q, axis=0), axis=1)
+    np.testing.assert_allclose(step[:10], 1.0)  # 10 of the 40 intervals on the first 10 of 40 units
+    assert Q[11:40, 0].min() == pytest.approx(10.0)
