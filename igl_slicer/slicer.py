@@ -505,7 +505,12 @@ def check_layer_count(mesh: Mesh, config: SliceConfig, *, force: bool = False) -
     what = (f"{mesh.name}: the part is {span:.4g} mm tall along the build axis and the layer height is "
             f"{h_mm:.4g} mm, about {n:.4g} layers")
     again = "--force (force=True) slices anyway"
-    if n < MIN_LAYERS:
+    extent = mesh.bbox_diagonal * mesh.mm_per_unit
+    if n < MIN_LAYERS and span <= 1e-6 * extent:  # no layer height makes layers of a flat part
+        msg = (f"{what}: it is flat along the build axis ({span:.3g} mm tall over a {extent:.4g} mm extent), so "
+               "no layer height gives layers by height; choose an axis along which it rises (--axis), or, for "
+               f"layers that follow the surface between named loops (--lower/--upper), {again}")
+    elif n < MIN_LAYERS:
         msg = (f"{what} (fewer than {MIN_LAYERS}){_units_hint(mesh, span, h_mm)}; or give a layer height "
                f"near {span / 20:.3g} mm; {again}")
     elif n > MAX_LAYERS:

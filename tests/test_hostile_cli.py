@@ -663,3 +663,23 @@ def test_signals_exit_cleanly_and_keep_a_whole_output_set(tmp_path, sig, trigger
         pair = (out.read_text()[:9], pp.read_text()[:7])
         assert pair in {("old json", "old csv"), ('{"format"', "# forma")}, pair
     assert leftovers(tmp_path) == []
+
+
+def test_a_flat_part_is_not_told_a_layer_height_that_cannot_work(tmp_path, capsys):
+    """A flat annulus (both loops at z = 0) was told "give a layer height near 0 mm"; no layer height
+    works for a part without height. The message says it is flat and names --axis and --force."""
+    n = 24
+    t = np.linspace(0.0, 2 * np.pi, n, endpoint=False)
+    ring = [np.c_[r * np.cos(t), r * np.sin(t), np.zeros(n)] for r in (50.0, 75.0, 100.0)]
+    V = np.vstack(ring)
+    F = [[k * n + j, k * n + (j + 1) % n, (k + 1) * n + (j + 1) % n] for k in range(2) for j in range(n)]
+    F += [[k * n + j, (k + 1) * n + (j + 1) % n, (k + 1) * n + j] for k in range(2) for j in range(n)]
+    part = write_obj(tmp_path / "annulus.obj", V, np.array(F))
+    out = tmp_path / "s.json"
+    for h in ("5", "0.001"):
+        assert main(["slice", str(part), "-q", "--lower", "0", "--upper", "1", "--layer-height", h, "--out", str(out)]) == 2
+        msg = one_error_line(capsys, "flat along the build axis", "--axis", "--force")
+        assert "near 0 mm" not in msg
+    assert main(["slice", str(part), "-q", "--lower", "0", "--upper", "1", "--layer-height", "5", "--force",
+                 "--out", str(out)]) == 0  # the fix it names works
+    assert out.exists()
