@@ -599,13 +599,29 @@ def _single_component(V, F, keep_largest: bool, report: dict, label: str, he: _H
     starts = np.full(sizes.size, labels.size, dtype=np.int64)
     np.minimum.at(starts, labels, np.arange(labels.size, dtype=np.int64))
     order = np.lexsort((starts, -sizes))  # largest first; on ties, the one with the lowest face index
+    seam = _seam_between_components(V, F, labels, he)
     if not keep_largest:
+        counts = list_counts("connected components", sizes[order].tolist())
+        where = f"by face count (the smaller ones start at faces {first_indices(starts[order[1:]])})"
+        if seam is not None:
+            raise ComponentsError(
+                f"{label}: the mesh has {counts} {where}, and {seam[0]} of their boundary vertices lie "
+                f"within {seam[1]:.3g} of a boundary vertex of another component (first vertices "
+                f"{first_indices(seam[2])}): one part whose pieces were exported unwelded along a seam; weld "
+                f"it: load with weld_tolerance={seam[3]:g} (CLI: --weld-tolerance {seam[3]:g}, in mesh units) "
+                "or merge close vertices in a modeller. Keeping the largest piece would slice only part of it"
+            )
         raise ComponentsError(
-            f"{label}: the mesh has {list_counts('connected components', sizes[order].tolist())} by face "
-            f"count (the smaller ones start at faces {first_indices(starts[order[1:]])}); the method "
-            "slices one connected part: keep the largest with keep_largest=True (CLI: --keep-largest) "
-            "or split the parts into separate files"
+            f"{label}: the mesh has {counts} {where}; the method slices one connected part: keep the "
+            "largest with keep_largest=True (CLI: --keep-largest) or split the parts into separate files"
         )
+    if seam is not None:
+        log.warning(
+            "%s: %d boundary vertices of the components lie within %.3g of another component's (first "
+            "vertices %s): an unwelded seam; keeping the largest slices only part of the part, "
+            "weld_tolerance=%g (CLI: --weld-tolerance) would join them",
+            label, seam[0], seam[1], first_indices(seam[2]), seam[3],
+        )  # fmt: skip
     keep = labels == order[0]
     used = np.zeros(V.shape[0], dtype=bool)
     used[F[keep]] = True
@@ -619,6 +635,17 @@ def _single_component(V, F, keep_largest: bool, report: dict, label: str, he: _H
         label, n_comp, int(keep.sum()), report["dropped_faces"],
     )  # fmt: skip
     return np.ascontiguousarray(V[used]), np.ascontiguousarray(remap[F[keep]])
+
+
+def _seam_between_components(V, F, labels: np.ndarray, he: _HalfEdges) -> tuple | None:
+    """:func:`_unwelded_seam` over the boundary vertices, counting only pairs in different
+    components (``labels`` per face): pieces of one part exported unwelded along a seam."""
+    b = np.unique(he.src[he.boundary()])
+    if b.size < 2:
+        return None
+    part = np.empty(V.shape[0], dtype=np.int64)
+    part[F.reshape(-1)] = np.repeat(labels, 3)  # a vertex's faces share its component
+    return _unwelded_seam(V, F, b, part)
 
 
 def _same_orientation(F: np.ndarray, G: np.ndarray) -> np.ndarray:
@@ -754,11 +781,12 @@ def _check_boundary(V: np.ndarray, F: np.ndarray, label: str, he: _HalfEdges | N
     return n_loops
 
 
-def _unwelded_seam(V: np.ndarray, F: np.ndarray, b: np.ndarray) -> tuple | None:
+def _unwelded_seam(V: np.ndarray, F: np.ndarray, b: np.ndarray, part: np.ndarray | None = None) -> tuple | None:
     """Boundary vertices closer to another boundary vertex than 1 % of the median edge length and
     than 1 % of the shortest edge at either vertex.
 
-    ``b`` are the boundary vertices. Returns ``(count, largest gap, vertex indices, suggested
+    ``b`` are the boundary vertices; with ``part`` (a label per vertex) only pairs with different
+    labels count. Returns ``(count, largest gap, vertex indices, suggested
     weld_tolerance)`` or ``None``. Such pairs are the two sides of a seam that was exported without
     welding (cleanup already merged bit-identical ones); the suggestion is the largest gap doubled,
     rounded up to one digit. A numpy sweep first rules out any pair within 1 % of an upper median
@@ -795,6 +823,8 @@ def _unwelded_seam(V: np.ndarray, F: np.ndarray, b: np.ndarray) -> tuple | None:
         np.minimum.at(shortest, dst, lengths)
         # coincident pairs left after cleanup are pinches kept apart on purpose (_unweld_pinches)
         seam = (gaps > 0) & (gaps < 0.01 * np.minimum(shortest[u], shortest[v]))
+        if part is not None:
+            seam &= part[u] != part[v]
         if not seam.any():
             return None
         pairs, gap = pairs[seam], float(gaps[seam].max())

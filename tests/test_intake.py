@@ -419,6 +419,36 @@ def test_two_components_keep_largest(float32_tube):
     assert_identical(mesh, V, F)
 
 
+def test_components_touching_along_an_unwelded_seam_are_told_to_weld(caplog):
+    """A tube exported as two halves whose shared ring is duplicated 1e-7 apart is one part: the
+    refusal names the seam and a tolerance (not --keep-largest, which would slice half of it), and
+    that tolerance loads the whole tube; a real second part keeps the --keep-largest advice."""
+    from igl_slicer.examples import cylinder
+
+    V, F, z, _ = cylinder(16, 7, height=3.0)
+    ring = np.flatnonzero(z == 1.5)
+    copy = np.arange(len(V), len(V) + ring.size)
+    remap = np.arange(len(V))
+    remap[ring] = copy
+    above = (z[F] >= 1.5).all(axis=1)  # the upper half's faces take the copies of the middle ring
+    G = np.where(above[:, None], remap[F], F)
+    W = np.vstack([V, V[ring] * [1 + 1e-7, 1 + 1e-7, 1.0]])
+    with pytest.raises(ComponentsError, match=r"2 connected components \(96, 96\).*32 of their boundary vertices lie "
+                       r"within 1e-07 .*exported unwelded.*--weld-tolerance 3e-07.*only part of it") as err:
+        load_mesh((W, G))
+    assert "--keep-largest" not in str(err.value)
+    mesh = load_mesh((W, G), weld_tolerance=3e-7)
+    assert mesh.n_vertices == len(V) and mesh.n_faces == len(F) and mesh.report["boundary_loops"] == 2
+    # keeping the largest anyway slices half, and says why that may be wrong
+    with caplog.at_level(logging.WARNING, logger="igl_slicer.intake"):
+        half = load_mesh((W, G), keep_largest=True)
+    assert half.n_faces == len(F) // 2 and "unwelded seam" in caplog.text and "--weld-tolerance" in caplog.text
+    # two tubes side by side, 1e-7 apart nowhere: the usual advice
+    with pytest.raises(ComponentsError, match=r"--keep-largest") as err:
+        load_mesh((np.vstack([V, V + [5.0, 0, 0]]), np.vstack([F, F + len(V)])))
+    assert "unwelded" not in str(err.value)
+
+
 def test_self_intersections_are_reported_not_raised(caplog, float32_tube):
     V, F = float32_tube
     V2 = V.copy()
