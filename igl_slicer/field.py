@@ -65,7 +65,7 @@ import scipy.sparse as sp
 from scipy.sparse.linalg import spsolve
 
 from .config import BoundaryReading, FieldConfig, FieldMethod
-from .errors import FieldError
+from .errors import FieldError, first_indices
 from .morse import basin_tree, symbolic_rank
 
 log = logging.getLogger(__name__)
@@ -298,9 +298,19 @@ def _assemble(mesh, boundaries, saddles, solver, config: FieldConfig, axis) -> S
     # read at the saddle (symmetry), so it costs no query
     c_lo, c_up = d_lo[saddles], d_up[saddles]
     R = np.minimum(c_lo, c_up)  # eq. 20's radius, mesh units
-    if np.any(R <= 0):
-        bad = saddles[R <= 0]
-        raise FieldError(f"saddle vertices {bad[:5].tolist()} lie on a boundary loop; they cannot bias the field")
+    on_loop = R <= 0
+    if on_loop.any():
+        # eq. 20's bias has radius R: as R -> 0 it vanishes, so such a saddle biases nothing
+        log.warning(
+            "%s: %d saddle(s) lie on an interface loop (distance 0), first at vertices %s; they bias "
+            "nothing. A loop through a saddle is usually a crack (unwelded near-duplicate vertices or a "
+            "T-junction): weld or repair the mesh (see `igl-slicer info`)",
+            mesh.name, int(on_loop.sum()), first_indices(saddles[on_loop]),
+        )  # fmt: skip
+        saddles, c_lo, c_up, R = saddles[~on_loop], c_lo[~on_loop], c_up[~on_loop], R[~on_loop]
+        if saddles.size == 0:
+            values = normalise(d_lo, d_up)
+            return _result(values, method, config, saddles, empty, d_lo, d_up, timings)
 
     t1 = time.perf_counter()
     if method is FieldMethod.CONFORMAL:

@@ -261,3 +261,25 @@ def test_a_real_height_minimum_stays_and_the_slicer_warns():
     v = int(result.field.minima.remaining[0])
     assert len(notes) == 1 and "1 layer curve(s) start in mid-air" in notes[0] and f"vertex {v} " in notes[0]
     assert "(1 at minima of the part's height)" in notes[0] and "lift_minima" not in notes[0]
+
+
+@pytest.mark.parametrize("method", ["conformal", "paper"])
+def test_a_saddle_on_an_interface_loop_biases_nothing(caplog, method):
+    """eq. 20's bias has the radius R = the saddle's distance to the nearer side: a saddle on a
+    loop (R = 0, as at a crack loop through it) biases nothing, with a warning naming it; the
+    other saddles bias the field as before."""
+    m = Mesh(*branch(target_vertices=4000, spread_deg=35.0)[:2])
+    solver = make_solver(m, "dijkstra")
+    b = classify_boundaries(m, "z")
+    real = find_critical_points(m, axis="z").saddles
+    on_loop = b.lower[:1]
+    cfg = FieldConfig(method=method)
+    with caplog.at_level("WARNING", logger="igl_slicer.field"):
+        f = build_field(m, b, np.r_[real, on_loop], solver, cfg)
+    assert f"1 saddle(s) lie on an interface loop (distance 0), first at vertices [{on_loop[0]}]" in caplog.text
+    ref = build_field(m, b, real, solver, cfg)
+    np.testing.assert_array_equal(f.values, ref.values)
+    np.testing.assert_array_equal(f.saddles, real)
+    # only saddles on loops: the unbiased field of both boundaries
+    both = build_field(m, b, on_loop, solver, cfg)
+    np.testing.assert_array_equal(both.values, build_field(m, b, on_loop[:0], solver, FieldConfig(method="both")).values)
