@@ -92,6 +92,7 @@ REPAIR_KEYS: tuple[str, ...] = (
     "unreferenced_vertices",
     "reoriented_faces",
     "dropped_components",
+    "split_t_junctions",
 )
 
 #: Smallest accepted mean width of the faces relative to their length (the faces' doubled areas
@@ -185,6 +186,9 @@ def load_mesh(source, units: str = "mm", *, keep_largest: bool = False, weld_tol
         V, F = _unweld_pinches(V_in, F_in, V, F, report, label)
     _check_collapsed(V, F, label)
     he = _HalfEdges(F, V.shape[0])  # one sort of the half-edges for the topology checks
+    G = _split_t_junctions(V, F, he, tol, report, label)
+    if G is not F:
+        F, he = G, _HalfEdges(G, V.shape[0])
     _check_manifold(F, V.shape[0], label, he)
     V, G = _single_component(V, F, keep_largest, report, label, he)
     if not _already_coherent(V, G, report):  # MeshLab re-orients, then the result is checked
@@ -261,6 +265,105 @@ def _check_tolerance(tol):
             f"weld_tolerance must be a finite distance >= 0 in mesh units, got {tol} (CLI: --weld-tolerance)"
         )
     return tol
+
+
+#: a T-junction's vertex lies on the opposite edge within this fraction of the edge's length (or
+#: the weld tolerance, if larger): rounding, including a float32 file's
+T_JUNCTION_TOL = 1e-6
+
+
+def _split_t_junctions(V, F, he: _HalfEdges, tol: float, report: dict, label: str, passes: int = 4):
+    """Close the cracks of T-junctions: boundary vertices lying on another face's boundary edge.
+
+    A mesh joined from parts refined differently has vertices ``m_1 .. m_k`` on one side of a seam
+    lying on an edge ``(a, b)`` of a face ``(a, b, c)`` on the other side, unconnected: a crack of
+    zero width (a boundary loop of no area, or loops pinched at vertices, which the manifold check
+    would refuse). Where the chain ``a, m_1, .., m_k, b`` (sorted along the edge, each within
+    :data:`T_JUNCTION_TOL` of it) consists of boundary edges, the face is replaced by the fan
+    ``(m_i, m_i+1, c)``: every edge of the crack gets its second face and no vertex moves. Faces
+    with T-junctions on several edges are split over several passes. Returns ``F`` itself when
+    nothing is split (``report["split_t_junctions"]`` counts the vertices joined).
+    """
+    total, G = 0, F
+    for _ in range(passes):
+        hb = he.boundary()
+        if hb.size < 3:
+            break
+        split = _t_junction_chains(V, he, hb, tol)
+        if split is None:
+            break
+        h, chain_ptr, chain = split
+        f, k = h // 3, h % 3
+        a, b, c = G[f, k], G[f, (k + 1) % 3], G[f, (k + 2) % 3]
+        pts = [np.r_[a[i], chain[chain_ptr[i]:chain_ptr[i + 1]], b[i]] for i in range(h.size)]
+        new = np.concatenate([np.stack([p[:-1], p[1:], np.full(p.size - 1, c[i])], axis=1) for i, p in enumerate(pts)])
+        keep = np.ones(G.shape[0], dtype=bool)
+        keep[f] = False
+        G = np.ascontiguousarray(np.vstack([G[keep], new]).astype(np.int64))
+        total += int(chain.size)
+        he = _HalfEdges(G, V.shape[0])
+    report["split_t_junctions"] = total
+    if total:
+        log.info("%s: joined %d T-junction vertices to the edges they lie on (a crack between parts "
+                 "refined differently)", label, total)
+    return G
+
+
+def _t_junction_chains(V, he: _HalfEdges, hb: np.ndarray, tol: float):
+    """The boundary half-edges ``h`` (at most one per face) whose edge holds boundary vertices that
+    form, with its ends, a chain of boundary edges: ``(h, ptr, chain)`` with edge ``i``'s vertices,
+    sorted from its start, in ``chain[ptr[i]:ptr[i + 1]]``; ``None`` if there are none."""
+    a, b = he.src[hb], he.dst[hb]
+    verts = np.unique(np.r_[a, b])
+    # candidates: boundary vertices whose coordinate along a generic direction falls in the edge's range
+    s = V[verts] @ _SWEEP
+    order = np.argsort(s)
+    s_sorted = s[order]
+    sa, sb = V[a] @ _SWEEP, V[b] @ _SWEEP
+    length = np.linalg.norm(V[b] - V[a], axis=1)
+    reach = np.maximum(T_JUNCTION_TOL * length, tol)
+    lo = np.searchsorted(s_sorted, np.minimum(sa, sb) - reach, side="left")
+    hi = np.searchsorted(s_sorted, np.maximum(sa, sb) + reach, side="right")
+    count = hi - lo
+    if int(count.sum()) > 64 * hb.size + 1024:  # a degenerate spread (all on one plane normal to it)
+        return None
+    e = np.repeat(np.arange(hb.size), count)
+    m = verts[order[lo[e] + np.arange(e.size) - np.repeat(np.cumsum(count) - count, count)]]
+    fine = (m != a[e]) & (m != b[e]) & (m != he.F.reshape(-1)[3 * (hb[e] // 3) + (hb[e] + 2) % 3])  # not the face's own corner
+    e, m = e[fine], m[fine]
+    if e.size == 0:
+        return None
+    d = V[b[e]] - V[a[e]]
+    t = np.einsum("ij,ij->i", V[m] - V[a[e]], d) / np.maximum(length[e] ** 2, np.finfo(float).tiny)
+    off = np.linalg.norm(V[m] - (V[a[e]] + t[:, None] * d), axis=1)
+    r = reach[e]
+    on = (off <= r) & (t * length[e] > r) & ((1.0 - t) * length[e] > r)
+    e, m, t = e[on], m[on], t[on]
+    if e.size == 0:
+        return None
+    # per edge, its vertices in order from a; keep the edges whose chain is made of boundary edges
+    srt = np.lexsort((t, e))
+    e, m = e[srt], m[srt]
+    edges, first, n_on = np.unique(e, return_index=True, return_counts=True)
+    prev = np.where(np.r_[True, e[1:] != e[:-1]], a[e], np.r_[-1, m[:-1]])
+    links = [np.c_[prev, m], np.c_[m[n_on.cumsum() - 1], b[edges]]]
+    links = np.vstack(links)
+    owner = np.r_[e, edges]
+    key = np.minimum(links[:, 0], links[:, 1]) * np.int64(he.n) + np.maximum(links[:, 0], links[:, 1])
+    bkey = np.minimum(a, b) * np.int64(he.n) + np.maximum(a, b)
+    bkey.sort()
+    pos = np.minimum(np.searchsorted(bkey, key), bkey.size - 1)
+    bad = np.unique(owner[bkey[pos] != key])
+    good = np.flatnonzero(~np.isin(edges, bad))
+    if good.size == 0:
+        return None
+    # one edge per face and pass: the face of edge i is hb[i] // 3
+    _, one = np.unique(hb[edges[good]] // 3, return_index=True)
+    good = np.sort(good[one])
+    sel = edges[good]
+    within = np.isin(e, sel)
+    counts = n_on[good]
+    return hb[sel], np.r_[0, np.cumsum(counts)], m[within]
 
 
 def _check_collapsed(V: np.ndarray, F: np.ndarray, label: str) -> None:

@@ -59,6 +59,12 @@ def face_gradient_norm(V: np.ndarray, F: np.ndarray, f: np.ndarray) -> np.ndarra
     return g
 
 
+#: relative slack in eq. 26's ``floor(1 / (h g_eff))``: a part whose height is a whole number of
+#: layers keeps its count when g_eff moves by round-off or a local remesh (one face split at a
+#: T-junction moved it by 3e-5 of itself); layers may come out up to 0.01 % thinner than asked
+COUNT_SLACK = 1e-4
+
+
 def effective_gradient(grad_norm: np.ndarray) -> float:
     """``g_eff``: the median face gradient magnitude (eq. 24), over the faces that have one (NaN: slivers)."""
     g = np.asarray(grad_norm, dtype=np.float64)
@@ -70,9 +76,9 @@ def initial_intervals(layer_height: float, g_eff: float) -> int:
     step = layer_height * g_eff
     if not np.isfinite(step) or step <= 0:
         return 1
-    # floor of a value that is an integer up to round-off (a part exactly 20 layers tall) must not
-    # lose a layer: a relative slack (TOL.floor_slack) absorbs the round-off of the gradient
-    return max(1, int(np.floor((1.0 / step) * (1.0 + TOL.floor_slack))))
+    # floor of a value that is an integer up to round-off or a remesh (a part exactly 20 layers
+    # tall) must not lose a layer: COUNT_SLACK absorbs the gradient's wobble
+    return max(1, int(np.floor((1.0 / step) * (1.0 + COUNT_SLACK))))
 
 
 @dataclass(frozen=True, eq=False)  # identity equality: the fields hold arrays

@@ -21,8 +21,7 @@ class Tolerances:
     flat_spread: float = 1e-9
     #: critical: floor of the confidence denominator, relative to the field range
     confidence_floor: float = 1e-10
-    #: levels: relative slack in ``floor(1 / step)`` so that a count that is an integer up to
-    #: round-off does not lose a layer
+    #: levels: relative slack in ``floor(1 / step_min)`` (the level cap) against round-off
     floor_slack: float = 1e-9
     #: geodesics (exact, truncated queries): relative slack on the reach radius
     reach_slack: float = 1e-9

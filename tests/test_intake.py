@@ -1100,3 +1100,71 @@ def test_a_pinch_stored_as_two_coincident_vertices_is_kept_apart(caplog):
     welded[welded == 12] = 4  # the same pinch as one vertex in the file: non-manifold, refused
     with pytest.raises(NonManifoldError, match="non-manifold vertices"):
         load_mesh((np.delete(V, 12, axis=0), np.where(welded > 12, welded - 1, welded)))
+
+
+# ------------------------------------------------------------------------------- T-junctions
+def t_junction_ring(n=16):
+    """A tube whose lower half has ``n`` vertices around and upper half ``2n``: the upper half's
+    bottom ring holds the lower half's top ring and the midpoints of its edges, which no face
+    below uses (a crack of T-junctions, as a mesh joined from parts refined differently has)."""
+    from igl_slicer.examples import cylinder
+
+    V, F, z, _ = cylinder(n, 4, height=1.5)
+    top = np.flatnonzero(z == 1.5)
+    ring = np.empty(2 * n, np.int64)
+    ring[0::2], ring[1::2] = top, len(V) + np.arange(n)
+    W, rings = [V, (V[top] + V[np.roll(top, -1)]) / 2], [ring]
+    t = 2 * np.pi * np.arange(2 * n) / (2 * n)
+    for j, h in enumerate((2.0, 2.5, 3.0)):
+        W.append(np.c_[np.cos(t), np.sin(t), np.full(2 * n, h)])
+        rings.append(len(V) + n + 2 * n * j + np.arange(2 * n))
+    faces = [F]
+    for r0, r1 in zip(rings[:-1], rings[1:]):
+        faces += [np.c_[r0, np.roll(r0, -1), np.roll(r1, -1)], np.c_[r0, np.roll(r1, -1), r1]]
+    return np.vstack(W), np.vstack(faces)
+
+
+def undirected_faces(mesh):
+    """The mesh's faces as sorted corner-coordinate tuples: the surface, whatever its numbering."""
+    return sorted(tuple(sorted(map(tuple, mesh.V[f].round(12)))) for f in mesh.F)
+
+
+def test_a_crack_of_t_junctions_is_closed_by_splitting_the_faces_it_runs_along():
+    V, F = t_junction_ring(16)
+    mesh = load_mesh((V, F))
+    r = mesh.report
+    # each of the 16 lower top edges holds one midpoint: its face becomes two, nothing moves
+    assert r["split_t_junctions"] == 16 and mesh.n_faces == len(F) + 16 and mesh.n_vertices == len(V)
+    np.testing.assert_array_equal(mesh.V, V)
+    assert r["boundary_loops"] == 2
+    E = np.sort(mesh.F[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1)
+    _, per_edge = np.unique(E, axis=0, return_counts=True)
+    assert per_edge.max() == 2 and (per_edge == 1).sum() == 16 + 32  # only the two end loops are open
+    # the same surface whatever the numbering
+    rng = np.random.default_rng(3)
+    pv, pf = rng.permutation(len(V)), rng.permutation(len(F))
+    inv = np.argsort(pv)
+    shuffled = load_mesh((V[pv], np.roll(inv[F[pf]], 1, axis=1)))
+    assert shuffled.report["split_t_junctions"] == 16
+    assert undirected_faces(shuffled) == undirected_faces(mesh)
+
+
+def test_a_single_t_junction_and_a_near_miss():
+    """One face split on one side of an edge only leaves a 3-vertex crack loop of no area: it is
+    closed, and the tube slices like the clean one. A vertex 1e-3 of the edge off it is a real gap:
+    left alone (a third loop)."""
+    from igl_slicer.examples import cylinder
+
+    V, F, _, _ = cylinder(16, 7, height=3.0)
+    f1 = 40
+    u, v, w = F[f1]
+    m = len(V)
+    W = np.vstack([V, (V[u] + V[v]) / 2])
+    G = np.vstack([np.delete(F, f1, axis=0), [[u, m, w], [m, v, w]]])
+    mesh = load_mesh((W, G))
+    assert mesh.report["split_t_junctions"] == 1 and mesh.report["boundary_loops"] == 2
+    assert mesh.n_faces == len(F) + 2
+    off = W.copy()
+    off[m] += 1e-3 * np.linalg.norm(V[u] - V[v]) * np.cross(V[v] - V[u], [0, 0, 1]) / np.linalg.norm(np.cross(V[v] - V[u], [0, 0, 1]))
+    near = load_mesh((off, G))
+    assert near.report["split_t_junctions"] == 0 and near.report["boundary_loops"] == 3

@@ -55,6 +55,10 @@ def test_initial_intervals():
     assert initial_intervals(1000.0, 1 / 300.0) == 1  # never below one interval
     assert initial_intervals(15.0, 0.0) == 1
     assert initial_intervals(15.0, (1.0 - 1e-13) / 300.0) == 20  # round-off does not cost a layer
+    # a part exactly 60 layers tall keeps them when one remeshed face moves g_eff by 3e-5 of it ...
+    assert initial_intervals(5.0, (1.0 + 3e-5) / 300.0) == 60
+    # ... but a part 0.05 % short of 60 layers gets 59 (layers are never thinner than h by more than 1e-4)
+    assert initial_intervals(5.0, (1.0 + 5e-4) / 300.0) == 59
 
 
 def run(alpha, g_of_tau, h=15.0, g_eff=1 / 300.0, **kw):
