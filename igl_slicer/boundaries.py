@@ -94,6 +94,7 @@ class BoundaryLoop:
     printable: bool = False
     centroid: tuple = ()
     margin_unit: str = ""  #: "spread" (eq. 13/14), "deg" or "fraction" (printable), "slope", "relative"
+    defect: str = ""  #: for a middle-range loop that is a crack or a pinhole, what it is (see :func:`loop_defect`)
 
     def __repr__(self) -> str:
         return (f"BoundaryLoop(id {self.id}, {self.side}, rule {self.rule}, {self.vertices.size} vertices, "
@@ -142,7 +143,7 @@ class Boundaries:
              "middle_range": bool(loop.middle_range), "rise_deg": num(loop.rise_deg),
              "below": bool(loop.below), "below_fraction": num(loop.below_fraction),
              "printable": bool(loop.printable), "centroid": [float(c) for c in loop.centroid],
-             "margin_unit": loop.margin_unit}
+             "margin_unit": loop.margin_unit, "defect": loop.defect}
             for loop in self.loops
         ]
 
@@ -264,6 +265,18 @@ def classify_boundaries(
         )
     printable = (rule == BOTTOM) | can_start
     warnings = []
+    defect = [""] * n
+    for j in middle_loops:
+        if j in forced:
+            continue
+        defect[j] = loop_defect(mesh, loops[j])
+        if defect[j]:
+            msg = (f"{mesh.name}: loop {j} is {defect[j]}: a defect of the mesh, not an interface, but the {rule[j]} "
+                   f"rule made it {side[j]} and the layers bend towards it: close it (MeshLab: Filters > Remeshing, "
+                   "Simplification and Reconstruction > Close Holes) or, if its sides are unwelded copies, weld them "
+                   "(--weld-tolerance)")
+            warnings.append(msg)
+            log.warning(msg)
     for j in range(n):
         if side[j] == LOWER and not printable[j]:
             why = []
@@ -280,11 +293,47 @@ def classify_boundaries(
         BoundaryLoop(
             np.asarray(loop, dtype=np.int64), str(side[j]), float(mu[j]), bool(in_middle[j]), j, str(rule[j]),
             float(margin[j]), float(rise[j]), float(below_fraction[j]), bool(blocked[j]), bool(printable[j]),
-            tuple(float(c) for c in mesh.V[loop].mean(axis=0)), str(unit[j]),
+            tuple(float(c) for c in mesh.V[loop].mean(axis=0)), str(unit[j]), defect[j],
         )
         for j, loop in enumerate(loops)
     )
     return Boundaries(out, a, tuple(warnings))
+
+
+#: a loop narrower than this fraction of its mean edge length (twice its vector area over its
+#: perimeter) encloses no area: a crack
+CRACK_WIDTH = 0.01
+#: a loop of at most this many vertices, no wider than PINHOLE_EDGES mean mesh edges, is a pinhole
+PINHOLE_VERTICES, PINHOLE_EDGES = 6, 2.5
+
+
+def loop_defect(mesh: Mesh, loop: np.ndarray) -> str:
+    """What a boundary loop is if it cannot be a print interface, else ``""``.
+
+    * A *crack* encloses no area: its width, twice its vector area over its perimeter, is below
+      :data:`CRACK_WIDTH` of its mean edge (the two sides of a seam exported unwelded, a missed
+      T-junction). A slot as narrow as a hundredth of its edges is one too.
+    * A *pinhole* has at most :data:`PINHOLE_VERTICES` vertices and spans at most
+      :data:`PINHOLE_EDGES` mean mesh edges: a few missing faces.
+
+    Either is a hole in the mesh that an exporter or a boolean left, not an opening a print ends at.
+    """
+    P = mesh.V[loop]
+    D = np.roll(P, -1, axis=0) - P
+    perimeter = float(np.linalg.norm(D, axis=1).sum())
+    if not perimeter > 0:
+        return ""
+    c = P.mean(axis=0)
+    area = 0.5 * float(np.linalg.norm(np.cross(P - c, np.roll(P, -1, axis=0) - c).sum(axis=0)))
+    width = 2.0 * area / perimeter
+    u = mesh.units
+    if width < CRACK_WIDTH * perimeter / loop.size:
+        return f"a crack ({loop.size} vertices, {perimeter:.3g} {u} around, enclosing no area: {width:.2g} {u} wide)"
+    if loop.size <= PINHOLE_VERTICES:
+        across = float(np.linalg.norm(P[:, None] - P[None], axis=2).max())
+        if across <= PINHOLE_EDGES * mesh.mean_edge_length:
+            return f"a pinhole ({loop.size} vertices, {across:.3g} {u} across, the size of a few mesh faces)"
+    return ""
 
 
 def classify_as_configured(mesh: Mesh, settings: BoundaryConfig, axis="z", solver=None) -> Boundaries:

@@ -390,3 +390,40 @@ def test_a_loop_with_the_part_below_it_is_upper():
     assert len(ends_of_a) == 2 and all(loop.side == "upper" and loop.rise_deg > 80 for loop in ends_of_a)
     forced = classify_boundaries(m, lower=[b_bottom.id])
     assert len(forced.warnings) == 1 and "part of the surface lies directly below 100% of its points" in forced.warnings[0]
+
+
+def test_cracks_and_pinholes_in_the_wall_are_named_as_defects(caplog):
+    """A hole of one missing face, or a crack of no area (a vertex duplicated 1e-7 away for one
+    face), is a defect of the mesh: the loop is named so in a warning and in ``defect``. A window
+    several faces wide, and the interfaces, are not."""
+    from igl_slicer.boundaries import loop_defect
+    from igl_slicer.examples import cylinder
+
+    V, F, z, theta = cylinder(24, 13, height=6.0)
+    ring = np.flatnonzero(z == 3.0)
+
+    def middle(mesh):
+        with caplog.at_level(logging.WARNING, logger="igl_slicer.boundaries"):
+            caplog.clear()
+            b = classify_boundaries(mesh)
+        assert [loop.defect for loop in (b.loops[0], b.loops[-1])] == ["", ""]
+        return [loop for loop in b.loops if loop.middle_range], b
+
+    face = int(np.flatnonzero(np.isin(F, ring).any(axis=1))[0])
+    (pin,), b = middle(Mesh(V, np.delete(F, face, axis=0)))
+    assert pin.defect.startswith("a pinhole (3 vertices") and pin.side == "upper"
+    assert len(b.warnings) == 1 and f"loop {pin.id} is a pinhole" in b.warnings[0] and "Close Holes" in caplog.text
+
+    v = ring[5]
+    f = int(np.flatnonzero((F == v).any(axis=1))[0])
+    W, G = np.vstack([V, V[v] * (1 + 1e-7)]), F.copy()
+    G[f][G[f] == v] = len(V)
+    (crack,), b = middle(Mesh(W, G))
+    assert crack.defect.startswith("a crack (4 vertices") and "enclosing no area" in crack.defect
+    assert crack.vertices.size == 4 and "weld" in b.warnings[0]
+
+    # a window 4 faces wide and 2 tall: an opening, not a defect (and the generic rule decides it)
+    window = (np.abs(z[F].mean(axis=1) - 3.0) < 0.5) & (theta[F].max(axis=1) < 1.2)
+    (win,), b = middle(Mesh(V, F[~window]))
+    assert win.defect == "" and win.vertices.size > 6 and b.warnings == ()
+    assert loop_defect(Mesh(V, F[~window]), win.vertices) == ""

@@ -53,7 +53,8 @@ def print_info(info: dict) -> None:
         margin = "-" if loop["margin"] is None else f"{loop['margin']:.3g} {loop.get('margin_unit', '')}".rstrip()
         print(f"    id {loop['id']:<3d} {loop['side']:5s} rule {loop['rule']:9s} margin {margin:>14s}  "
               f"mean height {loop['mean_height']:10.3f} {u}, {loop['n_vertices']} vertices, "
-              f"rises {loop['rise_deg']:.0f} deg, {'surface below' if loop['below'] else 'nothing below'}")
+              f"rises {loop['rise_deg']:.0f} deg, {'surface below' if loop['below'] else 'nothing below'}"
+              + (f"; {loop['defect']}" if loop.get("defect") else ""))
     cp = info["critical_points"]
     print(f"  critical points: {len(cp['saddles'])} saddles (multiplicity {sum(s['multiplicity'] for s in cp['saddles'])}), "
           f"{len(cp['maxima'])} maxima, {len(cp['minima'])} minima; Euler balance {cp['euler_balance']}"

@@ -122,7 +122,7 @@ def run(args) -> int:
     collect_outputs(args, result, outputs, out)
     outputs.commit()
     for loop in result.boundaries.loops:
-        if loop.middle_range and loop.rule != "override":
+        if loop.middle_range and loop.rule != "override" and not loop.defect:  # a defect was warned of above
             print(f"igl-slicer: warning: loop {loop.id} lies in the middle of the build range; the {loop.rule} rule made "
                   f"it {loop.side} (margin {loop.margin:.3g} {loop.margin_unit}); check it with `igl-slicer info` or set it with "
                   f"--lower/--upper {loop.id}", file=sys.stderr)
