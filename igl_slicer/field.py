@@ -274,7 +274,7 @@ def _assemble(mesh, boundaries, saddles, solver, config: FieldConfig, axis) -> S
     empty = np.zeros(0)
     if method is FieldMethod.PLANAR:
         h = mesh.V @ (boundaries.axis if axis is None else np.asarray(axis, dtype=np.float64))
-        values = (h - h.min()) / (h.max() - h.min())
+        values = _snap_extremes((h - h.min()) / (h.max() - h.min()))
         return ScalarField(values, method.value, config.n, "-", np.zeros(0, np.int64), empty, timings=timings)
 
     if method is FieldMethod.UPPER:
@@ -285,10 +285,10 @@ def _assemble(mesh, boundaries, saddles, solver, config: FieldConfig, axis) -> S
         d_lo, d_up = solver.distances([lower, upper])
     timings["boundary_distances"] = time.perf_counter() - t0
     if method is FieldMethod.LOWER:
-        values = d_lo / d_lo.max()
+        values = _snap_extremes(d_lo / d_lo.max())
         return _result(values, method, config, saddles[:0], empty, d_lo, d_up, timings)
     if method is FieldMethod.UPPER:
-        values = 1.0 - d_up / d_up.max()
+        values = _snap_extremes(1.0 - d_up / d_up.max())
         return _result(values, method, config, saddles[:0], empty, d_lo, d_up, timings)
     if method is FieldMethod.BOTH or saddles.size == 0:
         values = normalise(d_lo, d_up)
@@ -331,6 +331,23 @@ def _assemble(mesh, boundaries, saddles, solver, config: FieldConfig, axis) -> S
         values = _paper_field(mesh, boundaries, saddles, solver, config, d_lo, d_up, D_sv, R)
     timings["bias"] = time.perf_counter() - t2  # (the paper variant's D_vn queries included)
     return _result(values, method, config, saddles, R, d_lo, d_up, timings)
+
+
+#: a single-distance or planar field within this fraction of its range of an extreme is at it
+EXTREME_SNAP = 1e-7
+
+
+def _snap_extremes(values: np.ndarray) -> np.ndarray:
+    """``values`` (in [0, 1]) with those within :data:`EXTREME_SNAP` of 0 or 1 set to it.
+
+    The baselines' far interface is where one distance (or the height) is largest, so its loop's
+    values equal the extreme only up to the round-off of the solve, the placement and the units:
+    one vertex of a level ring is the minimum, and the terminal level is then a point (an empty
+    layer) or, moved, a few fragments. Snapped, a loop level to 1e-7 of the field's range is the
+    terminal level's whole loop, whatever the placement; a tilted one keeps its spread.
+    """
+    out = np.where(values < EXTREME_SNAP, 0.0, values)
+    return np.where(out > 1.0 - EXTREME_SNAP, 1.0, out)
 
 
 def _result(values, method, config, saddles, R, d_lo, d_up, timings):

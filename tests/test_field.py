@@ -283,3 +283,26 @@ def test_a_saddle_on_an_interface_loop_biases_nothing(caplog, method):
     # only saddles on loops: the unbiased field of both boundaries
     both = build_field(m, b, on_loop, solver, cfg)
     np.testing.assert_array_equal(both.values, build_field(m, b, on_loop[:0], solver, FieldConfig(method="both")).values)
+
+
+@pytest.mark.parametrize("method", ["upper", "lower"])
+def test_single_distance_baselines_reach_the_far_interface_wherever_the_part_is(method):
+    """The upper-only (lower-only) field's far interface is where one distance is largest: on a
+    level loop that is the whole loop, up to round-off. Snapped to the extreme, its terminal layer
+    is the loop itself, as with the part moved 1e6 mm, in metres or along x."""
+    from igl_slicer.slicer import slice_mesh
+
+    s = tube(n_around=32)
+    cases = [((s.V, s.F), "mm", "z"), ((s.V + 1e6, s.F), "mm", "z"), ((s.V / 1000.0, s.F), "m", "z"),
+             ((s.V[:, [2, 0, 1]], s.F), "mm", "x")]
+    far = 0 if method == "upper" else -1
+    lengths = []
+    for src, units, axis in cases:
+        r = slice_mesh(src, layer_height_mm=10.0, units=units, method=method, axis=axis)
+        layer = r.layers[far]
+        assert [len(L.curves) for L in r.layers] == [1] * len(r.layers) and not any(L.partial for L in r.layers)
+        assert len(layer.curves) == 1 and layer.curves[0].closed
+        h = layer.curves[0].points @ np.asarray({"z": [0, 0, 1], "x": [1, 0, 0]}[axis], float)
+        assert np.ptp(h) <= 1e-9 * np.abs(h).max() + 1e-12  # the level loop itself
+        lengths.append(r.summary()["path_length"] * (1000.0 if units == "m" else 1.0))
+    assert np.ptp(lengths) < 1e-6 * lengths[0]
