@@ -91,6 +91,18 @@ def test_slice_shows_the_setup_and_the_levels_unless_quiet(branch_file, tmp_path
     assert "geodesic setup" not in capsys.readouterr().err
 
 
+def test_progress_on_a_log_file_is_a_few_frames_not_one_per_level(branch_file, tmp_path, capsys):
+    """stderr that is not a terminal (a log file, a cluster job) gets each bar drawn when it opens
+    and when it closes, not once per level (here about 50 levels)."""
+    argv = ["slice", str(branch_file), "--geodesic", "dijkstra", "--layer-height", "4", "--samples", "40",
+            "--out", str(tmp_path / "s.json")]
+    assert main(argv) == 0
+    captured = capsys.readouterr()
+    frames = [f for f in captured.err.replace("\r", "\n").splitlines() if f.startswith("layers:")]
+    layers = int(re.search(r": (\d+) layers", captured.out).group(1))
+    assert layers > 40 and 1 <= len(frames) <= 3 and "100%" in frames[-1], (layers, frames)
+
+
 @pytest.mark.parametrize(
     "argv, match",
     [

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import math
 import sys
+import time
 from pathlib import Path
 
 from ._common import (Outputs, add_boundary_arguments, add_export_arguments, add_mesh_arguments, add_slice_arguments,
@@ -56,7 +58,11 @@ def collect_outputs(args, result, outputs: Outputs, out: str) -> None:
 
 class ProgressBars:
     """Progress on stderr: the geodesic solver's setup (the heat method's factorisations, seconds
-    on a large part), then the field levels."""
+    on a large part), then the field levels.
+
+    A bar is redrawn at most every 0.1 s on a terminal and every 10 s otherwise (a log file or a
+    cluster job's stderr keeps a few lines, not one per level), and always when it closes.
+    """
 
     def __init__(self):
         from tqdm import tqdm  # deferred: start-up time (-q does not import it)
@@ -64,24 +70,38 @@ class ProgressBars:
         self._tqdm = tqdm
         self._setup = None
         self._levels = None
+        try:
+            tty = sys.stderr.isatty()
+        except (AttributeError, ValueError):  # a replaced or closed stream
+            tty = False
+        self._every = 0.1 if tty else 10.0
+        self._drawn = {}  # bar -> time of its last redraw
+
+    def _redraw(self, bar) -> None:
+        now = time.monotonic()
+        if now - self._drawn.get(id(bar), -math.inf) >= self._every:
+            self._drawn[id(bar)] = now
+            bar.refresh()
 
     def setup(self, stage: str, fraction: float) -> None:
         if self._setup is None:
-            self._setup = self._tqdm(total=1.0, desc="geodesic setup", file=sys.stderr,
+            self._setup = self._tqdm(total=1.0, desc="geodesic setup", file=sys.stderr, mininterval=self._every,
                                      bar_format="{l_bar}{bar}| [{elapsed}]")
+            self._drawn[id(self._setup)] = time.monotonic()  # tqdm drew it just now
         self._setup.n = fraction
         self._setup.set_description_str(f"geodesic setup ({stage} done)", refresh=False)
-        self._setup.refresh()
+        self._redraw(self._setup)
 
     def level(self, index: int, tau: float) -> None:
         if self._levels is None:
             if self._setup is not None:
                 self._setup.close()
-            self._levels = self._tqdm(total=1.0, desc="layers", unit="field", file=sys.stderr,
+            self._levels = self._tqdm(total=1.0, desc="layers", unit="field", file=sys.stderr, mininterval=self._every,
                                       bar_format="{l_bar}{bar}| tau {n:.3f}/1 [{elapsed}]")
+            self._drawn[id(self._levels)] = time.monotonic()
         self._levels.n = tau
         self._levels.set_postfix_str(f"layer {index}", refresh=False)
-        self._levels.refresh()
+        self._redraw(self._levels)
 
     def close(self) -> None:
         for bar in (self._setup, self._levels):
