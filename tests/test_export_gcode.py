@@ -190,6 +190,9 @@ def test_a_profile_that_is_not_utf8_is_a_config_error(tmp_path):
     ("M117 {}", r"gcode.start has the unknown placeholder \{\}"),
     ("M117 {0}", r"gcode.start has the unknown placeholder \{0\}"),
     ("M104 S{nozzle_c:d}", r"gcode.start cannot be filled in \(ValueError"),
+    # attribute and index access would write Python's internals into the program
+    ("M104 S{nozzle_c.__class__}", r"gcode.start has the unknown placeholder \{nozzle_c.__class__\}"),
+    ("M140 S{bed_c[0]}", r"gcode.start has the unknown placeholder \{bed_c\[0\]\}"),
 ])
 def test_start_and_end_templates_are_checked_when_loaded(tmp_path, template, match):
     p = tmp_path / "p.toml"
@@ -296,3 +299,20 @@ def test_every_line_is_a_command_with_numeric_words(small_branch):
     bad = [line for line in lines if not STRICT_LINE.fullmatch(line)]
     assert not bad, bad[:5]
     assert any(line.startswith("G28 X0 Y0") for line in lines)  # the end code homes X and Y with values
+
+
+def test_names_in_the_header_cannot_inject_commands(small_branch, tmp_path):
+    """A mesh file may be named "part\\nG1 Z-50": written into a ';' comment verbatim, the line
+    break would make the rest a move the machine runs before homing. Names are escaped there, and a
+    printer name must be one line."""
+    import dataclasses
+
+    tp = dataclasses.replace(small_branch, source={**(small_branch.source or {}), "name": "part\nG1 Z-50 F9000\r;x.npz"})
+    lines = gcode_text(tp, load_printer()).splitlines()
+    assert not [line for line in lines if "Z-50" in line and not line.startswith(";")]
+    assert any(line.startswith("; source mesh part\\nG1 Z-50 F9000\\r;x.npz fingerprint") for line in lines)
+    assert all(STRICT_LINE.fullmatch(line) for line in lines)
+    p = tmp_path / "p.toml"
+    p.write_text('[printer]\nname = "my printer\\nG1 Z-100"\n')
+    with pytest.raises(ConfigError, match=r"printer.name = 'my printer\\nG1 Z-100' must be one line of printable text"):
+        load_printer(p)

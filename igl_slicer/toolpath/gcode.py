@@ -61,6 +61,14 @@ def to_machine(tp: Toolpath, profile: PrinterProfile, X: np.ndarray) -> np.ndarr
     return np.asarray(X, dtype=np.float64) * tp.mm_per_unit @ R.T + t
 
 
+def _comment(text) -> str:
+    """``text`` made safe for the rest of a ``;`` comment line: a line break (a file may be named
+    ``"part\\nG1 Z-50"``) would end the comment and make the rest a command the machine runs, so
+    every non-printable character is written as its Python escape."""
+    text = str(text)
+    return text if text.isprintable() else "".join(c if c.isprintable() else repr(c)[1:-1] for c in text)
+
+
 def _xyz(q) -> str:
     return f"X{q[0]:.3f} Y{q[1]:.3f} Z{q[2]:.3f}"
 
@@ -140,8 +148,10 @@ def gcode_text(tp: Toolpath, profile: PrinterProfile | None = None) -> str:
         ";FLAVOR:Marlin",
         f"; {FORMAT} written by igl_slicer: non-planar toolpath",
         "; units mm, absolute XYZ (G90), relative E (M83)",
-        f"; printer {pr.name}; bead width {pr.bead_width_mm} mm, filament {pr.filament_diameter_mm} mm, flow {pr.flow}",
-        f"; source mesh {src.get('name', '?')} fingerprint {src.get('fingerprint', '?')}; units {tp.units}",
+        f"; printer {_comment(pr.name)}; bead width {pr.bead_width_mm} mm, filament {pr.filament_diameter_mm} mm, "
+        f"flow {pr.flow}",
+        f"; source mesh {_comment(src.get('name', '?'))} fingerprint {_comment(src.get('fingerprint', '?'))}; "
+        f"units {tp.units}",
         f"; {tp.n_points} print points, {tp.n_paths} paths; order {tp.options.order}",
         f"; points beyond max overhang {pr.max_overhang_deg} deg: {over}",
     ]

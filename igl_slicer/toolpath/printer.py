@@ -14,7 +14,9 @@ from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 
+from ..config import MAX_CONFIG_BYTES
 from ..errors import ConfigError
+from ..files import read_regular_file
 
 __all__ = ["PLACEHOLDERS", "PrinterProfile", "default_profile_path", "load_printer", "template_values"]
 
@@ -60,7 +62,7 @@ class PrinterProfile:
 #: enough for every real machine from desktop to large-format and robotic extrusion, so that a typo
 #: or a unit slip (1e9 degrees, a bed centre at 1e308 mm) is an error instead of G-code no machine runs.
 _KEYS = {
-    ("printer", "name"): ("name", "str", None),
+    ("printer", "name"): ("name", "line", None),  # one line: it is written into a G-code comment
     # 0.1 mm micro nozzles to large-format pellet nozzles
     ("printer", "nozzle_diameter_mm"): ("nozzle_diameter_mm", "num", (0.0, 20.0, True)),
     # 1.75, 2.85, 3 mm filament (a d of 1.1284 mm gives volumetric E, in mm3)
@@ -102,9 +104,12 @@ def template_values(profile: PrinterProfile) -> dict[str, str]:
 
 
 def _read(path: Path) -> dict:
+    raw = read_regular_file(path, "printer profile", ConfigError, MAX_CONFIG_BYTES)
+    if raw.startswith(b"\xef\xbb\xbf"):
+        raise ConfigError(f"printer profile {str(path)!r} starts with a byte-order mark (EF BB BF), which TOML "
+                          "does not allow: save it as UTF-8 without BOM")
     try:
-        with open(path, "rb") as fh:
-            return tomllib.load(fh)
+        return tomllib.loads(raw.decode("utf-8"))
     except tomllib.TOMLDecodeError as err:
         raise ConfigError(f"printer profile {str(path)!r} is not valid TOML: {err}") from None
     except UnicodeDecodeError as err:
@@ -130,6 +135,8 @@ def _check(where: str, kind: str, rng, v):
     bad = None
     if kind == "str":
         bad = None if isinstance(v, str) else "a string"
+    elif kind == "line":
+        bad = None if isinstance(v, str) and v.isprintable() else "one line of printable text (no line breaks or control characters)"
     elif kind == "bool":
         bad = None if isinstance(v, bool) else "true or false"
     elif kind == "int":
@@ -162,8 +169,7 @@ def _check_template(where: str, text: str, values: dict[str, str]) -> None:
     except ValueError as err:  # "Single '{' encountered", "Single '}' encountered", ...
         raise ConfigError(f"{where} is not a valid template ({err}); {hint}") from None
     for f in fields:
-        name = f.split(".")[0].split("[")[0]
-        if name not in PLACEHOLDERS:
+        if f not in PLACEHOLDERS:  # also "{nozzle_c.__class__}" or "{bed_c[0]}": no attribute or index access
             shown = "{" + f + "}" if f else "{}"
             raise ConfigError(f"{where} has the unknown placeholder {shown}; {hint}")
     try:
