@@ -50,13 +50,13 @@ import json
 import logging
 import math
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 import scipy.sparse as sp
 
 from .config import BoundaryConfig, MiddleRule, as_enum
 from .errors import BoundaryError, first_indices
+from .files import read_regular_file
 from .mesh import Mesh, axis_vector
 from .tolerances import TOL
 
@@ -456,11 +456,10 @@ def _overrides(mesh, loops, lower, upper, boundary_files) -> dict:
 
 
 def _read_vertex_list(path) -> np.ndarray:
+    raw = read_regular_file(path, "boundary", BoundaryError, 1 << 28)  # 256 MB: tens of millions of indices
     try:
-        data = json.loads(Path(path).read_text())
-    except FileNotFoundError:
-        raise BoundaryError(f"boundary file {str(path)!r} does not exist") from None
-    except (OSError, ValueError) as err:
+        data = json.loads(raw.decode("utf-8"))
+    except (RecursionError, ValueError) as err:
         raise BoundaryError(f"boundary file {str(path)!r} is not readable JSON: {err}") from None
     if not isinstance(data, list) or not all(isinstance(v, int) and not isinstance(v, bool) for v in data):
         raise BoundaryError(f"boundary file {str(path)!r} must be a JSON list of vertex indices (integers)")

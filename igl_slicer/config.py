@@ -45,6 +45,10 @@ from typing import Any, ClassVar, NamedTuple
 import numpy as np
 
 from .errors import ConfigError
+from .files import read_regular_file
+
+#: a config file is a few kB: anything past this is not one (a device, a wrong path)
+MAX_CONFIG_BYTES = 1 << 24
 
 __all__ = [
     "FieldMethod",
@@ -614,13 +618,12 @@ class SliceConfig(_Section):
 
     @classmethod
     def from_toml(cls, path: str | Path) -> SliceConfig:
+        raw = read_regular_file(path, "config", ConfigError, MAX_CONFIG_BYTES)
+        if raw.startswith(b"\xef\xbb\xbf"):
+            raise ConfigError(f"config file {str(path)!r} starts with a byte-order mark (EF BB BF, as Windows "
+                              "Notepad writes), which TOML does not allow: save it as UTF-8 without BOM")
         try:
-            with open(path, "rb") as fh:
-                data = tomllib.load(fh)
-        except FileNotFoundError:
-            raise ConfigError(f"config file {str(path)!r} does not exist") from None
-        except IsADirectoryError:
-            raise ConfigError(f"config file {str(path)!r} is a directory; give a .toml file") from None
+            data = tomllib.loads(raw.decode("utf-8"))
         except UnicodeDecodeError as err:
             raise ConfigError(f"config file {str(path)!r} is not UTF-8 text (byte {err.start}: {err.reason}); "
                               "TOML files are UTF-8: save it as UTF-8") from None

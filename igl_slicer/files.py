@@ -99,6 +99,58 @@ _PATH_ERRNOS = {errno.EACCES, errno.EPERM, errno.EROFS, errno.ENOTDIR, errno.EIS
 Writer = Callable[[BinaryIO], object]
 
 
+# ====================================================================== input files
+def read_regular_file(path, what: str, error: type[Exception], max_bytes: int | None = None) -> bytes:
+    """The bytes of the input file ``path``, refusing anything but a regular file (symlinks to one
+    are followed) with ``error`` (a named error class), ``what`` naming the file in messages.
+
+    A FIFO would block the read forever and a device (``/dev/zero``) never ends, so the type is
+    checked with ``os.stat`` before opening and again with ``os.fstat`` on the descriptor, which is
+    opened non-blocking (so a FIFO swapped in between cannot block either). With ``max_bytes``, a
+    larger file (by its size, or by what it turns out to hold) is refused before it fills memory.
+    """
+    path = Path(path)
+
+    def refuse(err: OSError):
+        if err.errno == errno.ENOENT:
+            return error(f"{path}: no such file (the {what} file does not exist); check the path")
+        if err.errno == errno.ELOOP:
+            return error(f"{path}: too many levels of symbolic links (a symlink loop?); point it at the {what} file")
+        if err.errno == errno.ENOTDIR:
+            return error(f"{path}: a component of the path is not a folder; check the path")
+        return error(f"{path}: cannot be read ({err.strerror or err}); check its permissions")
+
+    def check(st: os.stat_result) -> None:
+        if not stat.S_ISREG(st.st_mode):
+            raise error(f"{path}: is {_kind(st.st_mode)}, not a regular {what} file; give the path of a {what} "
+                        f"file (to read from a pipe, save the {what} to a file first)")
+        if max_bytes is not None and st.st_size > max_bytes:
+            too_big(st.st_size)
+
+    def too_big(size: int):
+        raise error(f"{path}: holds {size} bytes or more, more than a {what} file can ({max_bytes} bytes); "
+                    "check the path")
+
+    try:
+        check(os.stat(path))
+        fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_NOCTTY", 0))
+    except OSError as err:
+        raise refuse(err) from None
+    try:
+        check(os.fstat(fd))
+        chunks, size = [], 0
+        while chunk := os.read(fd, 1 << 24):
+            chunks.append(chunk)
+            size += len(chunk)
+            if max_bytes is not None and size > max_bytes:  # it grew since the stat
+                too_big(size)
+        return b"".join(chunks)
+    except OSError as err:
+        raise refuse(err) from None
+    finally:
+        os.close(fd)
+
+
 # ====================================================================== target rules
 def _kind(mode: int) -> str:
     for test, what in (

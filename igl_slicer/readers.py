@@ -13,16 +13,14 @@ where and what to do.
 
 from __future__ import annotations
 
-import errno
-import os
 import re
-import stat
 import zipfile
 from pathlib import Path
 
 import numpy as np
 
 from .errors import FaceIndexError, MeshFileError, NonTriangleFaceError, SlicerInputError, first_indices
+from .files import read_regular_file
 from .mesh import TRIANGULATE_HINT, coerce_arrays, reject_polygons
 
 #: File extensions :func:`read_mesh_file` understands, with the format they must contain.
@@ -61,7 +59,7 @@ def read_mesh_file(path) -> tuple[np.ndarray, np.ndarray, dict]:
             f"{path}: unsupported file type {ext or '(no extension)'!r}; "
             f"save the mesh as one of {', '.join(SUPPORTED_EXTENSIONS)}"
         )
-    data = _read_regular_file(path)
+    data = read_regular_file(path, "mesh", MeshFileError)
     if data.startswith(b"\xef\xbb\xbf"):  # UTF-8 byte-order mark of some text exporters
         data = data[3:]
     if not data.strip():
@@ -89,58 +87,6 @@ def read_mesh_file(path) -> tuple[np.ndarray, np.ndarray, dict]:
             "the file is probably truncated or corrupt: export it again"
         ) from None
     return V, F, info
-
-
-def _describe_mode(mode: int) -> str:
-    """What a non-regular file is, for messages."""
-    kinds = [
-        (stat.S_ISDIR, "a directory"),
-        (stat.S_ISFIFO, "a named pipe (FIFO)"),
-        (stat.S_ISSOCK, "a socket"),
-        (stat.S_ISCHR, "a character device"),
-        (stat.S_ISBLK, "a block device"),
-    ]
-    return next((what for test, what in kinds if test(mode)), "not a regular file")
-
-
-def _read_regular_file(path: Path) -> bytes:
-    """The bytes of ``path``, refusing anything but a regular file (symlinks to one are followed).
-
-    A FIFO would block the read forever and a device (``/dev/zero``) never ends, so the type is
-    checked with ``os.stat`` before opening and again with ``os.fstat`` on the descriptor, which is
-    opened non-blocking (so a FIFO swapped in between cannot block either).
-    """
-    def refuse(err: OSError):
-        if err.errno == errno.ENOENT:
-            return MeshFileError(f"{path}: no such file; check the path")
-        if err.errno == errno.ELOOP:
-            return MeshFileError(f"{path}: too many levels of symbolic links (a symlink loop?); point it at the mesh file")
-        if err.errno == errno.ENOTDIR:
-            return MeshFileError(f"{path}: a component of the path is not a folder; check the path")
-        return MeshFileError(f"{path}: cannot be read ({err.strerror or err}); check its permissions")
-
-    def check(mode: int) -> None:
-        if not stat.S_ISREG(mode):
-            raise MeshFileError(
-                f"{path}: is {_describe_mode(mode)}, not a regular mesh file; give the path of a mesh file "
-                "(to read from a pipe, save the mesh to a file first)"
-            )
-
-    try:
-        check(os.stat(path).st_mode)
-        fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_NOCTTY", 0))
-    except OSError as err:
-        raise refuse(err) from None
-    try:
-        check(os.fstat(fd).st_mode)
-        chunks = []
-        while chunk := os.read(fd, 1 << 24):
-            chunks.append(chunk)
-        return b"".join(chunks)
-    except OSError as err:
-        raise refuse(err) from None
-    finally:
-        os.close(fd)
 
 
 # ====================================================================== sniffing

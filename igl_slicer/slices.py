@@ -30,7 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import SlicesFileError
-from .files import atomic_write_bytes
+from .files import atomic_write_bytes, read_regular_file
 from .model import Curve, Layer, Slices, polyline_length
 
 FORMAT = "igl_slicer.slices/1"
@@ -216,13 +216,10 @@ def read_slices(path: str | Path) -> Slices:
         the documented form (the message names it).
     """
     path = Path(path)
+    raw = read_regular_file(path, "slices", SlicesFileError)
     try:
-        text = path.read_bytes().decode("utf-8")
+        text = raw.decode("utf-8")
         data = json.loads(text, parse_constant=_reject_constant)
-    except FileNotFoundError:
-        raise SlicesFileError(f"slices file {str(path)!r} does not exist") from None
-    except IsADirectoryError:
-        raise SlicesFileError(f"slices file {str(path)!r} is a directory; give a .json file") from None
     except (json.JSONDecodeError, UnicodeDecodeError) as err:
         raise SlicesFileError(f"slices file {str(path)!r} is not valid JSON ({err}); was it truncated?") from None
     except RecursionError:

@@ -335,3 +335,57 @@ def test_atomic_write_keeps_the_old_file_on_failure(tmp_path, monkeypatch):
         atomic_write_text(target, "bad")
     assert target.read_text() == "good"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["out.json"]  # no temp file left
+
+
+# ------------------------------------------------------------------------------ input files
+def _input_readers(mesh_dir):
+    """(what, read(path), error class) for every input file besides the mesh."""
+    from igl_slicer.boundaries import classify_boundaries
+    from igl_slicer.config import SliceConfig
+    from igl_slicer.errors import BoundaryError, ConfigError, SlicesFileError
+    from igl_slicer.examples import tube
+    from igl_slicer.mesh import Mesh
+    from igl_slicer.slices import read_slices
+    from igl_slicer.toolpath import load_printer
+
+    s = tube(n_around=16)
+    m = Mesh(s.V, s.F)
+    return [
+        ("config", SliceConfig.from_toml, ConfigError),
+        ("printer profile", load_printer, ConfigError),
+        ("boundary", lambda p: classify_boundaries(m, boundary_files=(p, "")), BoundaryError),
+        ("slices", read_slices, SlicesFileError),
+    ]
+
+
+@pytest.mark.skipif(not hasattr(os, "mkfifo"), reason="no FIFOs here")
+def test_input_files_that_are_not_regular_files_are_refused_at_once(tmp_path):
+    """A FIFO would block the read forever and /dev/zero never ends: every input file (config,
+    printer profile, boundary list, slices file) is refused by type, as a mesh file is."""
+    fifo = tmp_path / "pipe.toml"
+    os.mkfifo(fifo)
+    for what, read, error in _input_readers(tmp_path):
+        with pytest.raises(error, match=rf"pipe.toml: is a named pipe \(FIFO\), not a regular {what} file"):
+            read(fifo)
+        if os.path.exists("/dev/zero"):
+            with pytest.raises(error, match=rf"/dev/zero: is a character device, not a regular {what} file"):
+                read("/dev/zero")
+        with pytest.raises(error, match=rf"no such file \(the {what} file does not exist\)"):
+            read(tmp_path / "missing.json")
+
+
+def test_a_config_too_large_or_with_a_byte_order_mark_is_named(tmp_path):
+    from igl_slicer.config import MAX_CONFIG_BYTES, SliceConfig
+    from igl_slicer.errors import ConfigError
+
+    big = tmp_path / "big.toml"
+    with open(big, "wb") as fh:  # sparse: the size is what matters
+        fh.truncate(MAX_CONFIG_BYTES + 1)
+    with pytest.raises(ConfigError, match=rf"big.toml: holds {MAX_CONFIG_BYTES + 1} bytes or more, more than a config file can"):
+        SliceConfig.from_toml(big)
+    bom = tmp_path / "bom.toml"
+    bom.write_bytes(b"\xef\xbb\xbf[levels]\nlayer_height_mm = 10\n")
+    with pytest.raises(ConfigError, match="byte-order mark.*save it as UTF-8 without BOM"):
+        SliceConfig.from_toml(bom)
+    bom.write_bytes(b"[levels]\nlayer_height_mm = 10\n")
+    assert SliceConfig.from_toml(bom).levels.layer_height_mm == 10.0
