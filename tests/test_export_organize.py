@@ -1,5 +1,7 @@
 """The organisation rules checked exactly on hand-made rings: direction, seams, spacing, travels, lifts."""
 
+import re
+
 import numpy as np
 import pytest
 
@@ -258,3 +260,19 @@ def test_options_take_any_real_number_and_name_what_is_not_one():
                      ({"spacing_mm": True}, "spacing_mm")):
         with pytest.raises(ConfigError, match=f"toolpath.{key} = .* must be a number"):
             ToolpathOptions(**bad)
+
+
+def test_a_spacing_that_would_fill_memory_is_refused_before_resampling():
+    """Four rings of 2 pi 20 mm: 502.6 mm of path. A spacing of 1e-5 mm would take 5e7 points
+    (gigabytes); it is refused naming the count, while 1e-4 mm (5e6 points' worth) is allowed."""
+    from igl_slicer.toolpath.organize import MAX_PRINT_POINTS, _check_point_count
+
+    layers = [[ring(k * H)] for k in range(4)]
+    length = sum(float(np.linalg.norm(np.diff(c.points, axis=0), axis=1).sum()) for layer in layers for c in layer)
+    expected = f"about {length / 1e-5:.3g} print points ({length:.6g} mm of path at a spacing of 1e-05 mm), more than 1e+07"
+    with pytest.raises(ConfigError, match=re.escape(expected) + ": raise the spacing"):
+        organize(slices_of(layers), options=ToolpathOptions(spacing_mm=1e-5))
+    _check_point_count(layers, length / MAX_PRINT_POINTS, 1.0)  # exactly at the cap: allowed
+    # the default spacing is the layer height: a layer height in the wrong units is caught too
+    with pytest.raises(ConfigError, match="print points"):
+        organize(slices_of(layers), layer_height_mm=1e-6)

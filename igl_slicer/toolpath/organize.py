@@ -142,6 +142,11 @@ def require_finite(tp: Toolpath, arrays: dict, writer: str, *, per: str = "point
 MAX_OPTION = 1e5
 
 
+#: most print points a toolpath may have (each costs a few hundred bytes through the organiser):
+#: 1e7 is a 5 km path at 0.5 mm; more is a spacing or layer height in the wrong units
+MAX_PRINT_POINTS = 10_000_000
+
+
 #: the options that are words, not numbers
 _TEXT_OPTIONS = ("direction", "order", "speed_mode")
 
@@ -767,6 +772,19 @@ def _frames(T, Z, N) -> tuple[np.ndarray, np.ndarray]:
 
 
 # ============================================================================ the front
+def _check_point_count(curves, spacing: float, u: float) -> None:
+    """A :class:`ConfigError` before resampling if the path at ``spacing`` (mesh units) would take
+    more than :data:`MAX_PRINT_POINTS` points (a tiny spacing or layer height would fill memory)."""
+    length = float(sum(np.linalg.norm(np.diff(c.points, axis=0), axis=1).sum() for layer in curves for c in layer))
+    n = length / spacing
+    if n > MAX_PRINT_POINTS:
+        raise ConfigError(
+            f"the toolpath would have about {n:.3g} print points ({length * u:.6g} mm of path at a spacing of "
+            f"{spacing * u:.3g} mm), more than {MAX_PRINT_POINTS:.0e}: raise the spacing (toolpath.spacing_mm, CLI "
+            "--spacing, in mm; by default the layer height) or check the layer height and the units"
+        )
+
+
 def _layer_height_mm(slices: Slices, override: float | None) -> float:
     """The target layer height in mm: ``override`` or the slices'; checked (module docstring of
     :mod:`igl_slicer.slices` for the bound, and against the extent of the layers)."""
@@ -832,6 +850,7 @@ def organize(slices: Slices, mesh: Mesh | None = None, options: ToolpathOptions 
             raise ConfigError("some curves carry no surface normals; pass the mesh so they can be taken from it")
         layers = with_surface_normals(layers, mesh)
     curves = [list(layer.curves) for layer in layers]
+    _check_point_count(curves, spacing, u)
     curves = _orient(curves, a, opt.direction == "ccw")
     e1, e2 = plane_basis(a)
     ang = math.radians(opt.seam_angle_deg)
