@@ -99,7 +99,7 @@ def test_progress_on_a_log_file_is_a_few_frames_not_one_per_level(branch_file, t
     assert main(argv) == 0
     captured = capsys.readouterr()
     frames = [f for f in captured.err.replace("\r", "\n").splitlines() if f.startswith("layers:")]
-    layers = int(re.search(r": (\d+) layers", captured.out).group(1))
+    layers = int(re.search(r": (\d+) full \+ \d+ partial layers", captured.out).group(1))
     assert layers > 40 and 1 <= len(frames) <= 3 and "100%" in frames[-1], (layers, frames)
 
 

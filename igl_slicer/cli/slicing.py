@@ -147,7 +147,7 @@ def run(args) -> int:
                   f"it {loop.side} (margin {loop.margin:.3g} {loop.margin_unit}); check it with `igl-slicer info` or set it with "
                   f"--lower/--upper {loop.id}", file=sys.stderr)
     s = result.summary()
-    print(f"{mesh.name}: {s['layers']} layers ({s['partial_layers']} partial), {s['curves']} curves "
+    print(f"{mesh.name}: {s['layers']} full + {s['partial_layers']} partial layers, {s['curves']} curves "
           f"({s['closed_fraction']:.1%} of the full layers' closed, {s['open_curves']} open), {s['saddles']} saddles, "
           f"path {s['path_length']:.1f} {mesh.units}", file=say)
     print("time per stage: " + ", ".join(f"{k} {v:.2f} s" for k, v in s["timings_s"].items()), file=say)
