@@ -136,6 +136,31 @@ def test_console_script_on_the_shipped_example():
     assert info["genus"] >= 5 and len(info["loops"]) >= 4
 
 
+def test_numpy_submodules_no_command_uses_stay_unloaded_until_used(branch_file):
+    """scipy's namespace probe (hasattr over dir(numpy)) would import numpy.f2py, numpy.testing...
+    The command line leaves them lazy: not run by a slice, and the real module on first use."""
+    code = (
+        "import sys, contextlib, io\n"
+        "import igl_slicer.cli as cli\n"
+        f"code = cli.main(['info', {str(branch_file)!r}])\n"
+        "import numpy\n"
+        "lazy = [n for n in cli.LAZY_NUMPY if type(sys.modules.get('numpy.' + n)).__name__ == '_LazyModule']\n"
+        "print(code, 'scipy.sparse' in sys.modules, ','.join(lazy))\n"
+        "print(numpy.random.default_rng(0).integers(10, 11), type(numpy.random).__name__)\n"
+    )
+    import os
+    from pathlib import Path
+
+    root = str(Path(__file__).resolve().parents[1])
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([root, os.environ.get("PYTHONPATH", "")])}
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, env=env)
+    first, second = out.stdout.splitlines()[-2:]
+    code, scipy_loaded, lazy = first.split(" ")
+    assert code == "0" and scipy_loaded == "True"
+    assert {"f2py", "testing"} <= set(lazy.split(",")), lazy  # the two costly ones (ma is used by a dependency)
+    assert second == "10 module"  # used: a real module, which works
+
+
 def test_cli_start_up_imports_no_heavy_libraries():
     """``import igl_slicer.cli`` and ``--help`` stay cheap: no scipy, libigl, pymeshlab or tqdm (deferred imports)."""
     code = (

@@ -11,12 +11,15 @@ Start-up time. ``igl-slicer --help`` and a small part must not wait for librarie
 (numpy, scipy, libigl, pymeshlab, plotting), so the command modules import the library inside
 ``run`` and import what an option needs (the report, the exporters) only when it is given. Such
 imports carry the comment ``# deferred: start-up time``; nowhere else does the package import
-inside a function.
+inside a function. scipy 1.17 builds its array-API namespace with ``hasattr(numpy, name)`` over
+``dir(numpy)``, which imports every lazy numpy submodule (f2py alone is 50 ms) although nothing
+here uses them: :func:`defer_numpy_submodules` puts lazy modules in their place first.
 """
 
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import logging
 import os
 import signal
@@ -67,7 +70,37 @@ def os_error_line(err: OSError) -> str:
     return f"{what}: {where}" if where and str(where) not in what else what
 
 
+#: numpy submodules no command uses, which scipy's namespace probe would import (about 50 ms)
+LAZY_NUMPY = ("f2py", "testing", "ma", "polynomial", "random", "ctypeslib", "char", "rec")
+
+
+def defer_numpy_submodules(names=LAZY_NUMPY) -> None:
+    """Make the numpy submodules ``names`` that are not imported yet lazy modules
+    (``importlib.util.LazyLoader``): bound as numpy's attributes, they run on first attribute
+    access, so a probe by ``hasattr`` costs nothing and a real use gets the real module."""
+    numpy = sys.modules.get("numpy")
+    if numpy is None:
+        return
+    for name in names:
+        full = f"numpy.{name}"
+        if full in sys.modules:
+            continue
+        try:
+            spec = importlib.util.find_spec(full)
+            if spec is None or spec.loader is None:
+                continue
+            spec.loader = importlib.util.LazyLoader(spec.loader)
+            module = importlib.util.module_from_spec(spec)
+            sys.modules[full] = module
+            spec.loader.exec_module(module)
+        except (ImportError, AttributeError, ValueError):  # another numpy: leave it to import as it does
+            sys.modules.pop(full, None)
+            continue
+        setattr(numpy, name, module)  # numpy.__getattr__ would import it again, and recurse
+
+
 def main(argv=None) -> int:
+    defer_numpy_submodules()
     parser = build_parser()
     argv = normalise_argv(list(sys.argv[1:] if argv is None else argv), value_options(parser))
     args = parser.parse_args(argv)
