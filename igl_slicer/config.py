@@ -410,8 +410,10 @@ class CriticalConfig(_Section):
     """Critical points of the height field (paper eq. 4-10)."""
 
     _key: ClassVar[str] = "critical"
-    eps_global: float = setting(1e-9, "floor of the adaptive epsilon (eq. 5), relative to the field range", lo=0.0)
-    cluster_radius_edges: float = setting(1.5, "clustering radius tau of eq. 10", unit="mean edge lengths", lo=0.0)
+    eps_global: float = setting(1e-9, "floor of the adaptive epsilon (eq. 5), relative to the field range", lo=0.0,
+                                hi=1.0, hi_open=True)
+    cluster_radius_edges: float = setting(1.5, "clustering radius tau of eq. 10", unit="mean edge lengths", lo=0.0,
+                                          hi=1e4)
     persistence: float = setting(0.02, "saddle/extremum pairs below this fraction of the field range cancel",
                                  lo=0.0, hi=1.0, hi_open=True)
 
@@ -423,7 +425,7 @@ class FieldConfig(_Section):
     _key: ClassVar[str] = "field"
     #: both: ranked best by the comparative study with heat geodesics (benchmarks/results/README.md)
     method: FieldMethod = setting(FieldMethod.BOTH, "scalar-field variant", flag="--method")
-    n: float = setting(2.0, "exponent of R_k in eq. 20", lo=0.0)
+    n: float = setting(2.0, "exponent of R_k in eq. 20", lo=0.0, hi=64.0)
     reading: BoundaryReading = setting(BoundaryReading.VERTICES, "what N_b indexes in eq. A1/A3")
     memory_budget_mb: float = setting(256.0, "cap for chunked (|V| x |N_b|) distance blocks", unit="MB",
                                       lo=0.0, lo_open=True)
@@ -456,7 +458,7 @@ class CurvesConfig(_Section):
 
     _key: ClassVar[str] = "curves"
     samples: int = setting(200, "points per resampled curve (paper's study: 1800)", lo=4, hi=100_000, flag="--samples")
-    savgol_window: int = setting(7, "Savitzky-Golay window w (odd)", unit="points", lo=3)
+    savgol_window: int = setting(7, "Savitzky-Golay window w (odd)", unit="points", lo=3, hi=100_001)
     savgol_order: int = setting(2, "Savitzky-Golay polynomial degree p (< savgol_window)", lo=0)
     min_points: int = setting(3, "n_min of eq. 41: shorter curves are dropped", unit="points", lo=2)
     min_length_mm: float = setting(1e-6, "eps_length of eq. 41: shorter curves are dropped", unit="mm", lo=0.0)
@@ -491,7 +493,7 @@ class PartialConfig(_Section):
     cover_max: float = setting(0.7, "hole filling: a vertex farther than this from its gap's curves gets one",
                                unit="h", lo=0.5)
     fill_passes: int = setting(4, "hole-filling passes (one curve per candidate gap and pass); 0 disables it",
-                               lo=0)
+                               lo=0, hi=1000)
 
     def _check(self) -> None:
         if not self.h_max / 2 <= self.h_split <= self.h_max:
@@ -516,7 +518,8 @@ class HeatOptions(_Section):
     """Options of :class:`igl_slicer.geodesics.HeatSolver`."""
 
     _key: ClassVar[str] = "geodesic.heat"
-    t_coef: float = setting(1.0, "heat time step", unit="mean squared edge lengths", lo=0.0, lo_open=True)
+    # t = t_coef * (mean edge)^2 (Crane et al.: 1); at 1e4 the heat has spread 100 edges: a blur, not a distance
+    t_coef: float = setting(1.0, "heat time step", unit="mean squared edge lengths", lo=0.0, lo_open=True, hi=1e4)
     library: HeatLibrary = setting(HeatLibrary.AUTO, "implementation of the heat method")
     intrinsic_delaunay: bool = setting(True, "factor the intrinsic Delaunay Laplacian (robust on poor triangles)")
     linear_solver: LinearSolver = setting(LinearSolver.DIRECT, "scipy heat method: how the Poisson step is solved")
@@ -530,7 +533,7 @@ class ExactOptions(_Section):
     """Options of :class:`igl_slicer.geodesics.ExactSolver`."""
 
     _key: ClassVar[str] = "geodesic.exact"
-    workers: int = setting(2, "processes for batched queries", lo=1)
+    workers: int = setting(2, "processes for batched queries", lo=1, hi=1024)
     min_parallel_work: int = setting(20_000, "smallest batch (source sets x vertices) sent to the pool", lo=0)
     truncate_fraction: float = setting(0.8, "a truncated query uses the sub-mesh if it keeps at most this "
                                        "fraction of the faces", lo=0.0, hi=1.0)

@@ -147,7 +147,10 @@ def test_direct_construction_converts():
         (lambda: LevelsConfig(alpha=-0.1), r"levels\.alpha must lie in \[0, 1\]"),
         (lambda: LevelsConfig(step_min=0.3), r"step_min < levels\.step_max"),
         (lambda: FieldConfig(n=math.inf), r"field\.n must be a finite number"),
-        (lambda: FieldConfig(n=-1), r"field\.n must lie in \[0, inf\)"),
+        (lambda: FieldConfig(n=-1), r"field\.n must lie in \[0, 64\]"),
+        # plausibility bounds: a value no part needs is a typo, not a setting
+        (lambda: SliceConfig().replace(**{"geodesic.heat.t_coef": 1e300}), r"geodesic\.heat\.t_coef must lie in \(0, 10000\]"),
+        (lambda: SliceConfig().replace(**{"critical.eps_global": 2.0}), r"critical\.eps_global must lie in \[0, 1\)"),
         (lambda: FieldConfig(memory_budget_mb=0), r"field\.memory_budget_mb"),
         (lambda: CurvesConfig(min_length_mm=-1), r"curves\.min_length_mm must lie in \[0, inf\)"),
         (lambda: CurvesConfig(samples=True), r"curves\.samples must be a whole number"),
