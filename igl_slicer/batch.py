@@ -14,9 +14,12 @@ Output layout::
     DIR/<variant>/<part>/<part>.<suffix>       each export, e.g. <part>.printpoints.csv
     DIR/<variant>/<part>/<part>.stamp.json     what the outputs were made from, and the part's record
 
-``<variant>`` names the swept values (``h10_both`` for layer height 10 mm and method ``both``);
-without a sweep the part folders sit directly in ``DIR``. Each part has its own folder because an
-output set, its journal and :func:`~igl_slicer.files.recover` work per folder: recovering one
+``<variant>`` names the swept values in the sweep's order (``h10_both`` for
+``{"levels.layer_height_mm": 10, "field.method": "both"}``; ``igl-slicer batch`` sweeps in its
+options' order, giving ``both_h10``); distinct combinations must get distinct names (else a
+ConfigError before anything runs). Without a sweep the part folders sit directly in ``DIR``.
+Each part has its own folder because an output set, its journal and
+:func:`~igl_slicer.files.recover` work per folder: recovering one
 part's folder never touches another task's temporary files (on a cluster, process ids of other
 hosts mean nothing to the local liveness check).
 
@@ -27,8 +30,10 @@ configuration of the part (after segment overrides and sweep values), the units 
 the input file's resolved path, size and modification time (ns), the list of exports and the
 igl_slicer version; so changing the config, the input, the exports or the slicer re-runs the part.
 The stamp is committed in the same output set as the outputs, so a worker killed mid-part leaves the
-old set (old stamp, old outputs) or the new one, never a mix. Failed parts write nothing and are
-tried again on the next run.
+old set (old stamp, old outputs) or the new one. Outputs of the old set that the new one lacks are
+removed right after the commit (and, if that was interrupted, by the next run: they are the files
+the stamp does not list). Failed parts write nothing, lose their previous set (made from other
+inputs, else the part would have been reused) and are tried again on the next run.
 
 Failures stay isolated: a bad part's task catches its exception (a
 :class:`~igl_slicer.errors.SlicerInputError` is a clean failure with its message; any other
@@ -51,6 +56,7 @@ import math
 import os
 import re
 import socket
+import stat
 import time
 import tomllib
 from collections.abc import Callable, Iterable, Mapping, Sequence
@@ -67,12 +73,12 @@ from scipy.optimize import linear_sum_assignment
 
 from . import __version__
 from .config import SliceConfig
-from .errors import ConfigError, SlicerInputError
+from .errors import ConfigError, OutputPathError, SlicerInputError
 from .toolpath.gcode import gcode_text
 from .toolpath.organize import Toolpath, organize
 from .toolpath.printpoints import printpoints_json
 from .toolpath.robot import robot_csv
-from .files import OutputSet, recover
+from .files import OutputSet, _kind, check_writable, read_regular_file, recover
 from .intake import load_mesh
 from .mesh import Mesh, mm_per_unit
 from .metrics import polyline_distance
@@ -171,6 +177,12 @@ class Part:
     weld_tolerance: float | None = None
 
     def __post_init__(self):
+        if isinstance(self.path, bool) or not isinstance(self.path, (str, os.PathLike)) or str(self.path) == "":
+            raise ConfigError(f"a part's path must be a file path (a string), got {self.path!r} "
+                              f"({type(self.path).__name__})")
+        if not isinstance(self.name, str):
+            raise ConfigError(f"{self.path}: a part's name must be a string such as \"s01\", got {self.name!r} "
+                              f"({type(self.name).__name__})")
         object.__setattr__(self, "path", Path(os.path.abspath(self.path)))  # workers have another cwd
         if not self.name:
             object.__setattr__(self, "name", self.path.stem)
@@ -189,10 +201,16 @@ class Part:
                               f"got {tol!r}")
 
 
+_NAME = r"[A-Za-z0-9_][A-Za-z0-9_.+=-]*"
+
+
 def _check_name(name: str, path) -> None:
-    if not re.fullmatch(r"[A-Za-z0-9_][A-Za-z0-9_.+=-]*", name or ""):
+    if not re.fullmatch(_NAME, name or ""):
+        fixed = re.sub(r"[^A-Za-z0-9_.+=-]", "_", name or "").lstrip(".-") or "part"
         raise ConfigError(f"part name {name!r} (of {path}) cannot name an output folder: use letters, digits and "
-                          "_ . + = - (not starting with . or -)")
+                          f"_ . + = - (not starting with . or -); rename the file (e.g. to "
+                          f"{fixed}{Path(path).suffix}), or list it in a manifest (--manifest beam.toml) with "
+                          f"name = \"{fixed}\" in its [[segment]] (in Python: Part(path, name={fixed!r}))")
 
 
 @dataclass(frozen=True)
@@ -212,6 +230,9 @@ class Manifest:
 
 _MANIFEST_KEYS = {"name", "units", "config", "sweep", "joint_tolerance_mm", "segment"}
 _SEGMENT_KEYS = {"path", "name", "units", "config", "keep_largest", "weld_tolerance"}
+
+#: A manifest lists segments and a few settings: anything larger is not one (a wrong path, a data file).
+MAX_MANIFEST_BYTES = 16 * 2**20
 
 
 def read_manifest(path) -> Manifest:
@@ -241,16 +262,16 @@ def read_manifest(path) -> Manifest:
     Raises
     ------
     ConfigError
-        Unreadable or invalid TOML, unknown keys, no segments, duplicate names.
+        Not a regular file (a FIFO, a device) or larger than :data:`MAX_MANIFEST_BYTES`,
+        unreadable or invalid TOML, unknown keys, keys of the wrong type, no segments, duplicate names.
     """
     path = Path(path)
+    try:  # a FIFO would block forever and /dev/zero never ends: regular files only, and small ones
+        raw = read_regular_file(path, "manifest", ConfigError, max_bytes=MAX_MANIFEST_BYTES)
+    except ConfigError as err:
+        raise ConfigError(f"manifest {err}") from None
     try:
-        with open(path, "rb") as fh:
-            data = tomllib.load(fh)
-    except FileNotFoundError:
-        raise ConfigError(f"manifest {str(path)!r} does not exist") from None
-    except IsADirectoryError:
-        raise ConfigError(f"manifest {str(path)!r} is a directory; give a .toml file") from None
+        data = tomllib.loads(raw.decode("utf-8"))
     except UnicodeDecodeError as err:
         raise ConfigError(f"manifest {str(path)!r} is not UTF-8 text (byte {err.start}: {err.reason}); "
                           "TOML files are UTF-8: save it as UTF-8") from None
@@ -273,6 +294,13 @@ def read_manifest(path) -> Manifest:
         bad = sorted(set(seg) - _SEGMENT_KEYS)
         if bad:
             raise ConfigError(f"{at}: unknown key(s) {', '.join(bad)}; known: {', '.join(sorted(_SEGMENT_KEYS))}")
+        for key in ("path", "name"):
+            if key in seg and not isinstance(seg[key], str):
+                example = "seg01.obj" if key == "path" else "seg01"
+                raise ConfigError(f"{at}: {key} must be a string (in quotes), got {seg[key]!r} "
+                                  f"({type(seg[key]).__name__}); e.g. {key} = \"{example}\"")
+        if not seg["path"]:
+            raise ConfigError(f"{at}: path is empty; give the mesh file, relative to the manifest")
         p = Path(seg["path"])
         try:
             parts.append(Part(p if p.is_absolute() else home / p, seg.get("units", units), seg.get("name", ""),
@@ -283,11 +311,17 @@ def read_manifest(path) -> Manifest:
     if cfg is not None and not isinstance(cfg, str):
         raise ConfigError(f"{where}: config must be the path of a configuration TOML file, got {type(cfg).__name__}")
     cfg_path = None if cfg is None else (Path(cfg) if Path(cfg).is_absolute() else home / cfg)
-    tol = data.get("joint_tolerance_mm")
-    if tol is not None and not (isinstance(tol, (int, float)) and not isinstance(tol, bool) and tol > 0):
-        raise ConfigError(f"{where}: joint_tolerance_mm must be a positive number of mm, got {tol!r}")
+    tol = _joint_tolerance(data.get("joint_tolerance_mm"), f"{where}: joint_tolerance_mm")
     sweep = _flat_sweep(data.get("sweep", {}), where)
     return Manifest(tuple(as_parts(parts)), str(data.get("name", path.stem)), cfg_path, sweep, tol, path)
+
+
+def _joint_tolerance(tol, what: str) -> float | None:
+    """``tol`` (None or a positive finite number of mm), else a ConfigError naming ``what``."""
+    if tol is not None and not (isinstance(tol, (int, float)) and not isinstance(tol, bool)
+                                and math.isfinite(tol) and tol > 0):
+        raise ConfigError(f"{what} must be a positive finite number of mm (e.g. 0.5), got {tol!r}")
+    return None if tol is None else float(tol)
 
 
 def _flat_sweep(table, where: str, prefix: str = "") -> dict[str, tuple]:
@@ -342,8 +376,9 @@ _SHORT = {"levels.layer_height_mm": "h", "field.method": "", "geodesic.backend":
 def _fmt(v) -> str:
     if isinstance(v, bool):
         return str(v).lower()
-    if isinstance(v, float):
-        return f"{v:g}"
+    if isinstance(v, float):  # short when that is exact (h10, alpha0.5), else every digit that tells it apart
+        short = f"{v:g}"
+        return short if float(short) == v else repr(v)
     if isinstance(v, (list, tuple)):
         return ",".join(_fmt(x) for x in v)
     return str(getattr(v, "value", v))
@@ -358,6 +393,20 @@ def variant_label(values: Mapping[str, Any]) -> str:
         parts.append(f"{short}{_fmt(v)}")
     label = "_".join(parts)
     return re.sub(r"[^A-Za-z0-9_.+=,-]", "-", label)
+
+
+def _check_labels(variants: Sequence[Mapping[str, Any]]) -> None:
+    """Distinct sweep combinations must get distinct folders (else one result overwrites the other)."""
+    seen: dict[str, Mapping[str, Any]] = {}
+    for values in variants:
+        label = variant_label(values)
+        if label in seen:
+            def show(vals):
+                return ", ".join(f"{k} = {v!r}" for k, v in vals.items())
+            raise ConfigError(f"the sweep combinations {show(seen[label])} and {show(values)} would both be written "
+                              f"to the variant folder {label!r}, one over the other: sweep values that differ in "
+                              "their folder names (not only in type or in characters a folder name cannot hold)")
+        seen[label] = values
 
 
 def _variants(sweep: Mapping[str, Sequence] | None) -> list[dict[str, Any]]:
@@ -466,9 +515,11 @@ def run_part(task: _Task) -> dict:
         # handle_signals=False: a worker's task thread is not the main thread anyway, and the
         # worker's own shutdown must stay in charge of its signals
         with OutputSet(task.folder, handle_signals=False) as out:
+            old = _ours(task)  # after the set's recovery: the previous set, complete
             for n, b in blobs.items():
                 out.add(task.folder / n, b)
             out.add_text(_stamp_path(task.folder, name), json.dumps(stamp, allow_nan=False, default=_plain) + "\n")
+        _remove(task.folder, old - set(blobs) - {_stamp_path(task.folder, name).name})
         rec = dict(rec, interfaces=stamp["interfaces"])
     except SlicerInputError as err:
         rec.update(status="failed", error_type=type(err).__name__, error=_one_line(err))
@@ -479,6 +530,36 @@ def run_part(task: _Task) -> dict:
     return rec
 
 
+# A part's folder holds one output set: the files its stamp lists, and the stamp. Files of an
+# earlier set that the current one lacks (another export list) are removed right after the new set
+# is committed; a part that fails loses its previous set (it was made from other inputs or
+# settings, else the part would have been reused), stamp first. Only files this tool names are
+# touched: <part>.json, <part>.stamp.json, <part>.<suffix> of the built-in and this run's exports,
+# and what the previous stamp lists (plain <part>.* names in the folder); any other file stays.
+def _ours(task: _Task) -> set[str]:
+    """Names of the outputs of ``task``'s part in its folder (existing files only)."""
+    name = task.part.name
+    names = {f"{name}.json", _stamp_path(task.folder, name).name}
+    names |= {f"{name}.{suffix}" for suffix, _ in (*EXPORTS.values(), *task.exports)}
+    try:
+        stamp = json.loads(_stamp_path(task.folder, name).read_text())
+        listed = stamp["record"]["outputs"]
+        names |= {n for n in listed if isinstance(n, str) and n.startswith(f"{name}.") and "/" not in n
+                  and os.sep not in n and n not in (".", "..")}
+    except (OSError, ValueError, KeyError, TypeError):
+        pass
+    return {n for n in names if (task.folder / n).is_file()}
+
+
+def _remove(folder: Path, names: Iterable[str]) -> None:
+    for n in sorted(names):
+        try:
+            (folder / n).unlink()
+            log.debug("removed the stale output %s", folder / n)
+        except FileNotFoundError:
+            pass
+
+
 def _plain(x):
     if isinstance(x, np.generic):
         return x.item()
@@ -486,7 +567,8 @@ def _plain(x):
 
 
 def _reusable(task: _Task) -> dict | None:
-    """The stamped record of ``task``'s outputs if they are up to date (module docstring), else None."""
+    """The stamped record of ``task``'s outputs if they are up to date (module docstring), else None.
+    A reused folder loses the files of an older set that its stamp does not list (:func:`_ours`)."""
     recover(task.folder)  # an interrupted commit rolls forward before we judge the outputs
     try:
         stamp = json.loads(_stamp_path(task.folder, task.part.name).read_text())
@@ -506,6 +588,8 @@ def _reusable(task: _Task) -> dict | None:
                 return None
         except OSError:
             return None
+    # outputs of an earlier set the stamp does not list (the run was killed right after its commit)
+    _remove(task.folder, _ours(task) - set(outputs) - {_stamp_path(task.folder, task.part.name).name})
     return dict(rec, reused=True, interfaces=stamp.get("interfaces"))
 
 
@@ -618,13 +702,24 @@ class BatchSummary:
         }
 
 
+#: Columns that are settings, not measurements: written with every digit (a swept 10.000001 is not 10).
+_EXACT_COLUMNS = {"layer_height_mm"}
+
+
+def _csv_cell(k: str, v) -> object:
+    if v is None:
+        return ""
+    if isinstance(v, float):
+        return _fmt(v) if k in _EXACT_COLUMNS else f"{v:.6g}"
+    return v
+
+
 def _csv_text(rows: Sequence[Mapping]) -> str:
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
     w.writerow(SUMMARY_COLUMNS)
     for r in rows:
-        w.writerow(["" if r.get(k) is None else (f"{r[k]:.6g}" if isinstance(r[k], float) else r[k])
-                    for k in SUMMARY_COLUMNS])
+        w.writerow([_csv_cell(k, r.get(k)) for k in SUMMARY_COLUMNS])
     return buf.getvalue()
 
 
@@ -734,19 +829,32 @@ def slice_many(
     merged.update(sweep or {})
     if joint_tolerance_mm is None and manifest is not None:
         joint_tolerance_mm = manifest.joint_tolerance_mm
+    joint_tolerance_mm = _joint_tolerance(joint_tolerance_mm, "joint_tolerance_mm (CLI: --check-joints)")
     exp = _resolve_exports(exports)
-    out_dir = Path(os.path.abspath(out_dir))
-    out_dir.mkdir(parents=True, exist_ok=True)
 
     variants = _variants(merged)
-    tasks: list[_Task] = []
+    _check_labels(variants)
+    where = _origins(plist, manifest)
+    from_manifest = set(manifest.sweep) - set(sweep or {}) if manifest else set()
+    specs: list[tuple[Part, str, SliceConfig]] = []
     for values in variants:
         label = variant_label(values)
         for p in plist:
-            cfg = config.replace(**dict(p.config)) if p.config else config
-            cfg = cfg.replace(**values) if values else cfg
-            folder = out_dir / label / p.name if label else out_dir / p.name
-            tasks.append(_Task(p, label, cfg, folder, exp, evaluate))
+            try:
+                cfg = config.replace(**dict(p.config)) if p.config else config
+            except ConfigError as err:
+                raise ConfigError(f"{where[p.name]}, config: {err}") from None
+            try:
+                cfg = cfg.replace(**values) if values else cfg
+            except ConfigError as err:
+                src = (f"manifest {str(manifest.path)!r}, [sweep]" if manifest is not None and manifest.path
+                       and from_manifest & set(values) else "sweep")
+                part = f", {where[p.name]}" if p.config else ""
+                raise ConfigError(f"{src} (variant {label!r}{part}): {err}") from None
+            specs.append((p, label, cfg))
+    out_dir = _output_folder(out_dir)  # before any part is scheduled: a read-only folder fails now, not at the end
+    tasks = [_Task(p, label, cfg, out_dir / label / p.name if label else out_dir / p.name, exp, evaluate)
+             for p, label, cfg in specs]
 
     records: list[dict | None] = [None] * len(tasks)
     todo = []
@@ -792,7 +900,7 @@ def slice_many(
         joints = []
         for values in variants:
             label = variant_label(values)
-            joints += check_joints([r for r in rows if r["variant"] == label], float(joint_tolerance_mm))
+            joints += check_joints([r for r in rows if r["variant"] == label], joint_tolerance_mm)
 
     summary = BatchSummary(out_dir, rows, joints, time.perf_counter() - t_start, n_workers,
                            [variant_label(v) for v in variants])
@@ -802,6 +910,42 @@ def slice_many(
         summary.summary_json = out.add_text(out_dir / "summary.json",
                                             json.dumps(doc, indent=1, allow_nan=False, default=_json_default) + "\n")
     return summary
+
+
+def _origins(plist: Sequence[Part], manifest: Manifest | None) -> dict[str, str]:
+    """Where each part comes from, for messages: its manifest segment, or its name."""
+    out = {p.name: f"part {p.name!r}" for p in plist}
+    if manifest is not None and manifest.path is not None:
+        for i, p in enumerate(manifest.parts):
+            if p.config:  # parts given besides the manifest (CLI) have no config of their own
+                out[p.name] = f"manifest {str(manifest.path)!r}, segment {i + 1} ({p.name!r})"
+    return out
+
+
+def _output_folder(out_dir) -> Path:
+    """``out_dir`` made absolute and created, after checking it can hold the outputs (OutputPathError)."""
+    if str(out_dir) == "":
+        raise OutputPathError("the output folder is empty (--out \"\"); give a folder, e.g. --out study "
+                              "(--out . for the current folder)")
+    folder = Path(os.path.abspath(out_dir))
+    try:
+        st = os.stat(folder)
+    except FileNotFoundError:
+        st = None
+    except OSError as err:
+        raise OutputPathError(f"the output folder {out_dir} cannot be inspected ({err.strerror}); "
+                              "check the path") from None
+    if st is not None and not stat.S_ISDIR(st.st_mode):
+        what = "a file" if stat.S_ISREG(st.st_mode) else _kind(st.st_mode)
+        raise OutputPathError(f"the output folder {out_dir} is {what}, not a folder; give a folder (a new one is "
+                              "created)")
+    check_writable(folder)
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise OutputPathError(f"the output folder {out_dir} cannot be created ({err.strerror}); "
+                              "choose another folder") from None
+    return folder
 
 
 def _json_default(x):

@@ -11,6 +11,7 @@ import json
 import os
 import shutil
 import sys
+import threading
 from pathlib import Path
 
 import numpy as np
@@ -24,7 +25,7 @@ import igl_slicer  # noqa: E402
 from igl_slicer import batch  # noqa: E402
 from igl_slicer.cli import build_parser, main  # noqa: E402
 from igl_slicer.config import SliceConfig  # noqa: E402
-from igl_slicer.errors import ConfigError  # noqa: E402
+from igl_slicer.errors import ConfigError, OutputPathError  # noqa: E402
 from igl_slicer.examples import branch, tube  # noqa: E402
 from igl_slicer.slices import read_slices  # noqa: E402
 
@@ -344,3 +345,199 @@ def test_a_relative_manifest_names_files_next_to_it_whatever_the_cwd_later(tmp_p
     m = batch.read_manifest(Path("beam") / "beam.toml")
     assert m.config_path.is_absolute() and m.config_path == tmp_path / "beam" / "study.toml"
     assert Path(m.parts[0].path) == tmp_path / "beam" / "s1.npz"
+
+
+# ============================================================================ sweep F fixes
+def _small_tube(path: Path) -> Path:
+    t = tube(radius=20.0, height=60.0, n_around=16)
+    np.savez(path, V=t.V, F=t.F)
+    return path
+
+
+def test_distinct_swept_values_get_distinct_folders(client, tmp_path):
+    h = batch.variant_label
+    assert h({"levels.layer_height_mm": 10.0}) == "h10" and h({"levels.layer_height_mm": 15.0}) == "h15"
+    assert h({"levels.alpha": 0.5}) == "alpha0.5" and h({"levels.alpha": 0.25}) == "alpha0.25"  # unchanged
+    assert h({"levels.alpha": 0.3333333}) != h({"levels.alpha": 0.3333334})
+    assert h({"levels.layer_height_mm": 10.000001}) == "h10.000001"
+    part = _small_tube(tmp_path / "t.npz")
+    s = batch.slice_many([part], tmp_path / "out", config=CFG, scheduler=client, exports=[],
+                         sweep={"levels.layer_height_mm": [10.0, 10.000001]})
+    assert s.variants == ["h10", "h10.000001"] and s.failed == 0
+    for label, value in (("h10", 10.0), ("h10.000001", 10.000001)):
+        stamp = json.loads((tmp_path / "out" / label / "t" / "t.stamp.json").read_text())
+        assert stamp["record"]["layer_height_mm"] == value  # each folder holds its own value's result
+    rows = [line.split(",") for line in (tmp_path / "out" / "summary.csv").read_text().splitlines()[1:]]
+    col = batch.SUMMARY_COLUMNS.index("layer_height_mm")
+    assert [(r[0], r[col]) for r in rows] == [("h10", "10"), ("h10.000001", "10.000001")]
+
+
+def test_colliding_variant_labels_are_refused(tmp_path):
+    with pytest.raises(ConfigError, match=r"levels.layer_height_mm = 10 and levels.layer_height_mm = '10'.*'h10'"):
+        batch.slice_many(["t.npz"], tmp_path / "out", sweep={"levels.layer_height_mm": [10, "10"]})
+    assert not (tmp_path / "out").exists()
+
+
+def _set_names(folder: Path) -> list[str]:
+    return sorted(p.name for p in folder.iterdir())
+
+
+def test_rerun_removes_the_outputs_the_new_set_lacks(tmp_path):
+    part = _small_tube(tmp_path / "t.npz")
+    folder = tmp_path / "out" / "t"
+    first = batch._Task(batch.Part(part), "", CFG.replace(**{"levels.layer_height_mm": 10.0}), folder,
+                        batch._resolve_exports(["printpoints", ("check.txt", lambda s, m: b"x\n")]))
+    assert batch.run_part(first)["status"] == "ok"
+    (folder / "notes.txt").write_text("mine\n")  # a user's file: never touched
+    (folder / "t.notes.txt").write_text("mine too\n")
+    assert _set_names(folder) == ["notes.txt", "t.check.txt", "t.json", "t.notes.txt", "t.printpoints.json",
+                                  "t.stamp.json"]
+    second = batch._Task(batch.Part(part), "", CFG.replace(**{"levels.layer_height_mm": 5.0}), folder,
+                         batch._resolve_exports(["gcode"]))
+    assert batch.run_part(second)["status"] == "ok"
+    assert _set_names(folder) == ["notes.txt", "t.gcode", "t.json", "t.notes.txt", "t.stamp.json"]
+    assert read_slices(folder / "t.json").layer_height_mm == 5.0
+    assert sorted(json.loads((folder / "t.stamp.json").read_text())["record"]["outputs"]) == ["t.gcode", "t.json"]
+    # killed between the commit and the removal: the stale file is not in the stamp, and the next
+    # run (which reuses the part) removes it
+    (folder / "t.robot.csv").write_text("stale\n")
+    assert batch._reusable(second)["reused"]
+    assert _set_names(folder) == ["notes.txt", "t.gcode", "t.json", "t.notes.txt", "t.stamp.json"]
+    # the same part fails on a rerun (the input changed): a failure removes nothing, the previous
+    # set stays complete with its stamp, which no longer matches (so it is not reused)
+    before = {n: (folder / n).read_bytes() for n in _set_names(folder)}
+    part.write_bytes(b"not a mesh any more\n")
+    rec = batch.run_part(second)
+    assert rec["status"] == "failed" and rec["error_type"] == "MeshFileError"
+    assert {n: (folder / n).read_bytes() for n in _set_names(folder)} == before
+    assert batch._reusable(second) is None
+
+
+def test_lost_worker_keeps_the_previous_set_of_its_part(client, inputs, tmp_path):
+    out = tmp_path / "out"
+    assert batch.slice_many([inputs["tilted"]], out, config=CFG, scheduler=client).failed == 0
+    names = ["tilted.json", "tilted.printpoints.json", "tilted.stamp.json"]
+    assert _set_names(out / "tilted") == names
+    before = {n: (out / "tilted" / n).read_bytes() for n in names}
+    s = batch.slice_many([inputs["tilted"]], out, config=CFG, scheduler=client,
+                         exports=["printpoints", ("check.txt", _die_on_tilted)])
+    assert s.rows[0]["error_type"] == "KilledWorker"
+    # a dead worker changes nothing: the previous complete set and its stamp stay as they were
+    assert {n: (out / "tilted" / n).read_bytes() for n in _set_names(out / "tilted")} == before
+
+
+def test_manifest_path_and_name_must_be_strings(tmp_path, capsys):
+    for body, key in (("path = 3", "path"), ('path = ["t.npz"]', "path"), ('path = "t.npz"\nname = 5', "name")):
+        (tmp_path / "m.toml").write_text(f"[[segment]]\npath = \"t.npz\"\n[[segment]]\n{body}\n")
+        with pytest.raises(ConfigError, match=rf"m.toml', segment 2: {key} must be a string"):
+            batch.read_manifest(tmp_path / "m.toml")
+        assert main(["batch", "--manifest", str(tmp_path / "m.toml"), "--out", str(tmp_path / "o"), "-q"]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and f"segment 2: {key} must be a string" in err[0]
+    with pytest.raises(ConfigError, match="name must be a string"):
+        batch.Part("a.obj", name=5)
+
+
+def test_manifest_must_be_a_small_regular_file(tmp_path):
+    fifo = tmp_path / "pipe.toml"
+    os.mkfifo(fifo)  # read, it blocks until a writer comes: one comes, so that a regression fails, not hangs
+
+    def writer():
+        try:
+            with open(fifo, "w") as fh:
+                fh.write('[[segment]]\npath = "t.npz"\n')
+        except BrokenPipeError:
+            pass
+
+    thread = threading.Thread(target=writer, daemon=True)
+    thread.start()
+    try:
+        with pytest.raises(ConfigError, match=r"pipe.toml: is a named pipe \(FIFO\), not a regular manifest file"):
+            batch.read_manifest(fifo)
+    finally:
+        fd = os.open(fifo, os.O_RDONLY | os.O_NONBLOCK)  # a reader: the writer's open returns
+        thread.join(5)
+        os.close(fd)
+    with pytest.raises(ConfigError, match="/dev/null: is a character device, not a regular manifest file"):
+        batch.read_manifest("/dev/null")  # as /dev/zero, which never ends
+    with pytest.raises(ConfigError, match="is a directory, not a regular manifest file"):
+        batch.read_manifest(tmp_path)
+    big = tmp_path / "big.toml"
+    with open(big, "wb") as fh:
+        fh.truncate(batch.MAX_MANIFEST_BYTES + 1)  # sparse: nothing is written
+    with pytest.raises(ConfigError, match=f"holds {batch.MAX_MANIFEST_BYTES + 1} bytes"):
+        batch.read_manifest(big)
+
+
+def test_joint_tolerance_must_be_positive_and_finite(tmp_path, capsys):
+    for tol in ("nan", "-1", "0", "inf"):
+        assert main(["batch", "t.npz", "--out", str(tmp_path / "o"), "--check-joints", tol, "-q"]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and "--check-joints must be a positive finite number" in err[0]
+        with pytest.raises(ConfigError, match="joint_tolerance_mm .*must be a positive finite number"):
+            batch.slice_many(["t.npz"], tmp_path / "o", joint_tolerance_mm=float(tol))
+    (tmp_path / "m.toml").write_text('joint_tolerance_mm = inf\n[[segment]]\npath = "t.npz"\n')
+    with pytest.raises(ConfigError, match="joint_tolerance_mm must be a positive finite number"):
+        batch.read_manifest(tmp_path / "m.toml")
+    assert not (tmp_path / "o").exists()
+
+
+def test_unwritable_output_folder_fails_before_any_part_runs(tmp_path, monkeypatch):
+    def no_cluster(*args):
+        raise AssertionError("a part was scheduled")
+
+    monkeypatch.setattr(batch, "_connect", no_cluster)
+    part = _small_tube(tmp_path / "t.npz")
+    # an existing folder that takes no new files, even for root (who ignores permission bits)
+    with pytest.raises(OutputPathError, match="the output folder /proc/self is not writable"):
+        batch.slice_many([part], "/proc/self", config=CFG)
+    with pytest.raises(OutputPathError, match=r"the output folder /proc/self/study is not writable \(the folder "
+                                              r"/proc/self, where"):
+        batch.slice_many([part], "/proc/self/study", config=CFG)
+
+
+def test_output_folder_must_be_a_folder(tmp_path, monkeypatch, capsys):
+    (tmp_path / "afile").write_text("x\n")
+    with pytest.raises(OutputPathError, match="afile is a file, not a folder"):
+        batch.slice_many(["t.npz"], tmp_path / "afile")
+    with pytest.raises(OutputPathError, match="/dev/null is a character device, not a folder"):
+        batch.slice_many(["t.npz"], "/dev/null")
+    with pytest.raises(OutputPathError, match="output folder is empty"):
+        batch.slice_many(["t.npz"], "")
+    monkeypatch.chdir(tmp_path)
+    assert main(["batch", "t.npz", "--out", "", "-q"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "output folder is empty" in err[0]
+    assert _set_names(tmp_path) == ["afile"]  # nothing written into the current folder
+
+
+def test_a_file_name_that_cannot_name_a_folder_says_how_to_fix_it():
+    with pytest.raises(ConfigError, match=r"'my part'.*rename the file \(e.g. to my_part.npz\).*"
+                                          r"name = \"my_part\" in its \[\[segment\]\]"):
+        batch.as_parts(["good.npz", "my part.npz"])
+
+
+def test_bad_segment_config_or_sweep_names_the_manifest_and_segment(tmp_path):
+    (tmp_path / "m.toml").write_text('[[segment]]\npath = "t.npz"\n[[segment]]\npath = "t.npz"\nname = "t2"\n'
+                                     'config = { levels = { layer_height_mm = -1 } }\n')
+    with pytest.raises(ConfigError, match=r"^manifest '.*m.toml', segment 2 \('t2'\), config: "
+                                          r"levels.layer_height_mm must lie in"):
+        batch.slice_many(batch.read_manifest(tmp_path / "m.toml"), tmp_path / "out")
+    (tmp_path / "m.toml").write_text('[sweep]\n"levels.layer_height_mm" = [10, -1]\n[[segment]]\npath = "t.npz"\n')
+    with pytest.raises(ConfigError, match=r"^manifest '.*m.toml', \[sweep\] \(variant 'h-1'\): "
+                                          r"levels.layer_height_mm must lie in"):
+        batch.slice_many(batch.read_manifest(tmp_path / "m.toml"), tmp_path / "out")
+    assert not (tmp_path / "out").exists()
+
+
+def test_docs_name_the_variant_folders_the_cli_writes():
+    """``--layer-height 10,15 --method both,conformal``: the folders follow the options' order."""
+    from igl_slicer.config import cli_options
+
+    given = {"levels.layer_height_mm": 10.0, "field.method": "both"}
+    label = batch.variant_label({o.key: given[o.key] for o in cli_options() if o.key in given})
+    assert label == "both_h10"
+    root = Path(__file__).resolve().parents[1]
+    for doc in (root / "README.md", root / "docs" / "batch.md"):
+        text = " ".join(doc.read_text().split())
+        assert "h10_both" not in text and f"study/{label}/" in text, doc

@@ -2,7 +2,9 @@
 
 The slicing options are those of ``slice`` (:func:`._common.add_slice_arguments`); each of them
 also takes a comma-separated list (``--layer-height 10,15,20 --method both,conformal``), and every
-combination of the listed values is run into its own folder (``DIR/h10_both/...``).
+combination of the listed values is run into its own folder, named after the swept values in the
+order of the options' list (:func:`igl_slicer.config.cli_options`): ``DIR/both_h10/``,
+``DIR/both_h15/``, ``DIR/conformal_h10/``... for ``--layer-height 10,15 --method both,conformal``.
 
 Exit code: 0 when every part was sliced (or reused) and every joint checked is within tolerance;
 otherwise the number of failed parts plus joints out of tolerance, at most 100. Errors before any
@@ -18,8 +20,8 @@ from __future__ import annotations
 
 import argparse
 import logging
+import math
 import sys
-from pathlib import Path
 
 from ..config import cli_options
 from ..errors import ConfigError
@@ -101,6 +103,9 @@ def run(args) -> int:
     # deferred: start-up time (see the igl_slicer.cli docstring)
     from tqdm import tqdm
 
+    tol = args.check_joints
+    if tol is not None and not (math.isfinite(tol) and tol > 0):
+        raise ConfigError(f"--check-joints must be a positive finite number of mm (e.g. 0.5), got {tol!r}")
     engine = _load_engine()
     if not logging.getLogger().isEnabledFor(logging.INFO):  # without -v: dask's start/stop chatter off
         logging.getLogger("distributed").setLevel(logging.WARNING)
@@ -141,7 +146,7 @@ def run(args) -> int:
         bar.set_postfix_str(f"{rec['variant'] + '/' if rec['variant'] else ''}{rec['part']} {tag}")
 
     try:
-        summary = engine.slice_many(source, Path(args.out), config=cfg, sweep=sweep, exports=exports, jobs=args.jobs,
+        summary = engine.slice_many(source, args.out, config=cfg, sweep=sweep, exports=exports, jobs=args.jobs,
                                     scheduler=args.scheduler, progress=progress, joint_tolerance_mm=args.check_joints)
     finally:
         bar.close()
