@@ -56,10 +56,13 @@ import math
 import os
 import re
 import socket
+import signal
 import stat
+import threading
 import time
 import tomllib
 from collections.abc import Callable, Iterable, Mapping, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from functools import lru_cache
 from itertools import product
@@ -745,6 +748,19 @@ def _resolve_exports(exports) -> tuple[tuple[str, ExportWriter], ...]:
 _NO_DASHBOARD = {"dashboard": False, "dashboard_address": "127.0.0.1:0"}
 
 
+@contextmanager
+def _sigint_ignored():
+    """SIGINT ignored while the block runs (in the main thread; elsewhere signals cannot be set)."""
+    if threading.current_thread() is not threading.main_thread() or not hasattr(signal, "SIGINT"):
+        yield
+        return
+    old = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, old)
+
+
 def _connect(scheduler, jobs: int):
     """(client, cluster or None, close client?)"""
     if isinstance(scheduler, Client):
@@ -754,8 +770,10 @@ def _connect(scheduler, jobs: int):
             return Client(scheduler, timeout="30s", set_as_default=False), None, True
         except (OSError, TimeoutError) as err:
             raise ConfigError(f"cannot reach the dask scheduler at {scheduler}: {_one_line(err)}") from None
-    # worker processes are not daemons, so a part may use a process pool (the exact geodesic backend)
-    with dask.config.set({"distributed.worker.daemon": False}):
+    # worker processes are not daemons, so a part may use a process pool (the exact geodesic backend);
+    # they start with SIGINT ignored (inherited), so a terminal's Ctrl-C, sent to the whole process
+    # group, reaches this process alone, which shuts the cluster down (no tracebacks from workers)
+    with dask.config.set({"distributed.worker.daemon": False}), _sigint_ignored():
         cluster = LocalCluster(n_workers=jobs, processes=True, threads_per_worker=1, host="127.0.0.1",
                                dashboard_address=None, silence_logs=logging.ERROR, scheduler_kwargs=_NO_DASHBOARD)
     try:
@@ -872,6 +890,7 @@ def slice_many(
     if todo:
         jobs = max(1, min(jobs or os.cpu_count() or 1, len(todo)))
         client, cluster, close = _connect(scheduler, jobs)
+        stopped = False
         try:
             n_workers = len(client.nthreads()) if cluster is None else jobs
             futures = {client.submit(run_part, tasks[i], key=f"slice-{tasks[i].variant or 'part'}-{tasks[i].part.name}-"
@@ -888,11 +907,21 @@ def slice_many(
                 if progress is not None:
                     progress(done, len(tasks), rec)
                 fut.release()
+        except BaseException:  # interrupted or failed: the workers are stopped mid-part, as they should be
+            stopped = True
+            raise
         finally:
-            if close:
-                client.close()
-            if cluster is not None:
-                cluster.close()
+            nanny = logging.getLogger("distributed.nanny")
+            level = nanny.level
+            if stopped:  # not "Worker process still alive after 4.0 seconds, killing" for each busy worker
+                nanny.setLevel(logging.ERROR)
+            try:
+                if close:
+                    client.close()
+                if cluster is not None:
+                    cluster.close()
+            finally:
+                nanny.setLevel(level)
     rows = [r for r in records if r is not None]
 
     joints = None

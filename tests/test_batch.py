@@ -541,3 +541,32 @@ def test_docs_name_the_variant_folders_the_cli_writes():
     for doc in (root / "README.md", root / "docs" / "batch.md"):
         text = " ".join(doc.read_text().split())
         assert "h10_both" not in text and f"study/{label}/" in text, doc
+
+
+@pytest.mark.skipif(not hasattr(os, "killpg"), reason="no process groups here")
+def test_ctrl_c_stops_a_batch_with_one_line(tmp_path):
+    """A terminal's Ctrl-C signals the whole foreground process group, the dask workers too: they
+    start with SIGINT ignored, so the batch stops as every command does (one line, exit 130), with
+    no worker tracebacks and no shutdown warnings."""
+    import signal
+    import subprocess
+    import time
+
+    from igl_slicer.mesh import Mesh
+
+    paths = []
+    for k in range(3):  # about 10 s of slicing per part here: the signal comes while both workers work
+        s = tube(n_around=240, height=600.0)
+        paths.append(tmp_path / f"p{k}.npz")
+        np.savez(paths[-1], V=Mesh(s.V, s.F).V, F=s.F)
+    cmd = [sys.executable, "-m", "igl_slicer.cli", "batch", *map(str, paths), "--out", str(tmp_path / "out"),
+           "--jobs", "2", "--layer-height", "2", "-q"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline and not list((tmp_path / "out").glob("*")):
+        time.sleep(0.2)  # the output folder appears once the run has started
+    time.sleep(3.0)  # the cluster is up and both workers are slicing
+    os.killpg(proc.pid, signal.SIGINT)
+    out, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err
+    assert [line for line in err.splitlines() if line.strip()] == ["igl-slicer: interrupted (SIGINT)"], err
