@@ -337,7 +337,9 @@ def _t_junction_chains(V, he: _HalfEdges, hb: np.ndarray, tol: float):
     t = np.einsum("ij,ij->i", V[m] - V[a[e]], d) / np.maximum(length[e] ** 2, np.finfo(float).tiny)
     off = np.linalg.norm(V[m] - (V[a[e]] + t[:, None] * d), axis=1)
     r = reach[e]
-    on = (off <= r) & (t * length[e] > r) & ((1.0 - t) * length[e] > r)
+    # strictly inside the edge; a vertex within r of an end is joined too (a sliver face then closes
+    # the crack): the chain test below makes sure the crack is there
+    on = (off <= r) & (t > 0.0) & (t < 1.0) & np.any(V[m] != V[a[e]], axis=1) & np.any(V[m] != V[b[e]], axis=1)
     e, m, t = e[on], m[on], t[on]
     if e.size == 0:
         return None

@@ -1168,3 +1168,8 @@ def test_a_single_t_junction_and_a_near_miss():
     off[m] += 1e-3 * np.linalg.norm(V[u] - V[v]) * np.cross(V[v] - V[u], [0, 0, 1]) / np.linalg.norm(np.cross(V[v] - V[u], [0, 0, 1]))
     near = load_mesh((off, G))
     assert near.report["split_t_junctions"] == 0 and near.report["boundary_loops"] == 3
+    # a T-vertex 1e-9 of the edge from its end is on the edge too: joined (a sliver face closes it)
+    end = W.copy()
+    end[m] = V[u] + 1e-9 * (V[v] - V[u])
+    at_end = load_mesh((end, G))
+    assert at_end.report["split_t_junctions"] == 1 and at_end.report["boundary_loops"] == 2
