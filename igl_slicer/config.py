@@ -635,6 +635,19 @@ class SliceConfig(_Section):
         return cls.from_dict(data)
 
 
+def as_config(config) -> SliceConfig:
+    """``config`` as a :class:`SliceConfig`: ``None`` gives the defaults, a mapping is read as a TOML
+    table would be (``{"levels": {"layer_height_mm": 10}}``); anything else is a :class:`ConfigError`."""
+    if config is None:
+        return SliceConfig()
+    if isinstance(config, SliceConfig):
+        return config
+    if isinstance(config, Mapping):
+        return SliceConfig.from_dict(config)
+    raise ConfigError(f"config must be a SliceConfig (or a dict of its sections), got {type(config).__name__} "
+                      f"{config!r:.60}; build one with SliceConfig(), SliceConfig.from_toml(path) or SliceConfig.from_dict(d)")
+
+
 def _toml_value(v: Any) -> str:
     """One value of :meth:`SliceConfig.to_dict` in TOML (numbers, words, booleans and lists of them)."""
     if isinstance(v, bool):

@@ -184,6 +184,8 @@ def resolve_target(path) -> Path:
         ``path`` is (or links to) a directory, FIFO, socket or device, is a symlink loop, or its
         folder is a file.
     """
+    if not isinstance(path, (str, os.PathLike)):
+        raise OutputPathError(f"the output path must be a file name (a str or Path), got {type(path).__name__} {path!r:.40}")
     user = Path(path)
     if str(path) == "":
         raise OutputPathError("the output path is empty; give a file name (or - for standard output)")

@@ -175,6 +175,8 @@ def _private(a: np.ndarray, given) -> np.ndarray:
 
 def mm_per_unit(units: str) -> float:
     """Millimetres in one ``units`` (``"mm"``, ``"cm"``, ``"m"``, ``"um"``, ``"in"``, ``"ft"``)."""
+    if not isinstance(units, str):
+        raise ConfigError(f"units must be a word, one of {', '.join(UNIT_MM)}, got {type(units).__name__} {units!r:.40}")
     try:
         return UNIT_MM[units]
     except KeyError:

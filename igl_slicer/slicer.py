@@ -20,6 +20,7 @@ the toolpath exporters and the pictures (:mod:`igl_slicer.metrics`, :mod:`igl_sl
 from __future__ import annotations
 
 import logging
+import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -31,7 +32,7 @@ import igl
 import numpy as np
 
 from .boundaries import Boundaries, classify_as_configured, classify_boundaries
-from .config import CurvesConfig, SliceConfig
+from .config import CurvesConfig, SliceConfig, as_config
 from .critical import CriticalPoints, find_critical_points
 from .curves import (
     SegmentExtractor,
@@ -45,7 +46,7 @@ from .field import ScalarField, build_field
 from .geodesics import make_solver
 from .intake import REPAIR_KEYS, intake_options, load_mesh
 from .errors import ConfigError, EmptyResultError, LayerCountError, MeshFormatError
-from .levels import LevelPlan, effective_gradient, face_gradient_norm, level_cap, tagas_levels
+from .levels import COUNT_SLACK, LevelPlan, effective_gradient, face_gradient_norm, level_cap, tagas_levels
 from .mesh import UNIT_MM, Mesh, axis_vector
 from .model import Layer, Slices
 from .partial import CLOSE_SPACING, interleave, partial_layers
@@ -114,7 +115,9 @@ class SliceResult:
     layers: tuple[Layer, ...]
     face_gradient: np.ndarray
     timings: dict = field(default_factory=dict)
-    #: one line per suspicious finding (also logged as warnings): layer cap reached, empty levels
+    #: one line per suspicious finding: the boundary stage's warnings (unprintable lower loops, cracks,
+    #: pinholes), loops in the middle of the build range, layer cap reached, empty levels, rough gaps
+    #: (all logged as warnings, except the middle-range notes, which the command line prints)
     warnings: tuple[str, ...] = ()
 
     @property
@@ -268,7 +271,7 @@ class Slicer:
                 "igl_slicer.load_mesh(path or (V, F)), or pass it to slice_mesh"
             )
         self.mesh = mesh
-        self.config = config if config is not None else SliceConfig()
+        self.config = as_config(config)
         self.on_setup = on_setup
         self._solvers: dict[str, _MemoSolver] = {}
         if solver is not None:
@@ -338,7 +341,10 @@ class Slicer:
         EmptyResultError
             No curve survived; the message says why.
         """
-        config = _override(config if config is not None else self.config, layer_height_mm, method, geodesic, axis)
+        config = _override(as_config(config) if config is not None else self.config, layer_height_mm, method,
+                           geodesic, axis)
+        if on_level is not None and not callable(on_level):
+            raise ConfigError(f"on_level must be a function on_level(index, tau), got {type(on_level).__name__}")
         mesh = self.mesh
         notes = check_layer_count(mesh, config, force=force)
         config = _relative_min_length(config)
@@ -439,6 +445,8 @@ class Slicer:
         notes += _check_result(mesh, config, plan, layers)
         for note in notes:
             log.warning("%s", note)
+        # the boundary stage logged its own warnings; the middle-range notes are the command line's to print
+        notes = [*boundaries.warnings, *middle_range_notes(boundaries), *notes]
         return SliceResult(mesh, config, boundaries, critical, fld, plan, tuple(layers), grad, timings, tuple(notes))
 
     def describe(self, config: SliceConfig | None = None) -> dict:
@@ -490,13 +498,19 @@ def _units_hint(mesh: Mesh, span_mm: float, h_mm: float) -> str:
     return f"; check the units of its coordinates (--units, now {mesh.units})"
 
 
+#: levels.step_max may make layers up to this many times thinner than asked with a warning; more is refused
+MAX_THINNER = 2.0
+
+
 def check_layer_count(mesh: Mesh, config: SliceConfig, *, force: bool = False) -> list[str]:
     """Refuse (or, with ``force``, warn about) a layer count that cannot be what the user meant.
 
     Returns the warnings (with ``force``); raises :class:`LayerCountError` otherwise. Checked
     before any work: the part's height along the axis over the layer height must give between
-    :data:`MIN_LAYERS` and :data:`MAX_LAYERS` layers, and no more than the controller's cap
-    (:func:`~igl_slicer.levels.level_cap`: ``1 / levels.step_min + 1`` levels).
+    :data:`MIN_LAYERS` and :data:`MAX_LAYERS` layers, no more than the controller's cap
+    (:func:`~igl_slicer.levels.level_cap`: ``1 / levels.step_min + 1`` levels), and no fewer than
+    ``levels.step_max`` lets it take (``1 / step_max`` steps): up to :data:`MAX_THINNER` times
+    thinner layers than asked are a warning (a short part), more are refused.
     """
     h_mm = config.levels.layer_height_mm
     span = part_height_mm(mesh, config.axis)
@@ -520,6 +534,15 @@ def check_layer_count(mesh: Mesh, config: SliceConfig, *, force: bool = False) -
         msg = (f"{what}, but the level controller places at most {cap} (levels.step_min = "
                f"{config.levels.step_min:g}), so layers would be up to {n / cap:.3g} times thicker than asked"
                f"{_units_hint(mesh, span, h_mm)}; or lower levels.step_min below {1.0 / n:.2g} or raise --layer-height; {again} (with the cap)")
+    elif n * (1.0 + COUNT_SLACK) < 1.0 / config.levels.step_max:
+        # every step is at most step_max of the field: at least 1 / step_max of them, whatever h
+        fewest = math.ceil(1.0 / config.levels.step_max * (1.0 - COUNT_SLACK))
+        msg = (f"{what}, but levels.step_max = {config.levels.step_max:g} makes the level controller take at least "
+               f"{fewest} steps, so layers would be about {fewest / n:.3g} times thinner than asked "
+               f"({span / fewest:.3g} mm); raise levels.step_max to {1.0 / n:.2g} or more, or lower --layer-height "
+               f"to {span / fewest:.3g} mm; {again}")
+        if fewest <= MAX_THINNER * n:  # a few layers more on a short part: said, not refused
+            return [msg.replace(f"; {again}", "").replace("would be", "are")]
     else:
         return []
     if not force:
@@ -558,6 +581,17 @@ def _relative_min_length(config: SliceConfig) -> SliceConfig:
     return config if eps == default else config.replace(**{"curves.min_length_mm": eps})
 
 
+def middle_range_notes(boundaries) -> list[str]:
+    """One line per loop in the middle of the build range whose side a rule decided (not an
+    override, not a crack or pinhole, which the boundary stage warns of itself)."""
+    return [
+        f"loop {loop.id} lies in the middle of the build range; the {loop.rule} rule made it {loop.side} (margin "
+        f"{loop.margin:.3g} {loop.margin_unit}); check it with `igl-slicer info` or set it with --lower/--upper {loop.id}"
+        for loop in boundaries.loops
+        if loop.middle_range and loop.rule != "override" and not loop.defect
+    ]
+
+
 def _check_result(mesh: Mesh, config: SliceConfig, plan: LevelPlan, layers) -> list[str]:
     """Raise :class:`EmptyResultError` for no curves; return warnings for a suspicious result."""
     n_curves = sum(len(layer.curves) for layer in layers)
@@ -571,9 +605,11 @@ def _check_result(mesh: Mesh, config: SliceConfig, plan: LevelPlan, layers) -> l
         )
     notes = []
     cap = level_cap(config.levels, MAX_LEVELS)
-    if plan.truncated or len(layers) >= cap:
-        notes.append(f"{mesh.name}: the level controller stopped at its cap of {cap} levels "
-                     f"(levels.step_min = {config.levels.step_min:g}); layers are thicker than asked")
+    if plan.truncated or plan.clamped_steps:  # the controller's own levels (the partial layers are extra)
+        notes.append(f"{mesh.name}: the level controller clamped {plan.clamped_steps} of {len(plan.tau) - 1} steps to "
+                     f"levels.step_min = {config.levels.step_min:g} (it places at most {cap} levels)"
+                     + (" and stopped at max_levels before the top" if plan.truncated else "")
+                     + "; layers are thicker than asked there")
     empty = sum(1 for layer in layers if not layer.curves)
     if empty > len(layers) // 2:
         notes.append(f"{mesh.name}: {empty} of {len(layers)} levels have no curves; check curves.min_length_mm "

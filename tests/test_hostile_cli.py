@@ -327,6 +327,26 @@ def test_layer_count_check_and_force(tube_part):
     assert check_layer_count(mesh, SliceConfig()) == []
 
 
+def test_a_step_max_that_forces_thinner_layers_is_refused(tube_part):
+    """Every step is at most levels.step_max of the field, so the controller takes at least
+    1 / step_max steps: a 300 mm tube at h = 75 mm (4 layers' worth) with the default 0.2 gets 5
+    steps of 60 mm (a warning), and step_max = 1e-3 at h = 15 mm would take 1000 steps of 0.3 mm
+    (refused: 50 times thinner than asked)."""
+    mesh = Mesh(*tube_part)
+    cfg = SliceConfig().replace(**{"levels.layer_height_mm": 75.0})
+    (note,) = check_layer_count(mesh, cfg)  # 1.25 times thinner on a short part: a warning
+    assert "levels.step_max = 0.2 makes the level controller take at least 5 steps, so layers are about 1.25 " \
+           "times thinner than asked (60 mm)" in note and "--force" not in note
+    cfg = SliceConfig().replace(**{"levels.step_max": 1e-3, "levels.step_min": 1e-5})
+    with pytest.raises(LayerCountError, match=r"at least 1000 steps, so layers would be about 50 times thinner"):
+        check_layer_count(mesh, cfg)
+    (note,) = check_layer_count(mesh, cfg, force=True)
+    assert "sliced anyway" in note
+    # 60 mm is 5 steps of 0.2 exactly: allowed; the slice has 6 layers 60 mm apart
+    r = slice_mesh(mesh, layer_height_mm=60.0, geodesic="dijkstra")
+    assert r.summary()["layers"] == 6
+
+
 def test_controller_reports_its_cap():
     cfg = SliceConfig().levels.replace(step_min=1e-3, step_max=0.2)
     plan = tagas_levels(lambda tau: 1.0, 1e-6, 1.0, cfg)  # steps far below step_min: clamped

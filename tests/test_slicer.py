@@ -321,3 +321,64 @@ def test_a_file_sliced_with_loop_overrides_is_evaluated_with_them(tmp_path):
     assert ev["conformance"] == 1.0
     for key in ("lower_adherence_max_mm", "upper_adherence_max_mm", "h_eff_rel_median"):
         assert ev[key] == pytest.approx(mem[key], rel=1e-6, abs=1e-6), key
+
+
+def test_result_warnings_hold_the_boundary_stage_and_middle_range_notes():
+    """A notebook user reads SliceResult.warnings: it holds what the command line prints about the
+    loops, the boundary stage's warnings and the middle-range notes, not only the controller's."""
+    from igl_slicer.examples import cylinder, t_pipe
+
+    s = t_pipe(target_vertices=3000)
+    r = slice_mesh(Mesh(s.V, s.F), layer_height_mm=40.0, geodesic="dijkstra")
+    (note,) = [w for w in r.warnings if "middle of the build range" in w]
+    assert note.startswith("loop 1 lies in the middle of the build range; the printable rule made it upper")
+    V, F, z, _ = cylinder(24, 13, height=6.0)
+    v = np.flatnonzero(z == 3.0)[5]
+    f = int(np.flatnonzero((F == v).any(axis=1))[0])
+    W, G = np.vstack([V, V[v] * (1 + 1e-7)]), F.copy()
+    G[f][G[f] == v] = len(V)  # a crack: one face takes a copy of a vertex 1e-7 away
+    r = slice_mesh(Mesh(W, G), layer_height_mm=0.5, geodesic="dijkstra")
+    assert any("is a crack" in w for w in r.warnings) and not any("middle of the build range" in w for w in r.warnings)
+
+
+def test_the_cap_warning_counts_the_controllers_levels_not_the_partial_layers():
+    from igl_slicer.levels import level_cap, tagas_levels
+    from igl_slicer.model import Curve, Layer
+    from igl_slicer.slicer import _check_result
+
+    s = tube(n_around=16)
+    mesh = Mesh(s.V, s.F)
+    cfg = SliceConfig().replace(**{"levels.step_min": 0.05, "levels.step_max": 0.2})
+    plan = tagas_levels(lambda tau: 1.0, 0.1, 1.0, cfg.levels)  # steps of 0.1: 11 levels, under the cap of 21
+    assert level_cap(cfg.levels) == 21 and len(plan.tau) == 11 and not plan.truncated
+    c = Curve.from_points(np.c_[np.cos(np.arange(8)), np.sin(np.arange(8)), np.zeros(8)], np.tile([1.0, 0, 0], (8, 1)), closed=True)
+    layers = [Layer(k, k / 30, (c,), partial=bool(k % 3)) for k in range(30)]  # 30 layers with the partial ones
+    assert plan.clamped_steps == 0 and not [n for n in _check_result(mesh, cfg, plan, layers) if "clamped" in n]
+    capped = tagas_levels(lambda tau: 1.0, 1e-3, 1.0, cfg.levels)  # steps clamped to step_min: at the cap
+    (note,) = [n for n in _check_result(mesh, cfg, capped, layers) if "clamped" in n]
+    assert f"clamped {capped.clamped_steps} of {len(capped.tau) - 1} steps to levels.step_min = 0.05 (it places at most 21" in note
+
+
+def test_api_arguments_of_the_wrong_kind_are_named_errors(tmp_path):
+    """What a notebook user may pass: a dict for a config or toolpath options is read as its
+    table; anything else is a named error, not an AttributeError deep inside."""
+    from igl_slicer.errors import ConfigError, OutputPathError
+
+    s = tube(n_around=16)
+    m = Mesh(s.V, s.F)
+    r = slice_mesh(m, config={"levels": {"layer_height_mm": 30.0}}, geodesic="dijkstra")
+    assert r.config.levels.layer_height_mm == 30.0
+    for bad in (5, "x", [1]):
+        with pytest.raises(ConfigError, match="config must be a SliceConfig"):
+            Slicer(m, config=bad)
+    with pytest.raises(ConfigError, match="units must be a word"):
+        Mesh(s.V, s.F, units=["mm"])
+    with pytest.raises(ConfigError, match="on_level must be a function"):
+        Slicer(m).slice(on_level=5)
+    assert r.toolpath({"spacing_mm": 2.0}).options.spacing_mm == 2.0
+    with pytest.raises(ConfigError, match="unknown toolpath option.*spacing"):
+        r.toolpath({"spacing": 2.0})
+    with pytest.raises(ConfigError, match="toolpath options must be ToolpathOptions"):
+        r.toolpath(2.0)
+    with pytest.raises(OutputPathError, match="the output path must be a file name"):
+        r.save(None)

@@ -111,7 +111,7 @@ class ProgressBars:
 
 def run(args) -> int:
     # deferred: start-up time (see the igl_slicer.cli docstring)
-    from ..slicer import Slicer, mesh_record
+    from ..slicer import Slicer, mesh_record, middle_range_notes
 
     cfg = config_from(args)  # bad settings (--layer-height inf) fail here, before anything is read or written
     export_settings(args)  # and so do bad toolpath options, output units and printer profiles
@@ -141,11 +141,8 @@ def run(args) -> int:
             bars.close()
     collect_outputs(args, result, outputs, out)
     outputs.commit()
-    for loop in result.boundaries.loops:
-        if loop.middle_range and loop.rule != "override" and not loop.defect:  # a defect was warned of above
-            print(f"igl-slicer: warning: loop {loop.id} lies in the middle of the build range; the {loop.rule} rule made "
-                  f"it {loop.side} (margin {loop.margin:.3g} {loop.margin_unit}); check it with `igl-slicer info` or set it with "
-                  f"--lower/--upper {loop.id}", file=sys.stderr)
+    for note in middle_range_notes(result.boundaries):
+        print(f"igl-slicer: warning: {note}", file=sys.stderr)
     s = result.summary()
     print(f"{mesh.name}: {s['layers']} full + {s['partial_layers']} partial layers, {s['curves']} curves "
           f"({s['closed_fraction']:.1%} of the full layers' closed, {s['open_curves']} open), {s['saddles']} saddles, "

@@ -77,7 +77,7 @@ from __future__ import annotations
 import logging
 import math
 import numbers
-from collections.abc import Iterator
+from collections.abc import Iterator, Mapping
 from dataclasses import asdict, dataclass, field, fields, replace
 from itertools import chain
 
@@ -772,6 +772,22 @@ def _frames(T, Z, N) -> tuple[np.ndarray, np.ndarray]:
 
 
 # ============================================================================ the front
+def as_options(options) -> ToolpathOptions:
+    """``options`` as :class:`ToolpathOptions`: ``None`` gives the defaults, a mapping its fields
+    (``{"spacing_mm": 1}``); an unknown key or anything else is a :class:`ConfigError`."""
+    if options is None:
+        return ToolpathOptions()
+    if isinstance(options, ToolpathOptions):
+        return options
+    if isinstance(options, Mapping):
+        known = {f.name for f in fields(ToolpathOptions)}
+        unknown = sorted(str(k) for k in options if k not in known)
+        if unknown:
+            raise ConfigError(f"unknown toolpath option(s) {', '.join(unknown)}; known: {', '.join(sorted(known))}")
+        return ToolpathOptions(**options)
+    raise ConfigError(f"toolpath options must be ToolpathOptions (or a dict of its fields), got {type(options).__name__}")
+
+
 def _check_point_count(curves, spacing: float, u: float) -> None:
     """A :class:`ConfigError` before resampling if the path at ``spacing`` (mesh units) would take
     more than :data:`MAX_PRINT_POINTS` points (a tiny spacing or layer height would fill memory)."""
@@ -829,7 +845,7 @@ def organize(slices: Slices, mesh: Mesh | None = None, options: ToolpathOptions 
         slicer, whose file gives none (:class:`~igl_slicer.errors.SlicesFileError` without it).
         At most :data:`igl_slicer.slices.MAX_LAYER_HEIGHT_MM` and the extent of the layers.
     """
-    opt = options or ToolpathOptions()
+    opt = as_options(options)
     if not slices.layers or not any(len(layer) for layer in slices.layers):
         raise ConfigError("the slices have no curves to organise into a toolpath")
     h_mm = _layer_height_mm(slices, layer_height_mm)
