@@ -303,8 +303,9 @@ def classify_boundaries(
 #: a loop narrower than this fraction of its mean edge length (twice its vector area over its
 #: perimeter) encloses no area: a crack
 CRACK_WIDTH = 0.01
-#: a loop of at most this many vertices, no wider than PINHOLE_EDGES mean mesh edges, is a pinhole
-PINHOLE_VERTICES, PINHOLE_EDGES = 6, 2.5
+#: a loop of at most this many vertices, no wider than PINHOLE_EDGES mean mesh edges and than
+#: PINHOLE_PART of the part's bounding-box diagonal, is a pinhole
+PINHOLE_VERTICES, PINHOLE_EDGES, PINHOLE_PART = 6, 2.5, 0.1
 
 
 def loop_defect(mesh: Mesh, loop: np.ndarray) -> str:
@@ -314,7 +315,9 @@ def loop_defect(mesh: Mesh, loop: np.ndarray) -> str:
       :data:`CRACK_WIDTH` of its mean edge (the two sides of a seam exported unwelded, a missed
       T-junction). A slot as narrow as a hundredth of its edges is one too.
     * A *pinhole* has at most :data:`PINHOLE_VERTICES` vertices and spans at most
-      :data:`PINHOLE_EDGES` mean mesh edges: a few missing faces.
+      :data:`PINHOLE_EDGES` mean mesh edges (a few missing faces) and at most :data:`PINHOLE_PART` of
+      the part (on a coarse CAD mesh, whose few edges are long, a 4-vertex window or outlet is an
+      opening, not a defect).
 
     Either is a hole in the mesh that an exporter or a boolean left, not an opening a print ends at.
     """
@@ -331,7 +334,7 @@ def loop_defect(mesh: Mesh, loop: np.ndarray) -> str:
         return f"a crack ({loop.size} vertices, {perimeter:.3g} {u} around, enclosing no area: {width:.2g} {u} wide)"
     if loop.size <= PINHOLE_VERTICES:
         across = float(np.linalg.norm(P[:, None] - P[None], axis=2).max())
-        if across <= PINHOLE_EDGES * mesh.mean_edge_length:
+        if across <= min(PINHOLE_EDGES * mesh.mean_edge_length, PINHOLE_PART * mesh.bbox_diagonal):
             return f"a pinhole ({loop.size} vertices, {across:.3g} {u} across, the size of a few mesh faces)"
     return ""
 

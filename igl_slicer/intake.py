@@ -744,13 +744,37 @@ def _single_component(V, F, keep_largest: bool, report: dict, label: str, he: _H
 
 def _seam_between_components(V, F, labels: np.ndarray, he: _HalfEdges) -> tuple | None:
     """:func:`_unwelded_seam` over the boundary vertices, counting only pairs in different
-    components (``labels`` per face): pieces of one part exported unwelded along a seam."""
+    components (``labels`` per face): pieces of one part exported unwelded along a seam.
+
+    Only a seam whose weld (at the suggested tolerance) would make fewer components of a manifold
+    surface counts: separate parts that merely touch (at a point, or wall to wall) are not one part.
+    """
     b = np.unique(he.src[he.boundary()])
     if b.size < 2:
         return None
     part = np.empty(V.shape[0], dtype=np.int64)
     part[F.reshape(-1)] = np.repeat(labels, 3)  # a vertex's faces share its component
-    return _unwelded_seam(V, F, b, part)
+    seam = _unwelded_seam(V, F, b, part)
+    if seam is None:
+        return None
+    from scipy.spatial import cKDTree  # deferred: start-up time (as in _unwelded_seam)
+    from scipy.sparse.csgraph import connected_components
+
+    # what loading with that tolerance does: every vertex pair within it merged (not only on the
+    # boundary: parts wall to wall have coincident walls), collapsed and repeated faces removed
+    pairs = cKDTree(V).query_pairs(seam[3], output_type="ndarray")
+    n = V.shape[0]
+    _, rep = connected_components(sp.coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n)),
+                                  directed=False)
+    G = rep[F]
+    G = G[(G[:, 0] != G[:, 1]) & (G[:, 1] != G[:, 2]) & (G[:, 2] != G[:, 0])]
+    G = G[np.sort(np.unique(np.sort(G, axis=1), axis=0, return_index=True)[1])]
+    welded = _HalfEdges(G, n)
+    if not welded.edge_manifold() or not _vertex_manifold(welded)[np.unique(G)].all():
+        return None
+    if _face_components(welded)[0] >= int(labels.max()) + 1:
+        return None
+    return seam
 
 
 def _same_orientation(F: np.ndarray, G: np.ndarray) -> np.ndarray:

@@ -427,3 +427,10 @@ def test_cracks_and_pinholes_in_the_wall_are_named_as_defects(caplog):
     (win,), b = middle(Mesh(V, F[~window]))
     assert win.defect == "" and win.vertices.size > 6 and b.warnings == ()
     assert loop_defect(Mesh(V, F[~window]), win.vertices) == ""
+    # a coarse CAD tube (4 vertices around): a missing quad is a 4-vertex window, 2 mean edges
+    # across but 40 % of the part: an opening, not a pinhole
+    V, F, z, theta = cylinder(4, 4, height=3.0)
+    quad = (np.abs(z[F].mean(axis=1) - 1.5) < 0.5) & (theta[F].max(axis=1) < 2.0)
+    assert quad.sum() == 2
+    (win,), b = middle(Mesh(V, F[~quad]))
+    assert win.vertices.size == 4 and win.defect == ""

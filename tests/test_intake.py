@@ -447,6 +447,12 @@ def test_components_touching_along_an_unwelded_seam_are_told_to_weld(caplog):
     with pytest.raises(ComponentsError, match=r"--keep-largest") as err:
         load_mesh((np.vstack([V, V + [5.0, 0, 0]]), np.vstack([F, F + len(V)])))
     assert "unwelded" not in str(err.value)
+    # two tubes whose rims touch at one vertex (1e-7 apart): welding would pinch them there, not
+    # join a seam, so they are two parts and get the usual advice
+    touch = V + [2.0 + 1e-7, 0, 3.0]  # its bottom rim's vertex (-1, 0, 0) meets the top rim's (1, 0, 3)
+    with pytest.raises(ComponentsError, match=r"--keep-largest") as err:
+        load_mesh((np.vstack([V, touch]), np.vstack([F, F + len(V)])))
+    assert "unwelded" not in str(err.value)
 
 
 def test_self_intersections_are_reported_not_raised(caplog, float32_tube):
