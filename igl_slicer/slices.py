@@ -240,6 +240,8 @@ def slices_from_dict(data, where: str = "the slices") -> Slices:
         raise SlicesFileError(f"{where} has format {fmt!r}, expected {FORMAT!r}: write it with igl-slicer slice")
     if "layers" not in data:
         raise SlicesFileError(f"{where} lacks the required key 'layers'")
+    if _is_compas_slicer(data):
+        data = _from_compas_slicer(data, where)
     layers = data["layers"]
     if not isinstance(layers, list):
         raise SlicesFileError(f"{where}: 'layers' is a {type(layers).__name__}, expected a list of layers")
@@ -276,6 +278,48 @@ def slices_from_dict(data, where: str = "the slices") -> Slices:
     )
 
 
+def _is_compas_slicer(data: dict) -> bool:
+    """compas_slicer's ``to_json`` / ``to_data``: ``layers`` a dict of layers keyed "0", "1"...,
+    each with ``paths``, a dict of paths with ``points`` (a dict of [x, y, z] keyed "0", "1"...)
+    and ``is_closed``."""
+    layers = data.get("layers")
+    return isinstance(layers, dict) and bool(layers) and all(isinstance(v, dict) and "paths" in v for v in layers.values())
+
+
+def _from_compas_slicer(data: dict, where: str) -> dict:
+    """A compas_slicer file in this module's form: layers in key order, each path one curve
+    (``closed`` from ``is_closed``), ``layer_height`` kept; its ``mesh`` (compas mesh data, not a
+    mesh record) is dropped, so the pairing check relies on the geometry."""
+
+    def ordered(table, what: str) -> list:
+        if isinstance(table, list):
+            return table
+        if not isinstance(table, dict):
+            raise SlicesFileError(f"{where}: compas_slicer {what}s must be an object keyed 0, 1, 2..., "
+                                  f"got {type(table).__name__}")
+        try:
+            keys = sorted(table, key=int)
+        except (TypeError, ValueError):
+            raise SlicesFileError(f"{where}: compas_slicer {what} keys must be 0, 1, 2..., got "
+                                  f"{list(table)[:5]}") from None
+        return [table[k] for k in keys]
+
+    layers = []
+    for k, layer in enumerate(ordered(data["layers"], "layer")):
+        curves = []
+        for j, path in enumerate(ordered(layer["paths"], "path")):
+            if not isinstance(path, dict) or "points" not in path:
+                raise SlicesFileError(f"{where}, layer {k}, path {j}: a compas_slicer path needs 'points'")
+            closed = path.get("is_closed")
+            curves.append({"points": ordered(path["points"], "point"),
+                           **({"closed": closed} if isinstance(closed, bool) else {})})
+        layers.append({"curves": curves})
+    out = {"layers": layers}
+    if "layer_height" in data:
+        out["layer_height"] = data["layer_height"]
+    return out
+
+
 def _layer(layer, k: int, where: str) -> Layer:
     at = f"{where}, layer {k}"
     if isinstance(layer, list):  # a bare list of curves
@@ -302,6 +346,9 @@ def _curve(curve, at: str) -> Curve:
     if "points" not in curve:
         raise SlicesFileError(f"{at} has no 'points'")
     P = _vec3(curve["points"], at, "points")
+    if len(P) >= 2 and not np.any(P != P[0]):
+        raise SlicesFileError(f"{at}: all its {len(P)} points are the same point {P[0].tolist()}, a curve of no "
+                              "length; drop it or give its points")
     N = _vec3(curve["normals"], at, "normals") if curve.get("normals") is not None else None
     if N is not None and N.shape != P.shape:
         raise SlicesFileError(f"{at} has {len(N)} normals for {len(P)} points; give one normal per point")

@@ -229,3 +229,41 @@ def test_an_implausible_layer_height_is_refused_by_name(tmp_path, h):
         read_slices(path)
     path.write_text(json.dumps({"layers": layers, "layer_height": 1e4}))
     assert read_slices(path).layer_height_mm == 1e4  # the bound itself is a (large) bead
+
+
+def test_compas_slicer_files_are_read_as_they_write_them(tmp_path):
+    """compas_slicer 0.7's to_json: layers and paths as objects keyed "0", "1", ..., points keyed
+    the same, is_closed per path, its compas mesh beside them. Read in key order (10 after 9)."""
+    import json
+
+    import numpy as np
+
+    from igl_slicer.slices import read_slices
+
+    def ring(z, n=12):
+        t = 2 * np.pi * np.arange(n + 1) / n
+        return {str(i): [float(np.cos(a)), float(np.sin(a)), z] for i, a in enumerate(t)}
+
+    layers = {str(k): {"is_brim": False, "layer_type": "horizontal_layer", "min_max_z_height": [k, k],
+                       "paths": {"0": {"points": ring(float(k)), "is_closed": True}}} for k in range(12)}
+    layers["3"]["paths"]["1"] = {"points": {"0": [3.0, 0.0, 3.0], "1": [4.0, 0.0, 3.0]}, "is_closed": False}
+    path = tmp_path / "compas.json"
+    path.write_text(json.dumps({"layer_height": 1.0, "layers": layers, "mesh": {"dva": {}, "vertex": {}}}))
+    s = read_slices(path)
+    assert len(s.layers) == 12 and s.layer_height_mm == 1.0 and s.mesh is None
+    assert [float(layer.curves[0].points[0, 2]) for layer in s.layers] == [float(k) for k in range(12)]
+    assert [c.closed for c in s.layers[3].curves] == [True, False] and len(s.layers[3].curves[0].points) == 13
+    (tmp_path / "bad.json").write_text(json.dumps({"layers": {"a": {"paths": {}}}}))
+    with pytest.raises(SlicesFileError, match="compas_slicer layer keys must be 0, 1, 2"):
+        read_slices(tmp_path / "bad.json")
+
+
+def test_a_curve_that_is_one_point_repeated_is_refused(tmp_path):
+    """Such a "curve" would count as closed and on the surface: a perfect score for no layer."""
+    import json
+
+    from igl_slicer.slices import read_slices
+
+    (tmp_path / "dot.json").write_text(json.dumps({"layers": [{"curves": [{"points": [[1.0, 2.0, 3.0]] * 4}]}]}))
+    with pytest.raises(SlicesFileError, match=r"layer 0, curve 0: all its 4 points are the same point \[1.0, 2.0, 3.0\]"):
+        read_slices(tmp_path / "dot.json")
