@@ -168,6 +168,16 @@ def load_mesh(source, units: str = "mm", *, keep_largest: bool = False, weld_tol
         label = name if name is not None else "mesh"
         V, F = coerce_arrays(source[0], source[1], label)
         report["format"] = "arrays"
+    elif isinstance(source, Mesh):
+        raise MeshFormatError(
+            f"load_mesh expects a file path or a (V, F) pair of arrays, got a Mesh ({source.name}), which is loaded "
+            "already: pass it to Slicer or slice_mesh as it is, or load_mesh((mesh.V, mesh.F)) to check and repair it"
+        )
+    elif hasattr(source, "V") and hasattr(source, "F"):  # an examples Shape, a named tuple (V, F, ...)
+        raise MeshFormatError(
+            f"load_mesh expects a file path or a (V, F) pair of arrays, got a {type(source).__name__}: pass "
+            f"load_mesh((shape.V, shape.F))"
+        )
     else:
         raise MeshFormatError(
             f"load_mesh expects a file path or a (V, F) pair of arrays, got {type(source).__name__}"

@@ -343,6 +343,8 @@ class Slicer:
         """
         config = _override(as_config(config) if config is not None else self.config, layer_height_mm, method,
                            geodesic, axis)
+        if not isinstance(force, (bool, np.bool_)):  # "no" is truthy: it would force an 80 000-layer job
+            raise ConfigError(f"force must be True or False, got {type(force).__name__} {force!r:.40}")
         if on_level is not None and not callable(on_level):
             raise ConfigError(f"on_level must be a function on_level(index, tau), got {type(on_level).__name__}")
         mesh = self.mesh

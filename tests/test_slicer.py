@@ -382,3 +382,12 @@ def test_api_arguments_of_the_wrong_kind_are_named_errors(tmp_path):
         r.toolpath(2.0)
     with pytest.raises(OutputPathError, match="the output path must be a file name"):
         r.save(None)
+    with pytest.raises(ConfigError, match="force must be True or False"):
+        Slicer(m).slice(force="no")
+    from igl_slicer.errors import MeshFormatError
+    from igl_slicer.intake import load_mesh
+
+    with pytest.raises(MeshFormatError, match="got a Mesh .*loaded already: pass it to Slicer or slice_mesh"):
+        load_mesh(m)
+    with pytest.raises(MeshFormatError, match=r"load_mesh\(\(shape.V, shape.F\)\)"):
+        load_mesh(s)
