@@ -445,6 +445,7 @@ class Slicer:
         timings["total"] = sum(timings.values())
         log.info("sliced %s: %d layers, %d curves", mesh.name, len(layers), sum(len(layer.curves) for layer in layers))
         notes += _check_result(mesh, config, plan, layers)
+        notes += _chord_notes(mesh, config, layers, self.projector)
         for note in notes:
             log.warning("%s", note)
         # the boundary stage logged its own warnings; the middle-range notes are the command line's to print
@@ -617,6 +618,33 @@ def _check_result(mesh: Mesh, config: SliceConfig, plan: LevelPlan, layers) -> l
         notes.append(f"{mesh.name}: {empty} of {len(layers)} levels have no curves; check curves.min_length_mm "
                      "and curves.min_points")
     return notes
+
+
+def _chord_notes(mesh: Mesh, config: SliceConfig, layers, projector: SurfaceProjector) -> list[str]:
+    """One line if the straight moves between neighbouring curve points stray more than half a layer
+    height from the surface (too few ``curves.samples`` for a long curve: its chords cut through the
+    part, which the metrics, measured at the points, do not see). Only chords longer than h are
+    looked at (a shorter one cannot stray by more than h / 2)."""
+    h = config.levels.layer_height_mm / mesh.mm_per_unit
+    pts = [c.points for layer in layers for c in layer.curves]
+    if not pts:
+        return []
+    A = np.concatenate([P[:-1] for P in pts])
+    B = np.concatenate([P[1:] for P in pts])
+    long = np.flatnonzero(np.linalg.norm(B - A, axis=1) > h)
+    if long.size == 0:
+        return []
+    mid = (A[long] + B[long]) / 2
+    Q, _, _ = projector.project(mid)
+    off = np.linalg.norm(Q - mid, axis=1)
+    bad = off > 0.5 * h
+    if not bad.any():
+        return []
+    mm = mesh.mm_per_unit
+    return [f"{mesh.name}: {int(bad.sum())} straight moves between neighbouring curve points stray up to "
+            f"{off.max() * mm:.3g} mm from the surface (more than half the layer height, "
+            f"{config.levels.layer_height_mm:g} mm): curves.samples = {config.curves.samples} points per curve is "
+            "too few for the longest curves; raise --samples"]
 
 
 def _override(config: SliceConfig, layer_height_mm=None, method=None, geodesic=None, axis=None) -> SliceConfig:

@@ -391,3 +391,18 @@ def test_api_arguments_of_the_wrong_kind_are_named_errors(tmp_path):
         load_mesh(m)
     with pytest.raises(MeshFormatError, match=r"load_mesh\(\(shape.V, shape.F\)\)"):
         load_mesh(s)
+
+
+def test_too_few_samples_for_a_long_curve_are_warned_about():
+    """4 samples of a closed ring of radius 50 mm (the last repeats the first: a triangle): the
+    chords' midpoints lie 25 mm inside the wall, more than half the 10 mm layer height; the points
+    themselves are on the surface, so only this says so."""
+    s = tube(n_around=48)
+    m = Mesh(s.V, s.F)
+    cfg = SliceConfig().replace(**{"curves.samples": 4})
+    r = slice_mesh(m, layer_height_mm=10.0, config=cfg, geodesic="dijkstra")
+    (note,) = [w for w in r.warnings if "stray" in w]
+    assert "from the surface (more than half the layer height, 10 mm): curves.samples = 4" in note
+    off = float(note.split("stray up to ")[1].split(" mm")[0])
+    assert 50 * (1 - np.cos(np.pi / 3)) * 0.95 < off < 50 * (1 - np.cos(np.pi / 3)) * 1.05
+    assert not [w for w in slice_mesh(m, layer_height_mm=10.0, geodesic="dijkstra").warnings if "stray" in w]
