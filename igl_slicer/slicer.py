@@ -489,11 +489,16 @@ def expected_layers(mesh: Mesh, config: SliceConfig) -> float:
 
 
 def _units_hint(mesh: Mesh, span_mm: float, h_mm: float) -> str:
-    """``'; are its coordinates in m? pass --units m'`` for the unit that makes a plausible count."""
+    """``'; are its coordinates in m? pass --units m'`` for the unit that makes a plausible count;
+    nothing for a count within 10x of :data:`MIN_LAYERS` (a short part or a thick layer, not a
+    unit slip: the units differ by 10x at least)."""
     here = mesh.mm_per_unit
 
     def count(u: str) -> float:
         return span_mm / here * UNIT_MM[u] / h_mm
+
+    if MIN_LAYERS / 10 <= count(mesh.units) < MIN_LAYERS:
+        return ""
 
     for u in COMMON_UNITS:  # the most common unit that makes a plausible count
         if u != mesh.units and MIN_LAYERS <= count(u) <= MAX_LAYERS:
@@ -528,7 +533,8 @@ def check_layer_count(mesh: Mesh, config: SliceConfig, *, force: bool = False) -
                "no layer height gives layers by height; choose an axis along which it rises (--axis), or, for "
                f"layers that follow the surface between named loops (--lower/--upper), {again}")
     elif n < MIN_LAYERS:
-        msg = (f"{what} (fewer than {MIN_LAYERS}){_units_hint(mesh, span, h_mm)}; or give a layer height "
+        hint = _units_hint(mesh, span, h_mm)
+        msg = (f"{what} (fewer than {MIN_LAYERS}){hint}; {'or ' if hint else ''}give a layer height "
                f"near {span / 20:.3g} mm; {again}")
     elif n > MAX_LAYERS:
         msg = (f"{what} (more than {MAX_LAYERS:.0e}){_units_hint(mesh, span, h_mm)}; or give a larger "

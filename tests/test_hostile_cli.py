@@ -304,6 +304,14 @@ def test_a_part_in_metres_without_units_is_refused(tube_part, tmp_path, capsys):
                  "--out", str(tmp_path / "s.json")]) == 0
 
 
+def test_a_few_layers_short_is_told_the_layer_height_not_the_units(tube_part):
+    """300 mm at h = 120 mm is 2.5 layers: a thick layer, not a unit slip (units differ by 10x or
+    more), so the message gives a layer height and no --units."""
+    with pytest.raises(LayerCountError, match=r"about 2.5 layers \(fewer than 3\); give a layer height near 15 mm") as err:
+        check_layer_count(Mesh(*tube_part), SliceConfig().replace(**{"levels.layer_height_mm": 120.0}))
+    assert "--units" not in str(err.value)
+
+
 def test_a_part_1e9_times_too_large_is_refused(tube_part):
     V, F = tube_part
     with pytest.raises(LayerCountError, match=r"3e\+11 mm tall.*more than 1e\+05.*check the units"):
