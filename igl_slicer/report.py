@@ -74,6 +74,9 @@ NO_VALUE = "#b0b0b0"
 REL_COLORS = ((0.0, "#313695"), (0.25, "#4575b4"), (0.5, "#1a9850"), (0.75, "#f46d43"), (1.0, "#a50026"))
 LOWER_COLOR, UPPER_COLOR, SADDLE_COLOR, SEAM_COLOR, TRAVEL_COLOR = "#111111", "#8e44ad", "#ffc400", "#ff7f0e", "#7f7f7f"
 PARTIAL_COLOR = "#e377c2"
+#: Legend swatch of the layer traces per colouring (their own colours are per point, which a legend
+#: cannot draw): the middle of the print order scale (Viridis), on target for h_eff / h.
+SWATCH_COLORS = {"order": "#21918c", "h": "#1a9850"}
 _INSTALL = 'pip install "igl_slicer[viz]"'
 
 
@@ -387,7 +390,7 @@ def _figure(go, scene: _Scene, mesh: Mesh, color_by: str, max_mesh_faces: int):
         first = not line_traces
         line_traces.append(len(traces))
         traces.append(go.Scatter3d(
-            x=P[:, 0], y=P[:, 1], z=P[:, 2], mode="lines", name=name, legendgroup=name,
+            x=P[:, 0], y=P[:, 1], z=P[:, 2], mode="lines", name=name, legendgroup=name, showlegend=False,
             line={"color": colors[color_by][-1], "colorscale": m["colorscale"], "cmin": m["cmin"], "cmax": m["cmax"],
                   "width": width, "dash": dash, "showscale": first,
                   **({"colorbar": {"title": {"text": m["title"], "side": "right"}, "len": 0.6, "x": 1.0,
@@ -413,16 +416,30 @@ def _figure(go, scene: _Scene, mesh: Mesh, color_by: str, max_mesh_faces: int):
                                    marker={"size": 6, "color": SADDLE_COLOR, "symbol": "diamond",
                                            "line": {"color": "#111111", "width": 1}},
                                    hovertemplate="saddle<extra></extra>"))
+    # the layer traces' legend entries: a plotly legend draws a line coloured per point black (and
+    # logs "Invalid color specifier"), so each group's entry is an empty trace of one colour, ranked
+    # where its layers stand in the legend; clicking it toggles the group
+    for rank, k in enumerate(traces):
+        k.legendrank = 10 * (rank + 1)
+    swatches = []
+    for k in line_traces:
+        t = traces[k]
+        swatches.append(len(traces))
+        traces.append(go.Scatter3d(
+            x=[None], y=[None], z=[None], mode="lines", name=t.name, legendgroup=t.name, legendrank=t.legendrank,
+            line={"color": SWATCH_COLORS[color_by], "width": t.line.width, "dash": t.line.dash}, hoverinfo="skip",
+        ))
     fig = go.Figure(traces)
     buttons = []
     for mode, label in (("order", "colour: print order"), ("h", "colour: h_eff / h")):
         m = modes[mode]
+        n = 2 * len(line_traces)  # a value per trace: the layers', then their swatches'
         buttons.append({"label": label, "method": "restyle", "args": [{
-            "line.color": [_typed(c) for c in colors[mode]],
-            "line.colorscale": [m["colorscale"]] * len(line_traces),
-            "line.cmin": [m["cmin"]] * len(line_traces), "line.cmax": [m["cmax"]] * len(line_traces),
-            "line.colorbar.title.text": [m["title"]] * len(line_traces),
-        }, line_traces]})
+            "line.color": [_typed(c) for c in colors[mode]] + [SWATCH_COLORS[mode]] * len(swatches),
+            "line.colorscale": [m["colorscale"]] * n,
+            "line.cmin": [m["cmin"]] * n, "line.cmax": [m["cmax"]] * n,
+            "line.colorbar.title.text": [m["title"]] * n,
+        }, line_traces + swatches]})
     a = scene.axis
     side = np.array([0.75, -1.0, 0.0]) if abs(a[2]) > 0.9 else np.cross(a, [0.0, 0.0, 1.0])
     eye = 1.3 * side / np.linalg.norm(side) + 0.45 * a

@@ -59,17 +59,36 @@ def _options(result, evaluation):
 def test_trace_list_and_partial_layers_set_apart(part, with_partial):
     _, result, ev = part
     fig = report.figure(result.slices, result.mesh, **_options(result, ev))
-    assert [t.name for t in fig.data] == BASE_TRACES
+    assert [t.name for t in fig.data] == BASE_TRACES + ["layers"]  # + its legend swatch
     fig = report.figure(with_partial, result.mesh, **_options(result, None))
     names = [t.name for t in fig.data]
-    assert names == BASE_TRACES[:2] + ["partial layers"] + BASE_TRACES[2:]
+    assert names == BASE_TRACES[:2] + ["partial layers"] + BASE_TRACES[2:] + ["layers", "partial layers"]
     partial = fig.data[2]
     assert partial.legendgroup == "partial layers" and partial.line.dash == "dash"
-    # the toggle recolours both layer traces: print order <-> h_eff / h
+    # the toggle recolours both layer traces and their swatches: print order <-> h_eff / h
     labels = [b.label for b in fig.layout.updatemenus[0].buttons]
     assert labels == ["colour: print order", "colour: h_eff / h"]
     for b in fig.layout.updatemenus[0].buttons:
-        assert list(b.args[1]) == [1, 2] and len(b.args[0]["line.color"]) == 2
+        assert list(b.args[1]) == [1, 2, 8, 9] and len(b.args[0]["line.color"]) == 4
+        assert all(isinstance(c, str) for c in b.args[0]["line.color"][2:])
+
+
+def test_every_legend_entry_has_one_colour_and_its_place(part, with_partial):
+    # a legend cannot draw a line coloured per point: plotly draws such an entry black, like the
+    # lower interface. The layer traces stay out of the legend; their swatches stand in for them,
+    # ranked where the layers are, in the same legend group (a click toggles the layers)
+    _, result, ev = part
+    fig = report.figure(with_partial, result.mesh, **_options(result, ev))
+    shown = sorted((t for t in fig.data if t.showlegend is not False), key=lambda t: t.legendrank)
+    assert [t.name for t in shown] == BASE_TRACES[:2] + ["partial layers"] + BASE_TRACES[2:]
+    for t in shown:
+        colour = (t.line.color if t.mode == "lines" else t.marker.color) if t.type == "scatter3d" else t.color
+        assert isinstance(colour, str), (t.name, type(colour))
+    for k in (1, 2):
+        assert fig.data[k].showlegend is False
+        swatch = next(t for t in shown if t.name == fig.data[k].name)
+        assert swatch.legendgroup == fig.data[k].legendgroup and swatch.line.dash == fig.data[k].line.dash
+        assert np.asarray(swatch.x, dtype=float).size == 1 and np.isnan(np.asarray(swatch.x, dtype=float)).all()
     # seams: one per closed curve, each the first point of its planned curve
     n_closed = sum(c.closed for c in result.slices.curves)
     assert len(fig.data[3].x) == n_closed
@@ -117,7 +136,7 @@ def test_loops_as_vertex_lists_match_the_boundaries(part):
     with pytest.raises(SlicerInputError):
         report.figure(result.slices, result.mesh, boundaries=([10**9], []))
     bare = report.figure(result.slices, result.mesh, boundaries=((), ()))
-    assert [t.name for t in bare.data] == ["mesh", "layers", "seams", "travels"]
+    assert [t.name for t in bare.data] == ["mesh", "layers", "seams", "travels", "layers"]
 
 
 def test_histogram_counts_every_point_with_h_eff(part):
@@ -140,6 +159,14 @@ window.addEventListener('unhandledrejection', function (e) { __fail('rejection: 
   var orig = console.error;
   console.error = function () { __fail('console.error: ' + Array.prototype.join.call(arguments, ' '));
                                 return orig.apply(console, arguments); };
+  // plotly warns through console.trace (or console.log), e.g. "WARN: Invalid color specifier" when
+  // it draws a colour it cannot read in black
+  ['trace', 'log', 'warn'].forEach(function (name) {
+    var orig = console[name];
+    console[name] = function () { var text = Array.prototype.join.call(arguments, ' ');
+                                  if (/^WARN:|invalid/i.test(text)) __fail('console.' + name + ': ' + text);
+                                  return orig.apply(console, arguments); };
+  });
 })();
 // written a second after the plots and the restyles are done (and again on any later error)
 function __done(restyled) { setTimeout(function () { window.__restyled = restyled; __write(); }, 1000); }
@@ -195,9 +222,9 @@ def test_report_draws_in_headless_chromium_without_errors(part, with_partial, tm
     m = re.search(r"<title>PROBE:(.*?)</title>", proc.stdout, re.S)
     assert m, f"the page never finished drawing; chromium exit {proc.returncode}: {proc.stderr[-1500:]}"
     probe = json.loads(m.group(1).replace("&amp;", "&").replace("&lt;", "<").replace("&gt;", ">").replace("&quot;", '"'))
-    assert probe["errors"] == [], probe["errors"]
+    assert probe["errors"] == [], probe["errors"][:3]
     divs = {d["id"]: d for d in probe["divs"]}
-    assert divs[report.DIV_3D]["traces"] == len(BASE_TRACES) + 1  # + partial layers
+    assert divs[report.DIV_3D]["traces"] == len(BASE_TRACES) + 3  # + partial layers, two legend swatches
     assert divs[report.DIV_3D]["webgl"], "the 3D scene has no WebGL context"
     assert divs[report.DIV_HIST]["traces"] == 1
     n_line_points = [label_len[1] for label_len in probe["restyled"]]
