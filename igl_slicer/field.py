@@ -101,6 +101,9 @@ class MinimaLift:
     at_height_minimum : (r,) bool
         Whether each of ``remaining`` lies at, or in the one-ring of, a local minimum of the height
         along the build axis (a real overhang the part cannot avoid: a bridge that needs support).
+    enabled : bool
+        Whether lifting was on (``field.lift_minima``): spurious minima left with it on are those
+        a harmonic fill cannot raise (no anchor below them, or a fill that changes nothing).
     """
 
     lifted: int
@@ -108,6 +111,7 @@ class MinimaLift:
     passes: int
     remaining: np.ndarray
     at_height_minimum: np.ndarray
+    enabled: bool = True
 
     @property
     def spurious(self) -> np.ndarray:
@@ -598,14 +602,17 @@ def lift_minima(mesh, values, axis, *, enabled: bool = True, max_passes: int = L
         region = _lift_regions(rings, mesh.edges, rank, spurious, interior)
         if not region.any():  # no anchor below them (a field whose global minimum is inside)
             break
-        f = _fill_growing(mesh, f, region, interior & ~zone, geo)
+        g = _fill_growing(mesh, f, region, interior & ~zone, geo)
         passes += 1
+        if np.array_equal(g, f):  # the fill is already the field there: another pass would repeat it
+            break
+        f = g
         rank = symbolic_rank(f, tiebreak=geo)
         minima = interior_minima(rings, rank)
     lifted = int(np.setdiff1d(first, minima).size)
     remaining = minima[np.argsort(rank[minima], kind="stable")]
     changed = int(np.count_nonzero(f != np.asarray(values, dtype=np.float64)))
-    lift = MinimaLift(lifted, changed, passes, remaining, zone[remaining])
+    lift = MinimaLift(lifted, changed, passes, remaining, zone[remaining], bool(enabled))
     for a in (lift.remaining, lift.at_height_minimum):
         a.setflags(write=False)
     return f, lift

@@ -38,8 +38,9 @@ Backends
     :class:`potpourri3d.MeshHeatMethodDistanceSolver` (intrinsic Delaunay plus mollification).
     The default ``"auto"`` takes libigl below ``auto_vertices`` vertices per part and scipy from
     there on, and on any part with a (nearly) degenerate face, which the scipy implementation
-    mollifies (:func:`mollified_lengths`) and libigl cannot set up. Every library's output is shifted so that the *mean* over the sources is 0, then
-    negatives are clamped and the sources set to exactly 0. A batch is a loop of single queries.
+    mollifies (:func:`mollified_lengths`) and libigl cannot set up. Every library's output is shifted so that the *mean* over the sources is 0 and the
+    sources are set to exactly 0; a vertex the method puts at 0 or below (next to a source set) gets
+    its straight-line distance to the nearest source, a lower bound of its distance. A batch is a loop of single queries.
     Setup stages are logged at INFO with their elapsed time, and reported to an optional
     ``progress(stage, fraction)`` callback.
 ``exact``
@@ -735,7 +736,9 @@ class HeatSolver(_PartwiseSolver):
         INFO with their elapsed time.
 
     Distances follow the module contract; on every library the raw output is shifted so that
-    its mean over the sources is 0, then negatives are clamped to 0 and the sources set to 0.
+    its mean over the sources is 0 and the sources are set to 0. Where the method undershoots to 0
+    or below at another vertex (next to a source set), that vertex gets its straight-line distance
+    to the nearest source, a lower bound of its distance: only the sources are at distance 0.
     """
 
     name = "heat"
@@ -863,8 +866,17 @@ class HeatSolver(_PartwiseSolver):
                 f"distances (first local vertices {first_indices(bad)}); the mesh likely has zero-area or sliver "
                 "faces: clean it with igl_slicer.intake.load_mesh, or use --geodesic dijkstra (or 'exact')"
             )
-        np.maximum(d, 0.0, out=d)
         d[src] = 0.0
+        off = d <= 0.0
+        off[src] = False
+        if off.any():
+            # the heat method undershoots next to a source set, to 0 or below at a few vertices: a
+            # distance no other vertex has, which ties them with the sources (a field value equal to
+            # its interface loop's: a plateau that reads as a spurious minimum). The straight-line
+            # distance to the nearest source is a lower bound of theirs, positive and exact in the limit
+            from scipy.spatial import cKDTree  # deferred: start-up time
+
+            d[off] = cKDTree(part.V[src]).query(part.V[off])[0]
         return d
 
 

@@ -576,8 +576,11 @@ def minima_notes(mesh: Mesh, fld: ScalarField) -> list[str]:
     line = (f"{mesh.name}: {lift.remaining.size} layer curve(s) start in mid-air at interior minima of the field "
             f"({real} at minima of the part's height), first at vertex {v} ({where}) {mesh.units}: "
             "support them there or choose another build axis")
-    if spurious:
+    if spurious and not lift.enabled:
         line += f"; {spurious} are no height minima: field.lift_minima = true removes them"
+    elif spurious:
+        line += (f"; {spurious} are no height minima that lifting the field (field.lift_minima) could not "
+                 "remove: check the interface loops there (`igl-slicer info`)")
     return [line]
 
 

@@ -227,6 +227,65 @@ def test_lift_does_not_depend_on_the_vertex_numbering():
     assert (lift_p.lifted, lift_p.vertices, lift_p.passes) == (lift.lifted, lift.vertices, lift.passes)
 
 
+def test_a_fill_that_changes_nothing_ends_the_lifting(monkeypatch):
+    # a minimum no fill can raise (a plateau at its interface's value: the ring's largest value is
+    # its own) took every pass, LIFT_PASSES re-ranks of the field (0.3 s on a 24k gyroid), and the
+    # slice warned that lifting, which was on, would remove it
+    from types import SimpleNamespace
+
+    from igl_slicer import field
+    from igl_slicer.slicer import minima_notes
+
+    m, f, _ = ramp_with_dip()
+    monkeypatch.setattr(field, "_fill_growing", lambda mesh, f, *args, **kw: f.copy())
+    out, lift = field.lift_minima(m, f, [0.0, 0.0, 1.0])
+    np.testing.assert_array_equal(out, f)
+    assert lift.passes == 1 and lift.lifted == 0 and lift.enabled and lift.spurious.size == 1
+    note = minima_notes(m, SimpleNamespace(minima=lift))[0]
+    assert "1 are no height minima that lifting the field (field.lift_minima) could not remove" in note
+    _, off = field.lift_minima(m, f, [0.0, 0.0, 1.0], enabled=False)
+    assert not off.enabled and "field.lift_minima = true removes them" in minima_notes(m, SimpleNamespace(minima=off))[0]
+
+
+def gyroid_column(half=20.0, height=30.0, cell=40.0, step=1.5, edge=2.0):
+    """An open gyroid lattice column (mm): the solid's wall inside a box, cut at z = 0 and ``height``;
+    ~1.9k vertices, two loops at the bottom and one at the top."""
+    from igl_slicer.examples._implicit import _clip, _marching_tets, _remesh, _sample_grid
+
+    class Gyroid:
+        def value(self, P, chunk=None):
+            x, y, z = (P * (2 * np.pi / cell)).T
+            g = (np.sin(x) * np.cos(y) + np.sin(y) * np.cos(z) + np.sin(z) * np.cos(x)) * cell / (2 * np.pi)
+            return np.maximum(g, np.max(np.abs(P[:, :2]) - half, axis=1))
+
+    lo = np.array([-half, -half, -2.0]) - 1.63 * step  # off the grid's symmetry planes
+    shape = tuple(int(np.ceil(x)) + 1 for x in (np.array([half, half, height + 2.0]) + 2 * step - lo) / step)
+    f = _sample_grid(Gyroid(), lo, step, shape)
+    f = np.where(np.abs(f) < 0.1 * step, np.copysign(0.1 * step, f), f)  # no grid vertex on the surface
+    V, F = _marching_tets(f, lo, step)
+    V, F, _ = _clip(V, F, -V[:, 2])
+    V, F, _ = _clip(V, F, V[:, 2] - height)
+    return _remesh(V, F, edge)
+
+
+@pytest.mark.parametrize("method", ["conformal", "both"])
+def test_interior_vertices_lie_strictly_between_the_interfaces_on_a_lattice(tmp_path, method):
+    # the heat method undershoots to 0 or below next to the loops of a lattice's cut ends; clamped, those vertices tied with their loop (values exactly 0 or 1), plateaus that the
+    # lift cannot raise and the slice counted as layers starting in mid-air
+    from igl_slicer import Slicer, load_mesh
+
+    V, F = gyroid_column()
+    np.savez(tmp_path / "gyroid.npz", V=V, F=F)
+    mesh = load_mesh(tmp_path / "gyroid.npz")
+    b = Slicer(mesh).features()[0]
+    assert len(b.loops) >= 3 and b.loops_on("lower") and b.loops_on("upper")
+    result = Slicer(mesh).slice(layer_height_mm=2.0, method=method)
+    f = result.field.values
+    interior = mesh.one_rings.closed
+    assert 0.0 < f[interior].min() and f[interior].max() < 1.0
+    assert result.field.minima.spurious.size == 0
+
+
 def stepped_tube_with_dent(n_around=40):
     """A tube that steps outward over a gently rising cone; a dent in the cone is a real height minimum."""
     prof = ([(30.0, z) for z in np.linspace(0.0, 40.0, 6)] + [(30.0 + 4 * k, 40.0 + 0.8 * k) for k in range(1, 6)]

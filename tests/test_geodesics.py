@@ -122,6 +122,46 @@ def test_zero_on_sources_and_positive_elsewhere(solvers, name):
         assert np.all(d[others] > 0) and np.all(np.isfinite(d))
 
 
+@pytest.mark.parametrize("library", ["scipy", "igl", "potpourri3d"])
+def test_heat_undershoot_next_to_the_sources_gets_the_straight_line_bound(irregular, library, monkeypatch):
+    # the heat method undershoots next to a source set (on open lattices, at 0 or below at a few
+    # vertices; clamped to 0 they tied with the sources and read as a spurious minimum at the loop).
+    # Forced here on every library: the raw output is lowered by 1.5 mean edges
+    from scipy.spatial import cKDTree
+
+    from igl_slicer import geodesics
+
+    mesh, z, _ = irregular
+    ring = np.flatnonzero(z == 0)
+    solver = make_solver(mesh, "heat", library=library)
+    honest = solver.distance(ring)
+    lower = 1.5 * mesh.mean_edge_length
+    if library == "scipy":
+        query = geodesics._ScipyHeat.query
+        monkeypatch.setattr(geodesics._ScipyHeat, "query", lambda self, src: query(self, src) - lower)
+    elif library == "igl":
+        solve = geodesics.igl.heat_geodesics_solve
+        monkeypatch.setattr(geodesics.igl, "heat_geodesics_solve", lambda data, src: np.asarray(solve(data, src)) - lower)
+    else:
+        import potpourri3d as pp3d
+
+        multi = pp3d.MeshHeatMethodDistanceSolver.compute_distance_multisource
+        monkeypatch.setattr(pp3d.MeshHeatMethodDistanceSolver, "compute_distance_multisource",
+                            lambda self, src: np.asarray(multi(self, src)) - lower)
+    d = solver.distance(ring)
+    others = np.setdiff1d(np.arange(mesh.n_vertices), ring)
+    assert np.all(d[ring] == 0.0) and np.all(d[others] > 0.0)
+    hit = honest - lower <= 0.0
+    hit[ring] = False
+    assert hit.sum() >= 80  # the first ring above the sources, at least
+    straight = cKDTree(mesh.V[ring]).query(mesh.V[hit])[0]
+    assert np.array_equal(d[hit], straight)  # a lower bound of the distance to the sources ...
+    assert np.all(straight <= make_solver(mesh, "dijkstra").distance(ring)[hit])  # (edge paths bound it above)
+    keep = ~hit
+    keep[ring] = False
+    assert np.array_equal(d[keep], honest[keep] - lower)  # ... and every other vertex as the method gave it
+
+
 @pytest.mark.parametrize("name", BACKENDS)
 def test_multi_source_is_min_of_singles(solvers, name):
     s = solvers["irregular", name]
