@@ -844,7 +844,9 @@ def finish_polylines(mesh: Mesh, polys, config: CurvesConfig, projector: Surface
     """Phases 5-6 for assembled polylines, ending on the surface; surface queries are batched.
 
     A polyline lying entirely on boundary vertices (a terminal level on its loop) is resampled
-    along itself, unsmoothed, so the first and last layers are the interfaces. Every other one is
+    along itself, unsmoothed, with every loop vertex a sample (its corners and sharp turns when it
+    has ``config.samples - 1`` or more: :func:`_loop_curve`), so the first and last layers are the
+    interfaces. Every other one is
     resampled at its own density, smoothed, resampled to ``config.samples`` points and projected
     (a polyline through corners of the part, :func:`part_corners`, is smoothed piece by piece
     between them and resampled with every corner a sample, as a terminal loop with corners is)
@@ -992,10 +994,46 @@ def _resample_between(points, breaks, s: int) -> tuple[np.ndarray, np.ndarray, n
     return Q, at, lam
 
 
+def _distinct(mesh: Mesh, poly: Polyline) -> np.ndarray:
+    """Indices of the distinct points of ``poly`` (the first of each run of repeats; a closed
+    polyline's last point, its first repeated, left out)."""
+    X = poly.points[:-1] if poly.closed else poly.points
+    if len(X) == 0:
+        return np.zeros(0, np.int64)
+    step = np.linalg.norm(X - np.roll(X, 1, axis=0), axis=1) > 1e-9 * mesh.bbox_diagonal
+    if not poly.closed:
+        step[0] = True
+    return np.flatnonzero(step)
+
+
+def loop_turns(mesh: Mesh, poly: Polyline) -> np.ndarray:
+    """Indices (ascending) of the distinct points where ``poly`` turns by :data:`CORNER_TURN_DEG`
+    or more (the ends of an open polyline excepted; repeated points count at their first index)."""
+    first = _distinct(mesh, poly)
+    if first.size < 3:
+        return np.zeros(0, np.int64)
+    Y = poly.points[first]
+    a, b = Y - np.roll(Y, 1, axis=0), np.roll(Y, -1, axis=0) - Y
+    cos_turn = np.einsum("ij,ij->i", a, b) / (np.linalg.norm(a, axis=1) * np.linalg.norm(b, axis=1))
+    sharp = np.degrees(np.arccos(np.clip(cos_turn, -1.0, 1.0))) >= CORNER_TURN_DEG
+    if not poly.closed:
+        sharp[[0, -1]] = False
+    return first[sharp]
+
+
 def _loop_curve(mesh: Mesh, poly: Polyline, s: int, projector: SurfaceProjector) -> Curve:
-    """A polyline on boundary vertices, resampled along itself (a terminal level)."""
+    """A polyline on boundary vertices, resampled along itself (a terminal level).
+
+    A terminal level is its interface loop, which is not smoothed: a loop of fewer than ``s - 1``
+    distinct vertices keeps every one as a sample (the layer is the loop, the other samples on its
+    edges); a longer one keeps the corners of the part and its own sharp turns (:func:`loop_turns`).
+    (A lattice cut by the bed plane turns by 30-130 degrees between its walls; resampled across,
+    the first layer of a gyroid column missed the interface by 0.35 mm, 0.18 h.)
+    """
     P, closed = poly.points, poly.closed
-    corners = part_corners(mesh, poly)
+    corners = _distinct(mesh, poly)
+    if corners.size >= s - 1:
+        corners = np.union1d(part_corners(mesh, poly), loop_turns(mesh, poly))
     if corners.size and corners.size < s - 1:  # a loop with corners (a CAD column's cut) keeps them
         if closed:
             X = np.roll(P[:-1], -int(corners[0]), axis=0)

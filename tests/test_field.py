@@ -268,15 +268,24 @@ def gyroid_column(half=20.0, height=30.0, cell=40.0, step=1.5, edge=2.0):
     return _remesh(V, F, edge)
 
 
-@pytest.mark.parametrize("method", ["conformal", "both"])
-def test_interior_vertices_lie_strictly_between_the_interfaces_on_a_lattice(tmp_path, method):
-    # the heat method undershoots to 0 or below next to the loops of a lattice's cut ends; clamped, those vertices tied with their loop (values exactly 0 or 1), plateaus that the
-    # lift cannot raise and the slice counted as layers starting in mid-air
-    from igl_slicer import Slicer, load_mesh
+@pytest.fixture(scope="module")
+def gyroid(tmp_path_factory):
+    from igl_slicer import load_mesh
 
     V, F = gyroid_column()
-    np.savez(tmp_path / "gyroid.npz", V=V, F=F)
-    mesh = load_mesh(tmp_path / "gyroid.npz")
+    path = tmp_path_factory.mktemp("gyroid") / "gyroid.npz"
+    np.savez(path, V=V, F=F)
+    return load_mesh(path)
+
+
+@pytest.mark.parametrize("method", ["conformal", "both"])
+def test_interior_vertices_lie_strictly_between_the_interfaces_on_a_lattice(gyroid, method):
+    # the heat method undershoots to 0 or below next to the loops of a lattice's cut ends; clamped,
+    # those vertices tied with their loop (values exactly 0 or 1): plateaus that the lift cannot
+    # raise and that the slice counted as layers starting in mid-air
+    from igl_slicer import Slicer
+
+    mesh = gyroid
     b = Slicer(mesh).features()[0]
     assert len(b.loops) >= 3 and b.loops_on("lower") and b.loops_on("upper")
     result = Slicer(mesh).slice(layer_height_mm=2.0, method=method)
@@ -284,6 +293,36 @@ def test_interior_vertices_lie_strictly_between_the_interfaces_on_a_lattice(tmp_
     interior = mesh.one_rings.closed
     assert 0.0 < f[interior].min() and f[interior].max() < 1.0
     assert result.field.minima.spurious.size == 0
+
+
+@pytest.mark.parametrize("samples", [200, 40])
+def test_the_first_and_last_layers_are_the_interface_loops_of_a_lattice(gyroid, samples):
+    # the loops of a lattice cut by the bed plane turn by 30-130 degrees between the walls, with no
+    # crease of the surface there; resampled across those turns the first layer missed its
+    # interface by 0.35 mm (0.18 h). A loop of fewer vertices than samples is the layer itself;
+    # a longer one keeps its sharp turns (here the 159- and 162-vertex loops at 40 samples)
+    from igl_slicer import Slicer
+    from igl_slicer.curves import CORNER_TURN_DEG
+    from igl_slicer.model import PolylineIndex
+
+    slicer = Slicer(gyroid)
+    result = slicer.slice(slicer.config.replace(**{"curves.samples": samples}), layer_height_mm=2.0)
+    first, last = result.layers[0], [layer for layer in result.layers if not layer.partial][-1]
+    for layer, side in ((first, "lower"), (last, "upper")):
+        loops = result.boundaries.loops_on(side)
+        assert len(layer.curves) == len(loops)
+        index = PolylineIndex([c.points for c in layer.curves])
+        for loop in loops:
+            P = gyroid.V[loop.vertices]
+            d = index.distance(P)
+            if len(P) < samples - 1:
+                assert d.max() < 1e-9 * gyroid.bbox_diagonal, (side, loop.id, d.max())
+            else:
+                a, b = P - np.roll(P, 1, axis=0), np.roll(P, -1, axis=0) - P
+                turn = np.degrees(np.arccos(np.clip(np.einsum("ij,ij->i", a, b) / (
+                    np.linalg.norm(a, axis=1) * np.linalg.norm(b, axis=1)), -1.0, 1.0)))
+                sharp = turn >= CORNER_TURN_DEG
+                assert sharp.sum() >= 3 and d[sharp].max() < 1e-9 * gyroid.bbox_diagonal, (side, loop.id)
 
 
 def stepped_tube_with_dent(n_around=40):
