@@ -202,13 +202,16 @@ def classify_boundaries(
     loops = [np.roll(loop, -int(np.argmin(rk[loop]))) for loop in mesh.boundary_loops]
     quantum = 1e-9 * max(mesh.bbox_diagonal, 1e-300)
     loops.sort(key=lambda loop: (round(float((mesh.V[loop] @ a).mean()) / quantum), int(rk[loop[0]])))
-    if len(loops) < 2:
+    if not loops:
         raise BoundaryError(
-            f"{mesh.name}: {len(loops)} boundary loop(s); the method needs a lower and an upper "
-            "interface loop: cut the part open at both ends of the build axis"
+            f"{mesh.name}: the mesh has no boundary loop; the method slices open surfaces: cut the part "
+            "open where it meets the print bed or its neighbours"
         )
     heights = mesh.V @ a
     mu = np.array([heights[loop].mean() for loop in loops])  # eq. 12
+    if len(loops) == 1:
+        return _single_loop(mesh, loops[0], a, heights, mu[0], lower, upper, boundary_files,
+                            max_rise_deg, max_below_fraction)
     lo, hi = mu.min(), mu.max()
     spread = hi - lo
     forced = _overrides(mesh, loops, lower, upper, boundary_files)
@@ -297,6 +300,38 @@ def classify_boundaries(
         )
         for j, loop in enumerate(loops)
     )
+    return Boundaries(out, a, tuple(warnings))
+
+
+def _single_loop(mesh, loop, a, heights, mu, lower, upper, boundary_files, max_rise_deg, max_below_fraction):
+    """The one loop of a dome, cup or vase with a base: lower (rule ``bottom``) when the part
+    rises from it (its area-weighted mean height lies above the loop's), else upper (``top``);
+    an override names the side. The other side has no loop: only the single-distance fields
+    and ``planar`` slice such a part (:func:`igl_slicer.field.build_field` says so)."""
+    forced = _overrides(mesh, [loop], lower, upper, boundary_files)
+    area = mesh.face_areas
+    centre = float(heights[mesh.F].mean(axis=1) @ area / area.sum()) if area.sum() > 0 else float(heights.mean())
+    if 0 in forced:
+        side, rule = forced[0], OVERRIDE
+    else:
+        side, rule = (LOWER, BOTTOM) if centre >= mu else (UPPER, TOP)
+    rise = _rise_deg(mesh, loop, a, _face_corners(mesh))
+    below = float(_below_fractions(mesh, [loop], a)[0])
+    blocked = below > max_below_fraction
+    printable = rule == BOTTOM or (rise < max_rise_deg and not blocked)
+    warnings = []
+    if side == LOWER and not printable:
+        msg = (f"loop 0 is the part's only loop and a lower interface (rule {rule}), but a print cannot start "
+               f"on it (it rises at {rise:.0f} deg; {below:.0%} of its points have surface below them)")
+        warnings.append(msg)
+        log.warning(msg)
+    extent = float(heights.max() - heights.min())
+    margin = abs(centre - mu) / extent if extent > 0 else 0.0
+    out = (BoundaryLoop(np.asarray(loop, dtype=np.int64), side, float(mu), False, 0, rule,
+                        float("nan") if rule == OVERRIDE else margin, float(rise), below, bool(blocked),
+                        bool(printable), tuple(float(c) for c in mesh.V[loop].mean(axis=0)),
+                        "" if rule == OVERRIDE else "part", ""),)
+    log.info("one boundary loop (%d vertices): %s interface by the %s rule", loop.size, side, rule)
     return Boundaries(out, a, tuple(warnings))
 
 

@@ -65,7 +65,7 @@ import scipy.sparse as sp
 from scipy.sparse.linalg import spsolve
 
 from .config import BoundaryReading, FieldConfig, FieldMethod
-from .errors import FieldError, first_indices
+from .errors import BoundaryError, FieldError, first_indices
 from .morse import basin_tree, symbolic_rank
 
 log = logging.getLogger(__name__)
@@ -268,11 +268,38 @@ def build_field(mesh, boundaries, saddles, solver, config: FieldConfig = FieldCo
     return dataclasses.replace(fld, values=values, minima=lift)
 
 
+def check_sides(mesh, boundaries, method) -> None:
+    """A :class:`BoundaryError` when ``method`` needs an interface side that has no loop (a dome,
+    cup or vase with a base has one loop: ``lower`` or ``upper``, and ``planar``, slice it)."""
+    method = FieldMethod(method)
+    need = {FieldMethod.PLANAR: (), FieldMethod.LOWER: ("lower",), FieldMethod.UPPER: ("upper",)}.get(
+        method, ("lower", "upper"))
+    has = {side: bool(boundaries.loops_on(side)) for side in ("lower", "upper")}
+    missing = [side for side in need if not has[side]]
+    if not missing:
+        return
+    sides = [side for side in ("lower", "upper") if has[side]]
+    n = len(boundaries.loops)
+    what = (f"{n} boundary loop{'s' if n > 1 else ''}, {'all ' if n > 1 else ''}{sides[0]} interface{'s' if n > 1 else ''}"
+            if sides else "no interface loop")
+    other = {"lower": "bottom", "upper": "top"}[missing[0]]
+    works = f"--method {sides[0]} (the distance from its {sides[0]} loop{'s' if n > 1 else ''}) or " if sides else ""
+    def a(side: str) -> str:
+        return f"an {side}" if side == "upper" else f"a {side}"
+
+    raise BoundaryError(
+        f"{mesh.name}: the part has {what}; the {method.value} field needs {' and '.join(a(m) for m in need)} "
+        f"interface. Slice it with {works}--method planar (field.method in a config), or cut a small opening at "
+        f"its {other} for {a(missing[0])} interface"
+    )
+
+
 def _assemble(mesh, boundaries, saddles, solver, config: FieldConfig, axis) -> ScalarField:
     """The field of ``config.method`` as the variant defines it (before :func:`lift_minima`)."""
     method = FieldMethod(config.method)
     saddles = np.asarray(saddles, dtype=np.int64).reshape(-1)
     lower, upper = boundaries.lower, boundaries.upper
+    check_sides(mesh, boundaries, method)
     timings: dict = {}
     t0 = time.perf_counter()
     empty = np.zeros(0)

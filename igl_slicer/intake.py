@@ -904,13 +904,8 @@ def _check_boundary(V: np.ndarray, F: np.ndarray, label: str, he: _HalfEdges | N
                 f"were exported as separate vertices; weld it: load with weld_tolerance={seam[3]:g} "
                 f"(CLI: --weld-tolerance {seam[3]:g}, in mesh units) or merge close vertices in a modeller"
             )
-        raise BoundaryError(
-            f"{label}: the surface has only one boundary loop ({loop.size} vertices, first vertices "
-            f"{first_indices(loop)}); the method needs at least two, a lower and an upper interface. "
-            "A dome or cup (one opening) needs a second one: cut a small hole at its top, which becomes the upper interface. "
-            "If the part is a tube whose seam was exported unwelded, weld it with weld_tolerance "
-            "(CLI: --weld-tolerance, in mesh units)"
-        )
+        # a dome, cup or vase with a base: one interface; the single-distance and planar fields
+        # slice it, the paper's fields refuse it by name (igl_slicer.field.build_field)
     if seam is not None:
         log.warning(
             "%s: %d boundary vertices lie within %.3g of another boundary vertex (first vertices %s): an "

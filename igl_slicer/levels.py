@@ -128,6 +128,7 @@ def tagas_levels(
     g_eff: float,
     config: LevelsConfig = LevelsConfig(),
     max_levels: int = 100_000,
+    point_end: bool = False,
 ) -> LevelPlan:
     """Run the hybrid controller of eq. 29-33 from tau = 0 to the terminal level tau = 1.
 
@@ -143,12 +144,16 @@ def tagas_levels(
     config : LevelsConfig
         ``alpha`` (0: uniform steps ``(1 - tau_m) / N_m``, 1: purely adaptive ``h * g_m``) and the
         clamps of eq. 32.
+    point_end : bool
+        The level tau = 1 is a point (a dome's apex), not an interface loop: no layer absorbs a
+        remainder there, so only the paper's terminal rule ends the run.
 
     Returns
     -------
     LevelPlan
         ``tau[0] == 0`` and ``tau[-1] == 1`` exactly; the last step is at least half of the step
-        rule's value (a remainder below half a step is merged into the last layer).
+        rule's value (a remainder below half a step is merged into the last layer), unless
+        ``point_end``.
     """
     N = initial_intervals(layer_height, g_eff)
     alpha, lo, hi = config.alpha, config.step_min, config.step_max
@@ -173,7 +178,8 @@ def tagas_levels(
         # terminal condition (paper: tau >= 1 - delta_min). We also end when less than half a
         # step would remain: the paper's rule leaves a sliver layer there (see
         # benchmarks/results/measurements.md).
-        if nxt >= 1.0 - lo or 1.0 - nxt < 0.5 * step:
+        # At a point end the last level is the apex, no layer: the remainder would be left unprinted
+        if nxt >= 1.0 - lo or (not point_end and 1.0 - nxt < 0.5 * step):
             nxt = 1.0
         steps.append(nxt - tau)
         tau, m = nxt, m + 1

@@ -42,7 +42,7 @@ from .curves import (
     length_weighted_gradient,
     level_polylines,
 )
-from .field import ScalarField, build_field
+from .field import ScalarField, build_field, check_sides
 from .geodesics import make_solver
 from .intake import REPAIR_KEYS, intake_options, load_mesh
 from .errors import ConfigError, EmptyResultError, LayerCountError, MeshFormatError
@@ -348,6 +348,8 @@ class Slicer:
         if on_level is not None and not callable(on_level):
             raise ConfigError(f"on_level must be a function on_level(index, tau), got {type(on_level).__name__}")
         mesh = self.mesh
+        if len(mesh.boundary_loops) < 2:  # one opening: a field that needs both sides fails before any setup
+            check_sides(mesh, classify_as_configured(mesh, config.boundaries, config.axis), config.field.method)
         notes = check_layer_count(mesh, config, force=force)
         config = _relative_min_length(config)
         timings: dict[str, float] = {}
@@ -377,7 +379,9 @@ class Slicer:
                 on_level(len(extracted) - 1, tau)
             return length_weighted_gradient(segments, grad)
 
-        plan = tagas_levels(measure, h, effective_gradient(grad), config.levels, max_levels=MAX_LEVELS)
+        point_end = _point_ends(mesh, boundaries, fld)
+        plan = tagas_levels(measure, h, effective_gradient(grad), config.levels, max_levels=MAX_LEVELS,
+                            point_end=point_end["upper"])
         # phases 5-6 for every level at once: the surface queries go to the AABB tree in two calls
         polys = [p for _, level_polys in extracted for p in level_polys]
         curves = finish_polylines(mesh, polys, config.curves, self.projector)
@@ -385,6 +389,7 @@ class Slicer:
         for i, (tau, level_polys) in enumerate(extracted):
             layers.append(Layer(i, tau, tuple(curves[start : start + len(level_polys)])))
             start += len(level_polys)
+        layers = _without_point_ends(layers, point_end, fld.method)
         timings["levels_and_curves"] = time.perf_counter() - t
 
         # partial layers where two full layers lie more than partial.h_max * h apart (issue 12)
@@ -557,6 +562,38 @@ def check_layer_count(mesh: Mesh, config: SliceConfig, *, force: bool = False) -
     if not force:
         raise LayerCountError(msg)
     return [msg.replace(f"; {again} (with the cap)", "").replace(f"; {again}", "") + " (sliced anyway: force)"]
+
+
+def _point_ends(mesh: Mesh, boundaries: Boundaries, fld: ScalarField) -> dict[str, bool]:
+    """Per side, whether the field's extreme there is a point inside the part, not on a loop.
+
+    A dome's field (``lower``, ``planar``) ends at its apex, a bowl's starts at its lowest point:
+    the side has no loop, or (``planar``) the part's lowest or highest vertex is on none of it.
+    """
+    out = {}
+    for side, extreme in (("lower", np.argmin), ("upper", np.argmax)):
+        loops = boundaries.loops_on(side)
+        on_loop = fld.method != "planar" or bool(loops and np.isin(int(extreme(fld.values)), boundaries.side_vertices(side)))
+        out[side] = not loops or not on_loop
+    return out
+
+
+def _without_point_ends(layers: list[Layer], point_end: dict[str, bool], method: str) -> list[Layer]:
+    """``layers`` without the empty levels at a point end (:func:`_point_ends`), renumbered: the
+    level there is a point, or a curve shorter than a print keeps, and no layer to print. A
+    ``planar`` field's end levels are the part's extreme points, empty unless a loop is flat
+    there, and go too. (Elsewhere an empty terminal level is kept: the interface loop should be
+    there.)"""
+    start, stop = 0, len(layers)
+    if point_end["upper"] or method == "planar":
+        while stop > start and not layers[stop - 1].curves:
+            stop -= 1
+    if point_end["lower"] or method == "planar":
+        while start < stop and not layers[start].curves:
+            start += 1
+    if (start, stop) == (0, len(layers)):
+        return layers
+    return [Layer(i, layer.level, layer.curves) for i, layer in enumerate(layers[start:stop])]
 
 
 def minima_notes(mesh: Mesh, fld: ScalarField) -> list[str]:

@@ -76,7 +76,7 @@ def test_rigid_motion_and_units_invariant():
     np.testing.assert_array_equal(b0.lower, b1.lower)
 
 
-def test_one_loop_and_flat_loops_are_errors():
+def test_flat_loops_are_an_error_and_one_loop_takes_the_side_the_part_lies_on():
     s = tube(n_around=16, height=50.0)
     m = mesh_of(s)
     with pytest.raises(BoundaryError, match="same mean height.*--lower ID / --upper ID"):
@@ -84,17 +84,23 @@ def test_one_loop_and_flat_loops_are_errors():
     # naming a side gets past it: the named loop is lower, the other takes the middle rule
     b = classify_boundaries(m, axis="x", lower=[1])
     assert [(loop.side, loop.rule) for loop in b.loops] == [("upper", "printable"), ("lower", "override")]
+    # a cup: the tube's lower half with its bottom ring closed by a fan; its one loop is the rim
     keep = m.V[m.F[:, 0], 2] < 25.0
-    with pytest.raises(BoundaryError, match="1 boundary loop"):
-        # a disk: close the top by keeping a cap only - emulate with one loop by cutting faces
-        F = m.F[keep]
-        used = np.unique(F)
-        remap = -np.ones(m.n_vertices, dtype=np.int64)
-        remap[used] = np.arange(used.size)
-        V2 = np.vstack([m.V[used], [[0.0, 0.0, 0.0]]])
-        ring = [v for v in remap[m.boundary_loops[0]] if v >= 0]
-        cap = np.array([[ring[i], ring[(i + 1) % len(ring)], len(used)] for i in range(len(ring))])
-        classify_boundaries(Mesh(V2, np.vstack([remap[F], cap])))
+    F = m.F[keep]
+    used = np.unique(F)
+    remap = -np.ones(m.n_vertices, dtype=np.int64)
+    remap[used] = np.arange(used.size)
+    V2 = np.vstack([m.V[used], [[0.0, 0.0, 0.0]]])
+    ring = [v for v in remap[m.boundary_loops[0]] if v >= 0]
+    cap = np.array([[ring[i], ring[(i + 1) % len(ring)], len(used)] for i in range(len(ring))])
+    cup = Mesh(V2, np.vstack([remap[F], cap]))
+    assert len(cup.boundary_loops) == 1
+    b = classify_boundaries(cup)  # the part lies below its rim: upper
+    assert [(loop.side, loop.rule, loop.id) for loop in b.loops] == [("upper", "top", 0)] and b.lower.size == 0
+    assert 0.0 < b.loops[0].margin <= 1.0 and b.loops[0].margin_unit == "part"
+    upside_down = classify_boundaries(cup, axis=[0.0, 0.0, -1.0])  # printed rim down: lower
+    assert [(loop.side, loop.rule) for loop in upside_down.loops] == [("lower", "bottom")]
+    assert [loop.side for loop in classify_boundaries(cup, lower=[0]).loops] == ["lower"]  # an override names it
 
 
 SHARED = Path(__file__).resolve().parents[2] / "shared" / "data"

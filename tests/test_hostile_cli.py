@@ -711,3 +711,27 @@ def test_a_flat_part_is_not_told_a_layer_height_that_cannot_work(tmp_path, capsy
     assert main(["slice", str(part), "-q", "--lower", "0", "--upper", "1", "--layer-height", "5", "--force",
                  "--out", str(out)]) == 0  # the fix it names works
     assert out.exists()
+
+
+def test_a_dome_is_refused_by_the_default_field_in_one_line_and_sliced_by_lower(tmp_path, capsys):
+    import igl
+
+    V, F = igl.icosahedron()
+    for _ in range(3):
+        V, F = igl.upsample(V, F, 1)
+        V = V / np.linalg.norm(V, axis=1, keepdims=True)
+    F = F[(V[F][:, :, 2] > -0.4).all(axis=1)]  # a dome of radius 50 mm, open at its base
+    used = np.unique(F)
+    remap = np.full(len(V), -1)
+    remap[used] = np.arange(used.size)
+    path = tmp_path / "dome.npz"
+    np.savez(path, V=50.0 * V[used], F=remap[F])
+    out = tmp_path / "dome.json"
+    assert main(["slice", str(path), "--layer-height", "5", "--out", str(out)]) == 2
+    one_error_line(capsys, "dome.npz: the part has 1 boundary loop, lower interface", "--method lower")
+    assert not out.exists() and leftovers(tmp_path) == []
+    assert main(["slice", str(path), "--layer-height", "5", "--method", "lower", "-q", "--out", str(out)]) == 0
+    layers = json.loads(out.read_text())["layers"]
+    assert layers and all(layer["curves"] for layer in layers)
+    assert main(["export", str(out), str(path), "--gcode", str(tmp_path / "dome.gcode")]) == 0
+    assert (tmp_path / "dome.gcode").read_text().count(";PATH:") == sum(len(layer["curves"]) for layer in layers)

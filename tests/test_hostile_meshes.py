@@ -220,7 +220,6 @@ FIN_V, FIN_F = fin()
 BOW_V, BOW_F = bowtie()
 MOE_V, MOE_F = moebius()
 ICO_V, ICO_F = igl.icosahedron()
-FAN_V, FAN_F = fan(8)
 SEAM_V, SEAM_F = seam_opened(1e-4)
 FLIP_F = np.vstack([F0[:5], F0[5:6, ::-1], F0[6:]])
 NULL_V = np.vstack([V0, 0.5 * (V0[0] + V0[1])])  # on boundary edge (0, 1): the sliver has zero area
@@ -288,7 +287,6 @@ CORPUS = [
     ("bowtie vertex", via(write_off, "bowtie.off", BOW_V, BOW_F), NonManifoldError, r"non-manifold vertices.*\[0\]"),
     ("Moebius strip", via(write_ply_ascii, "moebius.ply", MOE_V, MOE_F), NonOrientableError, "not orientable"),
     ("closed sphere (no boundary)", via(write_stl_binary, "sphere.stl", ICO_V.astype(np.float32).astype(float), ICO_F), BoundaryError, "closed"),
-    ("single boundary loop (disk)", via(write_obj, "disk.obj", FAN_V, FAN_F), BoundaryError, "only one boundary loop.*--weld-tolerance"),
     ("unwelded seam", via(write_off, "seam.off", SEAM_V, SEAM_F), BoundaryError, r"8 of its vertices lie within 0\.000173 .*unwelded seam.*weld_tolerance=0\.0004 \(CLI: --weld-tolerance 0\.0004"),
     ("two components", via(write_ply_binary, "two.ply", TWO_V, TWO_F), ComponentsError, r"2 connected components \(48, 24\).*faces \[48\].*--keep-largest"),
     ("tube squashed to 1e-9 of its height (a circle)", via(write_obj, "squashed.obj", V0 * [1, 1, 1e-9], F0), DegenerateMeshError, r"collapsed to a curve or a point.*48 of 48 faces .*spans \(2, 2, 1e-09\)"),

@@ -759,13 +759,13 @@ def test_non_manifold_vertex():
         load_mesh((V, F))
 
 
-def test_closed_mesh_and_single_loop():
+def test_closed_mesh_is_refused_and_a_single_loop_loads():
     V, F = igl.icosahedron()
     with pytest.raises(BoundaryError, match="closed.*slices open surfaces: cut the part's interfaces open"):
         load_mesh((V, F))
-    V, F = fan(8)
-    with pytest.raises(BoundaryError, match=r"only one boundary loop \(8 vertices, first vertices \[1, "):
-        load_mesh((V, F))
+    V, F = fan(8)  # a disk: one loop, which the single-distance and planar fields slice
+    mesh = load_mesh((V, F))
+    assert len(mesh.boundary_loops) == 1 and mesh.report["duplicate_vertices"] == 0
 
 
 def test_moebius_strip_is_not_orientable():

@@ -119,3 +119,14 @@ def test_no_sliver_last_layer():
     steps = np.diff(plan.tau)
     assert plan.tau[-1] == 1.0 and steps[-1] >= 0.5 * 0.0149
     assert np.all(steps[:-1] == pytest.approx(0.0149))
+
+
+def test_a_point_end_keeps_the_last_steps_instead_of_merging_the_remainder():
+    # at an interface the last layer is the loop and absorbs a remainder below half a step; at a
+    # point end (a dome's apex) the last level is a point, no layer, so the remainder would be
+    # left unprinted: only the paper's terminal rule ends the run there
+    config = LevelsConfig(alpha=1.0, step_min=1e-4, step_max=0.5)
+    plan = tagas_levels(lambda tau: 0.3, 1.0, 0.3, config)
+    np.testing.assert_allclose(plan.tau, [0.0, 0.3, 0.6, 1.0])  # 0.1 left after 0.9: merged
+    ends = tagas_levels(lambda tau: 0.3, 1.0, 0.3, config, point_end=True)
+    np.testing.assert_allclose(ends.tau, [0.0, 0.3, 0.6, 0.9, 1.0])

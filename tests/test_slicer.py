@@ -406,3 +406,62 @@ def test_too_few_samples_for_a_long_curve_are_warned_about():
     off = float(note.split("stray up to ")[1].split(" mm")[0])
     assert 50 * (1 - np.cos(np.pi / 3)) * 0.95 < off < 50 * (1 - np.cos(np.pi / 3)) * 1.05
     assert not [w for w in slice_mesh(m, layer_height_mm=10.0, geodesic="dijkstra").warnings if "stray" in w]
+
+
+# ------------------------------------------------------------------- parts with one opening
+def sphere_cap(keep, radius=50.0, levels=4):
+    """An icosphere of ``radius`` mm with only the faces whose corners all pass ``keep(z)``: one loop."""
+    import igl
+
+    V, F = igl.icosahedron()
+    for _ in range(levels):
+        V, F = igl.upsample(V, F, 1)
+        V = V / np.linalg.norm(V, axis=1, keepdims=True)
+    V = radius * V
+    F = F[keep(V[F][:, :, 2]).all(axis=1)]
+    used = np.unique(F)
+    remap = np.full(len(V), -1)
+    remap[used] = np.arange(used.size)
+    return Mesh(np.ascontiguousarray(V[used]), remap[F])
+
+
+@pytest.mark.parametrize("part, side, method", [("dome", "lower", "lower"), ("bowl", "upper", "upper"),
+                                                ("dome", "lower", "planar"), ("bowl", "upper", "planar")])
+def test_a_part_with_one_opening_slices_with_the_single_distance_and_planar_fields(part, side, method):
+    # a dome, cup or vase with a base has one interface: the paper's fields need two and say
+    # which field slices it; the distance from the loop (and the height) slice it, from the loop
+    # to the apex (dome) or from the lowest point to the rim (bowl), with no empty layer at the point end
+    from igl_slicer.errors import BoundaryError
+    from igl_slicer.model import PolylineIndex
+
+    mesh = sphere_cap((lambda z: z > -20.0) if part == "dome" else (lambda z: z < 20.0))
+    slicer = Slicer(mesh)
+    b = slicer.features()[0]
+    assert [(loop.side, loop.rule) for loop in b.loops] == [(side, "bottom" if side == "lower" else "top")]
+    for paper in ("conformal", "paper", "both"):
+        with pytest.raises(BoundaryError, match=rf"1 boundary loop, {side} interface; the {paper} field needs a "
+                                                rf"lower and an upper interface\. Slice it with --method {side} "):
+            slicer.slice(layer_height_mm=5.0, method=paper)
+    wrong = "upper" if side == "lower" else "lower"
+    with pytest.raises(BoundaryError, match=rf"the {wrong} field needs an? {wrong} interface"):
+        slicer.slice(layer_height_mm=5.0, method=wrong)
+    result = slicer.slice(layer_height_mm=5.0, method=method)
+    full = [layer for layer in result.layers if not layer.partial]
+    assert all(layer.curves for layer in result.layers)
+    assert [layer.index for layer in result.layers] == list(range(len(result.layers)))
+    loop_layer = full[0] if side == "lower" else full[-1]
+    if method != "planar":  # the loop is the layer (planar's end level is the loop's lowest or highest point)
+        d = PolylineIndex([c.points for c in loop_layer.curves]).distance(mesh.V[b.loops[0].vertices])
+        assert len(loop_layer.curves) == 1 and d.max() < 1e-9 * mesh.bbox_diagonal
+    f = result.field  # the field's extent: the height (planar) or the distance from the loop to the point end
+    extent = float(np.ptp(mesh.V[:, 2])) if method == "planar" else float((f.d_lower if side == "lower" else f.d_upper).max())
+    assert abs(len(full) - extent / 5.0) <= 2
+    s = result.evaluate().summary()
+    assert s["conformance"] == 1.0
+    if (part, method) == ("bowl", "planar"):  # the baseline's own faults: its first ring is 5 mm above
+        assert s["coverage_max_mm"] < 30.0  # the bowl's flat bottom point (22 mm away along it)
+        return
+    assert 0.95 < s["h_eff_rel_median"] < 1.05
+    # the point end is printed up to about a layer from the point: the controller does not merge its
+    # remainder into a last level that is only a point (planar left a 25 mm cap on the dome)
+    assert s["coverage_max_mm"] < 6.5
