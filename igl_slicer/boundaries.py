@@ -37,7 +37,12 @@ Overrides: ``lower=[ids]``, ``upper=[ids]`` and compas_slicer boundary files
 file must lie on a boundary loop; a loop is named by a file when any of its vertices is listed
 (a loop is one interface and is never split; a partly listed loop is logged with its coverage).
 Loops no override names keep the automatic side. A loop id that does not exist, a loop named both
-lower and upper, or an assignment that leaves no lower or no upper loop is a :class:`BoundaryError`.
+lower and upper, or overrides that leave no lower or no upper loop are a :class:`BoundaryError`.
+
+A part whose heights give one side only, its one loop (a dome, a cup, a vase with a base) or loops
+all at one mean height (an arch on its feet, a table on its legs), has every loop on the side the
+part lies on (``bottom`` below it, ``top`` above, margin unit ``part``); the single-distance and
+planar fields slice it, the two-sided ones refuse it (:func:`igl_slicer.field.check_sides`).
 
 A lower interface a print cannot start on (not rule ``bottom``, and rising steeper than
 ``max_rise_deg`` or with part of the surface below it) gets a ``logging.warning`` naming its id;
@@ -93,7 +98,9 @@ class BoundaryLoop:
     below: bool = False
     printable: bool = False
     centroid: tuple = ()
-    margin_unit: str = ""  #: "spread" (eq. 13/14), "deg" or "fraction" (printable), "slope", "relative"
+    #: "spread" (eq. 13/14), "deg" or "fraction" (printable), "slope", "relative"; "part" for the
+    #: loops of a one-sided part (their distance from the part's mean height, over its extent)
+    margin_unit: str = ""
     defect: str = ""  #: for a middle-range loop that is a crack or a pinhole, what it is (see :func:`loop_defect`)
 
     def __repr__(self) -> str:
@@ -191,7 +198,7 @@ def classify_boundaries(
     Raises
     ------
     BoundaryError
-        Fewer than two loops, no loop at one end of the build axis, or a bad override.
+        No loop, or a bad override.
     """
     a = axis_vector(axis)
     middle = as_enum(MiddleRule, middle, "boundaries.middle").value
@@ -210,20 +217,15 @@ def classify_boundaries(
     heights = mesh.V @ a
     mu = np.array([heights[loop].mean() for loop in loops])  # eq. 12
     if len(loops) == 1:
-        return _single_loop(mesh, loops[0], a, heights, mu[0], lower, upper, boundary_files,
-                            max_rise_deg, max_below_fraction)
+        return _one_sided(mesh, loops, a, heights, mu, _overrides(mesh, loops, lower, upper, boundary_files),
+                          max_rise_deg, max_below_fraction)
     lo, hi = mu.min(), mu.max()
     spread = hi - lo
     forced = _overrides(mesh, loops, lower, upper, boundary_files)
     flat = spread <= TOL.flat_spread * max(mesh.bbox_diagonal, TOL.tiny)
     if flat:
-        if not forced:  # no height tells the sides apart: the user must (say how)
-            raise BoundaryError(
-                f"{mesh.name}: all {len(loops)} boundary loops have the same mean height along the build axis "
-                f"{np.round(a, 6).tolist()}, so none is an upper interface (an arch standing on both feet, a flat "
-                "ring): choose an axis along which the loops lie at different heights (--axis), or name the "
-                "sides (--lower ID / --upper ID, ids in `igl-slicer info`)"
-            )
+        if not forced:  # no height tells the sides apart: all on the side the part lies on (an arch on its feet)
+            return _one_sided(mesh, loops, a, heights, mu, {}, max_rise_deg, max_below_fraction)
         log.info("all loops at one mean height: the overrides and the %s rule set the sides", middle)
         spread = 1.0  # for the margins below; the bands have zero width, so every loop is in the middle range
     n = len(loops)
@@ -303,36 +305,41 @@ def classify_boundaries(
     return Boundaries(out, a, tuple(warnings))
 
 
-def _single_loop(mesh, loop, a, heights, mu, lower, upper, boundary_files, max_rise_deg, max_below_fraction):
-    """The one loop of a dome, cup or vase with a base: lower (rule ``bottom``) when the part
-    rises from it (its area-weighted mean height lies above the loop's), else upper (``top``);
-    an override names the side. The other side has no loop: only the single-distance fields
-    and ``planar`` slice such a part (:func:`igl_slicer.field.build_field` says so)."""
-    forced = _overrides(mesh, [loop], lower, upper, boundary_files)
+def _one_sided(mesh, loops, a, heights, mu, forced, max_rise_deg, max_below_fraction) -> Boundaries:
+    """The loops of a part whose heights give one side only: its one loop (a dome, a cup, a vase
+    with a base) or loops all at one height (an arch standing on its feet, a table on its legs).
+
+    Each loop is lower (rule ``bottom``) when the part rises from them (its area-weighted mean
+    height lies above theirs), else upper (``top``); an override names a single loop's side. The
+    other side has no loop: only the single-distance fields and ``planar`` slice such a part
+    (:func:`igl_slicer.field.check_sides` says so, and how the part could get a second side).
+    """
     area = mesh.face_areas
     centre = float(heights[mesh.F].mean(axis=1) @ area / area.sum()) if area.sum() > 0 else float(heights.mean())
-    if 0 in forced:
-        side, rule = forced[0], OVERRIDE
-    else:
-        side, rule = (LOWER, BOTTOM) if centre >= mu else (UPPER, TOP)
-    rise = _rise_deg(mesh, loop, a, _face_corners(mesh))
-    below = float(_below_fractions(mesh, [loop], a)[0])
-    blocked = below > max_below_fraction
-    printable = rule == BOTTOM or (rise < max_rise_deg and not blocked)
-    warnings = []
-    if side == LOWER and not printable:
-        msg = (f"loop 0 is the part's only loop and a lower interface (rule {rule}), but a print cannot start "
-               f"on it (it rises at {rise:.0f} deg; {below:.0%} of its points have surface below them)")
-        warnings.append(msg)
-        log.warning(msg)
+    level = float(np.mean(mu))
     extent = float(heights.max() - heights.min())
-    margin = abs(centre - mu) / extent if extent > 0 else 0.0
-    out = (BoundaryLoop(np.asarray(loop, dtype=np.int64), side, float(mu), False, 0, rule,
-                        float("nan") if rule == OVERRIDE else margin, float(rise), below, bool(blocked),
-                        bool(printable), tuple(float(c) for c in mesh.V[loop].mean(axis=0)),
-                        "" if rule == OVERRIDE else "part", ""),)
-    log.info("one boundary loop (%d vertices): %s interface by the %s rule", loop.size, side, rule)
-    return Boundaries(out, a, tuple(warnings))
+    auto_side, auto_rule = (LOWER, BOTTOM) if centre >= level else (UPPER, TOP)
+    corners = _face_corners(mesh)
+    below_fraction = _below_fractions(mesh, loops, a)
+    warnings, out = [], []
+    for j, loop in enumerate(loops):
+        side, rule = (forced[j], OVERRIDE) if j in forced else (auto_side, auto_rule)
+        rise = _rise_deg(mesh, loop, a, corners)
+        below = float(below_fraction[j])
+        blocked = below > max_below_fraction
+        printable = rule == BOTTOM or (rise < max_rise_deg and not blocked)
+        if side == LOWER and not printable:
+            msg = (f"loop {j} is a lower interface (rule {rule}), but a print cannot start on it (it rises at "
+                   f"{rise:.0f} deg; {below:.0%} of its points have surface below them)")
+            warnings.append(msg)
+            log.warning(msg)
+        margin = float("nan") if rule == OVERRIDE else (abs(centre - mu[j]) / extent if extent > 0 else 0.0)
+        out.append(BoundaryLoop(np.asarray(loop, dtype=np.int64), side, float(mu[j]), False, j, rule, margin,
+                                float(rise), below, bool(blocked), bool(printable),
+                                tuple(float(c) for c in mesh.V[loop].mean(axis=0)),
+                                "" if rule == OVERRIDE else "part", ""))
+    log.info("%d boundary loop(s), all %s by where the part lies", len(loops), auto_side)
+    return Boundaries(tuple(out), a, tuple(warnings))
 
 
 #: a loop narrower than this fraction of its mean edge length (twice its vector area over its

@@ -287,10 +287,12 @@ def check_sides(mesh, boundaries, method) -> None:
     def a(side: str) -> str:
         return f"an {side}" if side == "upper" else f"a {side}"
 
+    name = (f", name one loop {missing[0]} (--{missing[0]} ID, ids in `igl-slicer info`) or choose another --axis"
+            if n > 1 else "")
     raise BoundaryError(
         f"{mesh.name}: the part has {what}; the {method.value} field needs {' and '.join(a(m) for m in need)} "
-        f"interface. Slice it with {works}--method planar (field.method in a config), or cut a small opening at "
-        f"its {other} for {a(missing[0])} interface"
+        f"interface. Slice it with {works}--method planar (field.method in a config){name}, or cut a small "
+        f"opening at its {other} for {a(missing[0])} interface"
     )
 
 
@@ -315,6 +317,13 @@ def _assemble(mesh, boundaries, saddles, solver, config: FieldConfig, axis) -> S
     else:  # one batched call: the exact backend runs the two sides on both cores
         d_lo, d_up = solver.distances([lower, upper])
     timings["boundary_distances"] = time.perf_counter() - t0
+    for name, d in (("lower", d_lo), ("upper", d_up)):
+        if d is not None and not np.max(d, initial=0.0) > 0:
+            raise FieldError(
+                f"{mesh.name}: every vertex lies on a {name} loop (the distance from them is 0 everywhere), so the "
+                f"{method.value} field has no range to slice: the part is a strip between its loops (a flat ring "
+                "one face wide); remesh it finer or name its sides (--lower ID / --upper ID)"
+            )
     if method is FieldMethod.LOWER:
         values = _snap_extremes(d_lo / d_lo.max())
         return _result(values, method, config, saddles[:0], empty, d_lo, d_up, timings)

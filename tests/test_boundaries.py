@@ -76,12 +76,12 @@ def test_rigid_motion_and_units_invariant():
     np.testing.assert_array_equal(b0.lower, b1.lower)
 
 
-def test_flat_loops_are_an_error_and_one_loop_takes_the_side_the_part_lies_on():
+def test_loops_at_one_height_and_a_single_loop_take_the_side_the_part_lies_on():
     s = tube(n_around=16, height=50.0)
     m = mesh_of(s)
-    with pytest.raises(BoundaryError, match="same mean height.*--lower ID / --upper ID"):
-        classify_boundaries(m, axis="x")  # both rings centred on x = 0
-    # naming a side gets past it: the named loop is lower, the other takes the middle rule
+    b = classify_boundaries(m, axis="x")  # both rings centred on x = 0, and so is the tube
+    assert [(loop.side, loop.rule, loop.margin_unit) for loop in b.loops] == [("lower", "bottom", "part")] * 2
+    # naming a side tells them apart: the named loop is lower, the other takes the middle rule
     b = classify_boundaries(m, axis="x", lower=[1])
     assert [(loop.side, loop.rule) for loop in b.loops] == [("upper", "printable"), ("lower", "override")]
     # a cup: the tube's lower half with its bottom ring closed by a fan; its one loop is the rim

@@ -657,9 +657,15 @@ def test_describe_raises_named_errors_on_flat_and_squashed_parts():
 
     with pytest.raises(GeodesicSetupError, match="squashed.obj"):
         Slicer(squashed_tube(), SliceConfig.from_dict({"geodesic": {"heat": {"library": "igl"}}})).describe()
-    # the mollified scipy setup gets the squashed tube past the geodesics: its loops, 3e-10 apart, are refused
-    with pytest.raises(BoundaryError, match="squashed.obj: all 2 boundary loops have the same mean height"):
-        Slicer(squashed_tube()).describe()
-    # the flat annulus gets past the geodesics; its concentric loops have one height along any axis
-    with pytest.raises(BoundaryError, match="same mean height"):
-        Slicer(flat_annulus()).describe()
+    # the mollified scipy setup gets the squashed tube past the geodesics: its loops, 3e-10 apart, are
+    # at one height, on the side the part lies on; the two-sided fields refuse it by name
+    from igl_slicer.errors import FieldError
+
+    for mesh in (squashed_tube(), flat_annulus()):
+        facts = Slicer(mesh).describe()
+        assert [loop["side"] for loop in facts["loops"]] == ["lower", "lower"]
+        with pytest.raises(BoundaryError, match=rf"{mesh.name}: the part has 2 boundary loops, all lower interfaces"):
+            Slicer(mesh).slice(force=True)
+    # every vertex of the flat annulus is on a loop: no field to slice, said so
+    with pytest.raises(FieldError, match="annulus.obj: every vertex lies on a lower loop"):
+        Slicer(flat_annulus()).slice(method="lower", force=True)

@@ -465,3 +465,38 @@ def test_a_part_with_one_opening_slices_with_the_single_distance_and_planar_fiel
     # the point end is printed up to about a layer from the point: the controller does not merge its
     # remainder into a last level that is only a point (planar left a 25 mm cap on the dome)
     assert s["coverage_max_mm"] < 6.5
+
+
+def arch(R=60.0, r=10.0, n_u=48, n_v=16):
+    """Half a torus standing on its two feet (two loops in the plane z = 0): an arch, mm."""
+    u = np.linspace(0.0, np.pi, n_u + 1)
+    v = np.linspace(0.0, 2 * np.pi, n_v, endpoint=False)
+    U, W = np.meshgrid(u, v, indexing="ij")
+    V = np.stack([(R + r * np.cos(W)) * np.cos(U), r * np.sin(W), (R + r * np.cos(W)) * np.sin(U)], axis=-1).reshape(-1, 3)
+    V[:, 2] = np.where(np.abs(V[:, 2]) < 1e-9, 0.0, V[:, 2])
+    F = []
+    for i in range(n_u):
+        for j in range(n_v):
+            a, b, c, d = i * n_v + j, i * n_v + (j + 1) % n_v, (i + 1) * n_v + j, (i + 1) * n_v + (j + 1) % n_v
+            F += [(a, c, d), (a, d, b)]
+    return Mesh(V, np.array(F))
+
+
+def test_an_arch_on_its_two_feet_slices_from_both_with_the_lower_field():
+    # its two loops lie at one height: both lower (the part rises from them); the two-sided fields
+    # refuse it and say how to give it an upper side; the distance from the feet slices it, the legs'
+    # rings merging over the top and closing at a point
+    from igl_slicer.errors import BoundaryError
+
+    mesh = arch()
+    slicer = Slicer(mesh)
+    b = slicer.features()[0]
+    assert [(loop.side, loop.rule) for loop in b.loops] == [("lower", "bottom")] * 2
+    with pytest.raises(BoundaryError, match=r"2 boundary loops, all lower interfaces; the both field needs a lower "
+                                            r"and an upper interface.*name one loop upper \(--upper ID"):
+        slicer.slice(layer_height_mm=5.0)
+    result = slicer.slice(layer_height_mm=5.0, method="lower")
+    counts = [len(layer.curves) for layer in result.layers if not layer.partial]
+    assert counts[0] == 2 and counts[-1] == 1 and all(counts)  # two feet, one ring at the top
+    s = result.evaluate().summary()
+    assert s["conformance"] == 1.0 and s["coverage_max_mm"] < 1.5 * 5.0
