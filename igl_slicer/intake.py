@@ -288,11 +288,13 @@ def _split_t_junctions(V, F, he: _HalfEdges, tol: float, report: dict, label: st
     A mesh joined from parts refined differently has vertices ``m_1 .. m_k`` on one side of a seam
     lying on an edge ``(a, b)`` of a face ``(a, b, c)`` on the other side, unconnected: a crack of
     zero width (a boundary loop of no area, or loops pinched at vertices, which the manifold check
-    would refuse). Where the chain ``a, m_1, .., m_k, b`` (sorted along the edge, each within
-    :data:`T_JUNCTION_TOL` of it) consists of boundary edges, the face is replaced by the fan
-    ``(m_i, m_i+1, c)``: every edge of the crack gets its second face and no vertex moves. Faces
-    with T-junctions on several edges are split over several passes. Returns ``F`` itself when
-    nothing is split (``report["split_t_junctions"]`` counts the vertices joined).
+    would refuse). Where every link of the chain ``a, m_1, .., m_k, b`` (sorted along the edge, each
+    within :data:`T_JUNCTION_TOL` of it) is a boundary edge, or a link of another edge split so (a
+    *zipper*: two refinements that are not multiples of each other put each side's vertices on the
+    other side's edges), the face is replaced by the fan ``(m_i, m_i+1, c)``: every edge of the
+    crack gets its second face and no vertex moves. Faces with T-junctions on several edges are
+    split over several passes. Returns ``F`` itself when nothing is split
+    (``report["split_t_junctions"]`` counts the vertices joined).
     """
     total, G = 0, F
     for _ in range(passes):
@@ -365,8 +367,26 @@ def _t_junction_chains(V, he: _HalfEdges, hb: np.ndarray, tol: float):
     bkey = np.minimum(a, b) * np.int64(he.n) + np.maximum(a, b)
     bkey.sort()
     pos = np.minimum(np.searchsorted(bkey, key), bkey.size - 1)
-    bad = np.unique(owner[bkey[pos] != key])
-    good = np.flatnonzero(~np.isin(edges, bad))
+    on_boundary = bkey[pos] == key
+    # a link is matched by a boundary edge (the other side's chain) or by a link of another split edge
+    # (a zipper: each side's vertices lie on the other side's edges, and split, both sides agree).
+    # An edge is split when all its links are matched; dropping one can unmatch others: to a fixed point
+    at = np.searchsorted(edges, owner)
+    # ... a link of real length: two near-duplicate vertices (an unwelded seam) are welded, not
+    # joined by slivers
+    real = np.linalg.norm(V[links[:, 1]] - V[links[:, 0]], axis=1) > reach[owner]
+    alive = np.ones(edges.size, dtype=bool)
+    while True:
+        live = alive[at]
+        _, inverse, counts = np.unique(key[live], return_inverse=True, return_counts=True)
+        matched = on_boundary.copy()
+        matched[live] |= (counts[inverse] >= 2) & real[live]
+        dead = np.zeros(edges.size, dtype=bool)
+        dead[at[live & ~matched]] = True
+        if not dead.any():
+            break
+        alive &= ~dead
+    good = np.flatnonzero(alive)
     if good.size == 0:
         return None
     # one edge per face and pass: the face of edge i is hb[i] // 3

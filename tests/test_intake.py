@@ -1179,3 +1179,50 @@ def test_a_single_t_junction_and_a_near_miss():
     end[m] = V[u] + 1e-9 * (V[v] - V[u])
     at_end = load_mesh((end, G))
     assert at_end.report["split_t_junctions"] == 1 and at_end.report["boundary_loops"] == 2
+
+
+def zipper_tube(below=2, above=3, side=1.0):
+    """A square tube (walls ``side`` wide) whose lower half has ``below`` vertices per wall and upper
+    half ``above``: at the seam z = 1 each side's vertices lie on the other side's edges, a crack no
+    chain of boundary edges closes (two refinements that are not multiples of each other)."""
+    def ring(k, z):
+        s = np.arange(4 * k) / k  # position along the perimeter, in walls
+        wall, t = np.floor(s).astype(int), s - np.floor(s)
+        corner = np.array([[0, 0], [1, 0], [1, 1], [0, 1]], dtype=float) * side
+        xy = corner[wall] + t[:, None] * (corner[(wall + 1) % 4] - corner[wall])
+        return np.c_[xy, np.full(4 * k, float(z))]
+
+    V, rows = [], []
+    seam = {}
+    for k, zs in ((below, (0.0, 0.5, 1.0)), (above, (1.0, 1.5, 2.0))):
+        for z in zs:
+            P = ring(k, z)
+            idx = []
+            for p in P:  # the seam's shared positions (the corners) are one vertex
+                key = tuple(np.round(p, 12))
+                if z == 1.0 and key in seam:
+                    idx.append(seam[key])
+                    continue
+                V.append(p)
+                idx.append(len(V) - 1)
+                if z == 1.0:
+                    seam[key] = idx[-1]
+            rows.append(np.array(idx))
+    F = []
+    for r0, r1 in ((rows[0], rows[1]), (rows[1], rows[2]), (rows[3], rows[4]), (rows[4], rows[5])):
+        F += [np.c_[r0, np.roll(r0, -1), np.roll(r1, -1)], np.c_[r0, np.roll(r1, -1), r1]]
+    return np.array(V), np.vstack(F)
+
+
+@pytest.mark.parametrize("below, above", [(2, 3), (3, 2), (4, 6)])
+def test_a_zipper_of_t_junctions_on_both_sides_of_a_crack_is_closed(below, above):
+    # each side's vertices lie on the other side's edges: split on both sides, the seam's edges pair up
+    V, F = zipper_tube(below, above)
+    mesh = load_mesh((V, F))
+    corners_shared = 4 * np.gcd(below, above)
+    assert mesh.report["split_t_junctions"] == 4 * (below + above) - 2 * corners_shared
+    assert mesh.report["boundary_loops"] == 2 and mesh.n_vertices == len(V)
+    np.testing.assert_array_equal(mesh.V, V)
+    E = np.sort(mesh.F[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1)
+    _, per_edge = np.unique(E, axis=0, return_counts=True)
+    assert per_edge.max() == 2 and (per_edge == 1).sum() == 4 * (below + above)  # only the two end loops
