@@ -51,7 +51,8 @@ Coverage, boundary adherence, on-surface error (not in the paper)
     adherence: the distance from every lower-interface vertex to the first full layer's polylines
     and from every upper-interface vertex to the last full layer's. Both are exact point-to-segment
     distances (:func:`igl_slicer.model.closest_on_polylines`). On-surface error: the distance of
-    every layer point to the mesh (the mesh's AABB tree).
+    every layer point to the mesh (the mesh's AABB tree), and of every segment's midpoint (a chord
+    through a corner or across a coarsely sampled bend leaves the surface between points on it).
 
 Statistics are over points (the unique points of closed curves), unweighted: the pipeline's curves
 are resampled uniformly in arc length.
@@ -61,7 +62,7 @@ from __future__ import annotations
 
 import logging
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.spatial import cKDTree
@@ -91,7 +92,7 @@ __all__ = [
 #: Band of h_eff / h counted as "on target".
 H_BAND = (0.5, 1.5)
 #: Summary lengths (keys ``<prefix>..._mm``) that also get a ``..._rel`` entry (h_eff has its own).
-_REL_PREFIXES = ("coverage_", "lower_adherence_", "upper_adherence_", "surface_error_")
+_REL_PREFIXES = ("coverage_", "lower_adherence_", "upper_adherence_", "surface_error_", "chord_error_")
 
 
 # ============================================================================ geometry helpers
@@ -479,6 +480,10 @@ class Evaluation:
         no loops were given.
     surface_error : (P,) float64
         Distance of every unique layer point to the mesh (mm).
+    chord_error : (S,) float64
+        Distance of the midpoint of every segment between consecutive points to the mesh (mm): the
+        straight moves between points, which cut corners and chords of a curve sampled too coarsely
+        even when every point lies on the surface.
     path_length_mm : float
     closed : tuple of tuple of bool
         Closed flag of every curve.
@@ -501,6 +506,7 @@ class Evaluation:
     path_length_mm: float
     closed: tuple
     partial: tuple = ()
+    chord_error: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
     def __repr__(self) -> str:
         s = self.summary()
@@ -577,6 +583,9 @@ class Evaluation:
         e = self.surface_error
         s["surface_error_max_mm"] = float(e.max()) if e.size else None
         s["surface_error_mean_mm"] = float(e.mean()) if e.size else None
+        c = self.chord_error
+        s["chord_error_max_mm"] = float(c.max()) if c.size else None
+        s["chord_error_p95_mm"] = _pct(c, 95)
         for key in [k for k in s if k.startswith(_REL_PREFIXES) and k.endswith("_mm")]:
             s[key[: -len("_mm")] + "_rel"] = s[key] / h if s[key] is not None else None
         return {k: _finite_or_none(v) for k, v in s.items()}
@@ -668,6 +677,8 @@ def evaluate(
     d_lo, d_up = boundary_distances(mesh, full, lower, upper)
     P = np.concatenate([c.unique_points for c in all_curves]) if all_curves else np.zeros((0, 3))
     surf = surface_distance(mesh, P) * mpu
+    mids = np.concatenate([0.5 * (c.points[1:] + c.points[:-1]) for c in all_curves]) if all_curves else P
+    chord = surface_distance(mesh, mids) * mpu
     path = sum(c.length for c in all_curves) * mpu
     ev = Evaluation(
         layer_height_mm=h_mm,
@@ -685,6 +696,7 @@ def evaluate(
         path_length_mm=path,
         closed=closed,
         partial=tuple(layer.partial for layer in layers),
+        chord_error=chord,
     )
     he = ev.h_eff_points()
     log.info(
@@ -730,6 +742,7 @@ def format_table(summary: dict) -> str:
         ("upper interface to last layer max / mean",
          f"{_mm(s, 'upper_adherence_max')} / {_mm(s, 'upper_adherence_mean')}"),
         ("on-surface error max / mean", f"{_mm(s, 'surface_error_max')} / {_mm(s, 'surface_error_mean')}"),
+        ("segment midpoints off the surface max / p95", f"{_mm(s, 'chord_error_max')} / {_mm(s, 'chord_error_p95')}"),
     ]
     width = max(len(label) for label, _ in rows)
     lines = [f"target layer height h = {_f(s['layer_height_mm'])} mm"]

@@ -380,3 +380,23 @@ def test_crossings_candidate_search_equals_brute_force(samples):
         np.testing.assert_array_equal(np.isfinite(g), np.isfinite(w))
         np.testing.assert_allclose(g[np.isfinite(g)], w[np.isfinite(w)], rtol=1e-13, atol=0)
     assert np.isfinite(got[1]).sum() > len(U) // 2  # the case has crossings to find
+
+
+def test_segment_midpoints_off_the_surface_measure_the_chords_of_coarse_curves():
+    # every point of a square through four of the tube's vertex columns lies on the surface; its
+    # chords cut through the tube, their midpoints at R cos(45 deg) from the axis: the on-surface
+    # error of the points is 0, the midpoints' is (R - R cos 45 deg) cos 3.75 deg (to the nearest facet)
+    mesh, _ = tube_mesh()
+    a = 2 * np.pi * np.arange(5) / 4
+    square = np.c_[R * np.cos(a), R * np.sin(a), np.full(5, 30.0)]
+    N = square * np.array([1.0, 1.0, 0.0]) / R
+    layers = tube_layers()
+    layers[6] = [Curve(square, N, True)]
+    s = evaluate(layers, mesh, H, lower=LOWER, upper=UPPER).summary()
+    assert s["surface_error_max_mm"] < 1e-9
+    expected = (R - R * math.cos(math.pi / 4)) * math.cos(math.pi / 48)
+    assert s["chord_error_max_mm"] == pytest.approx(expected, rel=1e-9)
+    assert s["chord_error_max_rel"] == pytest.approx(expected / H, rel=1e-9)
+    fine = evaluate(tube_layers(), mesh, H, lower=LOWER, upper=UPPER).summary()
+    assert fine["chord_error_max_mm"] < 1e-9  # the polygon rings' chords lie on the facets
+    assert "segment midpoints off the surface" in format_table(s)
