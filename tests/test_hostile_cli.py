@@ -727,6 +727,9 @@ def test_a_dome_is_refused_by_the_default_field_in_one_line_and_sliced_by_lower(
     path = tmp_path / "dome.npz"
     np.savez(path, V=50.0 * V[used], F=remap[F])
     out = tmp_path / "dome.json"
+    assert main(["info", str(path)]) == 0
+    said = capsys.readouterr().out
+    assert "1 boundary loop:" in said and "one interface side (lower): slice with --method lower" in said
     assert main(["slice", str(path), "--layer-height", "5", "--out", str(out)]) == 2
     one_error_line(capsys, "dome.npz: the part has 1 boundary loop, lower interface", "--method lower")
     assert not out.exists() and leftovers(tmp_path) == []

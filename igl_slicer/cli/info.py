@@ -48,13 +48,18 @@ def print_info(info: dict) -> None:
           f"manifold edges {info['manifold']['edge']}, vertices {info['manifold']['vertex']}")
     lo, hi = np.round(info["bbox"]["min"], 3), np.round(info["bbox"]["max"], 3)
     print(f"  bounding box {lo.tolist()} .. {hi.tolist()} {u}; mean edge {info['mean_edge_length']:.4g} {u}")
-    print(f"  {len(info['loops'])} boundary loops:")
+    print(f"  {len(info['loops'])} boundary loop{'s' if len(info['loops']) != 1 else ''}:")
     for loop in info["loops"]:
         margin = "-" if loop["margin"] is None else f"{loop['margin']:.3g} {loop.get('margin_unit', '')}".rstrip()
         print(f"    id {loop['id']:<3d} {loop['side']:5s} rule {loop['rule']:9s} margin {margin:>14s}  "
               f"mean height {loop['mean_height']:10.3f} {u}, {loop['n_vertices']} vertices, "
               f"rises {loop['rise_deg']:.0f} deg, {'surface below' if loop['below'] else 'nothing below'}"
               + (f"; {loop['defect']}" if loop.get("defect") else ""))
+    sides = {loop["side"] for loop in info["loops"]}
+    if len(sides) == 1:  # one opening, or loops at one height: a one-sided part
+        (side,) = sides
+        print(f"  one interface side ({side}): slice with --method {side} or --method planar (the two-sided "
+              "fields need a lower and an upper loop)")
     cp = info["critical_points"]
     print(f"  critical points: {len(cp['saddles'])} saddles (multiplicity {sum(s['multiplicity'] for s in cp['saddles'])}), "
           f"{len(cp['maxima'])} maxima, {len(cp['minima'])} minima; Euler balance {cp['euler_balance']}"
