@@ -215,8 +215,9 @@ def test_literal_braces_and_every_placeholder_are_written(small_branch, tmp_path
     ("[temperature]\nnozzle_c = 1e9", r"temperature.nozzle_c = 1000000000.0 must be a number in \[0, 500\]"),
     ("[temperature]\nbed_c = 250", r"temperature.bed_c = 250 must be a number in \[0, 200\]"),
     ("[printer]\nbed_center_mm = [1e308, 1e308]", r"printer.bed_center_mm = \[1e\+308, 1e\+308\] must be 2 numbers"),
-    ("[printer]\nfilament_diameter_mm = 0.01", r"printer.filament_diameter_mm = 0.01 must be a number in \[1, 5\]"),
-    ("[printer]\nnozzle_diameter_mm = 40", r"printer.nozzle_diameter_mm = 40 must be a number in \(0, 20\]"),
+    ("[printer]\nfilament_diameter_mm = 0.01", r"printer.filament_diameter_mm = 0.01 must be a number in \[1, 200\]"),
+    ("[printer]\nnozzle_diameter_mm = 400", r"printer.nozzle_diameter_mm = 400 must be a number in \(0, 100\]"),
+    ("[printer]\nbead_width_mm = 450", r"printer.bead_width_mm = 450 must be a number in \(0, 200\]"),
     ("[printer]\nbuild_volume_mm = [200, 200]", r"printer.build_volume_mm = \[200, 200\] must be 3 numbers"),
     ("[speed]\ntravel_mm_s = 1e6", r"speed.travel_mm_s = 1000000.0 must be a number in \(0, 2000\]"),
     ("[fan]\nspeed_percent = 150", r"fan.speed_percent = 150 must be a number in \[0, 100\]"),
@@ -227,6 +228,33 @@ def test_implausible_profile_values_name_key_value_and_range(tmp_path, toml, mat
     p.write_text(toml + "\n")
     with pytest.raises(ConfigError, match=r"printer profile '.*p.toml': " + match):
         load_printer(p)
+
+
+def test_a_concrete_printer_profile_loads_and_fits_the_shipped_example(tmp_path, caplog):
+    # the shipped example is a 1 m truss segment in 15 mm layers: 3D concrete printing, with a 30 mm
+    # nozzle, 45 mm beads and a pump fed volumetrically (E in mm3); no heating, no retraction
+    from igl_slicer.examples import load_example
+
+    p = tmp_path / "concrete.toml"
+    p.write_text('[printer]\nname = "gantry 3DCP, 30 mm nozzle"\nnozzle_diameter_mm = 30\nbead_width_mm = 45\n'
+                 "filament_diameter_mm = 1.1284\nbed_center_mm = [1500, 1500]\n[temperature]\nnozzle_c = 0\n"
+                 "bed_c = 0\nwait = false\n[retraction]\nlength_mm = 0\n[fan]\nspeed_percent = 0\n")
+    pr = load_printer(p)
+    assert (pr.nozzle_diameter_mm, pr.bead_width_mm) == (30.0, 45.0)
+    mesh = load_example()
+    result = slice_mesh(mesh, layer_height_mm=15.0)
+    tp = organize(result.slices, mesh, options=ToolpathOptions(spacing_mm=15.0))
+    caplog.clear()
+    with caplog.at_level("WARNING", logger="igl_slicer"):
+        text = gcode_text(tp, pr)
+    assert not [r for r in caplog.records if "the printer's nozzle is" in r.getMessage()]
+    with caplog.at_level("WARNING", logger="igl_slicer"):
+        gcode_text(tp, load_printer())  # the default 0.4 mm nozzle: told
+    assert [r for r in caplog.records if "the printer's nozzle is 0.4 mm" in r.getMessage()]
+    E = np.array([float(w[1:]) for line in text.splitlines() if line.startswith("G1") and " E" in line
+                  for w in line.split() if w.startswith("E")])
+    moves = E[E > 0]  # the volume of a 15 x 45 mm bead over 15 mm of path: about 1e4 mm3 a move
+    assert 2e3 < float(np.median(moves)) < 3e4
 
 
 def test_the_shipped_profile_is_valid_and_sets_no_build_volume():

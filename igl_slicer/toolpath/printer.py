@@ -63,11 +63,12 @@ class PrinterProfile:
 #: or a unit slip (1e9 degrees, a bed centre at 1e308 mm) is an error instead of G-code no machine runs.
 _KEYS = {
     ("printer", "name"): ("name", "line", None),  # one line: it is written into a G-code comment
-    # 0.1 mm micro nozzles to large-format pellet nozzles
-    ("printer", "nozzle_diameter_mm"): ("nozzle_diameter_mm", "num", (0.0, 20.0, True)),
-    # 1.75, 2.85, 3 mm filament (a d of 1.1284 mm gives volumetric E, in mm3)
-    ("printer", "filament_diameter_mm"): ("filament_diameter_mm", "num", (1.0, 5.0, False)),
-    ("printer", "bead_width_mm"): ("bead_width_mm", "num", (0.0, 50.0, True)),
+    # 0.1 mm micro nozzles to the 20-60 mm nozzles of 3D concrete printing
+    ("printer", "nozzle_diameter_mm"): ("nozzle_diameter_mm", "num", (0.0, 100.0, True)),
+    # 1.75, 2.85, 3 mm filament; the bore of a clay or paste cartridge's piston (E in mm of piston
+    # travel); a d of 1.1284 mm gives volumetric E, in mm3 (a pump's)
+    ("printer", "filament_diameter_mm"): ("filament_diameter_mm", "num", (1.0, 200.0, False)),
+    ("printer", "bead_width_mm"): ("bead_width_mm", "num", (0.0, 200.0, True)),
     ("printer", "flow"): ("flow", "num", (0.0, 5.0, True)),
     ("printer", "max_overhang_deg"): ("max_overhang_deg", "num", (0.0, 180.0, True)),
     # machine coordinates: within 100 m of the origin
