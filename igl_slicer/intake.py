@@ -192,13 +192,18 @@ def load_mesh(source, units: str = "mm", *, keep_largest: bool = False, weld_tol
 
     V_in, F_in = V, F
     V, F = _clean(V, F, tol, report, label)
-    if report["duplicate_vertices"] or report["merged_close_vertices"]:
-        V, F = _unweld_pinches(V_in, F_in, V, F, report, label)
     _check_collapsed(V, F, label)
     he = _HalfEdges(F, V.shape[0])  # one sort of the half-edges for the topology checks
+    # T-junction cracks first: pieces stored with their own vertices (two objects of an OBJ, a
+    # triangle soup) are welded at the vertices they share only, which pinches them together
+    # until the crack between those vertices is closed
     G = _split_t_junctions(V, F, he, tol, report, label)
     if G is not F:
         F, he = G, _HalfEdges(G, V.shape[0])
+    if report["duplicate_vertices"] or report["merged_close_vertices"]:
+        V, G = _unweld_pinches(V_in, F_in, V, F, report, label)
+        if G is not F:
+            F, he = G, _HalfEdges(G, V.shape[0])
     _check_manifold(F, V.shape[0], label, he)
     V, G = _single_component(V, F, keep_largest, report, label, he)
     if not _already_coherent(V, G, report):  # MeshLab re-orients, then the result is checked
@@ -314,7 +319,7 @@ def _split_t_junctions(V, F, he: _HalfEdges, tol: float, report: dict, label: st
         G = np.ascontiguousarray(np.vstack([G[keep], new]).astype(np.int64))
         total += int(chain.size)
         he = _HalfEdges(G, V.shape[0])
-    report["split_t_junctions"] = total
+    report["split_t_junctions"] += total
     if total:
         log.info("%s: joined %d T-junction vertices to the edges they lie on (a crack between parts "
                  "refined differently)", label, total)

@@ -1226,3 +1226,14 @@ def test_a_zipper_of_t_junctions_on_both_sides_of_a_crack_is_closed(below, above
     E = np.sort(mesh.F[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1)
     _, per_edge = np.unique(E, axis=0, return_counts=True)
     assert per_edge.max() == 2 and (per_edge == 1).sum() == 4 * (below + above)  # only the two end loops
+
+
+def test_a_zipper_between_pieces_stored_with_their_own_vertices_is_welded_then_closed():
+    # two objects of an OBJ, an STL, a triangle soup: the weld joins the pieces at the vertices they
+    # share only (the square's corners), which pinched them together until the crack is closed; the
+    # pinch was split apart again and the two pieces refused as two components
+    V, F = zipper_tube(4, 6)
+    soup_V, soup_F = V[F].reshape(-1, 3), np.arange(3 * len(F)).reshape(-1, 3)
+    mesh = load_mesh((soup_V, soup_F))
+    assert mesh.report["split_t_junctions"] == 24 and mesh.report["boundary_loops"] == 2
+    assert mesh.n_vertices == len(V) and mesh.report["duplicate_vertices"] == len(soup_V) - len(V)
