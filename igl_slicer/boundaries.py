@@ -216,16 +216,24 @@ def classify_boundaries(
         )
     heights = mesh.V @ a
     mu = np.array([heights[loop].mean() for loop in loops])  # eq. 12
+    corners = _face_corners(mesh)
+    rise = np.array([_rise_deg(mesh, loop, a, corners) for loop in loops])
     if len(loops) == 1:
-        return _one_sided(mesh, loops, a, heights, mu, _overrides(mesh, loops, lower, upper, boundary_files),
-                          max_rise_deg, max_below_fraction)
+        return _one_sided(mesh, loops, a, heights, mu, rise, _overrides(mesh, loops, lower, upper, boundary_files),
+                          delta, max_rise_deg, max_below_fraction)
     lo, hi = mu.min(), mu.max()
     spread = hi - lo
     forced = _overrides(mesh, loops, lower, upper, boundary_files)
+    up, down = (rise < 90.0 - ONE_SIDE_DEG).all(), (rise > 90.0 + ONE_SIDE_DEG).all()
+    if not forced and (up or down):
+        # the part rises from every loop (an arch on feet of slightly different heights, a table
+        # on its legs), or hangs below every one: one side, whatever eq. 13-14 make of the heights
+        return _one_sided(mesh, loops, a, heights, mu, rise, {}, delta, max_rise_deg, max_below_fraction,
+                          side=LOWER if up else UPPER)
     flat = spread <= TOL.flat_spread * max(mesh.bbox_diagonal, TOL.tiny)
     if flat:
-        if not forced:  # no height tells the sides apart: all on the side the part lies on (an arch on its feet)
-            return _one_sided(mesh, loops, a, heights, mu, {}, max_rise_deg, max_below_fraction)
+        if not forced:  # no height tells the sides apart: all on the side the part lies on (a flat ring)
+            return _one_sided(mesh, loops, a, heights, mu, rise, {}, delta, max_rise_deg, max_below_fraction)
         log.info("all loops at one mean height: the overrides and the %s rule set the sides", middle)
         spread = 1.0  # for the margins below; the bands have zero width, so every loop is in the middle range
     n = len(loops)
@@ -235,8 +243,6 @@ def classify_boundaries(
     side = np.where(upper_band, UPPER, np.where(lower_band, LOWER, "")).astype(object)
     rule = np.where(upper_band, TOP, np.where(lower_band, BOTTOM, middle)).astype(object)
     margin = np.where(upper_band, (mu - (hi - band)) / spread, (lo + band - mu) / spread)
-    corners = _face_corners(mesh)
-    rise = np.array([_rise_deg(mesh, loop, a, corners) for loop in loops])
     below_fraction = _below_fractions(mesh, loops, a)
     blocked = below_fraction > max_below_fraction
     can_start = (rise < max_rise_deg) & ~blocked
@@ -305,40 +311,56 @@ def classify_boundaries(
     return Boundaries(out, a, tuple(warnings))
 
 
-def _one_sided(mesh, loops, a, heights, mu, forced, max_rise_deg, max_below_fraction) -> Boundaries:
-    """The loops of a part whose heights give one side only: its one loop (a dome, a cup, a vase
-    with a base) or loops all at one height (an arch standing on its feet, a table on its legs).
+#: every loop's surface rising this far below horizontal (or falling this far beyond it) makes the
+#: part one-sided: all its loops lower (upper); a flat ring's loops, at 90 degrees, are left to the heights
+ONE_SIDE_DEG = 5.0
 
-    Each loop is lower (rule ``bottom``) when the part rises from them (its area-weighted mean
-    height lies above theirs), else upper (``top``); an override names a single loop's side. The
-    other side has no loop: only the single-distance fields and ``planar`` slice such a part
+
+def _one_sided(mesh, loops, a, heights, mu, rise, forced, delta, max_rise_deg, max_below_fraction,
+               side: str | None = None) -> Boundaries:
+    """The loops of a part with one interface side: its one loop (a dome, a cup, a vase with a
+    base), loops the part rises from (or hangs below) every one (an arch on its feet, a table on its
+    legs), or loops all at one height (a flat ring).
+
+    Each loop is on ``side`` or, if None, lower (rule ``bottom``) when the part rises from the loops
+    (its area-weighted mean height lies above theirs), else upper (``top``); an override names a
+    single loop's side. A lower loop a print cannot start on (not within ``delta`` of the part's
+    extent from its lowest point, and rising steeper than ``max_rise_deg`` or with surface below
+    it: a sphere with a hole at its equator, a cup on its side) gets a warning. The other side has
+    no loop: only the single-distance fields and ``planar`` slice such a part
     (:func:`igl_slicer.field.check_sides` says so, and how the part could get a second side).
     """
     area = mesh.face_areas
     centre = float(heights[mesh.F].mean(axis=1) @ area / area.sum()) if area.sum() > 0 else float(heights.mean())
-    level = float(np.mean(mu))
     extent = float(heights.max() - heights.min())
-    auto_side, auto_rule = (LOWER, BOTTOM) if centre >= level else (UPPER, TOP)
-    corners = _face_corners(mesh)
+    if side is None:
+        side = LOWER if centre >= float(np.mean(mu)) else UPPER
     below_fraction = _below_fractions(mesh, loops, a)
     warnings, out = [], []
     for j, loop in enumerate(loops):
-        side, rule = (forced[j], OVERRIDE) if j in forced else (auto_side, auto_rule)
-        rise = _rise_deg(mesh, loop, a, corners)
+        s, rule = (forced[j], OVERRIDE) if j in forced else (side, BOTTOM if side == LOWER else TOP)
         below = float(below_fraction[j])
         blocked = below > max_below_fraction
-        printable = rule == BOTTOM or (rise < max_rise_deg and not blocked)
-        if side == LOWER and not printable:
-            msg = (f"loop {j} is a lower interface (rule {rule}), but a print cannot start on it (it rises at "
-                   f"{rise:.0f} deg; {below:.0%} of its points have surface below them)")
+        on_bed = mu[j] - float(heights.min()) <= delta * extent
+        printable = bool(on_bed or (rise[j] < max_rise_deg and not blocked))
+        if s == LOWER and not printable:
+            why = []
+            if rise[j] >= max_rise_deg:
+                why.append(f"the surface leaves it at {rise[j]:.0f} deg from the build axis (more than {max_rise_deg:g})")
+            if blocked:
+                why.append(f"part of the surface lies directly below {below:.0%} of its points")
+            msg = (f"loop {j} is a lower interface (rule {rule}) but a print cannot start on it: {' and '.join(why)}; "
+                   f"at mean height {mu[j]:.4g} {mesh.units}, {(mu[j] - heights.min()) / max(extent, 1e-300):.0%} of the "
+                   "part's height up, it has nothing below it at the start of the print (print it on a support, or "
+                   "choose another build axis)")
             warnings.append(msg)
             log.warning(msg)
         margin = float("nan") if rule == OVERRIDE else (abs(centre - mu[j]) / extent if extent > 0 else 0.0)
-        out.append(BoundaryLoop(np.asarray(loop, dtype=np.int64), side, float(mu[j]), False, j, rule, margin,
-                                float(rise), below, bool(blocked), bool(printable),
+        out.append(BoundaryLoop(np.asarray(loop, dtype=np.int64), s, float(mu[j]), False, j, rule, margin,
+                                float(rise[j]), below, bool(blocked), printable,
                                 tuple(float(c) for c in mesh.V[loop].mean(axis=0)),
                                 "" if rule == OVERRIDE else "part", ""))
-    log.info("%d boundary loop(s), all %s by where the part lies", len(loops), auto_side)
+    log.info("%d boundary loop(s), all %s by where the part lies", len(loops), side)
     return Boundaries(tuple(out), a, tuple(warnings))
 
 

@@ -844,8 +844,8 @@ def finish_polylines(mesh: Mesh, polys, config: CurvesConfig, projector: Surface
     """Phases 5-6 for assembled polylines, ending on the surface; surface queries are batched.
 
     A polyline lying entirely on boundary vertices (a terminal level on its loop) is resampled
-    along itself, unsmoothed, with every loop vertex a sample (its corners and sharp turns when it
-    has ``config.samples - 1`` or more: :func:`_loop_curve`), so the first and last layers are the
+    along itself, unsmoothed, with every loop vertex a sample (more than ``config.samples`` points
+    where the loop has more vertices: :func:`_loop_curve`), so the first and last layers are the
     interfaces. Every other one is
     resampled at its own density, smoothed, resampled to ``config.samples`` points and projected
     (a polyline through corners of the part, :func:`part_corners`, is smoothed piece by piece
@@ -1006,35 +1006,18 @@ def _distinct(mesh: Mesh, poly: Polyline) -> np.ndarray:
     return np.flatnonzero(step)
 
 
-def loop_turns(mesh: Mesh, poly: Polyline) -> np.ndarray:
-    """Indices (ascending) of the distinct points where ``poly`` turns by :data:`CORNER_TURN_DEG`
-    or more (the ends of an open polyline excepted; repeated points count at their first index)."""
-    first = _distinct(mesh, poly)
-    if first.size < 3:
-        return np.zeros(0, np.int64)
-    Y = poly.points[first]
-    a, b = Y - np.roll(Y, 1, axis=0), np.roll(Y, -1, axis=0) - Y
-    cos_turn = np.einsum("ij,ij->i", a, b) / (np.linalg.norm(a, axis=1) * np.linalg.norm(b, axis=1))
-    sharp = np.degrees(np.arccos(np.clip(cos_turn, -1.0, 1.0))) >= CORNER_TURN_DEG
-    if not poly.closed:
-        sharp[[0, -1]] = False
-    return first[sharp]
-
-
 def _loop_curve(mesh: Mesh, poly: Polyline, s: int, projector: SurfaceProjector) -> Curve:
     """A polyline on boundary vertices, resampled along itself (a terminal level).
 
-    A terminal level is its interface loop, which is not smoothed: a loop of fewer than ``s - 1``
-    distinct vertices keeps every one as a sample (the layer is the loop, the other samples on its
-    edges); a longer one keeps the corners of the part and its own sharp turns (:func:`loop_turns`).
-    (A lattice cut by the bed plane turns by 30-130 degrees between its walls; resampled across,
-    the first layer of a gyroid column missed the interface by 0.35 mm, 0.18 h.)
+    A terminal level is its interface loop, which is not smoothed: every distinct vertex of the
+    loop is a sample, so the layer is the loop (with more than ``s`` points where the loop has more
+    vertices; the other samples lie on its edges). (A lattice cut by the bed plane turns by 30-130
+    degrees between its walls; resampled across, the first layer of a gyroid column missed the
+    interface by 0.35 mm, 0.18 h; a fluted 400-vertex loop at 20 samples by 12.8 mm.)
     """
     P, closed = poly.points, poly.closed
     corners = _distinct(mesh, poly)
-    if corners.size >= s - 1:
-        corners = np.union1d(part_corners(mesh, poly), loop_turns(mesh, poly))
-    if corners.size and corners.size < s - 1:  # a loop with corners (a CAD column's cut) keeps them
+    if corners.size:
         if closed:
             X = np.roll(P[:-1], -int(corners[0]), axis=0)
             faces_in = np.roll(poly.faces, -int(corners[0]))
@@ -1043,9 +1026,10 @@ def _loop_curve(mesh: Mesh, poly: Polyline, s: int, projector: SurfaceProjector)
             breaks = np.r_[corners - corners[0], len(X)]
         else:
             breaks = np.unique(np.r_[0, corners, len(P) - 1])
-        Q, _, lam = _resample_between(P, breaks, s)
+        # every piece between two vertices keeps at least one interval
+        Q, _, lam = _resample_between(P, breaks, max(s, breaks.size))
         cum = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(P, axis=0), axis=1))]
-    else:
+    else:  # one point repeated: nothing to keep
         lam, cum = _arclength_grid(P, s)
         Q = resample_polyline(P, s)
     piece = np.clip(np.searchsorted(cum, lam, side="right") - 1, 0, P.shape[0] - 2)

@@ -104,6 +104,9 @@ class MinimaLift:
     enabled : bool
         Whether lifting was on (``field.lift_minima``): spurious minima left with it on are those
         a harmonic fill cannot raise (no anchor below them, or a fill that changes nothing).
+    on_bed : (r,) bool
+        Whether each of ``remaining`` stands on the print bed (:func:`on_bed`: the centre of a
+        cup's flat base, where a layer starts on the bed, not in mid-air).
     """
 
     lifted: int
@@ -112,6 +115,7 @@ class MinimaLift:
     remaining: np.ndarray
     at_height_minimum: np.ndarray
     enabled: bool = True
+    on_bed: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0, dtype=bool))
 
     @property
     def spurious(self) -> np.ndarray:
@@ -441,15 +445,27 @@ def interior_minima(rings, rank: np.ndarray) -> np.ndarray:
     return np.flatnonzero(rings.closed & (rings.sizes > 0) & (below == 0))
 
 
+#: vertices within this fraction of the bounding-box diagonal of the part's lowest height stand on
+#: the print bed (a cup's or a vase's flat base)
+BED_TOL = 1e-7
+
+
+def on_bed(mesh, axis) -> np.ndarray:
+    """(n,) bool: the vertices at the part's lowest height along ``axis`` (:data:`BED_TOL`)."""
+    h = np.asarray(mesh.V, dtype=np.float64) @ np.asarray(axis, dtype=np.float64)
+    return h <= h.min() + BED_TOL * max(mesh.bbox_diagonal, 1e-300)
+
+
 def height_minimum_zone(mesh, axis) -> np.ndarray:
-    """(n,) bool: the interior minima of the height along ``axis`` and their one-rings."""
+    """(n,) bool: the interior minima of the height along ``axis`` and their one-rings, and the
+    vertices on the bed (:func:`on_bed`: a layer may start anywhere on a flat base)."""
     rings = mesh.one_rings
     h = np.asarray(mesh.V, dtype=np.float64) @ np.asarray(axis, dtype=np.float64)
     at = np.zeros(mesh.n_vertices, dtype=bool)
     at[interior_minima(rings, symbolic_rank(h, tiebreak=mesh.vertex_rank))] = True
     zone = at.copy()
     zone[rings.nbr[at[rings.owner]]] = True
-    return zone
+    return zone | on_bed(mesh, axis)
 
 
 def mean_value_weights(mesh, only: np.ndarray | None = None) -> sp.csr_matrix:
@@ -648,7 +664,7 @@ def lift_minima(mesh, values, axis, *, enabled: bool = True, max_passes: int = L
     lifted = int(np.setdiff1d(first, minima).size)
     remaining = minima[np.argsort(rank[minima], kind="stable")]
     changed = int(np.count_nonzero(f != np.asarray(values, dtype=np.float64)))
-    lift = MinimaLift(lifted, changed, passes, remaining, zone[remaining], bool(enabled))
-    for a in (lift.remaining, lift.at_height_minimum):
+    lift = MinimaLift(lifted, changed, passes, remaining, zone[remaining], bool(enabled), on_bed(mesh, axis)[remaining])
+    for a in (lift.remaining, lift.at_height_minimum, lift.on_bed):
         a.setflags(write=False)
     return f, lift

@@ -277,6 +277,7 @@ class Slicer:
         if solver is not None:
             self._solvers[_geodesic_key(self.config)] = _MemoSolver(solver)
         self._features: dict[Any, tuple[Boundaries, CriticalPoints]] = {}
+        self._one_sided: dict[Any, Boundaries] = {}  # a part with fewer than two loops: classified before any setup
         self.projector = SurfaceProjector(mesh)
 
     def solver(self, config: SliceConfig | None = None) -> _MemoSolver:
@@ -288,14 +289,18 @@ class Slicer:
             self._solvers[key] = _MemoSolver(make_solver(self.mesh, g.backend, progress=self.on_setup, **g.options()))
         return self._solvers[key]
 
+    @staticmethod
+    def _features_key(config: SliceConfig) -> str:
+        d = config.to_dict()
+        return repr((d["axis"], d["boundaries"], d["critical"], _geodesic_key(config)))
+
     def features(self, config: SliceConfig | None = None) -> tuple[Boundaries, CriticalPoints]:
         """The interface loops and critical points under ``config`` (cached per axis and rules)."""
         config = config if config is not None else self.config
-        d = config.to_dict()
-        key = repr((d["axis"], d["boundaries"], d["critical"], _geodesic_key(config)))
+        key = self._features_key(config)
         if key not in self._features:
             solver = self.solver(config)
-            b = classify_as_configured(self.mesh, config.boundaries, config.axis, solver=solver)
+            b = self._one_sided.get(key) or classify_as_configured(self.mesh, config.boundaries, config.axis, solver=solver)
             c = find_critical_points(self.mesh, axis=config.axis, config=config.critical, solver=solver,
                                      interfaces=interface_vertices(self.mesh, b))
             _log_balance(self.mesh, b, c)
@@ -349,7 +354,10 @@ class Slicer:
             raise ConfigError(f"on_level must be a function on_level(index, tau), got {type(on_level).__name__}")
         mesh = self.mesh
         if len(mesh.boundary_loops) < 2:  # one opening: a field that needs both sides fails before any setup
-            check_sides(mesh, classify_as_configured(mesh, config.boundaries, config.axis), config.field.method)
+            key = self._features_key(config)  # (one loop: no middle rule, no solver; kept for features())
+            if key not in self._one_sided:
+                self._one_sided[key] = classify_as_configured(mesh, config.boundaries, config.axis)
+            check_sides(mesh, self._one_sided[key], config.field.method)
         notes = check_layer_count(mesh, config, force=force)
         config = _relative_min_length(config)
         timings: dict[str, float] = {}
@@ -568,27 +576,29 @@ def _point_ends(mesh: Mesh, boundaries: Boundaries, fld: ScalarField) -> dict[st
     """Per side, whether the field's extreme there is a point inside the part, not on a loop.
 
     A dome's field (``lower``, ``planar``) ends at its apex, a bowl's starts at its lowest point:
-    the side has no loop, or (``planar``) the part's lowest or highest vertex is on none of it.
+    the side has no loop, or the field's extreme vertex is on none of them (``planar`` on a part
+    whose highest point is not on a loop; ``lower`` where the farthest point from the lower loops is
+    not on an upper one). The interface-exact fields end on their loops.
     """
     out = {}
     for side, extreme in (("lower", np.argmin), ("upper", np.argmax)):
         loops = boundaries.loops_on(side)
-        on_loop = fld.method != "planar" or bool(loops and np.isin(int(extreme(fld.values)), boundaries.side_vertices(side)))
-        out[side] = not loops or not on_loop
+        out[side] = not loops or not np.isin(int(extreme(fld.values)), boundaries.side_vertices(side))
     return out
 
 
 def _without_point_ends(layers: list[Layer], point_end: dict[str, bool], method: str) -> list[Layer]:
     """``layers`` without the empty levels at a point end (:func:`_point_ends`), renumbered: the
-    level there is a point, or a curve shorter than a print keeps, and no layer to print. A
-    ``planar`` field's end levels are the part's extreme points, empty unless a loop is flat
-    there, and go too. (Elsewhere an empty terminal level is kept: the interface loop should be
-    there.)"""
+    level there is a point, or a curve shorter than a print keeps, and no layer to print. The
+    single-distance and ``planar`` fields' end levels are points unless a loop is level there,
+    and empty ones go too. (An interface-exact field's empty terminal level is kept: its loop
+    should be there.)"""
     start, stop = 0, len(layers)
-    if point_end["upper"] or method == "planar":
+    baseline = method in ("planar", "lower", "upper")
+    if point_end["upper"] or baseline:
         while stop > start and not layers[stop - 1].curves:
             stop -= 1
-    if point_end["lower"] or method == "planar":
+    if point_end["lower"] or baseline:
         while start < stop and not layers[start].curves:
             start += 1
     if (start, stop) == (0, len(layers)):
@@ -606,11 +616,15 @@ def minima_notes(mesh: Mesh, fld: ScalarField) -> list[str]:
     lift = fld.minima
     if lift is None or lift.remaining.size == 0:
         return []
-    v = int(lift.remaining[0])  # the lowest in the field: the first printed
+    air = ~lift.on_bed if lift.on_bed.size == lift.remaining.size else np.ones(lift.remaining.size, dtype=bool)
+    if not air.any():  # every start stands on the bed (a cup's flat base)
+        return []
+    remaining, at_min = lift.remaining[air], lift.at_height_minimum[air]
+    v = int(remaining[0])  # the lowest in the field: the first printed
     where = ", ".join(f"{x:.4g}" for x in mesh.V[v])
-    real = int(lift.at_height_minimum.sum())
-    spurious = lift.remaining.size - real
-    line = (f"{mesh.name}: {lift.remaining.size} layer curve(s) start in mid-air at interior minima of the field "
+    real = int(at_min.sum())
+    spurious = remaining.size - real
+    line = (f"{mesh.name}: {remaining.size} layer curve(s) start in mid-air at interior minima of the field "
             f"({real} at minima of the part's height), first at vertex {v} ({where}) {mesh.units}: "
             "support them there or choose another build axis")
     if spurious and not lift.enabled:

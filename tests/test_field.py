@@ -299,10 +299,9 @@ def test_interior_vertices_lie_strictly_between_the_interfaces_on_a_lattice(gyro
 def test_the_first_and_last_layers_are_the_interface_loops_of_a_lattice(gyroid, samples):
     # the loops of a lattice cut by the bed plane turn by 30-130 degrees between the walls, with no
     # crease of the surface there; resampled across those turns the first layer missed its
-    # interface by 0.35 mm (0.18 h). A loop of fewer vertices than samples is the layer itself;
-    # a longer one keeps its sharp turns (here the 159- and 162-vertex loops at 40 samples)
+    # interface by 0.35 mm (0.18 h). Every loop vertex is a sample: the layer is the loop, with more
+    # points than asked where the loop has more vertices (the 159- and 162-vertex loops at 40)
     from igl_slicer import Slicer
-    from igl_slicer.curves import CORNER_TURN_DEG
     from igl_slicer.model import PolylineIndex
 
     slicer = Slicer(gyroid)
@@ -313,16 +312,10 @@ def test_the_first_and_last_layers_are_the_interface_loops_of_a_lattice(gyroid, 
         assert len(layer.curves) == len(loops)
         index = PolylineIndex([c.points for c in layer.curves])
         for loop in loops:
-            P = gyroid.V[loop.vertices]
-            d = index.distance(P)
-            if len(P) < samples - 1:
-                assert d.max() < 1e-9 * gyroid.bbox_diagonal, (side, loop.id, d.max())
-            else:
-                a, b = P - np.roll(P, 1, axis=0), np.roll(P, -1, axis=0) - P
-                turn = np.degrees(np.arccos(np.clip(np.einsum("ij,ij->i", a, b) / (
-                    np.linalg.norm(a, axis=1) * np.linalg.norm(b, axis=1)), -1.0, 1.0)))
-                sharp = turn >= CORNER_TURN_DEG
-                assert sharp.sum() >= 3 and d[sharp].max() < 1e-9 * gyroid.bbox_diagonal, (side, loop.id)
+            d = index.distance(gyroid.V[loop.vertices])
+            assert d.max() < 1e-9 * gyroid.bbox_diagonal, (side, loop.id, d.max())
+        n = sorted(len(c.points) for c in layer.curves)
+        assert n == sorted(max(samples, loop.vertices.size + 1) for loop in loops)
 
 
 def stepped_tube_with_dent(n_around=40):

@@ -482,13 +482,18 @@ def arch(R=60.0, r=10.0, n_u=48, n_v=16):
     return Mesh(V, np.array(F))
 
 
-def test_an_arch_on_its_two_feet_slices_from_both_with_the_lower_field():
-    # its two loops lie at one height: both lower (the part rises from them); the two-sided fields
-    # refuse it and say how to give it an upper side; the distance from the feet slices it, the legs'
-    # rings merging over the top and closing at a point
+@pytest.mark.parametrize("tilt_deg", [0.0, 1e-6, 1.0])
+def test_an_arch_on_its_two_feet_slices_from_both_with_the_lower_field(tilt_deg):
+    # the part rises from both loops: both lower, at one height or not (tilted 1 degree, one foot
+    # stands 2 mm higher, which eq. 13-14 made the upper interface: 37 layers from foot to foot); the
+    # two-sided fields refuse it and say how to give it an upper side; the distance from the feet
+    # slices it, the legs' rings merging over the top and closing at a point
     from igl_slicer.errors import BoundaryError
 
     mesh = arch()
+    t = np.radians(tilt_deg)
+    R = np.array([[np.cos(t), 0.0, -np.sin(t)], [0.0, 1.0, 0.0], [np.sin(t), 0.0, np.cos(t)]])
+    mesh = Mesh(mesh.V @ R.T, mesh.F)
     slicer = Slicer(mesh)
     b = slicer.features()[0]
     assert [(loop.side, loop.rule) for loop in b.loops] == [("lower", "bottom")] * 2
@@ -500,3 +505,60 @@ def test_an_arch_on_its_two_feet_slices_from_both_with_the_lower_field():
     assert counts[0] == 2 and counts[-1] == 1 and all(counts)  # two feet, one ring at the top
     s = result.evaluate().summary()
     assert s["conformance"] == 1.0 and s["coverage_max_mm"] < 1.5 * 5.0
+
+
+def test_the_one_loop_of_a_sphere_open_at_its_equator_is_no_place_to_start_a_print():
+    # one-sided, the window just below the equator is lower by where the part lies, but the surface
+    # leaves it sideways halfway up the part: the classification says a print cannot start there
+    mesh = sphere_cap(lambda z: z > -51.0)  # the whole sphere ...
+    V, F = mesh.V, mesh.F
+    Z = V[F][:, :, 2]
+    keep = ~((Z.min(axis=1) > -8.0) & (Z.max(axis=1) < 0.0) & (V[F][:, :, 0].min(axis=1) > 40.0))  # ... a window at x = 50
+    F = F[keep]
+    used = np.unique(F)
+    remap = np.full(len(V), -1)
+    remap[used] = np.arange(used.size)
+    b = Slicer(Mesh(V[used], remap[F])).features()[0]
+    (loop,) = b.loops
+    assert loop.side == "lower" and not loop.printable
+    assert len(b.warnings) == 1 and "loop 0 is a lower interface" in b.warnings[0] and "cannot start" in b.warnings[0]
+    dome = Slicer(sphere_cap(lambda z: z > -20.0)).features()[0]
+    assert dome.loops[0].printable and dome.warnings == ()
+
+
+def flat_based_cup(radius=40.0, height=60.0):
+    """A tube closed at z = 0 by a fan of faces round a centre vertex: a cup (a vase with a base)."""
+    s = tube(radius=radius, height=height, n_around=32, n_along=12)
+    m = Mesh(s.V, s.F)
+    bottom = next(loop for loop in m.boundary_loops if m.V[loop, 2].max() < 1e-9)
+    c = len(m.V)
+    fan = np.c_[np.roll(bottom, -1), bottom, np.full(bottom.size, c)]  # the rim's opposite way round
+    return Mesh(np.vstack([m.V, [[0.0, 0.0, 0.0]]]), np.vstack([m.F, fan]))
+
+
+def test_a_cup_starts_on_its_base_on_the_bed_not_in_mid_air(caplog):
+    # the upper field of a cup is lowest at its base's centre: a layer starts there, on the bed; the
+    # slice used to warn it started in mid-air, at no height minimum, "check the interface loops"
+    import logging
+
+    mesh = flat_based_cup()
+    b = Slicer(mesh).features()[0]
+    assert [(loop.side, loop.rule) for loop in b.loops] == [("upper", "top")]
+    result = Slicer(mesh).slice(layer_height_mm=5.0, method="upper")
+    lift = result.field.minima
+    assert lift.remaining.size >= 1 and lift.on_bed.all()
+    assert not [w for w in result.warnings if "mid-air" in w]
+    # a bowl on its side: its override's warning is logged once (the loop was classified twice)
+    with caplog.at_level(logging.WARNING, logger="igl_slicer"):
+        Slicer(sphere_cap(lambda z: z < 20.0)).slice(layer_height_mm=5.0, method="lower",
+                                                      config=SliceConfig().replace(**{"boundaries.lower_ids": [0]}))
+    assert sum("cannot start" in r.getMessage() for r in caplog.records) == 1
+
+
+@pytest.mark.parametrize("method", ["lower", "upper"])
+def test_the_single_distance_baselines_leave_no_empty_layer_at_their_far_end(method):
+    # the far end of a distance from one side is the point farthest from it, on the other side's
+    # loops or not: where it is not, the level there is a point, and no layer
+    s = branch(target_vertices=3000)
+    result = Slicer(Mesh(s.V, s.F)).slice(layer_height_mm=10.0, method=method)
+    assert all(layer.curves for layer in result.layers)
