@@ -387,7 +387,7 @@ class Slicer:
                 on_level(len(extracted) - 1, tau)
             return length_weighted_gradient(segments, grad)
 
-        point_end = _point_ends(mesh, boundaries, fld)
+        point_end = _point_ends(boundaries, fld)
         plan = tagas_levels(measure, h, effective_gradient(grad), config.levels, max_levels=MAX_LEVELS,
                             point_end=point_end["upper"])
         # phases 5-6 for every level at once: the surface queries go to the AABB tree in two calls
@@ -572,7 +572,7 @@ def check_layer_count(mesh: Mesh, config: SliceConfig, *, force: bool = False) -
     return [msg.replace(f"; {again} (with the cap)", "").replace(f"; {again}", "") + " (sliced anyway: force)"]
 
 
-def _point_ends(mesh: Mesh, boundaries: Boundaries, fld: ScalarField) -> dict[str, bool]:
+def _point_ends(boundaries: Boundaries, fld: ScalarField) -> dict[str, bool]:
     """Per side, whether the field's extreme there is a point inside the part, not on a loop.
 
     A dome's field (``lower``, ``planar``) ends at its apex, a bowl's starts at its lowest point:
