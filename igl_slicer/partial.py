@@ -129,6 +129,11 @@ class GapPlan:
         The odd multiples of ``1 / 2^d`` for ``d <= depth``, ascending.
     levels : tuple of float
         ``tau_k + phi (tau_{k+1} - tau_k)`` for each fraction.
+    needed : int
+        The halvings the widest spot needs, ``max_depth`` or not: more than ``depth`` leaves it
+        wider than ``h_max`` layer heights (the slice warns).
+    widest_at : int
+        A vertex at the widest spot (-1 if unknown).
     """
 
     gap: int
@@ -136,6 +141,8 @@ class GapPlan:
     depth: int
     fractions: tuple[Fraction, ...]
     levels: tuple[float, ...]
+    needed: int = 0
+    widest_at: int = -1
 
 
 @dataclass(frozen=True)
@@ -300,12 +307,29 @@ def plan_gaps(
     np.maximum.at(widest, gap_of, s)
     plans = []
     for k in np.flatnonzero(widest > config.h_max * h - edge):
-        depth = int(min(max(halvings(widest[k] + edge, h, config.h_max, config.h_split), 1), config.max_depth))
+        needed = int(max(halvings(widest[k] + edge, h, config.h_max, config.h_split), 1))
+        depth = min(needed, config.max_depth)
         fr = sorted(Fraction(j, 2**d) for d in range(1, depth + 1) for j in range(1, 2**d, 2))
         t0, t1 = float(taus[k]), float(taus[k + 1])
         levels = tuple(t0 + float(p) * (t1 - t0) for p in fr)
-        plans.append(GapPlan(int(k), float(widest[k]), depth, tuple(fr), levels))
+        at = int(np.flatnonzero(gap_of == k)[np.argmax(s[gap_of == k])]) if needed > depth else -1
+        plans.append(GapPlan(int(k), float(widest[k]), depth, tuple(fr), levels, needed, at))
     return tuple(plans)
+
+
+def capped_note(mesh: Mesh, plans: Sequence[GapPlan], h: float, config: PartialConfig) -> str | None:
+    """One line on the gaps wider than ``config.max_depth`` halvings fill, or None."""
+    capped = [g for g in plans if g.needed > g.depth]
+    if not capped:
+        return None
+    worst = max(capped, key=lambda g: g.max_spacing)
+    left = worst.max_spacing / 2**worst.depth / h
+    at = [round(float(x) * mesh.mm_per_unit, 1) for x in mesh.V[worst.widest_at]] if worst.widest_at >= 0 else "?"
+    return (f"{mesh.name}: in {len(capped)} gap(s) the full layers lie up to {worst.max_spacing / h:.1f} h apart, more "
+            f"than partial.max_depth = {config.max_depth} halvings fill: gaps up to {left:.1f} h are left, first near "
+            f"{at} mm; raise partial.max_depth (a config's [partial] max_depth, up to 8; {worst.needed} here), or check "
+            "the interface loops: a loop in the middle of the build range made upper packs the layers below it "
+            "and spreads those above")
 
 
 #: A gap whose median spacing is below this many layer heights holds layers squashed together

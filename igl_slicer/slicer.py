@@ -49,7 +49,7 @@ from .errors import ConfigError, EmptyResultError, LayerCountError, MeshFormatEr
 from .levels import COUNT_SLACK, LevelPlan, effective_gradient, face_gradient_norm, level_cap, tagas_levels
 from .mesh import UNIT_MM, Mesh, axis_vector
 from .model import Layer, Slices
-from .partial import CLOSE_SPACING, interleave, partial_layers
+from .partial import CLOSE_SPACING, capped_note, interleave, partial_layers
 from .slices import write_slices
 from .surface import SurfaceProjector
 
@@ -446,6 +446,9 @@ class Slicer:
         gaps = partial_layers(mesh, fld.values, layers, h, config.partial, extract, self.projector)
         layers = list(interleave(layers, gaps.layers))
         timings["partial_layers"] = time.perf_counter() - t
+        capped = capped_note(mesh, gaps.gaps, h, config.partial)
+        if capped:
+            notes.append(capped)
         if gaps.rough:
             _, rel, angle, at = gaps.rough[0]
             notes.append(

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from fractions import Fraction
+from pathlib import Path
 
 import igl
 import numpy as np
@@ -340,3 +341,37 @@ def test_layers_squashed_on_a_crumpled_band_are_warned_about():
     assert len(close) == 1 and "smooth or remesh it" in close[0]
     smooth = slice_mesh(Mesh(*_banded_tube(0.0)), layer_height_mm=10)
     assert not [w for w in smooth.warnings if "surface is rough" in w]
+
+
+def test_a_gap_wider_than_max_depth_halvings_fill_is_named():
+    # 8 layer heights apart at depth 3 is filled (gaps of 1 h are left); 40 apart needs 5 halvings:
+    # depth 3 leaves 5 h, and the slice says where and what to raise
+    from igl_slicer.partial import GapPlan, capped_note
+
+    s = examples.tube()
+    mesh = Mesh(s.V, s.F, name="tube.npz")
+    h = 5.0
+    config = PartialConfig()
+    filled = GapPlan(0, 8 * h, 3, (), (), needed=3, widest_at=-1)
+    assert capped_note(mesh, [filled], h, config) is None
+    wide = GapPlan(1, 40 * h, 3, (), (), needed=5, widest_at=7)
+    note = capped_note(mesh, [filled, wide], h, config)
+    at = [round(float(x), 1) for x in mesh.V[7]]
+    assert note == (f"tube.npz: in 1 gap(s) the full layers lie up to 40.0 h apart, more than partial.max_depth = 3 "
+                    f"halvings fill: gaps up to 5.0 h are left, first near {at} mm; raise partial.max_depth (a config's "
+                    "[partial] max_depth, up to 8; 5 here), or check the interface loops: a loop in the middle of the "
+                    "build range made upper packs the layers below it and spreads those above")
+
+
+@pytest.mark.skipif(not (Path(__file__).resolve().parents[2] / "shared" / "data" / "facade_infill.obj").exists(),
+                    reason="../shared/data is not present")
+def test_the_facade_infill_says_its_widest_gap_is_beyond_max_depth():
+    from igl_slicer.intake import load_mesh
+
+    mesh = load_mesh(Path(__file__).resolve().parents[2] / "shared" / "data" / "facade_infill.obj", keep_largest=True)
+    result = Slicer(mesh).slice(layer_height_mm=4.0)
+    (note,) = [w for w in result.warnings if "halvings fill" in w]
+    assert "partial.max_depth = 3" in note and "5 here" in note
+    deeper = Slicer(mesh).slice(Slicer(mesh).config.replace(**{"partial.max_depth": 5}), layer_height_mm=4.0)
+    assert not [w for w in deeper.warnings if "halvings fill" in w]
+    assert deeper.evaluate().summary()["coverage_max_rel"] < result.evaluate().summary()["coverage_max_rel"]
