@@ -307,12 +307,14 @@ def plan_gaps(
     np.maximum.at(widest, gap_of, s)
     plans = []
     for k in np.flatnonzero(widest > config.h_max * h - edge):
-        needed = int(max(halvings(widest[k] + edge, h, config.h_max, config.h_split), 1))
-        depth = min(needed, config.max_depth)
+        depth = int(min(max(halvings(widest[k] + edge, h, config.h_max, config.h_split), 1), config.max_depth))
         fr = sorted(Fraction(j, 2**d) for d in range(1, depth + 1) for j in range(1, 2**d, 2))
         t0, t1 = float(taus[k]), float(taus[k + 1])
         levels = tuple(t0 + float(p) * (t1 - t0) for p in fr)
-        at = int(np.flatnonzero(gap_of == k)[np.argmax(s[gap_of == k])]) if needed > depth else -1
+        # what the measured spacing itself needs (the edge margin above is for the mesh's resolution)
+        needed = int(max(halvings(widest[k], h, config.h_max, config.h_split), 1))
+        members = np.flatnonzero(gap_of == k) if needed > depth else np.zeros(0, np.int64)
+        at = int(members[np.argmax(s[members])]) if members.size else -1
         plans.append(GapPlan(int(k), float(widest[k]), depth, tuple(fr), levels, needed, at))
     return tuple(plans)
 
