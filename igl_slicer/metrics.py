@@ -70,8 +70,8 @@ from scipy.spatial import cKDTree
 from .boundaries import classify_as_configured, recorded_settings
 from .surface import SurfaceProjector
 from .errors import BoundaryError, ConfigError, PairingError, SlicesFileError, first_indices
-from .mesh import Mesh
-from .model import Curve, Layer, Slices, closest_on_polylines, unit_rows
+from .mesh import Mesh, axis_vector
+from .model import Curve, Layer, PolylineIndex, Slices, closest_on_polylines, unit_rows
 
 log = logging.getLogger(__name__)
 
@@ -92,7 +92,7 @@ __all__ = [
 #: Band of h_eff / h counted as "on target".
 H_BAND = (0.5, 1.5)
 #: Summary lengths (keys ``<prefix>..._mm``) that also get a ``..._rel`` entry (h_eff has its own).
-_REL_PREFIXES = ("coverage_", "lower_adherence_", "upper_adherence_", "surface_error_", "chord_error_")
+_REL_PREFIXES = ("coverage_", "lower_adherence_", "upper_adherence_", "surface_error_", "chord_error_", "support_")
 
 
 # ============================================================================ geometry helpers
@@ -411,6 +411,35 @@ def surface_distance(mesh: Mesh, P: np.ndarray) -> np.ndarray:
     return np.sqrt(np.maximum(np.asarray(sqrD).reshape(-1), 0.0))
 
 
+#: the layers printed just before a layer in which its points look for support (older ones lie lower)
+SUPPORT_WINDOW = 6
+#: a point farther than this many layer heights from what was printed before it is printed over nothing
+UNSUPPORTED_H = 2.0
+#: points within this many layer heights of the part's lowest point stand on the bed
+BED_BAND = 0.5
+
+
+def support_distances(layers: Sequence[Layer], mesh: Mesh, axis: np.ndarray, h: float) -> tuple[np.ndarray, ...]:
+    """Per layer in print order, each unique point's distance to the curves of the
+    :data:`SUPPORT_WINDOW` layers before it (mesh units): how far it is printed from what holds it
+    up. Points within :data:`BED_BAND` ``h`` of the part's lowest point stand on the bed (0); the
+    first layer gets an empty array. The vertex coverage cannot see a curve printed over a gap that
+    a later layer fills; this can.
+    """
+    bed = float((mesh.V @ axis).min()) + BED_BAND * h
+    out: list[np.ndarray] = []
+    for k, layer in enumerate(layers):
+        P = np.concatenate([c.unique_points for c in layer]) if len(layer) else np.zeros((0, 3))
+        before = [c.points for prev in layers[max(0, k - SUPPORT_WINDOW) : k] for c in prev]
+        if k == 0 or P.shape[0] == 0:
+            out.append(np.zeros(0))
+            continue
+        d = PolylineIndex(before).distance(P) if before else np.full(P.shape[0], np.inf)
+        d[P @ axis <= bed] = 0.0
+        out.append(d)
+    return tuple(out)
+
+
 def with_surface_normals(layers: Sequence[Layer], mesh: Mesh) -> tuple[Layer, ...]:
     """The layers with every curve that has no normals (all zero) given the mesh's normals.
 
@@ -484,6 +513,11 @@ class Evaluation:
         Distance of the midpoint of every segment between consecutive points to the mesh (mm): the
         straight moves between points, which cut corners and chords of a curve sampled too coarsely
         even when every point lies on the surface.
+    support : tuple of (p_i,) float64
+        Per layer in print order, each unique point's distance to the curves of the
+        :data:`SUPPORT_WINDOW` layers printed before it (mm; 0 on the bed, the part's lowest
+        :data:`BED_BAND` h; empty for the first layer): more than :data:`UNSUPPORTED_H` h is printed
+        over nothing.
     path_length_mm : float
     closed : tuple of tuple of bool
         Closed flag of every curve.
@@ -507,6 +541,7 @@ class Evaluation:
     closed: tuple
     partial: tuple = ()
     chord_error: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    support: tuple = ()
 
     def __repr__(self) -> str:
         s = self.summary()
@@ -586,6 +621,11 @@ class Evaluation:
         c = self.chord_error
         s["chord_error_max_mm"] = float(c.max()) if c.size else None
         s["chord_error_p95_mm"] = _pct(c, 95)
+        sup = np.concatenate(self.support) if self.support else np.zeros(0)
+        over = [k for k, d in enumerate(self.support) if d.size and d.max() > UNSUPPORTED_H * h]
+        s["support_max_mm"] = float(sup.max()) if sup.size else None
+        s["unsupported_points"] = int(np.count_nonzero(sup > UNSUPPORTED_H * h))
+        s["unsupported_layers"] = over
         for key in [k for k in s if k.startswith(_REL_PREFIXES) and k.endswith("_mm")]:
             s[key[: -len("_mm")] + "_rel"] = s[key] / h if s[key] is not None else None
         return {k: _finite_or_none(v) for k, v in s.items()}
@@ -679,6 +719,7 @@ def evaluate(
     surf = surface_distance(mesh, P) * mpu
     mids = np.concatenate([0.5 * (c.points[1:] + c.points[:-1]) for c in all_curves]) if all_curves else P
     chord = surface_distance(mesh, mids) * mpu
+    support = tuple(d * mpu for d in support_distances(layers, mesh, axis_vector(axis), h))
     path = sum(c.length for c in all_curves) * mpu
     ev = Evaluation(
         layer_height_mm=h_mm,
@@ -697,6 +738,7 @@ def evaluate(
         closed=closed,
         partial=tuple(layer.partial for layer in layers),
         chord_error=chord,
+        support=support,
     )
     he = ev.h_eff_points()
     log.info(
@@ -714,6 +756,14 @@ def _f(v, fmt=".4g") -> str:
 def _mm(s, key) -> str:
     v, r = s.get(f"{key}_mm"), s.get(f"{key}_rel")
     return "-" if v is None else f"{v:.4g} mm ({_f(r, '.3g')} h)"
+
+
+def _first(ids, n: int = 5) -> str:
+    """A short list of positions: ``none``, ``3, 17`` or ``3, 17, 20, 21, 40, ... (9)``."""
+    if not ids:
+        return "none"
+    head = ", ".join(str(i) for i in ids[:n])
+    return head if len(ids) <= n else f"{head}, ... ({len(ids)})"
 
 
 def _four(s, key, unit="") -> str:
@@ -743,6 +793,8 @@ def format_table(summary: dict) -> str:
          f"{_mm(s, 'upper_adherence_max')} / {_mm(s, 'upper_adherence_mean')}"),
         ("on-surface error max / mean", f"{_mm(s, 'surface_error_max')} / {_mm(s, 'surface_error_mean')}"),
         ("segment midpoints off the surface max / p95", f"{_mm(s, 'chord_error_max')} / {_mm(s, 'chord_error_p95')}"),
+        (f"points over nothing (> {UNSUPPORTED_H:g} h from the {SUPPORT_WINDOW} layers before) / farthest",
+         f"{s['unsupported_points']} in layers {_first(s['unsupported_layers'])} / {_mm(s, 'support_max')}"),
     ]
     width = max(len(label) for label, _ in rows)
     lines = [f"target layer height h = {_f(s['layer_height_mm'])} mm"]

@@ -400,3 +400,22 @@ def test_segment_midpoints_off_the_surface_measure_the_chords_of_coarse_curves()
     fine = evaluate(tube_layers(), mesh, H, lower=LOWER, upper=UPPER).summary()
     assert fine["chord_error_max_mm"] < 1e-9  # the polygon rings' chords lie on the facets
     assert "segment midpoints off the surface" in format_table(s)
+
+
+def test_points_printed_over_nothing_are_counted_in_print_order():
+    # rings every 5 mm up to 15 mm, then one at 40 mm: 25 mm (5 h) over nothing; coverage counts
+    # every vertex's nearest ring, printed before or after, but support follows the print order
+    mesh, _ = tube_mesh()
+    zs = [0.0, 5.0, 10.0, 15.0, 40.0, 20.0, 25.0]
+    layers = [[polygon_ring(z)] for z in zs]
+    ev = evaluate(layers, mesh, H, lower=LOWER, upper=UPPER)
+    s = ev.summary()
+    assert ev.support[0].size == 0
+    assert all(np.allclose(ev.support[k], H, atol=1e-9) for k in (1, 2, 3, 6))  # each ring on the one below
+    assert np.allclose(ev.support[4], 25.0, atol=1e-9)  # the ring at 40 mm over the one at 15
+    assert np.allclose(ev.support[5], 5.0, atol=1e-9)  # 20 mm: on the one at 15 (printed before it)
+    assert s["unsupported_layers"] == [4] and s["unsupported_points"] == 192
+    assert s["support_max_mm"] == pytest.approx(25.0, abs=1e-9) and s["support_max_rel"] == pytest.approx(5.0)
+    assert "points over nothing" in format_table(s) and "192 in layers 4 /" in format_table(s)
+    fine = evaluate(tube_layers(), mesh, H, lower=LOWER, upper=UPPER).summary()
+    assert fine["unsupported_points"] == 0 and fine["unsupported_layers"] == []
